@@ -1,0 +1,177 @@
+"""Frozen configuration dataclasses. Units are the paper's (Table I), not SI.
+
+Every number the simulator uses lives here; override with ``dataclasses.replace``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+
+def _positive(obj, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            raise ValueError(f"{type(obj).__name__}.{name} must be a positive number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Limits:
+    """UAV motion limits and episode length.
+
+    dt: duration of one env step (time units). v_max: speed limit (length/time).
+    a_max: acceleration limit (length/time^2). d_safe: two UAVs closer than this collide.
+    t_max: steps after which the flying UAVs are truncated.
+    """
+
+    dt: float = 1.0
+    v_max: float = 1.5
+    a_max: float = 0.3
+    d_safe: float = 0.4
+    t_max: int = 1000
+
+    def __post_init__(self) -> None:
+        _positive(self, "dt", "v_max", "a_max", "d_safe", "t_max")
+
+
+@dataclass(frozen=True)
+class CorridorSampling:
+    """How routes are drawn (paper III and Table I).
+
+    radius: tube radius r of cylinders and tori. l_min, dl: cylinder length is
+    U(l_min, l_min + dl * difficulty) in training, l_min + dl in test mode.
+    major_min, major_max: torus major radius R ~ U(major_min, major_max).
+    altitude: height of the first entry disc above the floor (for rendering only).
+    """
+
+    radius: float = 2.0
+    l_min: float = 5.0
+    dl: float = 15.0
+    major_min: float = 5.0
+    major_max: float = 10.0
+    altitude: float = 12.0
+
+    def __post_init__(self) -> None:
+        _positive(self, "radius", "l_min", "dl", "major_min", "major_max", "altitude")
+        if self.major_min <= self.radius:
+            raise ValueError("CorridorSampling.major_min must exceed radius (R > r)")
+        if self.major_max < self.major_min:
+            raise ValueError("CorridorSampling.major_max must be >= major_min")
+
+
+@dataclass(frozen=True)
+class Rewards:
+    """Reward of each event (paper III.4). Signs are part of the value."""
+
+    arrival: float = 160.0
+    exit: float = 40.0
+    breach: float = -140.0
+    collision: float = -80.0
+    time: float = -0.2
+    liability: float = -10.0
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    """What a UAV sees and how features are scaled to order 1.
+
+    sensing_radius: other flying UAVs closer than this are observed (any corridor).
+    max_neighbors: tokens per UAV; the nearest are kept, the rest of the rows are padding.
+    lookahead: include the next corridor's type and shape (the paper's proposed fix);
+      False reproduces the paper's observation (the fields are then zero).
+    position_scale, radius_scale, major_scale, length_scale: divisors of positions, r, R, l.
+    """
+
+    sensing_radius: float = 6.0
+    max_neighbors: int = 6
+    lookahead: bool = True
+    position_scale: float = 10.0
+    radius_scale: float = 2.0
+    major_scale: float = 10.0
+    length_scale: float = 20.0
+
+    def __post_init__(self) -> None:
+        _positive(self, "sensing_radius", "max_neighbors", "position_scale", "radius_scale",
+                  "major_scale", "length_scale")
+
+
+@dataclass(frozen=True)
+class SpawnConfig:
+    """Where UAVs start: a hexagonal grid on the entry disc, layers staggered in depth.
+
+    spacing: grid pitch (must exceed d_safe). margin: distance kept from the wall.
+    depth: first layer's distance behind the entry plane; layer_gap between layers.
+    max_layers: how many layers may be used before an N is refused.
+    """
+
+    spacing: float = 0.6
+    margin: float = 0.6
+    depth: float = 0.05
+    layer_gap: float = 0.6
+    max_layers: int = 3
+
+    def __post_init__(self) -> None:
+        _positive(self, "spacing", "margin", "depth", "layer_gap", "max_layers")
+
+
+INTEGRATORS = ("Euler", "implicit", "implicitfast", "RK4")
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """MuJoCo backend options.
+
+    timestep: MuJoCo step (time units); substeps per env step, so timestep * substeps
+      should equal Limits.dt. integrator: one of INTEGRATORS. mass: UAV mass.
+    lag: actuator time constant (0 = none; first-order filter on the force).
+    drag: fluid density for MuJoCo's inertia-box drag model (0 = none).
+    wind: wind velocity (x, y, z) of the medium.
+    """
+
+    timestep: float = 0.05
+    substeps: int = 20
+    integrator: str = "RK4"
+    mass: float = 1.0
+    lag: float = 0.0
+    drag: float = 0.0
+    wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        _positive(self, "timestep", "substeps", "mass")
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"PhysicsConfig.integrator must be one of {INTEGRATORS}, "
+                             f"got {self.integrator!r}")
+        if self.lag < 0 or self.drag < 0:
+            raise ValueError("PhysicsConfig.lag and PhysicsConfig.drag must be >= 0")
+        if len(self.wind) != 3:
+            raise ValueError("PhysicsConfig.wind must have 3 components")
+
+    @classmethod
+    def ideal(cls) -> PhysicsConfig:
+        """RK4, one MuJoCo step per env step, no lag/drag/wind: equals kinematic mode."""
+        return cls(timestep=1.0, substeps=1, integrator="RK4")
+
+    @classmethod
+    def realistic(cls) -> PhysicsConfig:
+        """20 substeps of 0.05, 0.1 actuator lag, light drag in still air."""
+        return cls(timestep=0.05, substeps=20, integrator="RK4", lag=0.1, drag=0.05)
+
+
+MODES = ("kinematic", "physics")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines an environment."""
+
+    limits: Limits = field(default_factory=Limits)
+    corridors: CorridorSampling = field(default_factory=CorridorSampling)
+    rewards: Rewards = field(default_factory=Rewards)
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
+    spawn: SpawnConfig = field(default_factory=SpawnConfig)
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+
+    def __post_init__(self) -> None:
+        if self.spawn.spacing <= self.limits.d_safe:
+            raise ValueError("SpawnConfig.spacing must exceed Limits.d_safe")
