@@ -1,0 +1,242 @@
+"""Scene files: the XML with the corridor parameters, the mesh files, and reading them back.
+
+The parameters are the ``<custom>`` elements ``corridor_k_type`` (text) and
+``corridor_k_<field>`` (numerics, ``names.CORRIDOR_FIELDS``), written with full precision.
+Each mesh file's first line holds a hash of the parameters it was made from, so a mesh
+left stale by an edit is detected on load.
+"""
+
+from __future__ import annotations
+
+import re
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+from trimesh.exchange.obj import export_obj
+
+from .. import names
+from ..config import EnvConfig
+from ..geometry import Corridor, Cylinder, PartialTorus
+from ..routes import Route
+from .mjcf import build, corridor_fields, params_hash, tube_mesh
+
+HASH_TAG = "# mjcorridor-params "
+REGEN_HINT = "run `python -m mjcorridor.scene regen {path}`"
+PARAMS_COMMENT = """
+    Corridor parameters: the source of truth of this scene. After editing them run
+      python -m mjcorridor.scene regen THIS_FILE
+    to rebuild the meshes, discs and cameras (loading refuses stale meshes).
+    cylinder: anchor = centre, direction = flow axis, radius, length.
+    torus: anchor = centre of the ring, axis = its normal (the flow turns about it by the
+      right-hand rule), begin / end = centres of the entry / exit discs
+      (|begin - anchor| = |end - anchor| = R > radius), radius = tube radius.
+    Consecutive corridors must share their disc exactly (corridor k's exit = k+1's entry).
+  """
+
+def _mesh_dir(path: Path) -> Path:
+    return path.with_name(f"{path.stem}_meshes")
+
+
+def _write_params(custom: ET.Element, route: Route) -> None:
+    """The custom section in reading order, numbers in full precision (repr round-trips)."""
+    for child in list(custom):
+        custom.remove(child)
+    custom.append(ET.Comment(PARAMS_COMMENT))
+    for k, corridor in enumerate(route.corridors):
+        kind, fields = corridor_fields(corridor)
+        ET.SubElement(custom, "text", name=names.corridor_field(k, "type"), data=kind)
+        for field, values in fields.items():
+            ET.SubElement(custom, "numeric", name=names.corridor_field(k, field),
+                          data=" ".join(repr(float(x)) for x in values))
+
+
+def save(route: Route, num_uavs: int, path: str | Path,
+         config: EnvConfig | None = None) -> Path:
+    """Write the scene XML at `path` and its tube meshes to ``<stem>_meshes/`` beside it."""
+    path = Path(path)
+    spec = build(route, num_uavs, config)
+    mesh_dir = _mesh_dir(path)
+    mesh_dir.mkdir(parents=True, exist_ok=True)
+    root = ET.fromstring(spec.to_xml())
+    for k, corridor in enumerate(route.corridors):
+        text = export_obj(tube_mesh(corridor), include_normals=True, include_color=False,
+                          include_texture=False, digits=6, header=None)
+        (mesh_dir / names.mesh_file(k)).write_text(
+            f"{HASH_TAG}{params_hash(corridor)} {names.corridor(k)}\n{text}")
+        mesh = root.find(f"asset/mesh[@name='{names.corridor(k)}']")
+        for attribute in ("vertex", "normal", "face"):
+            mesh.attrib.pop(attribute, None)
+        mesh.set("file", names.mesh_file(k))
+        geom = root.find(f"worldbody/geom[@name='{names.corridor(k)}']")
+        for attribute in ("pos", "quat"):  # the mesh is in world coordinates
+            geom.attrib.pop(attribute, None)
+    root.find("compiler").set("meshdir", mesh_dir.name)
+    _write_params(root.find("custom"), route)
+    ET.indent(root, space="  ")
+    path.write_text(ET.tostring(root, encoding="unicode") + "\n")
+    return path
+
+
+# ------------------------------------------------------------------ reading
+
+
+def _parse(path: Path) -> ET.Element:
+    if not path.is_file():
+        raise ValueError(f"scene file {path} does not exist")
+    try:
+        return ET.parse(path).getroot()
+    except ET.ParseError as err:
+        raise ValueError(f"{path}: not a valid XML file ({err})") from None
+
+
+def _numbers(name: str, field: str, text: str | None, size: int) -> np.ndarray:
+    tokens = (text or "").split()
+    if len(tokens) != size:
+        raise ValueError(f"{name}: field '{field}' needs {size} number(s), got {len(tokens)}")
+    try:
+        values = np.array([float(t) for t in tokens])
+    except ValueError:
+        raise ValueError(f"{name}: field '{field}' is not numeric: {text.strip()!r}") from None
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"{name}: field '{field}' must be finite, got {text.strip()!r}")
+    return values
+
+
+def _corridor(k: int, kind: str, values: dict[str, np.ndarray], uav_radius: float) -> Corridor:
+    name = names.corridor(k)
+    radius = float(values["radius"][0])
+    if radius <= uav_radius:
+        raise ValueError(f"{name}: field 'radius' = {radius:g} must exceed the UAV radius "
+                         f"d_safe/2 = {uav_radius:g}")
+    try:
+        if kind == names.CYLINDER_TYPE:
+            length = float(values["length"][0])
+            if length <= 0:
+                raise ValueError(f"field 'length' must be positive, got {length:g}")
+            return Cylinder(values["anchor"], values["direction"], radius, length)
+        major = float(np.linalg.norm(values["begin"] - values["anchor"]))
+        if major <= radius:
+            raise ValueError(f"field 'begin' is R = {major:g} from 'anchor', which must "
+                             f"exceed field 'radius' r = {radius:g}")
+        return PartialTorus(values["anchor"], values["axis"], values["begin"], values["end"],
+                            radius)
+    except ValueError as err:
+        raise ValueError(f"{name}: {err}") from None
+
+
+def _corridors(root: ET.Element, uav_radius: float) -> list[Corridor]:
+    texts = {e.get("name"): e.get("data") for e in root.iterfind("custom/text")}
+    numerics = {e.get("name"): e.get("data") for e in root.iterfind("custom/numeric")}
+    indices = {int(m.group(1)) for n in (*texts, *numerics)
+               if (m := re.fullmatch(rf"{names.CORRIDOR_PREFIX}(\d+)_\w+", n or ""))}
+    if not indices:
+        raise ValueError("no corridor parameters (custom text corridor_0_type, ...) found")
+    corridors = []
+    for k in range(max(indices) + 1):
+        name, kind = names.corridor(k), texts.get(names.corridor_field(k, "type"))
+        if kind is None:
+            raise ValueError(f"{name}: field 'type' is missing "
+                             f"(custom text {names.corridor_field(k, 'type')})")
+        kind = kind.strip()
+        if kind not in names.CORRIDOR_FIELDS:
+            raise ValueError(f"{name}: field 'type' is {kind!r}, which is unknown "
+                             f"(use {' or '.join(map(repr, names.CORRIDOR_FIELDS))})")
+        fields = dict(names.CORRIDOR_FIELDS[kind])
+        prefix = names.corridor_field(k, "")
+        extra = sorted(n[len(prefix):] for n in numerics if n.startswith(prefix)
+                       and n[len(prefix):] not in fields)
+        if extra:
+            raise ValueError(f"{name}: field '{extra[0]}' is unknown for a {kind} "
+                             f"(fields: {', '.join(fields)})")
+        values = {}
+        for field, size in fields.items():
+            text = numerics.get(names.corridor_field(k, field))
+            if text is None:
+                raise ValueError(f"{name}: field '{field}' is missing "
+                                 f"(custom numeric {names.corridor_field(k, field)})")
+            values[field] = _numbers(name, field, text, size)
+        corridors.append(_corridor(k, kind, values, uav_radius))
+    return corridors
+
+
+DISC_FIELDS = {names.CYLINDER_TYPE: ("'anchor', 'direction', 'length'",) * 2,
+               names.TORUS_TYPE: ("'begin', 'axis'", "'end', 'axis'")}
+"""Per type: the fields that place a corridor's (entry disc, exit disc)."""
+
+
+def _disc_hint(message: str, corridors: list[Corridor]) -> str:
+    """Name the fields behind a disc mismatch reported by Route (``corridor_k: ...``)."""
+    match = re.match(rf"{names.CORRIDOR_PREFIX}(\d+):", message)
+    if match is None:
+        return message
+    k = int(match.group(1))
+    if " radius " in message:
+        return f"{message}; set field 'radius' of both to the same value"
+    before, after = (corridor_fields(corridors[j])[0] for j in (k - 1, k))
+    return (f"{message}; that disc is set by fields {DISC_FIELDS[before][1]} of "
+            f"{names.corridor(k - 1)} and {DISC_FIELDS[after][0]} of {names.corridor(k)}")
+
+
+def read_route(path: str | Path, config: EnvConfig | None = None) -> Route:
+    """The route stored in a scene's custom parameters, validated; meshes are not checked."""
+    path = Path(path)
+    uav_radius = (config or EnvConfig()).limits.d_safe / 2
+    try:
+        corridors = _corridors(_parse(path), uav_radius)
+    except ValueError as err:
+        message = str(err)
+        raise ValueError(message if message.startswith(str(path)) else f"{path}: {message}") \
+            from None
+    try:
+        return Route(tuple(corridors))
+    except ValueError as err:
+        raise ValueError(f"{path}: {_disc_hint(str(err), corridors)}") from None
+
+
+def stale_meshes(path: str | Path, route: Route) -> list[str]:
+    """One message per corridor whose mesh file is missing or made from other parameters."""
+    path = Path(path)
+    root = _parse(path)
+    compiler = root.find("compiler")
+    mesh_dir = path.parent / (compiler.get("meshdir", "") if compiler is not None else "")
+    hint = REGEN_HINT.format(path=path)
+    problems = []
+    for k, corridor in enumerate(route.corridors):
+        name = names.corridor(k)
+        element = root.find(f"asset/mesh[@name='{name}']")
+        if element is None or element.get("file") is None:
+            problems.append(f"{path}: {name} has no mesh file: {hint}")
+            continue
+        mesh_path = mesh_dir / element.get("file")
+        if not mesh_path.is_file():
+            problems.append(f"{path}: mesh file {mesh_path} of {name} is missing: {hint}")
+            continue
+        with mesh_path.open() as f:
+            first = f.readline().split()
+        if first[2:3] != [params_hash(corridor)]:
+            problems.append(f"{path}: mesh of {name} is stale (its parameters were edited "
+                            f"after the mesh was made): {hint}")
+    return problems
+
+
+def load_route(path: str | Path, config: EnvConfig | None = None) -> Route:
+    """The route of a scene file; refuses invalid parameters and stale meshes (ValueError)."""
+    route = read_route(path, config)
+    problems = stale_meshes(path, route)
+    if problems:
+        raise ValueError(problems[0])
+    return route
+
+
+def scene_uavs(path: str | Path) -> int:
+    """How many UAV bodies (``uav_i``) a scene file has."""
+    pattern = re.compile(rf"{names.UAV_PREFIX}\d+")
+    return sum(1 for b in _parse(Path(path)).iter("body") if pattern.fullmatch(b.get("name", "")))
+
+
+def regen(path: str | Path, config: EnvConfig | None = None) -> Route:
+    """Rebuild a scene (XML and meshes) from its (edited) corridor parameters."""
+    route = read_route(path, config)
+    save(route, max(1, scene_uavs(path)), path, config)
+    return route

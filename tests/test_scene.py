@@ -1,0 +1,205 @@
+"""MJCF scenes: tube meshes on the analytic walls, round trips, hand edits and bad edits."""
+
+from __future__ import annotations
+
+import importlib.util
+import re
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjcorridor import names, scene
+from mjcorridor.batch import ARRIVED, FLYING, CorridorBatch
+from mjcorridor.geometry import Cylinder
+from mjcorridor.routes import make_route
+from mjcorridor.scene.__main__ import main as scene_cli
+
+ASSETS = Path(__file__).resolve().parents[1] / "assets" / "scenes"
+HAS_PHYSICS = importlib.util.find_spec("mjcorridor.physics") is not None
+
+
+def _route(spec, seed=0, test=False, difficulty=1.0):
+    return make_route(spec, rng=np.random.default_rng(seed), test=test, difficulty=difficulty)
+
+
+def _set_field(path: Path, k: int, field: str, data: str) -> None:
+    """Replace the data of corridor k's custom element `field` in the XML text."""
+    name = names.corridor_field(k, field)
+    text, count = re.subn(rf'(name="{name}" data=")[^"]*(")', rf"\g<1>{data}\g<2>",
+                          path.read_text())
+    assert count == 1, f"{name} not found in {path}"
+    path.write_text(text)
+
+
+@pytest.fixture
+def cttc_file(tmp_path):
+    return scene.save(_route("cttc", test=True), 3, tmp_path / "cttc.xml")
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_tube_vertices_lie_on_the_analytic_wall(seed):
+    route = _route(6, seed=seed, difficulty=0.3 + 0.2 * seed)
+    for corridor in route.corridors:
+        tube = scene.tube_mesh(corridor)
+        v, n = tube.vertices, tube.vertex_normals
+        assert np.abs(corridor.wall_distance(v)).max() < 1e-9
+        progress = corridor.progress(v)
+        assert progress.min() > -1e-9 and progress.max() < 1 + 1e-9
+        assert np.isclose(progress.min(), 0) and np.isclose(progress.max(), 1)
+        # Normals and face windings point out of the corridor.
+        assert np.all(corridor.wall_distance(v + 1e-3 * n) > 0)
+        assert np.all(corridor.wall_distance(tube.triangles_center + 1e-3 * tube.face_normals)
+                      > corridor.wall_distance(tube.triangles_center))
+        assert len(tube.faces) < 5000
+
+
+def test_built_scene_compiles_with_named_elements_and_discs_on_the_route():
+    route = _route("ctctct", seed=3)
+    spec = scene.build(route, 7)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    for k, corridor in enumerate(route.corridors):
+        geom = model.geom(names.corridor(k))
+        assert geom.contype == 0 and geom.conaffinity == 0 and geom.rgba[3] < 1
+        assert model.mesh(names.corridor(k)).vertnum == len(scene.tube_mesh(corridor).vertices)
+        np.testing.assert_allclose(data.site(names.disc(k)).xpos, corridor.entry_center,
+                                   atol=1e-9)
+        np.testing.assert_allclose(data.site(names.disc(k)).xmat.reshape(3, 3)[:, 2],
+                                   corridor.entry_normal, atol=1e-9)
+    np.testing.assert_allclose(data.site(names.disc(len(route))).xpos,
+                               route.corridors[-1].exit_center, atol=1e-9)
+    for i in range(7):
+        body = model.body(names.uav(i))
+        assert model.jnt_type[body.jntadr[0]] == mujoco.mjtJoint.mjJNT_FREE
+        assert model.geom(names.uav(i)).size[0] == pytest.approx(0.2)
+    assert model.ncam >= 2 and {model.cam(c).name for c in range(model.ncam)} >= set(names.CAMERAS)
+    for obj, count in ((mujoco.mjtObj.mjOBJ_BODY, model.nbody), (mujoco.mjtObj.mjOBJ_GEOM,
+                       model.ngeom), (mujoco.mjtObj.mjOBJ_SITE, model.nsite),
+                       (mujoco.mjtObj.mjOBJ_CAMERA, model.ncam), (mujoco.mjtObj.mjOBJ_LIGHT,
+                       model.nlight), (mujoco.mjtObj.mjOBJ_MESH, model.nmesh)):
+        first = 1 if obj == mujoco.mjtObj.mjOBJ_BODY else 0  # the world body has no name
+        assert all(mujoco.mj_id2name(model, obj, j) for j in range(first, count)), obj
+    assert model.vis.global_.offwidth >= 1280 and model.vis.global_.offheight >= 720
+
+
+def test_overview_camera_sees_the_whole_route():
+    route = _route(6, seed=5)
+    model = scene.build(route, 2).compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cam = data.cam(names.OVERVIEW_CAMERA)
+    points = np.concatenate([c.centerline(np.linspace(0, 1, 20)) for c in route.corridors])
+    local = (points - cam.xpos) @ cam.xmat.reshape(3, 3)  # camera frame, looking along -z
+    half = np.radians(model.cam(names.OVERVIEW_CAMERA).fovy[0]) / 2
+    assert np.all(-local[:, 2] > 0)
+    assert np.all(np.abs(local[:, 1] / -local[:, 2]) < np.tan(half))
+    assert np.all(np.abs(local[:, 0] / -local[:, 2]) < np.tan(half) * 4 / 3)
+
+
+def test_round_trip_gives_the_same_geometry(tmp_path):
+    route = _route(6, seed=11, difficulty=0.5)
+    path = scene.save(route, 4, tmp_path / "six.xml")
+    assert sorted(p.name for p in (tmp_path / "six_meshes").iterdir()) == sorted(
+        names.mesh_file(k) for k in range(6))
+    loaded = scene.load_route(path)
+    assert loaded.spec == route.spec
+    for a, b in zip(route.corridors, loaded.corridors, strict=True):
+        for attr in ("anchor", "rotation", "entry_center", "entry_normal", "exit_center",
+                     "exit_normal", "shape_params"):
+            va, vb = getattr(a, attr), getattr(b, attr)
+            va, vb = (va(), vb()) if callable(va) else (va, vb)
+            np.testing.assert_allclose(va, vb, rtol=0, atol=1e-9)
+    model = mujoco.MjModel.from_xml_path(str(path))
+    assert model.nmesh == 6 and model.nbody == 4 + 2
+    assert scene.scene_uavs(path) == 4
+
+
+def test_edited_number_changes_the_loaded_geometry_after_regen(tmp_path, capsys):
+    path = scene.save(_route("c", test=True), 2, tmp_path / "lane.xml")
+    _set_field(path, 0, "length", "12")
+    with pytest.raises(ValueError, match=r"corridor_0 is stale.*mjcorridor\.scene regen"):
+        scene.load_route(path)
+    assert scene_cli(["check", str(path)]) == 1
+    assert scene_cli(["regen", str(path)]) == 0
+    lane = scene.load_route(path).corridors[0]
+    assert isinstance(lane, Cylinder) and lane.length == 12.0
+    np.testing.assert_allclose(lane.entry_center, [4.0, 0.0, 12.0], atol=1e-12)
+    np.testing.assert_allclose(lane.exit_center, [16.0, 0.0, 12.0], atol=1e-12)
+    assert scene.scene_uavs(path) == 2
+    model = mujoco.MjModel.from_xml_path(str(path))
+    assert model.mesh_vertnum[0] == len(scene.tube_mesh(lane).vertices)
+
+
+def test_missing_mesh_file_is_refused_with_the_regen_hint(cttc_file):
+    (cttc_file.parent / "cttc_meshes" / names.mesh_file(2)).unlink()
+    with pytest.raises(ValueError, match=r"corridor_2 is missing.*regen"):
+        scene.load_route(cttc_file)
+
+
+BAD_EDITS = [
+    (3, "anchor", "39.0 -4.94 26.08", "corridor_3", "anchor"),  # disconnected
+    (0, "radius", "0.15", "corridor_0", "radius"),  # inside the UAV radius
+    (1, "radius", "7", "corridor_1", "radius"),  # R <= r
+    (0, "length", "0", "corridor_0", "length"),
+    (3, "length", "-4", "corridor_3", "length"),
+    (2, "type", "cone", "corridor_2", "type"),
+    (1, "axis", "0 1", "corridor_1", "axis"),  # wrong count
+    (0, "radius", "two", "corridor_0", "radius"),  # non-numeric
+    (2, "end", "nan 0 0", "corridor_2", "end"),
+]
+
+
+@pytest.mark.parametrize(("k", "field", "data", "corridor", "named"), BAD_EDITS)
+def test_bad_edit_names_the_corridor_and_the_field(cttc_file, k, field, data, corridor, named):
+    _set_field(cttc_file, k, field, data)
+    with pytest.raises(ValueError) as err:
+        scene.load_route(cttc_file)
+    message = str(err.value)
+    assert "\n" not in message and corridor in message and f"'{named}'" in message, message
+
+
+def test_cli_build_and_check_print_the_route(tmp_path, capsys):
+    out = tmp_path / "r.xml"
+    assert scene_cli(["build", "--route", "ctc", "--seed", "2", "--uavs", "3", "--out",
+                      str(out)]) == 0
+    assert scene_cli(["check", str(out)]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert "meshes up to date" in lines[1]
+    assert [line.split()[:2] for line in lines[2:]] == [
+        ["corridor_0", "cylinder"], ["corridor_1", "torus"], ["corridor_2", "cylinder"]]
+
+
+def _fly_straight(batch, steps=60):
+    """Full thrust along each UAV's current corridor axis (theta = 0 is +z standard)."""
+    batch.reset(seed=0)
+    for _ in range(steps):
+        _, _, _, _, info = batch.step(np.tile([1.0, 0.0, 0.5], (1, batch.num_uavs, 1)))
+        if not (batch.status == FLYING).any():
+            break
+    return batch
+
+
+@pytest.mark.parametrize("mode", ["kinematic", pytest.param("physics", marks=pytest.mark.skipif(
+    not HAS_PHYSICS, reason="mjcorridor.physics is not written yet"))])
+def test_corridor_batch_runs_on_an_edited_scene(tmp_path, mode):
+    path = scene.save(_route("c", test=True), 3, tmp_path / "lane.xml")
+    _set_field(path, 0, "anchor", "10.0 5.0 12.0")
+    scene.regen(path)
+    batch = CorridorBatch(num_worlds=1, num_uavs=3, scene=path, mode=mode, seed=0)
+    batch.reset(seed=0)
+    lane = batch.routes[0].corridors[0]
+    np.testing.assert_allclose(lane.anchor, [10.0, 5.0, 12.0])
+    assert np.all(lane.contains(batch.positions[0]))
+    _fly_straight(batch)
+    assert np.all(batch.status == ARRIVED)
+
+
+def test_committed_example_scenes_load():
+    cttc = scene.load_route(ASSETS / "cttc.xml")
+    assert cttc.spec == "cttc"
+    assert [c.shape_params()[1] for c in cttc.corridors if c.letter == "c"] == [20.0, 20.0]
+    assert all(abs(c.mu) < 1e-12 for c in cttc.corridors if c.letter == "t")
+    assert len(scene.load_route(ASSETS / "six.xml")) == 6
