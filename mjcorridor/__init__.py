@@ -1,0 +1,24 @@
+"""mjcorridor: multi-UAV coordination in 3D air corridors (kinematic and MuJoCo physics)."""
+
+from .batch import ARRIVED, BREACHED, COLLIDED, FLYING, STATUS_NAMES, TIMEOUT, CorridorBatch
+from .config import (
+    CorridorSampling,
+    EnvConfig,
+    Limits,
+    ObservationConfig,
+    PhysicsConfig,
+    Rewards,
+    SpawnConfig,
+)
+from .env import CorridorParallelEnv, parallel_env
+from .evaluate import EvalResult, evaluate
+from .geometry import Cylinder, PartialTorus
+from .policies import ScriptedPolicy, load_policy
+from .routes import Route, make_route
+
+__all__ = [
+    "ARRIVED", "BREACHED", "COLLIDED", "FLYING", "STATUS_NAMES", "TIMEOUT", "CorridorBatch",
+    "CorridorParallelEnv", "CorridorSampling", "Cylinder", "EnvConfig", "EvalResult", "Limits",
+    "ObservationConfig", "PartialTorus", "PhysicsConfig", "Rewards", "Route", "ScriptedPolicy",
+    "SpawnConfig", "evaluate", "load_policy", "make_route", "parallel_env",
+]

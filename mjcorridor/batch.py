@@ -6,25 +6,25 @@ B = 1, and the trainer and evaluator use it directly. State arrays are exposed r
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
-from .config import MODES, EnvConfig
+from .config import MODES, EnvConfig, SpawnConfig
 from .events import detect
-from .geometry import frame_from_axis
 from .kinematics import KinematicBackend, action_to_acceleration
 from .observations import Observation, observe
 from .rewards import TERMS, reward_terms
-from .routes import PackedRoutes, Route, make_route, measure, parse_spec
+from .routes import PackedRoutes, Route, frames_from_axes, measure, parse_spec
 
 FLYING, ARRIVED, COLLIDED, BREACHED, TIMEOUT = range(5)
 STATUS_NAMES = ("flying", "arrived", "collided", "breached", "timeout")
 
 
-def spawn_offsets(radius: float, cfg) -> np.ndarray:
+@functools.lru_cache(maxsize=64)
+def spawn_offsets(radius: float, cfg: SpawnConfig) -> np.ndarray:
     """Hexagonal grid points (M, 2) of pitch cfg.spacing within radius - cfg.margin."""
     reach = radius - cfg.margin
     if reach < 0:
@@ -34,7 +34,9 @@ def spawn_offsets(radius: float, cfg) -> np.ndarray:
     pts = [((i + 0.5 * (j % 2)) * cfg.spacing, j * cfg.spacing * math.sqrt(3) / 2)
            for j in range(-rows, rows + 1) for i in range(-rows - 1, rows + 2)]
     pts = np.array([p for p in pts if math.hypot(*p) <= reach + 1e-9])
-    return pts[np.argsort(np.hypot(pts[:, 0], pts[:, 1]), kind="stable")]
+    pts = pts[np.argsort(np.hypot(pts[:, 0], pts[:, 1]), kind="stable")]
+    pts.flags.writeable = False
+    return pts
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
@@ -127,6 +129,10 @@ class CorridorBatch:
 
     @property
     def routes(self) -> tuple[Route, ...]:
+        """One Route (corridor objects) per world, rebuilt from the packed arrays on demand."""
+        for b, route in enumerate(self._routes):
+            if route is None:
+                self._routes[b] = self._packed.route(b)
         return tuple(self._routes)
 
     @property
@@ -154,22 +160,24 @@ class CorridorBatch:
         return self._obs.as_dict(), {"status": self.status}
 
     def _reset_worlds(self, worlds: np.ndarray) -> None:
-        spawn = self.config.spawn
+        if self._fixed_route is not None:
+            self._packed.set_route(worlds, self._fixed_route)
+        else:
+            self._packed.draw(worlds, self.route_spec, rng=self.rng, difficulty=self.difficulty,
+                              test=self.test, sampling=self.config.corridors)
         for b in worlds:
-            route = self._fixed_route or make_route(
-                self.route_spec, rng=self.rng, difficulty=self.difficulty, test=self.test,
-                sampling=self.config.corridors)
-            self._routes[b] = route
-            self._packed.set_world(int(b), route)
-            first = route.corridors[0]
-            offsets = spawn_offsets(first.radius, spawn)
-            layer = np.arange(self.num_uavs) // len(offsets)
-            slots = np.concatenate([self.rng.permutation(len(offsets))
-                                    for _ in range(layer[-1] + 1)])[:self.num_uavs]
-            e_x, e_y, normal = frame_from_axis(first.entry_normal)
-            depth = spawn.depth + layer * spawn.layer_gap
-            self._pos[b] = (first.entry_center + depth[:, None] * normal
-                            + offsets[slots, :1] * e_x + offsets[slots, 1:] * e_y)
+            self._routes[b] = self._fixed_route
+        spawn = self.config.spawn
+        offsets = spawn_offsets(float(self._packed.radius[worlds[0], 0]), spawn)
+        layer = np.arange(self.num_uavs) // len(offsets)
+        order = np.argsort(self.rng.random((len(worlds), layer[-1] + 1, len(offsets))), axis=-1)
+        slots = order.reshape(len(worlds), -1)[:, :self.num_uavs]             # (W, N)
+        frame = frames_from_axes(self._packed.entry_normal[worlds, 0])       # (W, 3, 3)
+        depth = spawn.depth + layer * spawn.layer_gap                         # (N,)
+        self._pos[worlds] = (self._packed.entry_center[worlds, 0][:, None]
+                             + depth[None, :, None] * frame[:, None, 2]
+                             + offsets[slots, :1] * frame[:, None, 0]
+                             + offsets[slots, 1:] * frame[:, None, 1])
         self._vel[worlds] = 0.0
         self._status[worlds] = FLYING
         self._index[worlds] = 0
@@ -200,8 +208,10 @@ class CorridorBatch:
 
         actions: (B, N, 3) in [0, 1]; rows of UAVs that are not flying are ignored.
         Returns (obs, rewards (B, N), terminations (B, N), truncations (B, N), info) where
-        info holds "reward_terms", "status", "active" (UAVs that flew this step),
-        "done_worlds" (B,), and with auto_reset "final_observation" / "final_status".
+        info holds "reward_terms", "status", "active" (UAVs that flew this step) and
+        "done_worlds" (B,); with auto_reset and some world done, "final_observation",
+        "final_status" and "final_flight_steps" hold the last state of the done worlds
+        (rows in the order of np.flatnonzero(done_worlds)), which were then reset.
         """
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
@@ -212,7 +222,8 @@ class CorridorBatch:
         accel = np.matmul(action_to_acceleration(actions, cfg.limits.a_max)[..., None, :],
                           local.rotation)[..., 0, :] * flying[..., None]
         path, vel, contacts = self._backend.advance(self._pos, self._vel, accel, flying)
-        events = detect(path, self._index, flying, self._packed, cfg.limits.d_safe, contacts)
+        events = detect(path, self._index, flying, self._packed, cfg.limits.d_safe, contacts,
+                        local)
         self._pos = np.where(flying[..., None], path[-1], self._pos)
         self._vel = np.where(flying[..., None], vel, self._vel)
         self._index = events.corridor_index
@@ -233,20 +244,26 @@ class CorridorBatch:
         info = {"reward_terms": terms, "status": self.status.copy(), "active": flying,
                 "done_worlds": done}
         if self.auto_reset and done.any():
-            info["final_observation"] = {k: v.copy() for k, v in self._obs.as_dict().items()}
-            info["final_status"] = self._status.copy()
-            info["final_flight_steps"] = self._flight.copy()
-            self._reset_worlds(np.flatnonzero(done))
-            self._obs = self._observe()
+            worlds = np.flatnonzero(done)
+            info["final_observation"] = {k: v[worlds] for k, v in self._obs.as_dict().items()}
+            info["final_status"] = self._status[worlds]
+            info["final_flight_steps"] = self._flight[worlds]
+            self._reset_worlds(worlds)
+            fresh = self._observe(worlds)
+            for name, value in fresh.as_dict().items():
+                getattr(self._obs, name)[worlds] = value
         return self._obs.as_dict(), rewards, terminated, truncated, info
 
-    def _observe(self) -> Observation:
-        local = self._packed.local(self._index)
-        where = measure(local, self._pos)
-        nxt = np.minimum(self._index + 1, self.num_corridors - 1)
-        return observe(self._pos, self._vel, self._status == FLYING, self._index,
-                       self.num_corridors, local, where, self._packed.shape_features(self._index),
-                       self._packed.shape_features(nxt), self.config.observation,
+    def _observe(self, worlds: np.ndarray | None = None) -> Observation:
+        """Observations of all worlds, or of the listed ones only."""
+        sel = slice(None) if worlds is None else worlds
+        pos, index = self._pos[sel], self._index[sel]
+        local = self._packed.local(index, worlds)
+        nxt = np.minimum(index + 1, self.num_corridors - 1)
+        return observe(pos, self._vel[sel], self._status[sel] == FLYING, index,
+                       self.num_corridors, local, measure(local, pos),
+                       self._packed.shape_features(index, worlds),
+                       self._packed.shape_features(nxt, worlds), self.config.observation,
                        self.config.limits.v_max)
 
     def observation(self) -> dict[str, np.ndarray]:

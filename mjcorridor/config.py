@@ -13,7 +13,8 @@ def _positive(obj, *names: str) -> None:
     for name in names:
         value = getattr(obj, name)
         if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-            raise ValueError(f"{type(obj).__name__}.{name} must be a positive number, got {value!r}")
+            raise ValueError(f"{type(obj).__name__}.{name} must be a positive number, "
+                             f"got {value!r}")
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .geometry import FloatArray, segment_crosses_disc
-from .routes import PackedRoutes, measure
+from .routes import Local, PackedRoutes, measure
 
 BoolArray = NDArray[np.bool_]
 
@@ -41,12 +41,13 @@ def swept_close_pairs(p0: FloatArray, p1: FloatArray, d_safe: float) -> BoolArra
 
 
 def detect(path: FloatArray, corridor_index: NDArray[np.int64], flying: BoolArray,
-           routes: PackedRoutes, d_safe: float,
-           contacts: BoolArray | None = None) -> StepEvents:
+           routes: PackedRoutes, d_safe: float, contacts: BoolArray | None = None,
+           local: Local | None = None) -> StepEvents:
     """Events of the UAVs in `flying` along `path` (S+1, B, N, 3).
 
     contacts: optional (S, B, N, N) pair contacts reported by a physics engine per substep;
     they count as collisions in addition to the swept check.
+    local: routes.local(corridor_index), if the caller has it already.
     """
     n = path.shape[2]
     last = routes.num_corridors - 1
@@ -58,6 +59,8 @@ def detect(path: FloatArray, corridor_index: NDArray[np.int64], flying: BoolArra
     exits = np.zeros(flying.shape, dtype=np.int64)
     close_any = np.zeros(flying.shape + (n,), dtype=bool)
     off_diagonal = ~np.eye(n, dtype=bool)
+    if local is None:
+        local = routes.local(index)
     for s in range(path.shape[0] - 1):
         p0, p1 = path[s], path[s + 1]
         close = swept_close_pairs(p0, p1, d_safe)
@@ -65,7 +68,6 @@ def detect(path: FloatArray, corridor_index: NDArray[np.int64], flying: BoolArra
             close |= contacts[s]
         close &= alive[:, :, None] & alive[:, None, :] & off_diagonal
         hit = close.any(axis=-1)
-        local = routes.local(index)
         crossed = alive & ~hit & segment_crosses_disc(p0, p1, local.exit_center,
                                                       local.exit_normal, local.radius)
         out = alive & ~hit & ~crossed & ~measure(local, p1).inside
@@ -76,7 +78,9 @@ def detect(path: FloatArray, corridor_index: NDArray[np.int64], flying: BoolArra
         breached |= out
         arrived |= final
         exits += moved_on
-        index = index + moved_on
+        if moved_on.any():
+            index = index + moved_on
+            local = routes.local(index)
         alive &= ~(hit | out | final)
     partners = close_any.sum(axis=-1)
     return StepEvents(collided, breached, arrived, exits, partners,

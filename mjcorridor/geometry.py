@@ -26,15 +26,15 @@ FloatArray = NDArray[np.float64]
 
 
 def _vector(value: ArrayLike, name: str) -> FloatArray:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+    arr = np.array(value, dtype=np.float64)
+    if arr.shape != (3,) or not math.isfinite(arr @ arr):
         raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
     return arr
 
 
 def _unit(value: ArrayLike, name: str) -> FloatArray:
     arr = _vector(value, name)
-    norm = np.linalg.norm(arr)
+    norm = math.sqrt(arr @ arr)
     if norm < 1e-12:
         raise ValueError(f"{name} must be a non-zero vector")
     return arr / norm
@@ -47,13 +47,18 @@ def _positive(value: float, name: str) -> float:
     return value
 
 
+def cross(a: ArrayLike, b: ArrayLike) -> FloatArray:
+    """Cross product of two 3-vectors (np.cross costs ~40 us per call; this ~2 us)."""
+    (a0, a1, a2), (b0, b1, b2) = a, b
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def frame_from_axis(z_axis: FloatArray) -> FloatArray:
     """A right-handed rotation whose rows are (e_x, e_y, e_z) with e_z = z_axis (unit)."""
-    helper = np.array([0.0, 0.0, 1.0]) if abs(z_axis[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    e_x = np.cross(helper, z_axis)
-    e_x /= np.linalg.norm(e_x)
-    e_y = np.cross(z_axis, e_x)
-    return np.stack([e_x, e_y, z_axis])
+    helper = (0.0, 0.0, 1.0) if abs(z_axis[2]) < 0.9 else (1.0, 0.0, 0.0)
+    e_x = cross(helper, z_axis)
+    e_x /= math.sqrt(e_x @ e_x)
+    return np.stack([e_x, cross(z_axis, e_x), z_axis])
 
 
 # ---------------------------------------------------------------- standard-frame kernels
@@ -197,8 +202,8 @@ class PartialTorus(_Corridor):
         end = _vector(end, "PartialTorus end")
         self.radius = _positive(radius, "PartialTorus radius")
         to_begin, to_end = begin - self.anchor, end - self.anchor
-        self.major = float(np.linalg.norm(to_end))
-        if abs(np.linalg.norm(to_begin) - self.major) > 1e-6 * max(1.0, self.major):
+        self.major = math.sqrt(to_end @ to_end)
+        if abs(math.sqrt(to_begin @ to_begin) - self.major) > 1e-6 * max(1.0, self.major):
             raise ValueError("PartialTorus begin and end must be at the same distance (R) "
                              "from the anchor")
         if self.major <= self.radius:
@@ -209,15 +214,15 @@ class PartialTorus(_Corridor):
             raise ValueError("PartialTorus begin and end must lie in the plane through the "
                              "anchor normal to the axis")
         e_y = to_end / self.major
-        self.rotation = np.stack([np.cross(e_y, self.axis), e_y, self.axis])
+        self.rotation = np.stack([cross(e_y, self.axis), e_y, self.axis])
         qb = self.rotation @ to_begin
         self.mu = float(np.arctan2(qb[1], qb[0]))
         self.arc = 0.5 * np.pi - self.mu
         if not (1e-9 < self.arc <= np.pi + 1e-9):
             raise ValueError(f"PartialTorus arc must be in (0, pi], got {self.arc:g} rad")
         self.entry_center, self.exit_center = begin, end
-        self.entry_normal = np.cross(self.axis, to_begin / self.major)
-        self.exit_normal = np.cross(self.axis, e_y)
+        self.entry_normal = cross(self.axis, to_begin / self.major)
+        self.exit_normal = cross(self.axis, e_y)
 
     @property
     def centerline_length(self) -> float:

@@ -61,12 +61,15 @@ class Observation(NamedTuple):
         return {"self": self.self, "neighbors": self.neighbors, "mask": self.mask}
 
 
-def scaled_shape(kind: NDArray[np.int64], shape: FloatArray, cfg: ObservationConfig) -> FloatArray:
-    """Scale [r, l|R, mu] (..., 3) to order 1; the second entry by l or R as the kind says."""
-    second = np.where(kind == TORUS, shape[..., 1] / cfg.major_scale,
-                      shape[..., 1] / cfg.length_scale)
-    return np.stack([shape[..., 0] / cfg.radius_scale, second, shape[..., 2] / (0.5 * np.pi)],
-                    axis=-1)
+def _write_shape(out: np.ndarray, kind: NDArray[np.int64], shape: FloatArray,
+                 cfg: ObservationConfig) -> None:
+    """Write one-hot kind (2) and scaled [r, l|R, mu] (3) into out[..., 0:5]."""
+    torus = kind == TORUS
+    out[..., 0] = ~torus
+    out[..., 1] = torus
+    out[..., 2] = shape[..., 0] / cfg.radius_scale
+    out[..., 3] = shape[..., 1] / np.where(torus, cfg.major_scale, cfg.length_scale)
+    out[..., 4] = shape[..., 2] / (0.5 * np.pi)
 
 
 def observe(positions: FloatArray, velocities: FloatArray, flying: NDArray[np.bool_],
@@ -82,42 +85,35 @@ def observe(positions: FloatArray, velocities: FloatArray, flying: NDArray[np.bo
     """
     b, n, _ = positions.shape
     rot_t = np.swapaxes(local.rotation, -1, -2)
-    vel_std = np.matmul(velocities[..., None, :], rot_t)[..., 0, :]
-    kind, raw = shape
     last = corridor_index == num_corridors - 1
-    has_next = (~last) & cfg.lookahead
-    next_kind, next_raw = next_shape
-    own = np.concatenate([
-        where.q / cfg.position_scale,
-        vel_std / v_max,
-        np.stack([kind != TORUS, kind == TORUS], axis=-1),
-        scaled_shape(kind, raw, cfg),
-        np.stack([corridor_index == 0, last], axis=-1),
-        (where.wall / local.radius)[..., None],
-        (1.0 - where.progress)[..., None],
-        np.stack([next_kind != TORUS, next_kind == TORUS], axis=-1) * has_next[..., None],
-        scaled_shape(next_kind, next_raw, cfg) * has_next[..., None],
-    ], axis=-1).astype(np.float32)
+    own = np.empty((b, n, SELF_DIM), dtype=np.float32)
+    own[..., 0:3] = where.q / cfg.position_scale
+    own[..., 3:6] = np.matmul(velocities[..., None, :], rot_t)[..., 0, :] / v_max
+    _write_shape(own[..., 6:11], *shape, cfg)
+    own[..., 11] = corridor_index == 0
+    own[..., 12] = last
+    own[..., 13] = where.wall / local.radius
+    own[..., 14] = 1.0 - where.progress
+    _write_shape(own[..., 15:20], *next_shape, cfg)
+    own[..., 15:20] *= ((~last) & cfg.lookahead)[..., None]
 
     k = cfg.max_neighbors
     rel = positions[:, None, :, :] - positions[:, :, None, :]          # (B, N, N, 3): j - i
-    dist = np.linalg.norm(rel, axis=-1)                                 # (B, N, N)
+    dist2 = np.einsum("bijk,bijk->bij", rel, rel)                       # (B, N, N)
     seen = flying[:, :, None] & flying[:, None, :] & ~np.eye(n, dtype=bool)
-    seen &= dist < cfg.sensing_radius
-    key = np.where(seen, dist, np.inf)
-    order = np.argsort(key, axis=-1, kind="stable")[..., :k]           # (B, N, min(N, K))
-    take = np.take_along_axis
-    rel_k = take(rel, order[..., None], axis=2)
-    relv_k = take(velocities[:, None, :, :] - velocities[:, :, None, :], order[..., None], axis=2)
-    mask = take(seen, order, axis=2)
-    tokens = np.concatenate([
-        np.matmul(rel_k, rot_t) / cfg.sensing_radius,
-        np.matmul(relv_k, rot_t) / v_max,
-        take(dist, order, axis=2)[..., None] / cfg.sensing_radius,
-    ], axis=-1) * mask[..., None]
+    seen &= dist2 < cfg.sensing_radius**2
+    order = np.argsort(np.where(seen, dist2, np.inf), axis=-1, kind="stable")[..., :k]
+    m = order.shape[-1]                                                 # min(N, K)
+    pair = (order + (np.arange(b * n) * n).reshape(b, n, 1)).reshape(-1)
+    mask = seen.reshape(-1)[pair].reshape(b, n, m)
+    rel_k = rel.reshape(-1, 3)[pair].reshape(b, n, m, 3)
+    neighbour = (order + (np.arange(b) * n)[:, None, None]).reshape(-1)
+    relv_k = velocities.reshape(-1, 3)[neighbour].reshape(b, n, m, 3) - velocities[:, :, None]
     neighbors = np.zeros((b, n, k, TOKEN_DIM), dtype=np.float32)
+    neighbors[:, :, :m, 0:3] = np.matmul(rel_k, rot_t) * (1.0 / cfg.sensing_radius)
+    neighbors[:, :, :m, 3:6] = np.matmul(relv_k, rot_t) * (1.0 / v_max)
+    neighbors[:, :, :m, 6] = np.sqrt(dist2.reshape(-1)[pair]).reshape(b, n, m) / cfg.sensing_radius
+    neighbors[:, :, :m] *= mask[..., None]
     full_mask = np.zeros((b, n, k), dtype=np.int8)
-    m = order.shape[-1]
-    neighbors[:, :, :m] = tokens
     full_mask[:, :, :m] = mask
     return Observation(own, neighbors, full_mask)

@@ -17,7 +17,6 @@ from numpy.typing import NDArray
 
 from .config import CorridorSampling
 from .geometry import (
-    CYLINDER,
     KIND_LETTERS,
     TORUS,
     Corridor,
@@ -44,8 +43,8 @@ class Route:
         if not self.corridors:
             raise ValueError("a route needs at least one corridor")
         for k, (a, b) in enumerate(zip(self.corridors, self.corridors[1:], strict=False)):
-            gap = np.linalg.norm(a.exit_center - b.entry_center)
-            turn = np.linalg.norm(a.exit_normal - b.entry_normal)
+            gap = math.dist(a.exit_center, b.entry_center)
+            turn = math.dist(a.exit_normal, b.entry_normal)
             if gap > DISC_TOLERANCE or turn > DISC_TOLERANCE:
                 raise ValueError(f"corridor_{k + 1}: entry disc does not meet the exit disc of "
                                  f"corridor_{k} (centre gap {gap:.3g}, normal gap {turn:.3g})")
@@ -81,48 +80,27 @@ def parse_spec(spec: str | int, rng: np.random.Generator) -> str:
 
 def make_route(spec: str | int, *, rng: np.random.Generator, difficulty: float = 1.0,
                test: bool = False, sampling: CorridorSampling | None = None) -> Route:
-    """Draw a route.
-
-    spec: letters (``"cttc"``) or a corridor count (types drawn at random).
-    difficulty: the curriculum's zeta in (0, 1]: cylinder length U(l_min, l_min + dl*zeta),
-      torus entry angle mu = pi/2 * U(0.9 - zeta, 1 - zeta).
-    test: the paper's test routes: quarter tori (mu = 0) and l = l_min + dl.
-    """
-    if not (0.0 < difficulty <= 1.0):
-        raise ValueError(f"difficulty must be in (0, 1], got {difficulty!r}")
-    s = sampling or CorridorSampling()
-    letters = parse_spec(spec, rng)
-    center = np.array([0.0, 0.0, s.altitude])
-    normal = np.array([1.0, 0.0, 0.0])
-    corridors: list[Corridor] = []
-    for letter in letters:
-        if letter == "c":
-            length = s.l_min + s.dl if test else rng.uniform(s.l_min, s.l_min + s.dl * difficulty)
-            corridor: Corridor = Cylinder(center + 0.5 * length * normal, normal, s.radius, length)
-        else:
-            major = rng.uniform(s.major_min, s.major_max)
-            mu = 0.0 if test else 0.5 * np.pi * rng.uniform(0.9 - difficulty, 1.0 - difficulty)
-            corridor = bend(center, normal, major, 0.5 * np.pi - mu, rng.uniform(0, 2 * np.pi),
-                            s.radius)
-        corridors.append(corridor)
-        center, normal = corridor.exit_center, corridor.exit_normal
-    return Route(tuple(corridors))
+    """Draw one route (see `draw_routes` for the sampling)."""
+    packed = PackedRoutes(1, len(parse_spec(spec, np.random.default_rng(0))))
+    packed.draw(np.array([0]), spec, rng=rng, difficulty=difficulty, test=test,
+                sampling=sampling or CorridorSampling())
+    return packed.route(0)
 
 
-def bend(center: FloatArray, normal: FloatArray, major: float, arc: float, roll: float,
-         radius: float) -> PartialTorus:
-    """The torus entered at disc (center, normal) that turns by `arc` towards the direction
-    at angle `roll` about the normal."""
-    side = np.cross(normal, [0.0, 0.0, 1.0])
-    if np.linalg.norm(side) < 1e-9:
-        side = np.cross(normal, [1.0, 0.0, 0.0])
-    side /= np.linalg.norm(side)
-    up = np.cross(normal, side)
-    toward = math.cos(roll) * side + math.sin(roll) * up
-    anchor = center + major * toward
-    axis = np.cross(normal, toward)
-    end = anchor + major * (-math.cos(arc) * toward + math.sin(arc) * normal)
-    return PartialTorus(anchor, axis, center, end, radius)
+def _rows_cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=-1)
+
+
+def _rows_unit(a: FloatArray) -> FloatArray:
+    return a / np.sqrt(np.sum(a * a, axis=-1, keepdims=True))
+
+
+def frames_from_axes(z_axis: FloatArray) -> FloatArray:
+    """Row-wise `geometry.frame_from_axis`: (W, 3) unit axes -> (W, 3, 3) rotations."""
+    helper = np.where((np.abs(z_axis[:, 2]) < 0.9)[:, None], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0])
+    e_x = _rows_unit(_rows_cross(helper, z_axis))
+    return np.stack([e_x, _rows_cross(z_axis, e_x), z_axis], axis=1)
 
 
 class Local(NamedTuple):
@@ -163,7 +141,10 @@ def measure(local: Local, p: FloatArray) -> Measure:
 
 
 class PackedRoutes:
-    """Routes of B worlds with K corridors each as (B, K, ...) arrays."""
+    """Routes of B worlds with K corridors each as (B, K, ...) arrays.
+
+    The arrays are what the simulator reads; ``route(b)`` rebuilds the readable objects.
+    """
 
     def __init__(self, num_worlds: int, num_corridors: int):
         b, k = num_worlds, num_corridors
@@ -181,33 +162,116 @@ class PackedRoutes:
         self.exit_normal = np.zeros((b, k, 3))
         self._rows = np.arange(b)[:, None]
 
-    def set_world(self, b: int, route: Route) -> None:
+    def set_route(self, worlds: NDArray[np.int64], route: Route) -> None:
+        """Give every world in `worlds` the same route."""
         if len(route) != self.num_corridors:
             raise ValueError(f"route has {len(route)} corridors, the batch expects "
                              f"{self.num_corridors}")
         for k, c in enumerate(route.corridors):
-            self.kind[b, k] = c.kind
-            self.anchor[b, k] = c.anchor
-            self.rotation[b, k] = c.rotation
-            self.radius[b, k] = c.radius
-            self.length[b, k] = c.length if c.kind == CYLINDER else 0.0
-            self.major[b, k] = c.major if c.kind == TORUS else 0.0
-            self.mu[b, k] = c.mu if c.kind == TORUS else 0.0
-            self.entry_center[b, k] = c.entry_center
-            self.entry_normal[b, k] = c.entry_normal
-            self.exit_center[b, k] = c.exit_center
-            self.exit_normal[b, k] = c.exit_normal
+            torus = c.kind == TORUS
+            self.kind[worlds, k] = c.kind
+            self.anchor[worlds, k] = c.anchor
+            self.rotation[worlds, k] = c.rotation
+            self.radius[worlds, k] = c.radius
+            self.length[worlds, k] = 0.0 if torus else c.length
+            self.major[worlds, k] = c.major if torus else 0.0
+            self.mu[worlds, k] = c.mu if torus else 0.0
+            self.entry_center[worlds, k] = c.entry_center
+            self.entry_normal[worlds, k] = c.entry_normal
+            self.exit_center[worlds, k] = c.exit_center
+            self.exit_normal[worlds, k] = c.exit_normal
 
-    def local(self, corridor_index: NDArray[np.int64]) -> Local:
-        """Gather the corridor `corridor_index[b, i]` of world b for every UAV i."""
-        rows, idx = self._rows, corridor_index
+    def draw(self, worlds: NDArray[np.int64], spec: str | int, *, rng: np.random.Generator,
+             difficulty: float, test: bool, sampling: CorridorSampling) -> None:
+        """Draw a new route for each world in `worlds`, all at once (paper III).
+
+        spec: letters, or a corridor count (types drawn per world). difficulty: zeta in
+        (0, 1]: cylinder length U(l_min, l_min + dl*zeta), torus entry angle
+        mu = pi/2 * U(0.9 - zeta, 1 - zeta). test: quarter tori and l = l_min + dl.
+        Each torus bends towards a uniformly random direction about the incoming flow.
+        """
+        if not (0.0 < difficulty <= 1.0):
+            raise ValueError(f"difficulty must be in (0, 1], got {difficulty!r}")
+        w, k, s = len(worlds), self.num_corridors, sampling
+        if isinstance(spec, str):
+            kinds = np.tile([KIND_LETTERS[c] for c in parse_spec(spec, rng)], (w, 1))
+        else:
+            kinds = rng.integers(0, 2, size=(w, k))
+        length = (np.full((w, k), s.l_min + s.dl) if test
+                  else rng.uniform(s.l_min, s.l_min + s.dl * difficulty, (w, k)))
+        major = rng.uniform(s.major_min, s.major_max, (w, k))
+        mu = (np.zeros((w, k)) if test
+              else 0.5 * np.pi * rng.uniform(0.9 - difficulty, 1.0 - difficulty, (w, k)))
+        roll = rng.uniform(0.0, 2.0 * np.pi, (w, k))
+        center = np.tile([0.0, 0.0, s.altitude], (w, 1))
+        normal = np.tile([1.0, 0.0, 0.0], (w, 1))
+        for j in range(k):
+            torus = kinds[:, j] == TORUS
+            tor = _torus_rows(center, normal, major[:, j], mu[:, j], roll[:, j])
+            cyl_exit = center + length[:, j, None] * normal
+            pick = torus[:, None]
+            self.kind[worlds, j] = kinds[:, j]
+            self.anchor[worlds, j] = np.where(pick, tor["anchor"], 0.5 * (center + cyl_exit))
+            self.rotation[worlds, j] = np.where(pick[..., None], tor["rotation"],
+                                                frames_from_axes(normal))
+            self.radius[worlds, j] = s.radius
+            self.length[worlds, j] = np.where(torus, 0.0, length[:, j])
+            self.major[worlds, j] = np.where(torus, major[:, j], 0.0)
+            self.mu[worlds, j] = np.where(torus, mu[:, j], 0.0)
+            self.entry_center[worlds, j] = center
+            self.entry_normal[worlds, j] = normal
+            center = np.where(pick, tor["exit_center"], cyl_exit)
+            normal = np.where(pick, tor["exit_normal"], normal)
+            self.exit_center[worlds, j] = center
+            self.exit_normal[worlds, j] = normal
+
+    def route(self, b: int) -> Route:
+        """The corridor objects of world b."""
+        corridors: list[Corridor] = []
+        for k in range(self.num_corridors):
+            if self.kind[b, k] == TORUS:
+                corridors.append(PartialTorus(self.anchor[b, k], self.rotation[b, k, 2],
+                                              self.entry_center[b, k], self.exit_center[b, k],
+                                              self.radius[b, k]))
+            else:
+                corridors.append(Cylinder(self.anchor[b, k], self.rotation[b, k, 2],
+                                          self.radius[b, k], self.length[b, k]))
+        return Route(tuple(corridors))
+
+    def _select(self, worlds: NDArray[np.int64] | None) -> NDArray[np.int64]:
+        return self._rows if worlds is None else np.asarray(worlds)[:, None]
+
+    def local(self, corridor_index: NDArray[np.int64],
+              worlds: NDArray[np.int64] | None = None) -> Local:
+        """Gather corridor `corridor_index[w, i]` of each world w (all, or `worlds`)."""
+        rows, idx = self._select(worlds), corridor_index
         return Local(self.kind[rows, idx], self.anchor[rows, idx], self.rotation[rows, idx],
                      self.radius[rows, idx], self.length[rows, idx], self.major[rows, idx],
                      self.mu[rows, idx], self.exit_center[rows, idx], self.exit_normal[rows, idx])
 
-    def shape_features(self, corridor_index: NDArray[np.int64]) -> tuple[FloatArray, FloatArray]:
+    def shape_features(self, corridor_index: NDArray[np.int64],
+                       worlds: NDArray[np.int64] | None = None) -> tuple[FloatArray, FloatArray]:
         """(kind, [r, l or R, mu]) of the given corridors; (B, N) and (B, N, 3)."""
-        rows, idx = self._rows, corridor_index
+        rows, idx = self._select(worlds), corridor_index
         kind = self.kind[rows, idx]
         second = np.where(kind == TORUS, self.major[rows, idx], self.length[rows, idx])
         return kind, np.stack([self.radius[rows, idx], second, self.mu[rows, idx]], axis=-1)
+
+
+def _torus_rows(center: FloatArray, normal: FloatArray, major: FloatArray, mu: FloatArray,
+                roll: FloatArray) -> dict[str, FloatArray]:
+    """Tori entered at discs (center, normal), (W, 3), turning by pi/2 - mu towards the
+    direction at angle `roll` about the normal; returns anchor, rotation, exit disc."""
+    side = _rows_cross(normal, np.tile([0.0, 0.0, 1.0], (len(normal), 1)))
+    vertical = np.sum(side * side, axis=-1) < 1e-18
+    side[vertical] = _rows_cross(normal[vertical], np.tile([1.0, 0.0, 0.0], (vertical.sum(), 1)))
+    side = _rows_unit(side)
+    up = _rows_cross(normal, side)
+    toward = np.cos(roll)[:, None] * side + np.sin(roll)[:, None] * up
+    anchor = center + major[:, None] * toward
+    axis = _rows_cross(normal, toward)
+    arc = (0.5 * np.pi - mu)[:, None]
+    radial = -np.cos(arc) * toward + np.sin(arc) * normal
+    rotation = np.stack([_rows_cross(radial, axis), radial, axis], axis=1)
+    return {"anchor": anchor, "rotation": rotation, "exit_center": anchor + major[:, None] * radial,
+            "exit_normal": np.cos(arc) * normal + np.sin(arc) * toward}

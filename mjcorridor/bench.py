@@ -1,0 +1,59 @@
+"""Throughput of the full CorridorBatch step (dynamics + events + observations + rewards).
+
+    python -m mjcorridor.bench [--steps 200] [--repeats 5] [--physics]
+
+Prints UAV-steps per second with random actions, single-threaded, median of repeats, for
+B in {1, 64, 256} worlds and N in {5, 10} UAVs. Worlds auto-reset, so resets are included.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from .batch import CorridorBatch
+
+
+def throughput(num_worlds: int, num_uavs: int, steps: int, repeats: int, mode: str = "kinematic",
+               route: str | int = 4, seed: int = 0) -> float:
+    """Median UAV-steps/s of `steps` random-action steps over `repeats` timed runs."""
+    batch = CorridorBatch(num_worlds, num_uavs, route, mode, seed=seed, auto_reset=True)
+    batch.reset()
+    rng = np.random.default_rng(seed)
+    actions = rng.random((repeats, steps, num_worlds, num_uavs, 3))
+    # Random actions breach within a few steps; bias thrust along the flow so that episodes
+    # last long enough for the step, not the reset, to dominate as in training.
+    actions[..., 0] *= 0.3
+    actions[..., 1] *= 0.1
+    rates = []
+    for r in range(repeats):
+        start = time.perf_counter()
+        for t in range(steps):
+            batch.step(actions[r, t])
+        rates.append(num_worlds * num_uavs * steps / (time.perf_counter() - start))
+    return float(np.median(rates))
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=200, help="steps per timed run")
+    parser.add_argument("--repeats", type=int, default=5, help="timed runs; the median is shown")
+    parser.add_argument("--physics", action="store_true",
+                        help="also time physics mode (see mjcorridor.physics_bench)")
+    args = parser.parse_args(argv)
+    print(f"kinematic mode, random actions, {os.cpu_count()} cpus visible, 1 thread used")
+    print(f"{'B':>5} {'N':>4} {'UAV-steps/s':>14}")
+    for b in (1, 64, 256):
+        for n in (5, 10):
+            print(f"{b:>5} {n:>4} {throughput(b, n, args.steps, args.repeats):>14,.0f}")
+    if args.physics:
+        from .physics_bench import main as physics_main
+        physics_main()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,128 @@
+"""CorridorParallelEnv: the PettingZoo ParallelEnv view of a one-world CorridorBatch."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from .batch import STATUS_NAMES, CorridorBatch
+from .config import EnvConfig
+from .observations import SELF_DIM, TOKEN_DIM
+from .routes import Route
+
+RENDER_MODES = ("rgb_array",)
+
+
+def agent_name(i: int) -> str:
+    return f"uav_{i}"
+
+
+class CorridorParallelEnv(ParallelEnv):
+    """N UAVs flying one route; agents ``uav_0 .. uav_{N-1}`` leave ``agents`` when they end.
+
+    Observation per agent: Dict(self (20,), neighbors (K, 7), mask (K,) int8 1 = real token).
+    Action per agent: Box [0, 1]^3 -> (rho, theta, phi) as DESIGN section 5.
+    ``env.batch`` is the underlying CorridorBatch (B = 1) with its read-only state.
+    """
+
+    metadata = {"name": "mjcorridor_v0", "render_modes": list(RENDER_MODES), "render_fps": 10,
+                "is_parallelizable": True}
+
+    def __init__(self, route: str | int | Route = "cttc", num_uavs: int = 5,
+                 mode: str = "kinematic", render_mode: str | None = None, seed: int | None = None,
+                 config: EnvConfig | None = None, test: bool = False, difficulty: float = 1.0,
+                 scene: str | Path | None = None, render_size: tuple[int, int] = (640, 480),
+                 camera: str = "overview"):
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, "
+                             f"got {render_mode!r}")
+        self.batch = CorridorBatch(1, num_uavs, route, mode, seed, config, test, difficulty,
+                                   auto_reset=False, scene=scene)
+        self.render_mode = render_mode
+        self.render_size, self.camera = render_size, camera
+        self._renderer = None
+        self.possible_agents = [agent_name(i) for i in range(num_uavs)]
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        k = self.batch.config.observation.max_neighbors
+        obs_space = spaces.Dict({
+            "self": spaces.Box(-np.inf, np.inf, (SELF_DIM,), np.float32),
+            "neighbors": spaces.Box(-np.inf, np.inf, (k, TOKEN_DIM), np.float32),
+            "mask": spaces.MultiBinary(k),
+        })
+        act_space = spaces.Box(0.0, 1.0, (3,), np.float32)
+        self._obs_spaces = {a: obs_space for a in self.possible_agents}
+        self._act_spaces = {a: act_space for a in self.possible_agents}
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self._obs_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._act_spaces[agent]
+
+    def _split(self, obs: dict[str, np.ndarray], agents: list[str]) -> dict[str, dict]:
+        return {a: {k: v[0, self._index[a]].copy() for k, v in obs.items()} for a in agents}
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        obs, _ = self.batch.reset(seed)
+        self.agents = list(self.possible_agents)
+        infos = {a: {"status": "flying"} for a in self.agents}
+        return self._split(obs, self.agents), infos
+
+    def step(self, actions: dict[str, np.ndarray]):
+        """Step with one action per live agent; bad input raises ValueError, state unchanged."""
+        if not self.agents:
+            raise RuntimeError("all agents have ended: call reset()")
+        unknown = [a for a in actions if a not in self._index]
+        if unknown:
+            raise ValueError(f"unknown agent {unknown[0]!r} (agents are uav_0..uav_"
+                             f"{len(self.possible_agents) - 1})")
+        ended = [a for a in actions if a not in self.agents]
+        if ended:
+            raise ValueError(f"agent {ended[0]!r} has ended and takes no action")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"no action for live agent {missing[0]!r}")
+        batch_actions = np.zeros((1, len(self.possible_agents), 3))
+        for a, act in actions.items():
+            act = np.asarray(act, dtype=np.float64)
+            if act.shape != (3,):
+                raise ValueError(f"action of {a} must have shape (3,), got {act.shape}")
+            batch_actions[0, self._index[a]] = act
+        obs, rew, term, trunc, info = self.batch.step(batch_actions)
+        acting = self.agents
+        status = info["status"][0]
+        terms = info["reward_terms"]
+        out_obs = self._split(obs, acting)
+        rewards = {a: float(rew[0, self._index[a]]) for a in acting}
+        terminations = {a: bool(term[0, self._index[a]]) for a in acting}
+        truncations = {a: bool(trunc[0, self._index[a]]) for a in acting}
+        infos = {a: {"status": STATUS_NAMES[status[self._index[a]]],
+                     "reward_terms": {k: float(v[0, self._index[a]]) for k, v in terms.items()}}
+                 for a in acting}
+        self.agents = [a for a in acting if not (terminations[a] or truncations[a])]
+        return out_obs, rewards, terminations, truncations, infos
+
+    def render(self) -> np.ndarray | None:
+        """An RGB frame (H, W, 3) uint8 of the current state when render_mode="rgb_array"."""
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            from .render import FrameRenderer
+            width, height = self.render_size
+            self._renderer = FrameRenderer(self.batch.routes[0], self.batch.num_uavs,
+                                           self.batch.config, width, height, self.camera)
+        return self._renderer.frame(self.batch.positions[0], self.batch.status[0])
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def parallel_env(**kwargs) -> CorridorParallelEnv:
+    """Build a CorridorParallelEnv; see its signature for the arguments."""
+    return CorridorParallelEnv(**kwargs)

@@ -1,0 +1,83 @@
+"""Batched evaluation with the paper's protocol (DESIGN section 10).
+
+Per-UAV arrival rate = UAVs that arrived / (N x episodes); deterministic policy; by default
+test-mode routes. Episodes run as many worlds at once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from .batch import ARRIVED, BREACHED, COLLIDED, FLYING, TIMEOUT, CorridorBatch
+from .config import EnvConfig
+from .routes import Route
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    """Outcome rates per UAV (each of N x episodes UAVs counts once) and mean travel time
+    (env steps) of the UAVs that arrived (NaN if none did)."""
+
+    route: str
+    num_uavs: int
+    episodes: int
+    mode: str
+    arrival_rate: float
+    collision_rate: float
+    breach_rate: float
+    timeout_rate: float
+    mean_travel_time: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def run_episodes(policy, batch: CorridorBatch, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Run one episode in every world of `batch`; returns final status and flight steps."""
+    obs, _ = batch.reset(seed)
+    while (batch.status == FLYING).any():
+        actions = np.clip(policy.act(obs, deterministic=True), 0.0, 1.0)
+        obs, *_ = batch.step(actions)
+    return batch.status.copy(), batch.flight_steps.copy()
+
+
+def evaluate(policy, route: str | int | Route = "cttc", num_uavs: int = 5,
+             episodes: int = 2000, mode: str = "kinematic", seed: int = 0, test: bool = True,
+             config: EnvConfig | None = None, num_worlds: int = 250, scene=None,
+             progress: bool = False) -> EvalResult:
+    """Evaluate `policy` (anything with ``act(obs, deterministic)``) over `episodes` episodes.
+
+    Episodes run in chunks of `num_worlds` worlds; chunk c is seeded from
+    SeedSequence(seed) so results do not depend on the machine.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    chunks = [min(num_worlds, episodes - start) for start in range(0, episodes, num_worlds)]
+    seeds = np.random.SeedSequence(seed).generate_state(len(chunks))
+    statuses, flights = [], []
+    batches: dict[int, CorridorBatch] = {}
+    for size, chunk_seed in tqdm(list(zip(chunks, seeds, strict=True)), disable=not progress,
+                                 desc=f"eval N={num_uavs}", unit="chunk"):
+        if size not in batches:
+            batches[size] = CorridorBatch(size, num_uavs, route, mode, config=config, test=test,
+                                          scene=scene)
+        status, flight = run_episodes(policy, batches[size], int(chunk_seed))
+        statuses.append(status)
+        flights.append(flight)
+    status = np.concatenate(statuses)
+    flight = np.concatenate(flights)
+    total = status.size
+    arrived = status == ARRIVED
+    label = str(scene) if scene is not None else (
+        route.spec if isinstance(route, Route) else str(route))
+    return EvalResult(
+        route=label, num_uavs=num_uavs,
+        episodes=episodes, mode=mode,
+        arrival_rate=float(arrived.sum() / total),
+        collision_rate=float((status == COLLIDED).sum() / total),
+        breach_rate=float((status == BREACHED).sum() / total),
+        timeout_rate=float((status == TIMEOUT).sum() / total),
+        mean_travel_time=float(flight[arrived].mean()) if arrived.any() else float("nan"))

@@ -1,0 +1,103 @@
+"""Observations (DESIGN section 6)."""
+
+import dataclasses
+
+import numpy as np
+
+import mjcorridor as mjc
+from mjcorridor.batch import ARRIVED, BREACHED
+from tests.test_events import batch_with, lane
+
+
+def test_no_ended_uav_appears_as_a_neighbour():
+    batch = mjc.CorridorBatch(1, 4, route="cttc", seed=0)
+    obs, _ = batch.reset()
+    assert obs["mask"][0].sum(axis=-1).tolist() == [3, 3, 3, 3]
+    batch._status[0, 1], batch._status[0, 2] = ARRIVED, BREACHED
+    obs = batch._observe()
+    assert obs.mask[0, 0].sum() == 1 and obs.mask[0, 3].sum() == 1
+    assert obs.mask[0, 1].sum() == 0
+
+
+def test_a_close_uav_in_the_next_corridor_is_seen():
+    b = batch_with("cc", np.zeros((2, 3)), np.zeros((2, 3)))
+    c = lane(b)
+    pos = [c.exit_center - 0.5 * c.direction, c.exit_center + 0.5 * c.direction]
+    b = batch_with("cc", pos, np.zeros((2, 3)), index=[0, 1])
+    obs = b.observation()
+    assert obs["mask"][0, 0, 0] == 1
+    # in the observer's standard frame the neighbour is 1.0 ahead along +z
+    np.testing.assert_allclose(obs["neighbors"][0, 0, 0, :3] * 6.0, [0, 0, 1.0], atol=1e-6)
+
+
+def test_padding_rows_are_masked_and_zero():
+    batch = mjc.CorridorBatch(1, 3, route="c", seed=0)
+    obs, _ = batch.reset()
+    assert obs["mask"].shape == (1, 3, 6)
+    assert obs["mask"][0, :, 2:].sum() == 0
+    assert np.all(obs["neighbors"][0, :, 2:] == 0)
+
+
+def test_neighbours_are_nearest_first_and_limited():
+    cfg = mjc.EnvConfig(observation=mjc.ObservationConfig(max_neighbors=3))
+    batch = mjc.CorridorBatch(1, 9, route="c", seed=0, config=cfg)
+    obs, _ = batch.reset()
+    d = obs["neighbors"][0, :, :, 6]
+    assert obs["mask"][0].sum(axis=-1).tolist() == [3] * 9
+    assert np.all(np.diff(d, axis=-1) >= 0)
+    pos = batch.positions[0]
+    true = np.sort(np.linalg.norm(pos[:, None] - pos[None], axis=-1), axis=-1)[:, 1:4] / 6.0
+    np.testing.assert_allclose(d, true, atol=1e-6)
+
+
+def test_permuting_other_uavs_permutes_tokens_only():
+    batch = mjc.CorridorBatch(1, 5, route="cttc", seed=3)
+    batch.reset()
+    for _ in range(10):
+        batch.step(np.tile([0.5, 0.1, 0.5], (1, 5, 1)))
+    obs = batch.observation()
+    perm = np.array([0, 3, 1, 4, 2])
+    batch._pos[0], batch._vel[0] = batch._pos[0, perm], batch._vel[0, perm]
+    batch._status[0], batch._index[0] = batch._status[0, perm], batch._index[0, perm]
+    permuted = batch._observe()
+    np.testing.assert_array_equal(permuted.self[0], obs["self"][0, perm])
+    for i in range(5):
+        # the same multiset of tokens (sorted by distance; ties are broken by index)
+        a = obs["neighbors"][0, perm[i]]
+        b = permuted.neighbors[0, i]
+        np.testing.assert_allclose(a[np.lexsort(a.T[::-1])], b[np.lexsort(b.T[::-1])], atol=1e-6)
+
+
+def test_lookahead_can_be_switched_off():
+    on = mjc.CorridorBatch(1, 2, route="ct", seed=0)
+    off = mjc.CorridorBatch(1, 2, route="ct", seed=0, config=mjc.EnvConfig(
+        observation=dataclasses.replace(mjc.ObservationConfig(), lookahead=False)))
+    a, _ = on.reset()
+    b, _ = off.reset()
+    np.testing.assert_array_equal(a["self"][..., :15], b["self"][..., :15])
+    assert np.all(a["self"][0, :, 16] == 1)          # next is a torus
+    assert np.all(b["self"][..., 15:] == 0)
+
+
+def test_observations_do_not_share_memory_between_steps():
+    batch = mjc.CorridorBatch(1, 3, route="c", seed=0)
+    first, _ = batch.reset()
+    kept = first["self"].copy()
+    batch.step(np.tile([1.0, 0.0, 0.5], (1, 3, 1)))
+    np.testing.assert_array_equal(first["self"], kept)
+
+
+def test_no_constant_observation_element_over_random_episodes():
+    batch = mjc.CorridorBatch(16, 5, route=4, seed=0, auto_reset=True, difficulty=0.5)
+    obs, _ = batch.reset()
+    policy = mjc.ScriptedPolicy()
+    rng = np.random.default_rng(0)
+    seen = []
+    for _ in range(60):
+        obs, *_ = batch.step(np.clip(policy.act(obs) + rng.normal(0, 0.1, (16, 5, 3)), 0, 1))
+        seen.append(obs["self"].reshape(-1, obs["self"].shape[-1]))
+    seen = np.concatenate(seen)
+    varying = seen.std(axis=0) > 0
+    # the tube radius r is the same for every corridor (Table I); everything else varies
+    # (the next corridor's r too: it is zero on the last corridor)
+    assert varying.tolist() == [True] * 8 + [False] + [True] * 11

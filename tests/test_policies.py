@@ -1,0 +1,47 @@
+"""The scripted baseline solves the env; evaluate() counts outcomes per UAV."""
+
+import numpy as np
+import pytest
+
+import mjcorridor as mjc
+
+
+@pytest.mark.parametrize("n", [5, 10])
+def test_scripted_policy_arrives_on_test_cttc(n):
+    result = mjc.evaluate(mjc.ScriptedPolicy(), route="cttc", num_uavs=n, episodes=40, seed=0)
+    assert result.arrival_rate >= 0.9
+    total = (result.arrival_rate + result.collision_rate + result.breach_rate
+             + result.timeout_rate)
+    assert total == pytest.approx(1.0)
+    # cttc is 40 + 2 quarter tori long; at <= 1.5 per step it takes more than 27 steps
+    assert 27 < result.mean_travel_time < 200
+
+
+def test_scripted_policy_on_random_training_routes():
+    result = mjc.evaluate(mjc.ScriptedPolicy(), route=4, num_uavs=5, episodes=40, seed=1,
+                          test=False)
+    assert result.arrival_rate >= 0.9
+
+
+class Random:
+    def __init__(self, seed):
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, obs, deterministic=True):
+        return self.rng.random(obs["self"].shape[:-1] + (3,))
+
+
+def test_evaluate_counts_match_a_plain_episode_loop():
+    result = mjc.evaluate(Random(0), route="ct", num_uavs=3, episodes=7, seed=5, num_worlds=3)
+    # the same episodes, one batch per chunk, counted by hand
+    seeds = np.random.SeedSequence(5).generate_state(3)
+    policy, statuses = Random(0), []
+    for size, s in zip([3, 3, 1], seeds, strict=True):
+        batch = mjc.CorridorBatch(size, 3, route="ct", test=True)
+        obs, _ = batch.reset(int(s))
+        while (batch.status == mjc.FLYING).any():
+            obs, *_ = batch.step(policy.act(obs))
+        statuses.extend(batch.status.ravel().tolist())
+    assert result.breach_rate == statuses.count(mjc.BREACHED) / 21
+    assert result.collision_rate == statuses.count(mjc.COLLIDED) / 21
+    assert result.episodes == 7
