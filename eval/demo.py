@@ -1,0 +1,63 @@
+"""The main job: evaluate the shipped TransRL-4 policy (or the scripted baseline when no
+policy is shipped) on the paper's route cttc and print the per-UAV outcome rates.
+
+    python -m eval.demo [--uavs 7] [--episodes 500] [--policy auto|scripted|PATH.pt]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import mjcorridor as mjc
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ROOT / "assets" / "policies" / "transrl-4.pt"
+
+
+def pick_policy(name: str):
+    """(policy, label) for 'auto' (shipped TransRL-4 if present), 'scripted' or a path."""
+    if name == "scripted" or (name == "auto" and not SHIPPED.exists()):
+        return mjc.ScriptedPolicy(), "scripted baseline"
+    path = SHIPPED if name == "auto" else Path(name)
+    if not path.exists():
+        raise SystemExit(f"error: policy file {path} does not exist")
+    return mjc.load_policy(path), str(path.relative_to(ROOT) if path.is_relative_to(ROOT)
+                                      else path)
+
+
+def rates_table(result: mjc.EvalResult) -> str:
+    rows = [("arrival", result.arrival_rate), ("collision", result.collision_rate),
+            ("breach", result.breach_rate), ("timeout", result.timeout_rate)]
+    lines = ["| outcome | per-UAV rate |", "|---|---|"]
+    lines += [f"| {name} | {rate:.3f} |" for name, rate in rows]
+    lines.append(f"| mean travel time (steps) | {result.mean_travel_time:.1f} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> mjc.EvalResult:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--policy", default="auto",
+                        help="auto (shipped TransRL-4, else scripted), scripted, or a .pt file")
+    parser.add_argument("--route", default="cttc", help="route letters or a scene .xml file")
+    parser.add_argument("--uavs", type=int, default=7, help="UAVs per episode")
+    parser.add_argument("--episodes", type=int, default=500, help="test-mode episodes")
+    parser.add_argument("--mode", choices=mjc.config.MODES, default="kinematic")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    policy, label = pick_policy(args.policy)
+    scene = args.route if args.route.endswith(".xml") else None
+    start = time.perf_counter()
+    result = mjc.evaluate(policy, route=args.route if scene is None else "cttc",
+                          scene=scene, num_uavs=args.uavs, episodes=args.episodes,
+                          mode=args.mode, seed=args.seed, test=True, progress=True)
+    print(f"\n{label} on {result.route}, {args.uavs} UAVs, {args.episodes} test episodes, "
+          f"{args.mode} mode ({time.perf_counter() - start:.1f} s)\n")
+    print(rates_table(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# mjcorridor's two commands:
+#   bash run.sh demo [ARGS]   the main job: evaluate the shipped policy on route cttc and
+#                             print the per-UAV outcome table (see eval/demo.py --help)
+#   bash run.sh test [ARGS]   the test suite (pytest ARGS)
+# Both create or reuse the virtual environment .venv (override with MJC_VENV) and install
+# what is missing: torch 2.13.0 (CPU) first, then this package with its [dev] extra.
+set -euo pipefail
+cd "$(dirname "$0")"
+venv=${MJC_VENV:-.venv}
+python=$venv/bin/python
+
+ensure_gl() {
+  # Headless OpenGL for MP4 rendering (EGL; OSMesa as fallback), Debian package names.
+  local pkgs="libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0 libosmesa6"
+  if ! dpkg -s $pkgs >/dev/null 2>&1 && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+      --no-install-recommends $pkgs >/dev/null
+  fi
+}
+
+ensure_python() {
+  [ -x "$python" ] || python3 -m venv "$venv"
+  "$python" -c "import torch" 2>/dev/null || "$python" -m pip install -q "torch==2.13.0"
+  local stamp=$venv/.mjcorridor-installed
+  if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
+    "$python" -m pip install -q -e ".[dev]"
+    touch "$stamp"
+  fi
+}
+
+cmd=${1:-}
+[ $# -gt 0 ] && shift
+case "$cmd" in
+  demo) ensure_gl; ensure_python; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m eval.demo "$@" ;;
+  test) ensure_gl; ensure_python; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m pytest "$@" ;;
+  *) echo "usage: bash run.sh demo|test [ARGS]" >&2; exit 2 ;;
+esac
