@@ -1,0 +1,162 @@
+"""TransRL network, checkpoints and trainer: invariances, log-prob paths, resume, layout."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from mjcorridor.batch import FLYING, CorridorBatch
+from mjcorridor.config import EnvConfig, ObservationConfig
+from mjcorridor.observations import SELF_DIM, TOKEN_DIM, layout
+from mjcorridor.transrl import TransRLNet, check_layout, load_checkpoint, load_policy
+from mjcorridor.transrl.model import beta_mode, evaluate_actions, obs_to_tensors
+from train.ppo import Curriculum
+from train.transrl import Args, Trainer, main
+
+
+def random_inputs(m: int = 32, k: int = 6, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    own = torch.randn(m, SELF_DIM, generator=g)
+    tokens = torch.randn(m, k, TOKEN_DIM, generator=g)
+    mask = torch.rand(m, k, generator=g) < 0.6
+    return own, tokens, mask
+
+
+@pytest.fixture(scope="module")
+def net():
+    torch.manual_seed(0)
+    model = TransRLNet()
+    with torch.no_grad():  # a non-trivial policy, not the near-uniform initial one
+        model.beta_head.weight.normal_(0.0, 0.5)
+    return model.eval()
+
+
+@torch.no_grad()
+def test_padding_tokens_do_not_change_the_output(net):
+    own, tokens, mask = random_inputs()
+    garbage = tokens.clone()
+    garbage[~mask] = 1e3 * torch.randn(int((~mask).sum()), TOKEN_DIM)
+    wider = torch.cat([tokens, torch.randn(len(own), 4, TOKEN_DIM)], dim=1)
+    wider_mask = torch.cat([mask, torch.zeros(len(own), 4, dtype=torch.bool)], dim=1)
+    reference = net(own, tokens, mask)
+    for t, m in ((garbage, mask), (wider, wider_mask)):
+        for a, b in zip(reference, net(own, t, m), strict=True):
+            torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
+
+
+@torch.no_grad()
+def test_permuting_neighbours_does_not_change_the_output(net):
+    own, tokens, mask = random_inputs()
+    perm = torch.randperm(tokens.shape[1])
+    for a, b in zip(net(own, tokens, mask), net(own, tokens[:, perm], mask[:, perm]),
+                    strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
+
+
+@torch.no_grad()
+def test_zero_neighbours_is_finite_and_ignores_token_values(net):
+    own, tokens, _ = random_inputs()
+    none = torch.zeros(tokens.shape[:2], dtype=torch.bool)
+    out = net(own, tokens, none)
+    assert all(torch.isfinite(x).all() for x in out)
+    for a, b in zip(out, net(own, torch.randn_like(tokens), none), strict=True):
+        torch.testing.assert_close(a, b)
+    value, alpha, beta = out
+    assert (alpha >= 1).all() and (beta >= 1).all()
+
+
+@torch.no_grad()
+def test_beta_mode_maximises_the_density_and_actions_lie_in_unit_cube(net):
+    own, tokens, mask = random_inputs(m=64)
+    _, alpha, beta = net(own, tokens, mask)
+    mode = beta_mode(alpha, beta)
+    assert ((mode >= 0) & (mode <= 1)).all()
+    dist = torch.distributions.Beta(alpha.double(), beta.double())
+    at_mode = dist.log_prob(mode.double().clamp(1e-6, 1 - 1e-6))
+    for shift in (-0.02, 0.02):
+        nearby = (mode.double() + shift).clamp(1e-6, 1 - 1e-6)
+        assert (dist.log_prob(nearby) <= at_mode + 1e-9).all()
+    policy_obs = {"self": own.numpy(), "neighbors": tokens.numpy(),
+                  "mask": mask.numpy().astype(np.int8)}
+    from mjcorridor.transrl import TransRLPolicy
+    policy = TransRLPolicy(net)
+    for deterministic in (True, False):
+        acts = policy.act(policy_obs, deterministic=deterministic)
+        assert acts.shape == (64, 3) and ((acts >= 0) & (acts <= 1)).all()
+
+
+def tiny_args(tmp_path, **kw) -> Args:
+    base = dict(corridors=1, num_worlds=4, num_uavs=3, rollout_steps=16, epochs=2,
+                minibatch_size=64, total_steps=4 * 16 * 2, out=str(tmp_path / "run"),
+                checkpoint_every=0, progress=False, tensorboard=False, seed=3)
+    base.update(kw)
+    return Args(**base)
+
+
+def test_rollout_and_update_give_the_same_log_prob(tmp_path):
+    torch.set_num_threads(1)
+    trainer = Trainer(tiny_args(tmp_path), EnvConfig())
+    buf = trainer.collect()
+    active = buf.active.reshape(-1)
+    flat = {k: v.reshape(-1, *v.shape[3:])[active] for k, v in buf.obs.items()}
+    (own, tokens, mask), _ = obs_to_tensors(flat)
+    actions = torch.as_tensor(buf.actions.reshape(-1, 3)[active]).float()
+    logp, _, value = evaluate_actions(trainer.net, own, tokens, mask, actions)
+    np.testing.assert_allclose(logp.detach().numpy(), buf.logp.reshape(-1)[active], atol=2e-5)
+    np.testing.assert_allclose(value.detach().numpy(), buf.values.reshape(-1)[active], atol=2e-5)
+
+
+def test_curriculum_rises_after_fifty_episodes_at_eighty_percent():
+    cur = Curriculum(start=0.1, step=0.1, rate=0.8, window=50)
+    assert not cur.record(np.full(49, 1.0)) and cur.zeta == pytest.approx(0.1)
+    assert cur.record(np.array([1.0])) and cur.zeta == pytest.approx(0.2)
+    assert len(cur.window) == 0
+    assert not cur.record(np.r_[np.full(11, 0.0), np.full(39, 1.0)])   # 78 %
+    assert cur.record(np.r_[1.0, 0.0]) and cur.zeta == pytest.approx(0.3)  # window slid: 80 %
+    assert len(cur.window) == 0                                         # the 0.0 was dropped
+    for _ in range(10):
+        cur.record(np.full(50, 1.0))
+    assert cur.zeta == pytest.approx(1.0)
+
+
+def test_tiny_run_writes_a_checkpoint_that_load_policy_flies(tmp_path):
+    result = main(tiny_args(tmp_path))
+    ckpt = load_checkpoint(result["checkpoint"])
+    assert ckpt["layout"] == layout(EnvConfig().observation)
+    assert ckpt["counters"]["global_step"] == 4 * 16 * 2
+    assert all(not v.is_cuda for v in ckpt["model"].values())
+    assert [p.name for p in (tmp_path / "run" / "checkpoints").iterdir()] == ["final.pt"]
+    assert (tmp_path / "run" / "fig3.png").stat().st_size > 0
+    policy = load_policy(result["checkpoint"], env_config=EnvConfig())
+    assert policy.env_config == EnvConfig()
+    batch = CorridorBatch(num_worlds=3, num_uavs=4, route="ct", seed=0)
+    obs, _ = batch.reset()
+    for _ in range(5):
+        actions = policy.act(obs)
+        assert actions.shape == (3, 4, 3) and ((actions >= 0) & (actions <= 1)).all()
+        obs, *_ = batch.step(actions)
+    assert (batch.positions != 0).any() and (batch.status != FLYING).sum() >= 0
+
+
+def test_resume_gives_the_same_parameters_as_an_uninterrupted_run(tmp_path):
+    straight = main(tiny_args(tmp_path / "a", total_steps=4 * 16 * 4, checkpoint_every=2))
+    first = tmp_path / "a" / "run" / "checkpoints" / "update_000002.pt"
+    resumed = main(tiny_args(tmp_path / "b", total_steps=4 * 16 * 4, resume=str(first)))
+    a, b = load_checkpoint(straight["checkpoint"]), load_checkpoint(resumed["checkpoint"])
+    assert b["counters"] == a["counters"]
+    for name, tensor in a["model"].items():
+        assert torch.equal(tensor, b["model"][name]), name
+    assert a["curriculum"] == b["curriculum"]
+
+
+def test_mismatched_observation_layout_is_refused(tmp_path):
+    trained = layout(ObservationConfig(max_neighbors=6))
+    other = EnvConfig(observation=ObservationConfig(max_neighbors=8))
+    with pytest.raises(ValueError, match="trained with max_neighbors=6, the env has 8"):
+        check_layout(trained, other)
+    result = main(tiny_args(tmp_path, total_steps=1))
+    no_lookahead = EnvConfig(observation=dataclasses.replace(ObservationConfig(),
+                                                             lookahead=False))
+    with pytest.raises(ValueError, match="lookahead=True, the env has False"):
+        load_policy(result["checkpoint"], env_config=no_lookahead)

@@ -1,0 +1,88 @@
+"""Logging of the TransRL trainer: a CSV row and TensorBoard scalars per update, and the
+paper's Fig. 3 (normalised cumulative reward and arrival rate vs time steps) from the CSV."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from mjcorridor.batch import STATUS_NAMES
+from mjcorridor.rewards import TERMS
+
+
+class Logger:
+    """One CSV row (and TensorBoard scalars) per update; Fig. 3 drawn from the CSV."""
+
+    def __init__(self, out: Path, tensorboard: bool):
+        self.path = out / "progress.csv"
+        self.writer = None
+        if tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+            self.writer = SummaryWriter(str(out / "tensorboard"))
+
+    def row(self, trainer, episodes: list[dict], stats: dict[str, float],
+            times: tuple[float, float]) -> dict[str, float]:
+        zeta = trainer.curriculum.zeta
+        ep = {k: np.array([e[k] for e in episodes]) for k in ("zeta", "return", "arrival")}
+        row = {"update": trainer.updates, "global_step": trainer.global_step, "zeta": zeta,
+               "episodes": len(episodes), "arrival_rate": _mean(ep["arrival"]),
+               "episode_return": _mean(ep["return"]),
+               "normalized_return": _mean(ep["zeta"] * ep["return"]),
+               "normalized_arrival": _mean(ep["zeta"] * ep["arrival"])}
+        counts = sum((e["status"] for e in episodes), np.zeros(len(STATUS_NAMES)))
+        for name, c in zip(STATUS_NAMES[1:], counts[1:], strict=True):
+            row[f"rate_{name}"] = float(c / max(counts.sum(), 1))
+        terms = np.mean([e["terms"] for e in episodes], axis=0) if episodes else None
+        for k, name in enumerate(TERMS):
+            row[f"reward_{name}"] = float(terms[k]) if terms is not None else float("nan")
+        row.update(stats)
+        row["collect_s"], row["update_s"] = times
+        row["env_steps_per_s"] = trainer.args.rollout_steps * trainer.args.num_worlds / sum(times)
+        return row
+
+    def write(self, row: dict[str, float]) -> None:
+        new = not self.path.exists()
+        with self.path.open("a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(row))
+            if new:
+                w.writeheader()
+            w.writerow(row)
+        if self.writer is not None:
+            for k, v in row.items():
+                if k not in ("update", "global_step") and np.isfinite(v):
+                    self.writer.add_scalar(k, v, row["global_step"])
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+
+def _mean(x: np.ndarray) -> float:
+    return float(np.mean(x)) if len(x) else float("nan")
+
+
+def plot_fig3(csv_path: Path, png_path: Path, title: str) -> None:
+    """The paper's Fig. 3: zeta x discounted episode return and zeta x arrival rate vs steps."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    with csv_path.open() as f:
+        rows = list(csv.DictReader(f))
+    steps = np.array([float(r["global_step"]) for r in rows])
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for ax, key, label in ((axes[0], "normalized_return", "normalised cumulative reward"),
+                           (axes[1], "normalized_arrival", "normalised arrival rate")):
+        y = np.array([float(r[key]) for r in rows])
+        ok = np.isfinite(y)
+        ax.plot(steps[ok], y[ok], alpha=0.3, color="C0")
+        smooth = np.convolve(y[ok], np.ones(10) / 10, mode="valid") if ok.sum() >= 10 else y[ok]
+        ax.plot(steps[ok][len(steps[ok]) - len(smooth):], smooth, color="C0", label=title)
+        ax.set_xlabel("time steps")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=120)
+    plt.close(fig)

@@ -1,0 +1,434 @@
+"""Train TransRL-n: PPO-GAE with shared parameters over UAVs and the paper's curriculum.
+
+    python -m train.transrl --corridors 4 --out runs/transrl-4
+
+Reads top to bottom: Args -> curriculum -> GAE -> rollout -> PPO update -> logging -> main.
+Time is counted in env steps (one step of one world, all its UAVs at once, as the paper's
+"time steps"); every UAV that flew in a step gives one PPO transition. Rollouts run on numpy
+in ``CorridorBatch`` (many worlds, auto-reset); the network runs on ``--device``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import pickle
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from mjcorridor.batch import ARRIVED, STATUS_NAMES, CorridorBatch
+from mjcorridor.config import EnvConfig, ObservationConfig
+from mjcorridor.observations import layout
+from mjcorridor.rewards import TERMS
+from mjcorridor.transrl.checkpoint import (
+    env_config_from_dict,
+    env_config_to_dict,
+    load_checkpoint,
+    save_checkpoint,
+)
+from mjcorridor.transrl.model import (
+    ModelConfig,
+    TransRLNet,
+    evaluate_actions,
+    obs_to_tensors,
+    sample_actions,
+)
+from train.logs import Logger, plot_fig3
+from train.ppo import Curriculum, compute_gae
+
+
+@dataclass
+class Args:
+    """Options of a TransRL training run (each field is a command-line flag)."""
+
+    corridors: int = 4
+    """n of TransRL-n: every episode draws a random route of n corridors"""
+    mode: str = "kinematic"
+    """simulator backend: kinematic or physics"""
+    seed: int = 0
+    """seeds the routes, spawns, action sampling and minibatch order"""
+    device: str = "cpu"
+    """where the network runs (cpu or cuda); rollouts always run on numpy"""
+    total_steps: int = 3_000_000
+    """training length in env steps (one step of one world = the paper's time step)"""
+    num_worlds: int = 64
+    """worlds simulated at once"""
+    num_uavs: int = 5
+    """UAVs per world, taking off together from the first entry disc"""
+    rollout_steps: int = 64
+    """env steps per world between two PPO updates"""
+    epochs: int = 4
+    """passes over each rollout's transitions"""
+    minibatch_size: int = 1024
+    """transitions per gradient step"""
+    lr: float = 1e-3
+    """Adam learning rate (one optimiser for the shared actor-critic)"""
+    gamma: float = 0.99
+    """discount factor"""
+    gae_lambda: float = 0.95
+    """GAE lambda"""
+    clip: float = 0.2
+    """PPO ratio clip"""
+    ent_coef: float = 1e-3
+    """weight of the Beta entropy bonus"""
+    vf_coef: float = 0.5
+    """weight of the value loss"""
+    max_grad_norm: float = 0.5
+    """gradient norm clip"""
+    reward_scale: float = 0.01
+    """rewards are multiplied by this for the value function and advantages"""
+    zeta_start: float = 0.1
+    """first curriculum complexity"""
+    zeta_step: float = 0.1
+    """complexity increment"""
+    promote_rate: float = 0.8
+    """arrival rate over the window that raises the complexity"""
+    promote_window: int = 50
+    """finished episodes (worlds) the arrival rate is measured over"""
+    d_model: int = 32
+    """width of the embeddings and the transformer"""
+    heads: int = 2
+    """attention heads"""
+    layers: int = 1
+    """transformer encoder blocks"""
+    ff: int = 64
+    """feed-forward width inside an encoder block"""
+    hidden: int = 128
+    """width of the shared actor-critic trunk"""
+    lookahead: bool = True
+    """observe the next corridor (the paper's proposed fix); off = the paper's observation"""
+    threads: int = 1
+    """torch CPU threads"""
+    out: str = "runs/transrl"
+    """output folder: checkpoints/, progress.csv, TensorBoard events, fig3.png"""
+    checkpoint_every: int = 50
+    """write checkpoints/update_XXXXXX.pt every this many updates (0 = only the last)"""
+    resume: str | None = None
+    """checkpoint to continue from (its hyperparameters are kept; only total_steps, out,
+    checkpoint_every, device, threads and progress are taken from these Args)"""
+    progress: bool = True
+    """show a tqdm progress bar"""
+    tensorboard: bool = True
+    """write TensorBoard events to out/"""
+
+
+RESUME_OVERRIDES = ("total_steps", "out", "checkpoint_every", "device", "threads", "progress",
+                    "tensorboard", "resume")
+
+
+@dataclass
+class Rollout:
+    """Per-step arrays of one rollout, (T, W, N, ...), and the episode statistics."""
+
+    obs: dict[str, np.ndarray]
+    actions: np.ndarray
+    logp: np.ndarray
+    values: np.ndarray
+    rewards: np.ndarray
+    active: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    final_values: np.ndarray
+    next_values: np.ndarray | None = None
+    episodes: list[dict] = field(default_factory=list)
+
+
+class Trainer:
+    """Owns the batch, the network, the optimiser and the curriculum; one PPO update at a time."""
+
+    def __init__(self, args: Args, env_config: EnvConfig):
+        self.args, self.env_config = args, env_config
+        self.device = torch.device(args.device)
+        self.model_config = ModelConfig(d_model=args.d_model, heads=args.heads,
+                                        layers=args.layers, ff=args.ff, hidden=args.hidden)
+        torch.manual_seed(args.seed)
+        self.net = TransRLNet(self.model_config).to(self.device)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=args.lr, eps=1e-5)
+        self.curriculum = Curriculum(args.zeta_start, args.zeta_step, args.promote_rate,
+                                     args.promote_window)
+        self.rng = np.random.default_rng(args.seed)
+        self.batch = CorridorBatch(num_worlds=args.num_worlds, num_uavs=args.num_uavs,
+                                   route=args.corridors, mode=args.mode, seed=args.seed,
+                                   config=env_config, difficulty=self.curriculum.zeta,
+                                   auto_reset=True)
+        self.obs, _ = self.batch.reset()
+        shape = (args.num_worlds, args.num_uavs)
+        self.ep_return, self.ep_discount = np.zeros(shape), np.ones(shape)
+        self.ep_terms = np.zeros((*shape, len(TERMS)))
+        self.world_zeta = np.full(args.num_worlds, self.curriculum.zeta)
+        self.updates, self.global_step = 0, 0
+        self.time_collect = self.time_update = 0.0
+        self.transitions = 0
+
+    # ------------------------------------------------------------------ rollout
+    @torch.no_grad()
+    def _policy(self, obs: dict[str, np.ndarray]):
+        (own, tokens, mask), lead = obs_to_tensors(obs, self.device)
+        action, logp, value = sample_actions(self.net, own, tokens, mask)
+        return (action.cpu().double().numpy().reshape(*lead, 3),
+                logp.cpu().numpy().reshape(lead), value.cpu().numpy().reshape(lead))
+
+    @torch.no_grad()
+    def _value(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        (own, tokens, mask), lead = obs_to_tensors(obs, self.device)
+        return self.net(own, tokens, mask)[0].cpu().numpy().reshape(lead)
+
+    def collect(self) -> Rollout:
+        a, t = self.args, self.args.rollout_steps
+        buf = Rollout(obs={k: np.zeros((t, *v.shape), v.dtype) for k, v in self.obs.items()},
+                      **{name: np.zeros((t, a.num_worlds, a.num_uavs), dtype)
+                         for name, dtype in (("logp", np.float32), ("values", np.float32),
+                                             ("rewards", np.float32), ("active", bool),
+                                             ("terminated", bool), ("truncated", bool),
+                                             ("final_values", np.float32))},
+                      actions=np.zeros((t, a.num_worlds, a.num_uavs, 3)))
+        for step in range(t):
+            for k, v in self.obs.items():
+                buf.obs[k][step] = v
+            buf.actions[step], buf.logp[step], buf.values[step] = self._policy(self.obs)
+            self.obs, rewards, term, trunc, info = self.batch.step(buf.actions[step])
+            buf.rewards[step] = rewards * a.reward_scale
+            buf.active[step], buf.terminated[step], buf.truncated[step] = (
+                info["active"], term, trunc)
+            if trunc.any():  # truncated UAVs end their world: V of its final observation
+                done = np.flatnonzero(info["done_worlds"])
+                buf.final_values[step, done] = np.where(
+                    trunc[done], self._value(info["final_observation"]), 0.0)
+            self._track(rewards, info, buf.episodes)
+        buf.next_values = self._value(self.obs)
+        self.global_step += t * a.num_worlds
+        return buf
+
+    def _track(self, rewards: np.ndarray, info: dict, episodes: list[dict]) -> None:
+        """Per-UAV discounted returns and reward terms; finished worlds feed the curriculum."""
+        active = info["active"]
+        self.ep_return += self.ep_discount * rewards * active
+        self.ep_discount = np.where(active, self.ep_discount * self.args.gamma, self.ep_discount)
+        self.ep_terms += np.stack([info["reward_terms"][k] for k in TERMS], axis=-1)
+        done = np.flatnonzero(info["done_worlds"])
+        if not len(done):
+            return
+        status = info["final_status"]                     # (D, N), the rows of `done`
+        for j, w in enumerate(done):
+            episodes.append({"zeta": self.world_zeta[w], "return": self.ep_return[w].mean(),
+                             "arrival": float(np.mean(status[j] == ARRIVED)),
+                             "status": np.bincount(status[j], minlength=len(STATUS_NAMES)),
+                             "terms": self.ep_terms[w].mean(axis=0)})
+        current = self.world_zeta[done] == self.curriculum.zeta
+        self.curriculum.record(np.mean(status[current] == ARRIVED, axis=1))
+        self.ep_return[done], self.ep_discount[done], self.ep_terms[done] = 0.0, 1.0, 0.0
+        self.world_zeta[done] = self.batch.difficulty
+        self.batch.difficulty = self.curriculum.zeta
+
+    # ------------------------------------------------------------------ update
+    def update(self, buf: Rollout) -> dict[str, float]:
+        a = self.args
+        adv, ret = compute_gae(buf.rewards, buf.values, buf.active, buf.terminated,
+                               buf.truncated, buf.final_values, buf.next_values, a.gamma,
+                               a.gae_lambda)
+        idx = np.flatnonzero(buf.active.reshape(-1))
+
+        def flat(x: np.ndarray) -> torch.Tensor:
+            x = torch.as_tensor(x.reshape(-1, *x.shape[3:])[idx], device=self.device)
+            return x.bool() if x.dtype == torch.int8 else x.float()
+
+        own, tokens, mask = (flat(buf.obs[k]) for k in ("self", "neighbors", "mask"))
+        actions, old_logp, advs, rets = (flat(x) for x in (buf.actions, buf.logp, adv, ret))
+        stats: dict[str, list[float]] = {k: [] for k in ("policy_loss", "value_loss", "entropy",
+                                                         "approx_kl", "clip_fraction")}
+        for _ in range(a.epochs):
+            order = self.rng.permutation(len(idx))
+            for start in range(0, len(idx), a.minibatch_size):
+                mb = torch.as_tensor(order[start:start + a.minibatch_size], device=self.device)
+                self._minibatch(own[mb], tokens[mb], mask[mb], actions[mb], old_logp[mb],
+                                advs[mb], rets[mb], stats)
+        self.updates += 1
+        self.transitions += len(idx)
+        return {k: float(np.mean(v)) for k, v in stats.items()}
+
+    def _minibatch(self, own, tokens, mask, actions, old_logp, adv, ret, stats) -> None:
+        a = self.args
+        logp, entropy, value = evaluate_actions(self.net, own, tokens, mask, actions)
+        log_ratio = logp - old_logp
+        ratio = log_ratio.exp()
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8) if len(adv) > 1 else adv * 0.0
+        policy_loss = torch.max(-adv * ratio,
+                                -adv * ratio.clamp(1 - a.clip, 1 + a.clip)).mean()
+        value_loss = 0.5 * (value - ret).pow(2).mean()
+        loss = policy_loss + a.vf_coef * value_loss - a.ent_coef * entropy.mean()
+        self.opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.net.parameters(), a.max_grad_norm)
+        self.opt.step()
+        with torch.no_grad():
+            for name, x in (("policy_loss", policy_loss), ("value_loss", value_loss),
+                            ("entropy", entropy.mean()),
+                            ("approx_kl", ((ratio - 1) - log_ratio).mean()),
+                            ("clip_fraction", ((ratio - 1).abs() > a.clip).float().mean())):
+                stats[name].append(float(x))
+
+    # ------------------------------------------------------------------ checkpoints
+    def state(self) -> dict:
+        """Everything needed to resume (tensors on the CPU) and to load the policy alone."""
+        carry = {"batch": self.batch, "obs": self.obs, "ep_return": self.ep_return,
+                 "ep_discount": self.ep_discount, "ep_terms": self.ep_terms,
+                 "world_zeta": self.world_zeta}
+        try:
+            env_state = torch.frombuffer(bytearray(pickle.dumps(carry)), dtype=torch.uint8)
+        except (TypeError, pickle.PicklingError):
+            env_state = None  # e.g. a physics backend that cannot be pickled: resume resets
+        return {
+            "model": {k: v.detach().cpu() for k, v in self.net.state_dict().items()},
+            "optimizer": _to_cpu(self.opt.state_dict()),
+            "model_config": dataclasses.asdict(self.model_config),
+            "env_config": env_config_to_dict(self.env_config),
+            "layout": layout(self.env_config.observation),
+            "args": dataclasses.asdict(self.args),
+            "curriculum": self.curriculum.state(),
+            "counters": {"updates": self.updates, "global_step": self.global_step,
+                         "transitions": self.transitions},
+            "rng": {"numpy": self.rng.bit_generator.state, "torch": torch.get_rng_state(),
+                    "cuda": (torch.cuda.get_rng_state_all() if torch.cuda.is_available()
+                             else [])},
+            "env_state": env_state,
+        }
+
+    def restore(self, ckpt: dict) -> None:
+        self.net.load_state_dict(ckpt["model"])
+        self.opt.load_state_dict(ckpt["optimizer"])
+        self.curriculum.load(ckpt["curriculum"])
+        counters = ckpt["counters"]
+        self.updates, self.global_step = counters["updates"], counters["global_step"]
+        self.transitions = counters["transitions"]
+        self.rng.bit_generator.state = ckpt["rng"]["numpy"]
+        torch.set_rng_state(ckpt["rng"]["torch"])
+        if ckpt["rng"]["cuda"] and torch.cuda.is_available():
+            torch.cuda.set_rng_state_all(ckpt["rng"]["cuda"])
+        if ckpt["env_state"] is None:
+            self.batch.difficulty = self.curriculum.zeta
+            self.world_zeta[:] = self.curriculum.zeta
+            self.obs, _ = self.batch.reset(seed=self.args.seed + self.updates)
+            return
+        carry = pickle.loads(ckpt["env_state"].numpy().tobytes())
+        self.batch, self.obs = carry["batch"], carry["obs"]
+        self.ep_return, self.ep_discount = carry["ep_return"], carry["ep_discount"]
+        self.ep_terms, self.world_zeta = carry["ep_terms"], carry["world_zeta"]
+
+
+def _to_cpu(obj):
+    if isinstance(obj, torch.Tensor):
+        return obj.detach().cpu()
+    if isinstance(obj, dict):
+        return {k: _to_cpu(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return type(obj)(_to_cpu(v) for v in obj)
+    return obj
+
+
+# ---------------------------------------------------------------------- main
+def check_args(args: Args) -> None:
+    """Raise ValueError naming the first bad option."""
+    if args.mode not in ("kinematic", "physics"):
+        raise ValueError(f"--mode must be kinematic or physics, got {args.mode!r}")
+    for name in ("corridors", "total_steps", "num_worlds", "num_uavs", "rollout_steps",
+                 "epochs", "minibatch_size", "threads", "promote_window"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    if not 0.0 < args.zeta_start <= 1.0:
+        raise ValueError(f"--zeta-start must be in (0, 1], got {args.zeta_start}")
+    if args.checkpoint_every < 0:
+        raise ValueError(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
+
+
+def main(args: Args) -> dict:
+    """Train; returns the final checkpoint path, curriculum state and throughput."""
+    ckpt = load_checkpoint(args.resume) if args.resume else None
+    if ckpt is not None:
+        args = Args(**{**ckpt["args"], **{k: getattr(args, k) for k in RESUME_OVERRIDES}})
+        env_config = env_config_from_dict(ckpt["env_config"])
+    else:
+        env_config = EnvConfig(observation=ObservationConfig(lookahead=args.lookahead))
+    check_args(args)
+    torch.set_num_threads(args.threads)
+    out = Path(args.out)
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    trainer = Trainer(args, env_config)
+    if ckpt is not None:
+        trainer.restore(ckpt)
+    logger = Logger(out, args.tensorboard)
+    bar = tqdm(total=args.total_steps, initial=trainer.global_step, disable=not args.progress,
+               unit="step", dynamic_ncols=True)
+    while trainer.global_step < args.total_steps:
+        t0 = time.perf_counter()
+        buf = trainer.collect()
+        t1 = time.perf_counter()
+        stats = trainer.update(buf)
+        times = (t1 - t0, time.perf_counter() - t1)
+        trainer.time_collect += times[0]
+        trainer.time_update += times[1]
+        row = logger.row(trainer, buf.episodes, stats, times)
+        logger.write(row)
+        bar.update(args.rollout_steps * args.num_worlds)
+        bar.set_postfix(zeta=f"{row['zeta']:.1f}", arrival=f"{row['arrival_rate']:.2f}",
+                        sps=f"{row['env_steps_per_s']:.0f}")
+        if args.checkpoint_every and trainer.updates % args.checkpoint_every == 0:
+            save_checkpoint(out / "checkpoints" / f"update_{trainer.updates:06d}.pt",
+                            trainer.state())
+    bar.close()
+    logger.close()
+    final = save_checkpoint(out / "checkpoints" / "final.pt", trainer.state())
+    if logger.path.exists():
+        plot_fig3(logger.path, out / "fig3.png", f"TransRL-{args.corridors}")
+    return _benchmark(trainer, final)
+
+
+def _benchmark(trainer: Trainer, final: Path) -> dict:
+    a = trainer.args
+    spent = trainer.time_collect + trainer.time_update
+    steps = trainer.updates * a.rollout_steps * a.num_worlds  # this process's share
+    result = {"checkpoint": str(final), "zeta": trainer.curriculum.zeta,
+              "updates": trainer.updates, "global_step": trainer.global_step,
+              "window_arrival": (float(np.mean(trainer.curriculum.window))
+                                 if trainer.curriculum.window else float("nan")),
+              "env_steps_per_s": steps / spent if spent else float("nan"),
+              "collect_fraction": trainer.time_collect / spent if spent else float("nan")}
+    print(f"benchmark: {result['env_steps_per_s']:.0f} env steps/s over {spent:.0f} s "
+          f"({a.num_worlds} worlds x {a.num_uavs} UAVs, {a.mode}, {a.device}); "
+          f"collection {100 * result['collect_fraction']:.0f}% / update "
+          f"{100 - 100 * result['collect_fraction']:.0f}%; zeta {result['zeta']:.1f}")
+    return result
+
+
+def _field_help() -> dict[str, str]:
+    """The docstring under each Args field (the source is the single place they are written)."""
+    import ast
+    import inspect
+    body = ast.parse(inspect.getsource(Args)).body[0].body
+    return {a.target.id: " ".join(b.value.value.split())
+            for a, b in zip(body, body[1:], strict=False)
+            if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr)
+            and isinstance(b.value, ast.Constant)}
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    helps = _field_help()
+    for f in dataclasses.fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        if isinstance(f.default, bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default,
+                                help=helps[f.name])
+        else:
+            kind = str if f.default is None else type(f.default)
+            parser.add_argument(flag, type=kind, default=f.default, help=helps[f.name])
+    return Args(**vars(parser.parse_args(argv)))
+
+
+if __name__ == "__main__":
+    main(parse_args())
