@@ -1,0 +1,236 @@
+"""MuJoCo backend of CorridorBatch (DESIGN section 7): UAVs as free bodies pushed by forces.
+
+One MjModel holds the N UAVs of a world: a free body each with a sphere geom of radius
+d_safe/2 and mass m, gravity compensated, and three force actuators along world x, y, z.
+The actuators drive the free joint's translational dofs (joint transmission, gear a unit
+axis), which MuJoCo expresses in the world frame: the same force at the centre of mass as a
+site transmission with a world reference site, without a Jacobian per actuator per
+evaluation (27% less time per RK4 step, measured). The corridors are not in the model:
+breaches are measured analytically on the returned substep path by ``events.detect``.
+
+The B worlds are stepped with ``mujoco.rollout`` (a C++ thread pool, GIL released): the
+world states live in one ``(B, nstate)`` array of mjSTATE_FULLPHYSICS vectors, each thread
+has its own MjData. One call runs all S substeps of all worlds and returns every substep's
+state and sensor values.
+
+UAV-UAV contacts are detect-only: geom margin = -d_safe and gap = d_safe make MuJoCo 4 report
+a contact exactly when two spheres overlap (margin + gap = 0: centres closer than d_safe)
+and mark it as lying in the gap (exclude = 1; its includemargin, -2 d_safe, is below the
+deepest overlap of two spheres of radius d_safe/2, -d_safe), so it never reaches the
+constraint solver and pushes nobody (measured: nefc = 0). A contact sensor per UAV pair
+counts them at every substep.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from .config import EnvConfig, Limits, PhysicsConfig
+from .geometry import FloatArray
+from .kinematics import commanded_acceleration
+
+INTEGRATORS = {
+    "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+}
+AXES = "xyz"
+PARK_DEPTH = 1.0e4
+"""Ended UAVs wait this far below the origin (routes stay within a few hundred units)."""
+PARK_PITCH = 10.0
+"""Distance between the parking spots of UAV i and i+1 along world x."""
+STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+def uav_name(i: int) -> str:
+    """Name of UAV i's body, free joint and geom."""
+    return f"uav_{i}"
+
+
+def actuator_name(i: int, axis: int) -> str:
+    return f"uav_{i}_{AXES[axis]}"
+
+
+def contact_sensor_name(i: int, j: int) -> str:
+    return f"contact_{i}_{j}"
+
+
+def parking_spots(num_uavs: int) -> FloatArray:
+    """(N, 3) distinct far-away places where ended UAVs cannot touch anyone."""
+    spots = np.zeros((num_uavs, 3))
+    spots[:, 0] = PARK_PITCH * np.arange(num_uavs)
+    spots[:, 2] = -PARK_DEPTH
+    return spots
+
+
+def filter_dynamics(physics: PhysicsConfig) -> mujoco.mjtDyn:
+    """The actuator lag filter: act' = (ctrl - act) / lag, force = act.
+
+    RK4 integrates the plain filter with the rest of the state (4th order; MuJoCo's exact
+    filter update does not fit the RK4 stages: 6e-4 error in act after 20 steps of 0.05
+    with lag 0.1, measured). The other integrators use the exact update, stable at any step.
+    """
+    if physics.integrator == "RK4":
+        return mujoco.mjtDyn.mjDYN_FILTER
+    return mujoco.mjtDyn.mjDYN_FILTEREXACT
+
+
+def uav_spec(num_uavs: int, physics: PhysicsConfig, limits: Limits) -> mujoco.MjSpec:
+    """The MjSpec of one world's N UAVs, each at its parking spot."""
+    spec = mujoco.MjSpec()
+    opt = spec.option
+    opt.timestep = physics.timestep
+    opt.integrator = INTEGRATORS[physics.integrator]
+    opt.density = physics.drag
+    opt.viscosity = 0.0
+    opt.wind = list(physics.wind)
+    radius, force = 0.5 * limits.d_safe, physics.mass * limits.a_max
+    for i, spot in enumerate(parking_spots(num_uavs)):
+        body = spec.worldbody.add_body(name=uav_name(i), pos=spot.tolist(), gravcomp=1.0)
+        body.add_freejoint(name=uav_name(i))
+        body.add_geom(name=uav_name(i), type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                      size=[radius, 0.0, 0.0], mass=physics.mass,
+                      margin=-limits.d_safe, gap=limits.d_safe)
+        for axis in range(3):
+            actuator = spec.add_actuator(
+                name=actuator_name(i, axis), trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                target=uav_name(i),
+                gear=[float(axis == k) for k in range(3)] + [0.0, 0.0, 0.0],
+                ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE, ctrlrange=[-force, force])
+            if physics.lag > 0:
+                actuator.dyntype = filter_dynamics(physics)
+                actuator.dynprm = [physics.lag] + [0.0] * 9
+    found_only = [1, 0, 1]  # contact sensor intprm: data "found" (a count), no reduction, 1 slot
+    for i in range(num_uavs):
+        for j in range(i + 1, num_uavs):
+            spec.add_sensor(name=contact_sensor_name(i, j), type=mujoco.mjtSensor.mjSENS_CONTACT,
+                            objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=uav_name(i),
+                            reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=uav_name(j),
+                            intprm=found_only)
+    return spec
+
+
+@functools.lru_cache(maxsize=16)
+def uav_model(num_uavs: int, physics: PhysicsConfig, limits: Limits) -> mujoco.MjModel:
+    """The compiled model, cached per (N, PhysicsConfig, Limits). Shared: do not modify it."""
+    return uav_spec(num_uavs, physics, limits).compile()
+
+
+def check_timing(physics: PhysicsConfig, limits: Limits) -> None:
+    """Raise ValueError unless timestep * substeps = dt and RK4 can integrate the lag."""
+    if not math.isclose(physics.timestep * physics.substeps, limits.dt, rel_tol=1e-9):
+        raise ValueError(f"PhysicsConfig.timestep * substeps = "
+                         f"{physics.timestep:g} * {physics.substeps} must equal Limits.dt = "
+                         f"{limits.dt:g}")
+    if physics.integrator == "RK4" and 0 < physics.lag < 0.5 * physics.timestep:
+        raise ValueError(f"PhysicsConfig.lag = {physics.lag:g} must be at least timestep/2 = "
+                         f"{0.5 * physics.timestep:g} with RK4 (stability of the lag filter)")
+
+
+class PhysicsBackend:
+    """Backend of CorridorBatch for physics mode: S MuJoCo substeps per env step.
+
+    The MuJoCo state is the truth for the flying UAVs; `positions`/`velocities` passed to
+    `advance` are only used for the rows of UAVs that do not fly (returned unchanged).
+    """
+
+    def __init__(self, num_worlds: int, num_uavs: int, config: EnvConfig):
+        if num_worlds < 1 or num_uavs < 1:
+            raise ValueError(f"PhysicsBackend needs num_worlds >= 1 and num_uavs >= 1, got "
+                             f"{num_worlds} and {num_uavs}")
+        check_timing(config.physics, config.limits)
+        self.limits, self.physics = config.limits, config.physics
+        self.substeps = config.physics.substeps
+        self.model = uav_model(num_uavs, config.physics, config.limits)
+        b, n, s, m = num_worlds, num_uavs, self.substeps, self.model
+        threads = min(os.cpu_count() or 1, b)
+        self._pool = rollout.Rollout(nthread=threads if threads > 1 else 0)
+        self._data = [mujoco.MjData(m) for _ in range(max(threads, 1))]
+        self._models = [m] * b
+        rest = np.empty(mujoco.mj_stateSize(m, STATE))
+        mujoco.mj_getState(m, self._data[0], rest, STATE)
+        self._rest = rest
+        self._state = np.tile(rest, (b, 1))
+        self._trajectory = np.empty((b, s, rest.size))
+        self._sensors = np.empty((b, s, m.nsensordata))
+        self._control = np.zeros((b, s, m.nu))
+        qpos = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)
+        qvel = qpos + m.nq
+        act = qvel + m.nv
+        self._qpos_cols, self._qvel_cols = np.arange(qpos, qvel), np.arange(qvel, act)
+        self._pos_cols = qpos + 7 * np.arange(n)[:, None] + np.arange(3)
+        self._vel_cols = qvel + 6 * np.arange(n)[:, None] + np.arange(3)
+        per_uav = [qpos + 7 * np.arange(n)[:, None] + np.arange(7),
+                   qvel + 6 * np.arange(n)[:, None] + np.arange(6)]
+        if m.na:
+            per_uav.append(act + 3 * np.arange(n)[:, None] + np.arange(3))
+        self._uav_cols = np.concatenate(per_uav, axis=1)  # (N, C) every state entry of UAV i
+        self._pairs = np.triu_indices(n, 1)
+
+    @property
+    def qpos(self) -> FloatArray:
+        """(B, nq) MuJoCo joint positions of every world (a copy)."""
+        return self._state[:, self._qpos_cols]
+
+    @property
+    def qvel(self) -> FloatArray:
+        """(B, nv) MuJoCo joint velocities of every world (a copy)."""
+        return self._state[:, self._qvel_cols]
+
+    def reset_worlds(self, worlds: np.ndarray, positions: FloatArray,
+                     velocities: FloatArray) -> None:
+        """Start the listed worlds at rest-state MuJoCo data with the given (W, N, 3) states."""
+        worlds = np.asarray(worlds)
+        state = np.tile(self._rest, (len(worlds), 1))
+        state[:, self._pos_cols] = positions
+        state[:, self._vel_cols] = velocities
+        self._state[worlds] = state
+
+    def park(self, ended: np.ndarray) -> None:
+        """Put the (B, N) ended UAVs back at their parking spots, at rest, actuators idle."""
+        w, i = np.nonzero(ended)
+        cols = self._uav_cols[i]
+        self._state[w[:, None], cols] = self._rest[cols]
+
+    def advance(self, positions: FloatArray, velocities: FloatArray, accel: FloatArray,
+                flying: np.ndarray) -> tuple[FloatArray, FloatArray, np.ndarray]:
+        """Run one env step of S substeps.
+
+        accel: (B, N, 3) raw world-frame action accelerations; the force is
+        m * commanded_acceleration(v, accel) (speed limit folded in), zero for UAVs not flying.
+        Returns path (S+1, B, N, 3) of substep positions, velocities (B, N, 3) and
+        contacts (S, B, N, N) bool: the UAV pairs in MuJoCo contact at path[s], the start of
+        substep s (MuJoCo detects collisions before it integrates).
+        """
+        v = self._state[:, self._vel_cols]
+        force = self.physics.mass * commanded_acceleration(v, accel, self.limits)
+        force *= flying[..., None]
+        self._control[:] = force.reshape(force.shape[0], 1, -1)
+        self._pool.rollout(self._models, self._data, self._state, self._control,
+                           skip_checks=True, nstep=self.substeps, state=self._trajectory,
+                           sensordata=self._sensors)
+        self._state[:] = self._trajectory[:, -1]
+        keep = ~flying[..., None]
+        path = np.empty((self.substeps + 1,) + positions.shape)
+        path[0] = positions
+        path[1:] = np.moveaxis(self._trajectory[:, :, self._pos_cols], 1, 0)
+        path[1:] = np.where(keep, positions, path[1:])
+        new_velocities = np.where(keep, velocities, self._state[:, self._vel_cols])
+        return path, new_velocities, self._contacts()
+
+    def _contacts(self) -> np.ndarray:
+        b, s, _ = self._sensors.shape
+        n = self._pos_cols.shape[0]
+        contacts = np.zeros((s, b, n, n), dtype=bool)
+        touching = np.moveaxis(self._sensors, 1, 0) > 0
+        i, j = self._pairs
+        contacts[:, :, i, j] = touching
+        contacts[:, :, j, i] = touching
+        return contacts

@@ -1,0 +1,286 @@
+"""The MuJoCo backend: equal to kinematic mode when ideal, physically bounded when not,
+contacts and breaches probed on both sides, parking, determinism and finiteness."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import mjcorridor as mjc
+from mjcorridor.batch import ARRIVED, FLYING
+from mjcorridor.config import EnvConfig, PhysicsConfig
+from mjcorridor.events import detect
+from mjcorridor.geometry import PartialTorus
+from mjcorridor.physics import PhysicsBackend, parking_spots, uav_model
+from mjcorridor.policies import ScriptedPolicy
+from mjcorridor.routes import PackedRoutes, Route, measure
+
+D_SAFE = EnvConfig().limits.d_safe
+WORLD = np.array([0])
+
+
+def backend(num_uavs, physics=None, num_worlds=1):
+    cfg = EnvConfig() if physics is None else EnvConfig(physics=physics)
+    return PhysicsBackend(num_worlds, num_uavs, cfg)
+
+
+def start(be, positions, velocities=None):
+    """Reset world 0 of `be` to (N, 3) positions and velocities; return them as (1, N, 3)."""
+    p = np.asarray(positions, dtype=float)[None]
+    v = np.zeros_like(p) if velocities is None else np.asarray(velocities, dtype=float)[None]
+    be.reset_worlds(WORLD, p, v)
+    return p, v
+
+
+def noisy_scripted_actions(policy, obs, rng, noise=0.1):
+    return np.clip(policy.act(obs) + rng.normal(0.0, noise, obs["self"].shape[:-1] + (3,)),
+                   0.0, 1.0)
+
+
+def test_ideal_physics_equals_kinematic_mode_over_whole_episodes():
+    cfg = EnvConfig(physics=PhysicsConfig.ideal())
+    kin = mjc.CorridorBatch(2, 5, "cttc", mode="kinematic", seed=7, config=cfg)
+    phy = mjc.CorridorBatch(2, 5, "cttc", mode="physics", seed=7, config=cfg)
+    obs, _ = kin.reset(seed=7)
+    obs_p, _ = phy.reset(seed=7)
+    policy, rng = ScriptedPolicy(cfg), np.random.default_rng(1)
+    for _ in range(300):
+        actions = noisy_scripted_actions(policy, obs, rng)
+        obs, r_k, term_k, trunc_k, info_k = kin.step(actions)
+        obs_p, r_p, term_p, trunc_p, info_p = phy.step(actions)
+        np.testing.assert_allclose(phy.positions, kin.positions, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(phy.velocities, kin.velocities, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(phy.status, kin.status)
+        np.testing.assert_array_equal(phy.corridor_index, kin.corridor_index)
+        np.testing.assert_array_equal(term_p, term_k)
+        np.testing.assert_array_equal(trunc_p, trunc_k)
+        for name, term in info_k["reward_terms"].items():
+            np.testing.assert_allclose(info_p["reward_terms"][name], term, rtol=0, atol=1e-12)
+        if not (kin.status == FLYING).any():
+            break
+    assert not (kin.status == FLYING).any()
+    assert (kin.status == ARRIVED).any() and (kin.status != ARRIVED).any()
+
+
+def test_substep_positions_lie_on_the_constant_acceleration_parabola():
+    be = backend(3)  # default: RK4, 20 substeps of 0.05, no lag, drag or wind
+    rng = np.random.default_rng(0)
+    p, v = start(be, [[0, 0, 0], [3, 0, 0], [0, 3, 0]], rng.uniform(-0.8, 0.8, (3, 3)))
+    accel = rng.uniform(-0.17, 0.17, (1, 3, 3))
+    path, v1, _ = be.advance(p, v, accel, np.ones((1, 3), bool))
+    t = np.linspace(0.0, 1.0, be.substeps + 1)[:, None, None, None]
+    np.testing.assert_allclose(path, p + v * t + 0.5 * accel * t * t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(v1, v + accel, rtol=0, atol=1e-12)
+
+
+def test_force_is_world_frame_whatever_the_uav_orientation():
+    be = backend(1)
+    p, v = start(be, [[1.0, 2.0, 3.0]])
+    w, x, y, z = np.random.default_rng(3).normal(size=4)
+    be._state[0, be._uav_cols[0, 3:7]] = np.array([w, x, y, z]) / math.hypot(w, x, y, z)
+    accel = np.array([[[0.1, -0.2, 0.15]]])
+    _, v1, _ = be.advance(p, v, accel, np.ones((1, 1), bool))
+    np.testing.assert_allclose(v1, accel, rtol=0, atol=1e-12)
+
+
+def test_realistic_preset_lags_kinematic_mode_within_the_bounds_of_lag_and_drag():
+    """From rest under a constant command a along x for T steps (speed stays below v_max,
+    so the command is a in both modes). A first-order lag tau delays the force
+    F = m a (1 - exp(-t/tau)): distance deficit a (tau T - tau^2 (1 - exp(-T/tau))),
+    speed deficit a tau (1 - exp(-T/tau)). Inertia-box drag (a sphere of radius r has the
+    box side b with b^2 = 12/5 r^2) decelerates by k v^2 with k = rho b^2 / (2 m) and
+    v <= a t, which adds at most k a^2 T^4 / 12 to the distance and k a^2 T^3 / 3 to the
+    speed deficit."""
+    physics = PhysicsConfig.realistic()
+    assert physics.lag > 0 and physics.drag > 0 and not any(physics.wind)
+    a, steps, tau = EnvConfig().limits.a_max, 4, physics.lag
+    assert a * steps < EnvConfig().limits.v_max
+    k = physics.drag * (12 / 5) * (D_SAFE / 2) ** 2 / (2 * physics.mass)
+    lag_x = a * (tau * steps - tau * tau * (1 - math.exp(-steps / tau)))
+    lag_v = a * tau * (1 - math.exp(-steps / tau))
+    for drag, extra_x, extra_v in [(0.0, 0.0, 0.0),
+                                   (physics.drag, k * a * a * steps**4 / 12,
+                                    k * a * a * steps**3 / 3)]:
+        be = backend(1, dataclasses.replace(physics, drag=drag))
+        p, v = start(be, [[0.0, 0.0, 0.0]])
+        for _ in range(steps):
+            path, v, _ = be.advance(p, v, np.array([[[a, 0, 0]]]), np.ones((1, 1), bool))
+            p = path[-1]
+        deficit_x, deficit_v = a * steps**2 / 2 - p[0, 0, 0], a * steps - v[0, 0, 0]
+        assert lag_x - 1e-9 <= deficit_x <= lag_x + extra_x + 1e-9
+        assert lag_v - 1e-9 <= deficit_v <= lag_v + extra_v + 1e-9
+        if drag:
+            assert deficit_x > lag_x + 1e-4 and deficit_v > lag_v + 1e-4
+        np.testing.assert_allclose(p[0, 0, 1:], 0.0, atol=1e-12)
+
+
+def test_realistic_episode_departs_from_kinematic_mode():
+    cfg = EnvConfig(physics=PhysicsConfig.realistic())
+    kin = mjc.CorridorBatch(1, 3, "cc", mode="kinematic", seed=2, config=cfg)
+    phy = mjc.CorridorBatch(1, 3, "cc", mode="physics", seed=2, config=cfg)
+    obs, _ = kin.reset()
+    phy.reset()
+    policy = ScriptedPolicy(cfg)
+    for _ in range(5):
+        actions = policy.act(obs)
+        obs, *_ = kin.step(actions)
+        phy.step(actions)
+    assert np.abs(phy.positions - kin.positions).max() > 0.05
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_mujoco_contact_iff_centres_closer_than_d_safe(seed):
+    direction = np.random.default_rng(seed).normal(size=3)
+    direction /= np.linalg.norm(direction)
+    be = backend(2)
+    for gap, touching in [(D_SAFE - 1e-6, True), (D_SAFE + 1e-6, False)]:
+        p, v = start(be, [[1.0, -2.0, 5.0], [1.0, -2.0, 5.0] + gap * direction])
+        path, _, contacts = be.advance(p, v, np.zeros((1, 2, 3)), np.ones((1, 2), bool))
+        assert contacts.shape == (be.substeps, 1, 2, 2)
+        assert contacts[:, 0, 0, 1].all() == touching and contacts[:, 0, 1, 0].all() == touching
+        assert not contacts[:, 0, 0, 0].any()
+        np.testing.assert_allclose(path, np.broadcast_to(p, path.shape), rtol=0, atol=1e-12)
+
+
+def test_contacts_equal_a_loop_over_pair_distances_and_push_nobody():
+    rng = np.random.default_rng(5)
+    n = 6
+    be = backend(n, num_worlds=3)
+    p = rng.uniform(-0.6, 0.6, (3, n, 3))
+    v = rng.uniform(-0.5, 0.5, (3, n, 3))
+    be.reset_worlds(np.arange(3), p, v)
+    path, v1, contacts = be.advance(p, v, np.zeros_like(p), np.ones((3, n), bool))
+    t = np.linspace(0.0, 1.0, be.substeps + 1)[:, None, None, None]
+    np.testing.assert_allclose(path, p + v * t, rtol=0, atol=1e-12)  # no contact forces
+    np.testing.assert_allclose(v1, v, rtol=0, atol=1e-12)
+    expected = np.zeros_like(contacts)
+    for s in range(be.substeps):
+        for b in range(3):
+            for i in range(n):
+                for j in range(n):
+                    expected[s, b, i, j] = i != j and math.dist(path[s, b, i],
+                                                                path[s, b, j]) < D_SAFE
+    assert expected.any() and not expected.all()
+    np.testing.assert_array_equal(contacts, expected)
+
+
+def test_substep_breach_check_catches_a_uav_tunnelling_through_a_torus_bend():
+    """A straight chord of length 1.5 (one step at v_max) between two points just inside
+    the inner wall of a quarter torus (R = 5, r = 2) dips 0.04 out of the tube in the
+    middle: the end points are inside, a substep point is outside."""
+    major, radius, rho = 5.0, 2.0, 3.05
+    torus = PartialTorus([0, 0, 0], [0, 0, 1], [major, 0, 0], [0, major, 0], radius)
+    routes = PackedRoutes(1, 1)
+    routes.set_route(WORLD, Route((torus,)))
+    half = math.asin(0.75 / rho)
+    p0 = rho * np.array([math.cos(math.pi / 4 - half), math.sin(math.pi / 4 - half), 0.0])
+    p1 = rho * np.array([math.cos(math.pi / 4 + half), math.sin(math.pi / 4 + half), 0.0])
+    be = backend(1)
+    p, v = start(be, [p0], [p1 - p0])
+    flying, index = np.ones((1, 1), bool), np.zeros((1, 1), np.int64)
+    path, _, contacts = be.advance(p, v, np.zeros((1, 1, 3)), flying)
+    np.testing.assert_allclose(path[-1, 0, 0], p1, atol=1e-12)
+    inside = measure(routes.local(index), path).inside[:, 0, 0]
+    assert inside[0] and inside[-1] and not inside.all()
+    assert not detect(path[[0, -1]], index, flying, routes, D_SAFE).breached[0, 0]
+    assert detect(path, index, flying, routes, D_SAFE, contacts).breached[0, 0]
+
+
+def test_ended_uavs_keep_their_rows_and_are_parked_apart_at_rest():
+    be = backend(4, PhysicsConfig.realistic(), num_worlds=2)
+    rng = np.random.default_rng(8)
+    p = rng.uniform(-1, 1, (2, 4, 3))
+    p[:, 1] = p[:, 0]  # UAVs 0 and 1 on the same spot in both worlds
+    v = rng.uniform(-0.5, 0.5, (2, 4, 3))
+    be.reset_worlds(np.arange(2), p, v)
+    ended = np.zeros((2, 4), bool)
+    ended[0, 1] = ended[1, 2] = True
+    be.park(ended)
+    accel = rng.uniform(-0.3, 0.3, (2, 4, 3))
+    path, v1, contacts = be.advance(p, v, accel, ~ended)
+    np.testing.assert_array_equal(path[:, ended], np.broadcast_to(p[ended], path[:, ended].shape))
+    np.testing.assert_array_equal(v1[ended], v[ended])
+    assert contacts[0, 1, 0, 1]  # both fly in world 1: they touch
+    assert not contacts[:, 0, 1].any()  # UAV 1 of world 0 is parked: it touches nobody
+    be.park(ended)
+    qpos = be.qpos.reshape(2, 4, 7)
+    np.testing.assert_array_equal(qpos[ended, :3], parking_spots(4)[[1, 2]])
+    np.testing.assert_array_equal(be.qvel.reshape(2, 4, 6)[ended], 0.0)
+    spots = parking_spots(4)
+    gaps = np.linalg.norm(spots[:, None] - spots[None], axis=-1) + np.eye(4) * 1e9
+    assert gaps.min() > 10 * D_SAFE
+    assert spots[:, 2].max() < -1000.0
+
+
+def test_physics_episodes_are_deterministic_across_batches_and_resets():
+    cfg = EnvConfig(physics=PhysicsConfig.realistic())
+
+    def episode(batch):
+        obs, _ = batch.reset(seed=11)
+        rng, record = np.random.default_rng(4), []
+        policy = ScriptedPolicy(cfg)
+        while (batch.status == FLYING).any():
+            obs, rewards, term, trunc, info = batch.step(noisy_scripted_actions(policy, obs, rng))
+            record.append((obs, rewards, term, trunc, info["status"], batch.positions.copy()))
+        return record
+
+    first = mjc.CorridorBatch(2, 4, "ctc", mode="physics", config=cfg)
+    a, b = episode(first), episode(first)
+    c = episode(mjc.CorridorBatch(2, 4, "ctc", mode="physics", config=cfg))
+    assert len(a) == len(b) == len(c) > 10
+    for x, y, z in zip(a, b, c, strict=True):
+        for u, w, q in zip(x, y, z, strict=True):
+            if isinstance(u, dict):
+                for key in u:
+                    np.testing.assert_array_equal(u[key], w[key])
+                    np.testing.assert_array_equal(u[key], q[key])
+            else:
+                np.testing.assert_array_equal(u, w)
+                np.testing.assert_array_equal(u, q)
+
+
+def test_long_windy_random_run_keeps_mujoco_state_finite():
+    physics = dataclasses.replace(PhysicsConfig.realistic(), wind=(0.4, -0.3, 0.2))
+    batch = mjc.CorridorBatch(4, 8, "cttc", mode="physics", seed=3, auto_reset=True,
+                              config=EnvConfig(physics=physics))
+    batch.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        batch.step(rng.uniform(size=(4, 8, 3)))
+    backend_ = batch._backend
+    assert np.isfinite(backend_.qpos).all() and np.isfinite(backend_.qvel).all()
+    assert np.isfinite(batch.positions).all() and np.isfinite(batch.velocities).all()
+
+
+@pytest.mark.parametrize("physics", [PhysicsConfig(), PhysicsConfig.realistic()])
+def test_gravity_compensation_holds_a_uav_without_command(physics):
+    be = backend(1, physics)
+    p, v = start(be, [[2.0, -1.0, 12.0]])
+    p0 = p.copy()
+    for _ in range(100):
+        path, v, _ = be.advance(p, v, np.zeros((1, 1, 3)), np.ones((1, 1), bool))
+        p = path[-1]
+    assert np.abs(p - p0).max() < 1e-6 and np.abs(v).max() < 1e-6
+
+
+def test_model_is_compiled_once_per_configuration():
+    cfg = EnvConfig()
+    m = PhysicsBackend(2, 5, cfg).model
+    assert PhysicsBackend(3, 5, cfg).model is m
+    assert uav_model(6, cfg.physics, cfg.limits) is not m
+    assert m.nbody == 6 and m.nu == 15 and m.nsensordata == 10
+    np.testing.assert_allclose(m.geom_size[:, 0], D_SAFE / 2)
+    np.testing.assert_allclose(m.body_mass[1:], cfg.physics.mass)
+    np.testing.assert_allclose(m.body_gravcomp[1:], 1.0)
+    limit = cfg.physics.mass * cfg.limits.a_max
+    np.testing.assert_allclose(m.actuator_ctrlrange, np.tile([-limit, limit], (15, 1)))
+
+
+def test_physics_config_must_fill_one_env_step():
+    bad = dataclasses.replace(PhysicsConfig(), substeps=10)
+    with pytest.raises(ValueError, match="timestep \\* substeps"):
+        PhysicsBackend(1, 2, EnvConfig(physics=bad))
+    with pytest.raises(ValueError, match="lag"):
+        PhysicsBackend(1, 2, EnvConfig(physics=PhysicsConfig(timestep=1.0, substeps=1,
+                                                             lag=0.1)))
