@@ -7,6 +7,7 @@ is out of the airspace for the later segments of the step.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -30,14 +31,26 @@ class StepEvents(NamedTuple):
     corridor_index: NDArray[np.int64]  # after the step
 
 
-def swept_close_pairs(p0: FloatArray, p1: FloatArray, d_safe: float) -> BoolArray:
-    """(B, N, N): UAVs i and j moving straight from p0 to p1 come closer than d_safe."""
-    d0 = p0[:, :, None, :] - p0[:, None, :, :]
-    dd = (p1[:, :, None, :] - p1[:, None, :, :]) - d0
-    dd2 = np.sum(dd * dd, axis=-1)
-    t = np.clip(-np.sum(d0 * dd, axis=-1) / np.where(dd2 > 0, dd2, 1.0), 0.0, 1.0)
+@functools.lru_cache(maxsize=32)
+def pair_indices(n: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """The N(N-1)/2 unordered UAV pairs (i < j) and their (P, N) incidence matrix."""
+    first, second = np.triu_indices(n, 1)
+    incidence = np.zeros((len(first), n), dtype=np.int64)
+    incidence[np.arange(len(first)), first] = 1
+    incidence[np.arange(len(first)), second] = 1
+    return first, second, incidence
+
+
+def swept_close_pairs(p0: FloatArray, p1: FloatArray, d_safe: float, first: NDArray[np.int64],
+                      second: NDArray[np.int64]) -> BoolArray:
+    """(B, P): pair (first[p], second[p]) moving straight from p0 to p1 (B, N, 3) comes
+    closer than d_safe at some time of the segment."""
+    d0 = p0[:, first] - p0[:, second]
+    dd = (p1[:, first] - p1[:, second]) - d0
+    dd2 = np.einsum("bpk,bpk->bp", dd, dd)
+    t = np.clip(np.einsum("bpk,bpk->bp", d0, dd) / np.where(dd2 > 0, -dd2, -1.0), 0.0, 1.0)
     closest = d0 + t[..., None] * dd
-    return np.sum(closest * closest, axis=-1) < d_safe * d_safe
+    return np.einsum("bpk,bpk->bp", closest, closest) < d_safe * d_safe
 
 
 def detect(path: FloatArray, corridor_index: NDArray[np.int64], flying: BoolArray,
@@ -49,7 +62,7 @@ def detect(path: FloatArray, corridor_index: NDArray[np.int64], flying: BoolArra
     they count as collisions in addition to the swept check.
     local: routes.local(corridor_index), if the caller has it already.
     """
-    n = path.shape[2]
+    first, second, incidence = pair_indices(path.shape[2])
     last = routes.num_corridors - 1
     alive = flying.copy()
     index = corridor_index.copy()
@@ -57,17 +70,16 @@ def detect(path: FloatArray, corridor_index: NDArray[np.int64], flying: BoolArra
     breached = np.zeros_like(flying)
     arrived = np.zeros_like(flying)
     exits = np.zeros(flying.shape, dtype=np.int64)
-    close_any = np.zeros(flying.shape + (n,), dtype=bool)
-    off_diagonal = ~np.eye(n, dtype=bool)
+    close_any = np.zeros((flying.shape[0], len(first)), dtype=bool)
     if local is None:
         local = routes.local(index)
     for s in range(path.shape[0] - 1):
         p0, p1 = path[s], path[s + 1]
-        close = swept_close_pairs(p0, p1, d_safe)
+        close = swept_close_pairs(p0, p1, d_safe, first, second)
         if contacts is not None:
-            close |= contacts[s]
-        close &= alive[:, :, None] & alive[:, None, :] & off_diagonal
-        hit = close.any(axis=-1)
+            close |= contacts[s][:, first, second]
+        close &= alive[:, first] & alive[:, second]
+        hit = (close @ incidence) > 0
         crossed = alive & ~hit & segment_crosses_disc(p0, p1, local.exit_center,
                                                       local.exit_normal, local.radius)
         out = alive & ~hit & ~crossed & ~measure(local, p1).inside
@@ -82,6 +94,5 @@ def detect(path: FloatArray, corridor_index: NDArray[np.int64], flying: BoolArra
             index = index + moved_on
             local = routes.local(index)
         alive &= ~(hit | out | final)
-    partners = close_any.sum(axis=-1)
-    return StepEvents(collided, breached, arrived, exits, partners,
-                      partners.sum(axis=-1) // 2, index)
+    return StepEvents(collided, breached, arrived, exits, close_any @ incidence,
+                      close_any.sum(axis=-1), index)

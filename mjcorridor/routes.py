@@ -207,13 +207,13 @@ class PackedRoutes:
         normal = np.tile([1.0, 0.0, 0.0], (w, 1))
         for j in range(k):
             torus = kinds[:, j] == TORUS
-            tor = _torus_rows(center, normal, major[:, j], mu[:, j], roll[:, j])
+            frame = frames_from_axes(normal)
+            tor = _torus_rows(frame, center, major[:, j], mu[:, j], roll[:, j])
             cyl_exit = center + length[:, j, None] * normal
             pick = torus[:, None]
             self.kind[worlds, j] = kinds[:, j]
             self.anchor[worlds, j] = np.where(pick, tor["anchor"], 0.5 * (center + cyl_exit))
-            self.rotation[worlds, j] = np.where(pick[..., None], tor["rotation"],
-                                                frames_from_axes(normal))
+            self.rotation[worlds, j] = np.where(pick[..., None], tor["rotation"], frame)
             self.radius[worlds, j] = s.radius
             self.length[worlds, j] = np.where(torus, 0.0, length[:, j])
             self.major[worlds, j] = np.where(torus, major[:, j], 0.0)
@@ -258,20 +258,25 @@ class PackedRoutes:
         return kind, np.stack([self.radius[rows, idx], second, self.mu[rows, idx]], axis=-1)
 
 
-def _torus_rows(center: FloatArray, normal: FloatArray, major: FloatArray, mu: FloatArray,
+def _torus_rows(frame: FloatArray, center: FloatArray, major: FloatArray, mu: FloatArray,
                 roll: FloatArray) -> dict[str, FloatArray]:
-    """Tori entered at discs (center, normal), (W, 3), turning by pi/2 - mu towards the
-    direction at angle `roll` about the normal; returns anchor, rotation, exit disc."""
-    side = _rows_cross(normal, np.tile([0.0, 0.0, 1.0], (len(normal), 1)))
-    vertical = np.sum(side * side, axis=-1) < 1e-18
-    side[vertical] = _rows_cross(normal[vertical], np.tile([1.0, 0.0, 0.0], (vertical.sum(), 1)))
-    side = _rows_unit(side)
-    up = _rows_cross(normal, side)
-    toward = np.cos(roll)[:, None] * side + np.sin(roll)[:, None] * up
-    anchor = center + major[:, None] * toward
-    axis = _rows_cross(normal, toward)
+    """Tori entered at discs (center, frame[:, 2]) with `frame` = frames_from_axes(normal),
+    turning by pi/2 - mu towards the direction at angle `roll` about the normal.
+
+    With (side, up, normal) right-handed, toward = cos(roll) side + sin(roll) up and the
+    torus axis normal x toward = cos(roll) up - sin(roll) side; the exit radial direction
+    is -cos(arc) toward + sin(arc) normal, and radial x axis = -cos(arc) normal -
+    sin(arc) toward, so no cross product is needed.
+    """
+    side, up, normal = frame[:, 0], frame[:, 1], frame[:, 2]
+    c, s = np.cos(roll)[:, None], np.sin(roll)[:, None]
+    toward = c * side + s * up
+    axis = c * up - s * side
     arc = (0.5 * np.pi - mu)[:, None]
-    radial = -np.cos(arc) * toward + np.sin(arc) * normal
-    rotation = np.stack([_rows_cross(radial, axis), radial, axis], axis=1)
-    return {"anchor": anchor, "rotation": rotation, "exit_center": anchor + major[:, None] * radial,
-            "exit_normal": np.cos(arc) * normal + np.sin(arc) * toward}
+    ca, sa = np.cos(arc), np.sin(arc)
+    radial = sa * normal - ca * toward
+    anchor = center + major[:, None] * toward
+    return {"anchor": anchor,
+            "rotation": np.stack([-ca * normal - sa * toward, radial, axis], axis=1),
+            "exit_center": anchor + major[:, None] * radial,
+            "exit_normal": ca * normal + sa * toward}
