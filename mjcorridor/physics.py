@@ -23,6 +23,7 @@ counts them at every substep.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import os
@@ -145,10 +146,11 @@ class PhysicsBackend:
         if num_worlds < 1 or num_uavs < 1:
             raise ValueError(f"PhysicsBackend needs num_worlds >= 1 and num_uavs >= 1, got "
                              f"{num_worlds} and {num_uavs}")
-        check_timing(config.physics, config.limits)
-        self.limits, self.physics = config.limits, config.physics
-        self.substeps = config.physics.substeps
-        self.model = uav_model(num_uavs, config.physics, config.limits)
+        physics = dataclasses.replace(config.physics, wind=tuple(map(float, config.physics.wind)))
+        check_timing(physics, config.limits)
+        self.limits, self.physics = config.limits, physics
+        self.substeps = physics.substeps
+        self.model = uav_model(num_uavs, physics, config.limits)  # wind hashable for the cache
         b, n, s, m = num_worlds, num_uavs, self.substeps, self.model
         threads = min(os.cpu_count() or 1, b)
         self._pool = rollout.Rollout(nthread=threads if threads > 1 else 0)

@@ -241,7 +241,7 @@ def test_physics_episodes_are_deterministic_across_batches_and_resets():
 
 
 def test_long_windy_random_run_keeps_mujoco_state_finite():
-    physics = dataclasses.replace(PhysicsConfig.realistic(), wind=(0.4, -0.3, 0.2))
+    physics = dataclasses.replace(PhysicsConfig.realistic(), wind=[0.4, -0.3, 0.2])
     batch = mjc.CorridorBatch(4, 8, "cttc", mode="physics", seed=3, auto_reset=True,
                               config=EnvConfig(physics=physics))
     batch.reset()
