@@ -19,6 +19,7 @@ SUN = "sun"
 FILL_LIGHT = "fill"
 GRID_TEXTURE = "grid"
 GRID_MATERIAL = "grid"
+UAV_MATERIAL = "uav"
 SKY_TEXTURE = "sky"
 
 CYLINDER_TYPE = "cylinder"

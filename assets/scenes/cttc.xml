@@ -2,13 +2,14 @@
   <compiler angle="radian" meshdir="cttc_meshes" />
   <visual>
     <global offwidth="1280" offheight="720" />
-    <headlight ambient="0.35 0.35 0.35" />
+    <headlight ambient="0.2 0.2 0.2" diffuse="0.3 0.3 0.3" />
     <map zfar="200" />
   </visual>
   <asset>
     <texture type="skybox" colorspace="auto" name="sky" builtin="gradient" rgb1="0.55 0.7 0.9" rgb2="0.1 0.12 0.2" width="512" height="3072" />
     <texture type="2d" colorspace="auto" name="grid" builtin="checker" mark="edge" rgb1="0.22 0.25 0.28" rgb2="0.26 0.29 0.32" markrgb="0.6 0.6 0.6" width="300" height="300" />
     <material name="grid" texture="grid" texrepeat="0.25 0.25" texuniform="true" />
+    <material name="uav" specular="0.1" shininess="0.2" />
     <mesh name="corridor_0" inertia="shell" file="corridor_0.obj" />
     <mesh name="corridor_1" inertia="shell" file="corridor_1.obj" />
     <mesh name="corridor_2" inertia="shell" file="corridor_2.obj" />
@@ -26,30 +27,30 @@
     <site name="disc_3" size="2 0.02" pos="30.4286 -8.17652 20.7796" quat="0.486341 0.269551 0.402913 0.726963" type="cylinder" rgba="1 1 1 0.15" />
     <site name="disc_4" size="2 0.02" pos="46.1049 -1.70415 31.3798" quat="0.486341 0.269551 0.402913 0.726963" type="cylinder" rgba="1 0.8 0.1 0.6" />
     <camera name="overview" quat="0.856787 0.446015 -0.119509 -0.229575" pos="-2.73078 -48.9 57.7971" />
-    <light name="sun" castshadow="false" pos="23.0524 -4.24215 63.3798" dir="0.282216 0.188144 -0.940721" specular="0.2 0.2 0.2" type="directional" />
-    <light name="fill" castshadow="false" pos="23.0524 -4.24215 63.3798" dir="-0.455842 0.569803 -0.683763" diffuse="0.3 0.3 0.35" specular="0 0 0" type="directional" />
+    <light name="sun" castshadow="false" pos="23.0524 -4.24215 63.3798" dir="0.282216 0.188144 -0.940721" diffuse="0.45 0.45 0.45" specular="0.1 0.1 0.1" type="directional" />
+    <light name="fill" castshadow="false" pos="23.0524 -4.24215 63.3798" dir="-0.455842 0.569803 -0.683763" diffuse="0.2 0.2 0.22" specular="0 0 0" type="directional" />
     <body name="swarm" pos="0 0 12" mocap="true">
       <camera name="tracking" quat="0.856787 0.446015 -0.119509 -0.229575" pos="-5.73406 -9.93169 8.03007" />
     </body>
     <body name="uav_0" pos="0.05 0 12">
       <joint name="uav_0" type="free" />
-      <geom name="uav_0" size="0.2" contype="0" conaffinity="0" rgba="1 0.85 0.1 1" />
+      <geom name="uav_0" size="0.2" contype="0" conaffinity="0" rgba="1 0.85 0.1 1" material="uav" />
     </body>
     <body name="uav_1" pos="0.05 -0.3 11.4804">
       <joint name="uav_1" type="free" />
-      <geom name="uav_1" size="0.2" contype="0" conaffinity="0" rgba="1 0.85 0.1 1" />
+      <geom name="uav_1" size="0.2" contype="0" conaffinity="0" rgba="1 0.85 0.1 1" material="uav" />
     </body>
     <body name="uav_2" pos="0.05 0.3 11.4804">
       <joint name="uav_2" type="free" />
-      <geom name="uav_2" size="0.2" contype="0" conaffinity="0" rgba="1 0.85 0.1 1" />
+      <geom name="uav_2" size="0.2" contype="0" conaffinity="0" rgba="1 0.85 0.1 1" material="uav" />
     </body>
     <body name="uav_3" pos="0.05 -0.6 12">
       <joint name="uav_3" type="free" />
-      <geom name="uav_3" size="0.2" contype="0" conaffinity="0" rgba="1 0.85 0.1 1" />
+      <geom name="uav_3" size="0.2" contype="0" conaffinity="0" rgba="1 0.85 0.1 1" material="uav" />
     </body>
     <body name="uav_4" pos="0.05 0.6 12">
       <joint name="uav_4" type="free" />
-      <geom name="uav_4" size="0.2" contype="0" conaffinity="0" rgba="1 0.85 0.1 1" />
+      <geom name="uav_4" size="0.2" contype="0" conaffinity="0" rgba="1 0.85 0.1 1" material="uav" />
     </body>
   </worldbody>
   <custom>

@@ -130,6 +130,8 @@ def _add_assets(spec: mujoco.MjSpec) -> None:
                      width=300, height=300)
     grid = spec.add_material(name=names.GRID_MATERIAL, texrepeat=[0.25, 0.25], texuniform=True)
     grid.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = names.GRID_TEXTURE
+    # Little specular light, so that a UAV's colour (its status when rendered) reads true.
+    spec.add_material(name=names.UAV_MATERIAL, specular=0.1, shininess=0.2)
 
 
 def _add_world(spec: mujoco.MjSpec, route: Route) -> None:
@@ -143,10 +145,10 @@ def _add_world(spec: mujoco.MjSpec, route: Route) -> None:
                    material=names.GRID_MATERIAL, contype=0, conaffinity=0)
     world.add_light(name=names.SUN, type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
                     pos=[center[0], center[1], high[2] + 30.0], dir=[0.3, 0.2, -1.0],
-                    diffuse=[0.7, 0.7, 0.7], specular=[0.2, 0.2, 0.2], castshadow=False)
+                    diffuse=[0.45, 0.45, 0.45], specular=[0.1, 0.1, 0.1], castshadow=False)
     world.add_light(name=names.FILL_LIGHT, type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
                     pos=[center[0], center[1], high[2] + 30.0], dir=[-0.4, 0.5, -0.6],
-                    diffuse=[0.3, 0.3, 0.35], specular=[0.0, 0.0, 0.0], castshadow=False)
+                    diffuse=[0.2, 0.2, 0.22], specular=[0.0, 0.0, 0.0], castshadow=False)
     reach = np.linalg.norm(high - low) / 2
     eye = center + _view_direction() * reach / math.sin(math.radians(FOVY) / 2) * 0.85
     world.add_camera(name=names.OVERVIEW_CAMERA, pos=eye, quat=_look_at(eye, center), fovy=FOVY)
@@ -192,6 +194,7 @@ def _add_uavs(spec: mujoco.MjSpec, route: Route, num_uavs: int, config: EnvConfi
         body.add_freejoint(name=names.uav(i))
         body.add_geom(name=names.uav(i), type=mujoco.mjtGeom.mjGEOM_SPHERE,
                       size=[config.limits.d_safe / 2, 0.0, 0.0], rgba=UAV_RGBA,
+                      material=names.UAV_MATERIAL,
                       contype=0, conaffinity=0)
 
 
@@ -208,8 +211,9 @@ def build(route: Route, num_uavs: int, config: EnvConfig | None = None) -> mujoc
     spec.modelname = f"corridors_{route.spec}"
     spec.compiler.degree = False
     spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 720
-    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
-    spec.visual.headlight.diffuse = [0.4, 0.4, 0.4]
+    # Lights add up to about 1 where they all shine, so that colours do not saturate.
+    spec.visual.headlight.ambient = [0.2, 0.2, 0.2]
+    spec.visual.headlight.diffuse = [0.3, 0.3, 0.3]
     spec.visual.map.zfar = 200.0
     _add_assets(spec)
     _add_world(spec, route)

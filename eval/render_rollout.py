@@ -1,0 +1,134 @@
+"""Render one rollout of a policy to an MP4 (H.264) and a PNG still, headless.
+
+    python eval/render_rollout.py --policy scripted --route cttc --uavs 6 --out cttc.mp4
+    python eval/render_rollout.py --policy assets/policies/transrl-4.pt \\
+        --route assets/scenes/cttc.xml --mode physics --camera tracking --size 1280x720
+
+The episode is simulated first and recorded, then rendered from the recording
+(mjcorridor.render), so the video shows exactly the simulated trajectories. Prints where
+the files are and each UAV's outcome.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import imageio.v2 as imageio
+from tqdm import tqdm
+
+import mjcorridor as mjc
+from mjcorridor import names
+from mjcorridor.config import MODES
+from mjcorridor.render import (
+    FrameRenderer,
+    Recording,
+    recorded_frame,
+    replay,
+    rollout,
+    write_mp4,
+)
+
+
+@dataclass(frozen=True)
+class RenderedRollout:
+    """What main() wrote: the video, the still, and the recording they were drawn from."""
+
+    video: Path
+    still: Path
+    frames: int
+    recording: Recording
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size must look like 640x480, got {text!r}") from None
+    if width % 2 or height % 2 or not (2 <= width <= 1280 and 2 <= height <= 720):
+        raise argparse.ArgumentTypeError(
+            f"size must be even and at most 1280x720 (H.264), got {text!r}")
+    return width, height
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policy", default="scripted",
+                   help="'scripted' (the baseline controller) or a checkpoint PATH.pt")
+    p.add_argument("--route", default="cttc",
+                   help="corridor letters (cttc), a corridor count, or a scene FILE.xml")
+    p.add_argument("--uavs", type=int, default=5, help="number of UAVs")
+    p.add_argument("--mode", choices=MODES, default="kinematic")
+    p.add_argument("--camera", choices=names.CAMERAS, default=names.OVERVIEW_CAMERA)
+    p.add_argument("--size", type=_size, default=(640, 480), help="WIDTHxHEIGHT, e.g. 1280x720")
+    p.add_argument("--fps", type=float, default=10.0, help="frames (env steps) per second")
+    p.add_argument("--seed", type=int, default=0, help="seed of the route draw and the spawn")
+    p.add_argument("--max-steps", type=int, default=None,
+                   help="stop after this many steps (default: the episode limit T_max)")
+    p.add_argument("--test", action=argparse.BooleanOptionalAction, default=True,
+                   help="test-mode routes (quarter tori, longest lanes), as in evaluation")
+    p.add_argument("--stochastic", action="store_true",
+                   help="sample actions instead of the deterministic Beta mode")
+    p.add_argument("--out", type=Path, default=Path("rollout.mp4"), help="MP4 path")
+    p.add_argument("--still", type=Path, default=None,
+                   help="PNG of the middle frame (default: the MP4 path with .png)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    return p.parse_args(argv)
+
+
+def make_policy(name: str, config: mjc.EnvConfig):
+    """The scripted baseline or a trained policy loaded from a checkpoint."""
+    if name == "scripted":
+        return mjc.ScriptedPolicy(config)
+    if not Path(name).is_file():
+        raise SystemExit(f"error: policy file {name} does not exist (or use 'scripted')")
+    return mjc.load_policy(name)
+
+
+def make_batch(args: argparse.Namespace) -> mjc.CorridorBatch:
+    """A one-world batch on the requested route or scene file."""
+    scene = args.route if args.route.endswith(".xml") else None
+    route = int(args.route) if args.route.isdigit() else args.route
+    return mjc.CorridorBatch(num_worlds=1, num_uavs=args.uavs, route="c" if scene else route,
+                             mode=args.mode, seed=args.seed, test=args.test, scene=scene)
+
+
+def outcome_table(recording: Recording, dt: float) -> str:
+    """One line per UAV: name, final status and travel time (arrived UAVs only)."""
+    lines = [f"{'uav':<8}{'status':<10}travel time"]
+    for i, status in enumerate(recording.status[-1]):
+        name = mjc.STATUS_NAMES[int(status)]
+        travel = f"{recording.flight_steps[i] * dt:g}" if status == mjc.ARRIVED else "-"
+        lines.append(f"{names.uav(i):<8}{name:<10}{travel}")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> RenderedRollout:
+    args = parse_args(argv)
+    batch = make_batch(args)
+    policy = make_policy(args.policy, batch.config)
+    recording = rollout(batch, policy, seed=args.seed, max_steps=args.max_steps,
+                        deterministic=not args.stochastic, progress=not args.quiet)
+    still_path = args.still or args.out.with_suffix(".png")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    still_index = recording.steps // 2
+    width, height = args.size
+    with FrameRenderer(recording.route, args.uavs, batch.config, width, height,
+                       args.camera) as renderer:
+        frames = tqdm(replay(recording, renderer), total=recording.steps + 1, desc="render",
+                      unit="frame", disable=args.quiet)
+        count = write_mp4(frames, args.out, args.fps)
+        imageio.imwrite(still_path, recorded_frame(recording, renderer, still_index))
+    print(f"wrote {args.out} ({count} frames, {width}x{height}, {args.fps:g} fps, "
+          f"{args.camera} camera) and {still_path} (step {still_index})")
+    print(f"route '{recording.route.spec}', {args.mode} mode, {recording.steps} steps")
+    print(outcome_table(recording, batch.config.limits.dt))
+    return RenderedRollout(args.out, still_path, count, recording)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -1,0 +1,299 @@
+"""Headless rendering of corridor rollouts with ``mujoco.Renderer`` (imported lazily).
+
+Rollouts are recorded first (``rollout`` / ``Recorder``: positions and status per step) and
+rendered afterwards (``replay``) by writing the UAV positions into the qpos of the visual
+scene of ``mjcorridor.scene`` and calling ``mj_forward``, so rendering never touches the
+simulation. ``FrameRenderer`` draws one frame from positions and statuses; the env's
+``render_mode="rgb_array"`` uses it directly.
+
+GL backend: when ``MUJOCO_GL`` is not set, EGL is tried first and OSMesa second, each in a
+subprocess (a failed GL start cannot be undone inside one process); the first that works
+is exported as ``MUJOCO_GL``. If none works, ``GLBackendError`` names the packages to install.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import os
+import subprocess
+import sys
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import names
+from .batch import ARRIVED, BREACHED, COLLIDED, FLYING, TIMEOUT, CorridorBatch
+from .config import EnvConfig
+from .routes import Route
+
+GL_BACKENDS = ("egl", "osmesa")
+GL_PACKAGES = {"egl": "libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0", "osmesa": "libosmesa6"}
+STATUS_RGBA = {FLYING: (1.0, 0.85, 0.1, 1.0), ARRIVED: (0.2, 0.85, 0.3, 1.0),
+               COLLIDED: (0.95, 0.15, 0.1, 1.0), BREACHED: (1.0, 0.45, 0.0, 1.0),
+               TIMEOUT: (0.55, 0.55, 0.55, 1.0)}
+"""UAV colour (rgba) by status: flying yellow, arrived green, collided red, breached orange,
+timeout grey."""
+TRAIL_STEPS = 15
+TRAIL_WIDTH = 0.06
+HALO_SCALE, HALO_ALPHA = 4.0, 0.3
+"""In the overview, each UAV also gets a translucent halo HALO_SCALE times its radius, so
+that UAVs a few pixels wide stay visible."""
+_PROBE = ("import mujoco; r = mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), "
+          "8, 8); r.render(); r.close()")
+
+
+class GLBackendError(RuntimeError):
+    """No usable OpenGL backend for off-screen rendering."""
+
+
+def _install_hint() -> str:
+    return (f"install the EGL packages (apt-get install {GL_PACKAGES['egl']}) or OSMesa "
+            f"(apt-get install {GL_PACKAGES['osmesa']})")
+
+
+def _probe(backend: str) -> str | None:
+    """None if a renderer starts with MUJOCO_GL=backend in a fresh process, else why not."""
+    env = {**os.environ, "MUJOCO_GL": backend}
+    try:
+        done = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True,
+                              text=True, timeout=120)
+    except subprocess.TimeoutExpired:
+        return "timed out"
+    if done.returncode == 0:
+        return None
+    lines = done.stderr.strip().splitlines()
+    return lines[-1] if lines else f"exit status {done.returncode}"
+
+
+@functools.cache
+def gl_backend() -> str:
+    """The GL backend to render with: the user's MUJOCO_GL, else the first of egl, osmesa
+    that works (exported as MUJOCO_GL). Raises GLBackendError naming the packages."""
+    chosen = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if not chosen:
+        errors = {}
+        for backend in GL_BACKENDS:
+            errors[backend] = _probe(backend)
+            if errors[backend] is None:
+                chosen = backend
+                break
+        else:
+            tried = "; ".join(f"MUJOCO_GL={b}: {e}" for b, e in errors.items())
+            raise GLBackendError(f"no OpenGL backend for off-screen rendering works ({tried}); "
+                                 f"{_install_hint()}")
+        os.environ["MUJOCO_GL"] = chosen
+    if "mujoco" in sys.modules:
+        # mujoco picked its GL context class from MUJOCO_GL when it was imported.
+        from mujoco.rendering.classic import gl_context
+        if getattr(gl_context, "_MUJOCO_GL", chosen) != chosen:
+            importlib.reload(gl_context)
+    return chosen
+
+
+class FrameRenderer:
+    """Renders frames of N UAVs on a route's scene, from positions and statuses.
+
+    width x height: image size in pixels (at most 1280 x 720). camera: "overview" (the
+    whole route) or "tracking" (follows the centroid of the flying UAVs).
+    Call ``close()`` (or use it as a context manager) to free the GL context.
+    """
+
+    def __init__(self, route: Route, num_uavs: int, config: EnvConfig | None = None,
+                 width: int = 640, height: int = 480, camera: str = names.OVERVIEW_CAMERA):
+        if camera not in names.CAMERAS:
+            raise ValueError(f"camera must be one of {names.CAMERAS}, got {camera!r}")
+        for value, name, top in ((width, "width", 1280), (height, "height", 720)):
+            if not isinstance(value, int | np.integer) or not 1 <= value <= top:
+                raise ValueError(f"{name} must be an integer in [1, {top}], got {value!r}")
+        self.num_uavs, self.config = int(num_uavs), config or EnvConfig()
+        self.width, self.height, self.camera = int(width), int(height), camera
+        self._renderer = None
+        self._load(route)
+
+    def _load(self, route: Route) -> None:
+        backend = gl_backend()
+        import mujoco
+
+        from .scene import build
+        self.route = route
+        self.model = build(route, self.num_uavs, self.config).compile()
+        self.data = mujoco.MjData(self.model)
+        uavs = [names.uav(i) for i in range(self.num_uavs)]
+        self._qpos = np.array([self.model.joint(u).qposadr[0] for u in uavs])
+        self._geoms = np.array([self.model.geom(u).id for u in uavs])
+        self._mocap = self.model.body(names.SWARM_BODY).mocapid[0]
+        try:
+            self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+        except Exception as err:  # each GL backend fails in its own way
+            raise GLBackendError(f"MUJOCO_GL={backend} cannot render ({type(err).__name__}: "
+                                 f"{str(err).strip().splitlines()[0] if str(err) else ''}); "
+                                 f"{_install_hint()}, or set MUJOCO_GL to a backend that "
+                                 "works") from err
+
+    def frame(self, positions: np.ndarray, status: np.ndarray, trail: np.ndarray | None = None,
+              route: Route | None = None) -> np.ndarray:
+        """An RGB image (height, width, 3) uint8.
+
+        positions: (N, 3) world positions; status: (N,) FLYING ... TIMEOUT (colours);
+        trail: optional (L, N, 3) earlier positions, oldest first, drawn as fading lines;
+        route: the route to show, when it may have changed since the last frame (a new
+        episode); the scene is rebuilt only if it is a different Route object.
+        """
+        if self._renderer is None:
+            raise RuntimeError("FrameRenderer is closed")
+        if route is not None and route is not self.route:
+            self.close()
+            self._load(route)
+        import mujoco
+        positions = np.asarray(positions, dtype=np.float64)
+        status = np.asarray(status)
+        if positions.shape != (self.num_uavs, 3) or status.shape != (self.num_uavs,):
+            raise ValueError(f"positions must be ({self.num_uavs}, 3) and status "
+                             f"({self.num_uavs},), got {positions.shape} and {status.shape}")
+        self.data.qpos[self._qpos[:, None] + np.arange(3)] = positions
+        self.data.qpos[self._qpos[:, None] + np.arange(3, 7)] = (1.0, 0.0, 0.0, 0.0)
+        rgba = np.array([STATUS_RGBA[int(s)] for s in status])
+        self.model.geom_rgba[self._geoms] = rgba
+        flying = status == FLYING
+        self.data.mocap_pos[self._mocap] = positions[flying if flying.any() else slice(None)
+                                                     ].mean(axis=0)
+        mujoco.mj_forward(self.model, self.data)
+        self._renderer.update_scene(self.data, self.camera)
+        if self.camera == names.OVERVIEW_CAMERA:
+            self._add_halos(positions, rgba)
+        if trail is not None and len(trail):
+            self._add_trail(np.concatenate([np.asarray(trail, dtype=np.float64),
+                                            positions[None]]), rgba)
+        return self._renderer.render()
+
+    def _add_halos(self, positions: np.ndarray, rgba: np.ndarray) -> None:
+        import mujoco
+        scene = self._renderer.scene
+        radius = HALO_SCALE * self.config.limits.d_safe / 2
+        for i in range(min(self.num_uavs, scene.maxgeom - scene.ngeom)):
+            color = np.array([*rgba[i, :3], HALO_ALPHA], dtype=np.float32)
+            mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
+                                np.full(3, radius), positions[i], np.eye(3).ravel(), color)
+            scene.ngeom += 1
+
+    def _add_trail(self, path: np.ndarray, rgba: np.ndarray) -> None:
+        """Capsules between consecutive points of path (L+1, N, 3), fading towards the past."""
+        import mujoco
+        scene = self._renderer.scene
+        steps = len(path) - 1
+        for t in range(steps):
+            for i in range(self.num_uavs):
+                a, b = path[t, i], path[t + 1, i]
+                if scene.ngeom >= scene.maxgeom or np.linalg.norm(b - a) < 1e-9:
+                    continue
+                color = rgba[i].copy()
+                color[3] = 0.8 * (t + 1) / steps
+                geom = scene.geoms[scene.ngeom]
+                mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3),
+                                    np.zeros(3), np.eye(3).ravel(), color.astype(np.float32))
+                mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, TRAIL_WIDTH, a, b)
+                scene.ngeom += 1
+
+    def close(self) -> None:
+        """Free the renderer and its GL context (idempotent)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self) -> FrameRenderer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+# ------------------------------------------------------------------ record, then replay
+
+
+@dataclass(frozen=True)
+class Recording:
+    """One world's episode: the state after reset and after every step.
+
+    positions: (T+1, N, 3) world positions; status: (T+1, N) int8; flight_steps: (N,)
+    steps each UAV flew (its travel time in steps once it arrived).
+    """
+
+    route: Route
+    positions: np.ndarray
+    status: np.ndarray
+    flight_steps: np.ndarray
+
+    @property
+    def steps(self) -> int:
+        return len(self.positions) - 1
+
+
+class Recorder:
+    """Copies one world's state out of a CorridorBatch each time ``record()`` is called."""
+
+    def __init__(self, batch: CorridorBatch, world: int = 0):
+        self.batch, self.world = batch, world
+        self._positions: list[np.ndarray] = []
+        self._status: list[np.ndarray] = []
+
+    def record(self) -> None:
+        self._positions.append(self.batch.positions[self.world].copy())
+        self._status.append(self.batch.status[self.world].copy())
+
+    def recording(self) -> Recording:
+        return Recording(self.batch.routes[self.world], np.stack(self._positions),
+                         np.stack(self._status), self.batch.flight_steps[self.world].copy())
+
+
+def rollout(batch: CorridorBatch, policy, seed: int | None = None, max_steps: int | None = None,
+            deterministic: bool = True, progress: bool = False) -> Recording:
+    """Run one episode of `batch` (auto_reset off) with `policy` and record world 0.
+
+    policy: has ``act(obs, deterministic) -> actions (B, N, 3)``. Stops when every UAV of
+    world 0 has ended or after `max_steps` steps (default Limits.t_max).
+    """
+    if batch.auto_reset:
+        raise ValueError("rollout needs a CorridorBatch with auto_reset=False")
+    from tqdm import tqdm
+    max_steps = batch.config.limits.t_max if max_steps is None else max_steps
+    obs, _ = batch.reset(seed)
+    recorder = Recorder(batch)
+    recorder.record()
+    with tqdm(total=max_steps, desc="rollout", unit="step", disable=not progress) as bar:
+        for _ in range(max_steps):
+            if not (batch.status[0] == FLYING).any():
+                break
+            obs, *_ = batch.step(policy.act(obs, deterministic))
+            recorder.record()
+            bar.update()
+    return recorder.recording()
+
+
+def recorded_frame(recording: Recording, renderer: FrameRenderer, t: int,
+                   trail: int = TRAIL_STEPS) -> np.ndarray:
+    """The frame (H, W, 3) uint8 of recorded state t, with the last `trail` steps as trails."""
+    return renderer.frame(recording.positions[t], recording.status[t],
+                          recording.positions[max(0, t - trail):t], recording.route)
+
+
+def replay(recording: Recording, renderer: FrameRenderer,
+           trail: int = TRAIL_STEPS) -> Iterator[np.ndarray]:
+    """Frames (H, W, 3) uint8 of every recorded state, in order."""
+    for t in range(recording.steps + 1):
+        yield recorded_frame(recording, renderer, t, trail)
+
+
+def write_mp4(frames: Iterable[np.ndarray], path: str | Path, fps: float = 10.0) -> int:
+    """Encode frames as H.264 MP4 (imageio-ffmpeg). Width and height must be even.
+    Returns the number of frames written."""
+    import imageio.v2 as imageio
+    count = 0
+    with imageio.get_writer(str(path), fps=fps, codec="libx264", macro_block_size=2,
+                            pixelformat="yuv420p") as writer:
+        for frame in frames:
+            writer.append_data(frame)
+            count += 1
+    return count

@@ -1,0 +1,153 @@
+"""Headless rendering: frames, colours, MP4 output, GL backend errors, and that rendering
+never changes the simulation."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import subprocess
+import sys
+
+import imageio.v2 as imageio
+import numpy as np
+import pytest
+
+from eval.render_rollout import main as render_rollout
+from mjcorridor import ARRIVED, BREACHED, COLLIDED, FLYING, TIMEOUT, CorridorBatch, names
+from mjcorridor.policies import ScriptedPolicy
+from mjcorridor.render import GL_PACKAGES, STATUS_RGBA, FrameRenderer, replay, rollout
+
+HAS_PHYSICS = importlib.util.find_spec("mjcorridor.physics") is not None
+MODES = ["kinematic", pytest.param("physics", marks=pytest.mark.skipif(
+    not HAS_PHYSICS, reason="mjcorridor.physics is not written yet"))]
+
+
+def _batch(mode="kinematic", uavs=4):
+    return CorridorBatch(num_worlds=1, num_uavs=uavs, route="cttc", mode=mode, seed=3, test=True)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_replayed_frames_have_the_right_shape_and_change_while_uavs_move(mode):
+    batch = _batch(mode)
+    recording = rollout(batch, ScriptedPolicy(batch.config), seed=3, max_steps=16)
+    with FrameRenderer(recording.route, 4, batch.config, 320, 240) as renderer:
+        frames = np.stack(list(replay(recording, renderer)))
+    assert frames.shape == (17, 240, 320, 3) and frames.dtype == np.uint8
+    assert frames.std(axis=0).max() > 0
+    moved = np.abs(np.diff(recording.positions, axis=0)).max(axis=(1, 2)) > 0.5
+    assert moved.sum() >= 8
+    changed = np.abs(np.diff(frames.astype(int), axis=0)).max(axis=(1, 2, 3)) > 0
+    assert np.all(changed[moved])
+
+
+def _centre_pixel(status: int) -> np.ndarray:
+    """Centre pixel of a tracking view of one UAV above the first lane (no tube tints it)."""
+    batch = _batch(uavs=1)
+    batch.reset(seed=0)
+    above = batch.routes[0].corridors[0].centerline(np.array([0.5])) + [0.0, 0.0, 5.0]
+    with FrameRenderer(batch.routes[0], 1, batch.config, 320, 240, "tracking") as renderer:
+        frame = renderer.frame(above, np.array([status]))
+    return frame[120, 160].astype(int)
+
+
+def test_each_uav_is_drawn_in_the_colour_of_its_status():
+    palette = {s: np.array(c[:3]) / max(c[:3]) for s, c in STATUS_RGBA.items()}
+    for status in (FLYING, ARRIVED, COLLIDED, BREACHED, TIMEOUT):
+        pixel = _centre_pixel(status)
+        seen = pixel / pixel.max()
+        nearest = min(palette, key=lambda s: np.linalg.norm(palette[s] - seen))
+        assert nearest == status, (status, pixel)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_rendering_does_not_change_the_simulation(mode):
+    def run(render: bool):
+        batch = _batch(mode)
+        policy = ScriptedPolicy(batch.config)
+        obs, _ = batch.reset(seed=5)
+        renderer = FrameRenderer(batch.routes[0], 4, batch.config, 160, 120) if render else None
+        positions, status = [batch.positions.copy()], [batch.status.copy()]
+        for _ in range(25):
+            obs, *_ = batch.step(policy.act(obs))
+            if renderer is not None:
+                renderer.frame(batch.positions[0], batch.status[0], np.stack(positions)[-5:, 0],
+                               batch.routes[0])
+            positions.append(batch.positions.copy())
+            status.append(batch.status.copy())
+        if renderer is not None:
+            renderer.close()
+        return np.stack(positions), np.stack(status)
+
+    plain, rendered = run(False), run(True)
+    assert np.array_equal(plain[0], rendered[0]) and np.array_equal(plain[1], rendered[1])
+
+
+def test_render_rollout_writes_one_mp4_frame_per_recorded_state(tmp_path, capsys):
+    out = tmp_path / "clip.mp4"
+    result = render_rollout(["--policy", "scripted", "--route", "cttc", "--uavs", "3",
+                             "--size", "160x120", "--max-steps", "20", "--fps", "8",
+                             "--out", str(out), "--quiet"])
+    assert result.frames == result.recording.steps + 1 == 21
+    with imageio.get_reader(str(out)) as reader:
+        frames = [f for f in reader]
+        assert reader.get_meta_data()["fps"] == pytest.approx(8)
+    assert len(frames) == 21 and frames[0].shape == (120, 160, 3)
+    assert imageio.imread(result.still).shape == (120, 160, 3)
+    printed = capsys.readouterr().out
+    assert str(out) in printed and all(names.uav(i) in printed for i in range(3))
+
+
+def test_render_rollout_runs_on_a_scene_file(tmp_path):
+    from mjcorridor import scene
+    path = scene.save(scene.load_route("assets/scenes/six.xml"), 2, tmp_path / "six.xml")
+    result = render_rollout(["--route", str(path), "--uavs", "2", "--size", "160x120",
+                             "--max-steps", "3", "--camera", "tracking", "--out",
+                             str(tmp_path / "six.mp4"), "--quiet"])
+    assert result.recording.route.spec == "cttctc" and result.frames == 4
+
+
+def test_bad_renderer_arguments_are_refused():
+    batch = _batch(uavs=2)
+    batch.reset(seed=0)
+    with pytest.raises(ValueError, match="camera"):
+        FrameRenderer(batch.routes[0], 2, camera="side")
+    with pytest.raises(ValueError, match="width"):
+        FrameRenderer(batch.routes[0], 2, width=4000)
+    with FrameRenderer(batch.routes[0], 2, width=64, height=48) as renderer, \
+            pytest.raises(ValueError, match=r"positions must be \(2, 3\)"):
+        renderer.frame(np.zeros((3, 3)), np.zeros(3))
+
+
+SNIPPET = """
+import mjcorridor.scene  # imports mujoco before any GL backend is chosen
+import numpy as np, os
+from mjcorridor import CorridorBatch
+from mjcorridor.render import FrameRenderer, GLBackendError
+b = CorridorBatch(1, 1, "c", seed=0); b.reset()
+try:
+    with FrameRenderer(b.routes[0], 1, width=32, height=24) as r:
+        print("OK", os.environ["MUJOCO_GL"], r.frame(b.positions[0], b.status[0]).shape)
+except GLBackendError as err:
+    print("ERROR", err)
+"""
+
+
+def _run_snippet(**env):
+    clean = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    done = subprocess.run([sys.executable, "-c", SNIPPET], env={**clean, **env},
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip()
+
+
+@pytest.mark.parametrize("env", [{"PYOPENGL_PLATFORM": "bogus"},
+                                 {"MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "bogus"}])
+def test_unusable_gl_backend_error_names_the_packages(env):
+    out = _run_snippet(**env)
+    assert out.startswith("ERROR") and len(out.splitlines()) == 1
+    assert GL_PACKAGES["egl"] in out and GL_PACKAGES["osmesa"] in out
+
+
+def test_gl_backend_is_chosen_automatically_after_mujoco_was_imported():
+    out = _run_snippet()
+    assert out.split()[:2] in (["OK", "egl"], ["OK", "osmesa"]) and out.endswith("(24, 32, 3)")
