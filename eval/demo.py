@@ -1,5 +1,6 @@
 """The main job: evaluate the shipped TransRL-4 policy (or the scripted baseline when no
-policy is shipped) on the paper's route cttc and print the per-UAV outcome rates.
+policy is shipped) on the paper's route cttc, print the per-UAV outcome rates, then
+render one episode headless to an MP4 and a PNG still and print each UAV's outcome.
 
     python -m eval.demo [--uavs 7] [--episodes 500] [--policy auto|scripted|PATH.pt]
 """
@@ -11,20 +12,22 @@ import time
 from pathlib import Path
 
 import mjcorridor as mjc
+from eval import render_rollout
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "assets" / "policies" / "transrl-4.pt"
 
 
-def pick_policy(name: str):
-    """(policy, label) for 'auto' (shipped TransRL-4 if present), 'scripted' or a path."""
+def pick_policy(name: str) -> tuple[object, str, str]:
+    """(policy, label, source) for 'auto' (shipped TransRL-4 if present), 'scripted' or a
+    path; source is what eval/render_rollout.py's --policy takes."""
     if name == "scripted" or (name == "auto" and not SHIPPED.exists()):
-        return mjc.ScriptedPolicy(), "scripted baseline"
+        return mjc.ScriptedPolicy(), "scripted baseline", "scripted"
     path = SHIPPED if name == "auto" else Path(name)
     if not path.exists():
         raise SystemExit(f"error: policy file {path} does not exist")
-    return mjc.load_policy(path), str(path.relative_to(ROOT) if path.is_relative_to(ROOT)
-                                      else path)
+    label = str(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path)
+    return mjc.load_policy(path), label, str(path)
 
 
 def rates_table(result: mjc.EvalResult) -> str:
@@ -46,8 +49,12 @@ def main(argv: list[str] | None = None) -> mjc.EvalResult:
     parser.add_argument("--episodes", type=int, default=500, help="test-mode episodes")
     parser.add_argument("--mode", choices=mjc.config.MODES, default="kinematic")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--video", type=Path, default=ROOT / "out" / "demo.mp4",
+                        help="where the rendered episode goes (a PNG still is written beside)")
+    parser.add_argument("--size", default="640x480", help="video frame size")
+    parser.add_argument("--no-video", action="store_true", help="skip rendering")
     args = parser.parse_args(argv)
-    policy, label = pick_policy(args.policy)
+    policy, label, source = pick_policy(args.policy)
     scene = args.route if args.route.endswith(".xml") else None
     start = time.perf_counter()
     result = mjc.evaluate(policy, route=args.route if scene is None else "cttc",
@@ -56,6 +63,11 @@ def main(argv: list[str] | None = None) -> mjc.EvalResult:
     print(f"\n{label} on {result.route}, {args.uavs} UAVs, {args.episodes} test episodes, "
           f"{args.mode} mode ({time.perf_counter() - start:.1f} s)\n")
     print(rates_table(result))
+    if not args.no_video:
+        print(f"\nrendering one episode (seed {args.seed}):")
+        render_rollout.main(["--policy", source, "--route", args.route, "--uavs",
+                             str(args.uavs), "--mode", args.mode, "--seed", str(args.seed),
+                             "--size", args.size, "--out", str(args.video)])
     return result
 
 
