@@ -7,13 +7,23 @@ import importlib.util
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import imageio.v2 as imageio
 import numpy as np
 import pytest
 
 from eval.render_rollout import main as render_rollout
-from mjcorridor import ARRIVED, BREACHED, COLLIDED, FLYING, TIMEOUT, CorridorBatch, names
+from mjcorridor import (
+    ARRIVED,
+    BREACHED,
+    COLLIDED,
+    FLYING,
+    STATUS_NAMES,
+    TIMEOUT,
+    CorridorBatch,
+    names,
+)
 from mjcorridor.policies import ScriptedPolicy
 from mjcorridor.render import GL_PACKAGES, STATUS_RGBA, FrameRenderer, replay, rollout
 
@@ -90,16 +100,23 @@ def test_render_rollout_writes_one_mp4_frame_per_recorded_state(tmp_path, capsys
     assert result.frames == result.recording.steps + 1 == 21
     with imageio.get_reader(str(out)) as reader:
         frames = [f for f in reader]
-        assert reader.get_meta_data()["fps"] == pytest.approx(8)
+        meta = reader.get_meta_data()
+    assert meta["codec"] == "h264" and meta["fps"] == pytest.approx(8)
     assert len(frames) == 21 and frames[0].shape == (120, 160, 3)
     assert imageio.imread(result.still).shape == (120, 160, 3)
     printed = capsys.readouterr().out
-    assert str(out) in printed and all(names.uav(i) in printed for i in range(3))
+    assert str(out) in printed and str(result.still) in printed
+    rows = {line.split()[0]: line.split()[1:] for line in printed.splitlines()
+            if line.startswith("uav_")}
+    for i, status in enumerate(result.recording.status[-1]):
+        travel = result.recording.flight_steps[i] if status == ARRIVED else "-"
+        assert rows[names.uav(i)] == [STATUS_NAMES[status], str(travel)]
 
 
 def test_render_rollout_runs_on_a_scene_file(tmp_path):
     from mjcorridor import scene
-    path = scene.save(scene.load_route("assets/scenes/six.xml"), 2, tmp_path / "six.xml")
+    six = Path(__file__).resolve().parents[1] / "assets" / "scenes" / "six.xml"
+    path = scene.save(scene.load_route(six), 2, tmp_path / "six.xml")
     result = render_rollout(["--route", str(path), "--uavs", "2", "--size", "160x120",
                              "--max-steps", "3", "--camera", "tracking", "--out",
                              str(tmp_path / "six.mp4"), "--quiet"])
