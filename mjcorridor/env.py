@@ -115,7 +115,8 @@ class CorridorParallelEnv(ParallelEnv):
             width, height = self.render_size
             self._renderer = FrameRenderer(self.batch.routes[0], self.batch.num_uavs,
                                            self.batch.config, width, height, self.camera)
-        return self._renderer.frame(self.batch.positions[0], self.batch.status[0])
+        return self._renderer.frame(self.batch.positions[0], self.batch.status[0],
+                                    route=self.batch.routes[0])
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -32,6 +32,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from . import names
 from .config import EnvConfig, Limits, PhysicsConfig
 from .geometry import FloatArray
 from .kinematics import commanded_acceleration
@@ -48,11 +49,6 @@ PARK_DEPTH = 1.0e4
 PARK_PITCH = 10.0
 """Distance between the parking spots of UAV i and i+1 along world x."""
 STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
-
-
-def uav_name(i: int) -> str:
-    """Name of UAV i's body, free joint and geom."""
-    return f"uav_{i}"
 
 
 def actuator_name(i: int, axis: int) -> str:
@@ -94,15 +90,15 @@ def uav_spec(num_uavs: int, physics: PhysicsConfig, limits: Limits) -> mujoco.Mj
     opt.wind = list(physics.wind)
     radius, force = 0.5 * limits.d_safe, physics.mass * limits.a_max
     for i, spot in enumerate(parking_spots(num_uavs)):
-        body = spec.worldbody.add_body(name=uav_name(i), pos=spot.tolist(), gravcomp=1.0)
-        body.add_freejoint(name=uav_name(i))
-        body.add_geom(name=uav_name(i), type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        body = spec.worldbody.add_body(name=names.uav(i), pos=spot.tolist(), gravcomp=1.0)
+        body.add_freejoint(name=names.uav(i))
+        body.add_geom(name=names.uav(i), type=mujoco.mjtGeom.mjGEOM_SPHERE,
                       size=[radius, 0.0, 0.0], mass=physics.mass,
                       margin=-limits.d_safe, gap=limits.d_safe)
         for axis in range(3):
             actuator = spec.add_actuator(
                 name=actuator_name(i, axis), trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                target=uav_name(i),
+                target=names.uav(i),
                 gear=[float(axis == k) for k in range(3)] + [0.0, 0.0, 0.0],
                 ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE, ctrlrange=[-force, force])
             if physics.lag > 0:
@@ -112,8 +108,8 @@ def uav_spec(num_uavs: int, physics: PhysicsConfig, limits: Limits) -> mujoco.Mj
     for i in range(num_uavs):
         for j in range(i + 1, num_uavs):
             spec.add_sensor(name=contact_sensor_name(i, j), type=mujoco.mjtSensor.mjSENS_CONTACT,
-                            objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=uav_name(i),
-                            reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=uav_name(j),
+                            objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=names.uav(i),
+                            reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=names.uav(j),
                             intprm=found_only)
     return spec
 

@@ -100,3 +100,15 @@ def test_wrong_batch_action_shape_is_refused():
     batch.reset()
     with pytest.raises(ValueError, match=r"shape \(2, 3, 3\)"):
         batch.step(np.zeros((2, 3)))
+
+
+def test_rgb_array_render_follows_the_route_of_each_episode():
+    env = mjc.parallel_env(route=4, num_uavs=3, seed=0, render_mode="rgb_array",
+                           render_size=(160, 120))
+    env.reset()
+    first = env.render()
+    assert first.shape == (120, 160, 3) and first.dtype == np.uint8
+    env.reset()                                  # a new random route
+    second = env.render()
+    env.close()
+    assert not np.array_equal(first, second)
