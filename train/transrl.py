@@ -56,6 +56,9 @@ class Args:
     """where the network runs (cpu or cuda); rollouts always run on numpy"""
     total_steps: int = 3_000_000
     """training length in env steps (one step of one world = the paper's time step)"""
+    max_minutes: float = 0.0
+    """also stop after this many minutes of wall-clock time (0 = no limit); the final
+    checkpoint and Fig. 3 are written either way"""
     num_worlds: int = 64
     """worlds simulated at once"""
     num_uavs: int = 5
@@ -68,6 +71,9 @@ class Args:
     """transitions per gradient step"""
     lr: float = 1e-3
     """Adam learning rate (one optimiser for the shared actor-critic)"""
+    anneal_lr: bool = False
+    """decay the learning rate linearly to zero at total_steps (or at max_minutes, whichever
+    comes first)"""
     gamma: float = 0.99
     """discount factor"""
     gae_lambda: float = 0.95
@@ -109,16 +115,17 @@ class Args:
     checkpoint_every: int = 50
     """write checkpoints/update_XXXXXX.pt every this many updates (0 = only the last)"""
     resume: str | None = None
-    """checkpoint to continue from (its hyperparameters are kept; only total_steps, out,
-    checkpoint_every, device, threads and progress are taken from these Args)"""
+    """checkpoint to continue from (its hyperparameters are kept; only total_steps,
+    max_minutes, out, checkpoint_every, device, threads, progress and tensorboard are taken
+    from these Args)"""
     progress: bool = True
     """show a tqdm progress bar"""
     tensorboard: bool = True
     """write TensorBoard events to out/"""
 
 
-RESUME_OVERRIDES = ("total_steps", "out", "checkpoint_every", "device", "threads", "progress",
-                    "tensorboard", "resume")
+RESUME_OVERRIDES = ("total_steps", "max_minutes", "out", "checkpoint_every", "device",
+                    "threads", "progress", "tensorboard", "resume")
 
 
 @dataclass
@@ -226,12 +233,16 @@ class Trainer:
         self.batch.difficulty = self.curriculum.zeta
 
     # ------------------------------------------------------------------ update
-    def update(self, buf: Rollout) -> dict[str, float]:
+    def update(self, buf: Rollout, progress: float) -> dict[str, float]:
+        """One PPO update on buf; progress in [0, 1] is how much of the run is done."""
         a = self.args
         adv, ret = compute_gae(buf.rewards, buf.values, buf.active, buf.terminated,
                                buf.truncated, buf.final_values, buf.next_values, a.gamma,
                                a.gae_lambda)
         idx = np.flatnonzero(buf.active.reshape(-1))
+        if a.anneal_lr:
+            for group in self.opt.param_groups:
+                group["lr"] = a.lr * max(1.0 - progress, 0.0)
 
         def flat(x: np.ndarray) -> torch.Tensor:
             x = torch.as_tensor(x.reshape(-1, *x.shape[3:])[idx], device=self.device)
@@ -339,8 +350,14 @@ def check_args(args: Args) -> None:
                  "epochs", "minibatch_size", "threads", "promote_window"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    if args.device.split(":")[0] not in ("cpu", "cuda"):
+        raise ValueError(f"--device must be cpu or cuda, got {args.device!r}")
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError("--device cuda was asked for but torch sees no CUDA device")
     if not 0.0 < args.zeta_start <= 1.0:
         raise ValueError(f"--zeta-start must be in (0, 1], got {args.zeta_start}")
+    if args.max_minutes < 0:
+        raise ValueError(f"--max-minutes must be >= 0, got {args.max_minutes}")
     if args.checkpoint_every < 0:
         raise ValueError(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
 
@@ -360,14 +377,27 @@ def main(args: Args) -> dict:
     trainer = Trainer(args, env_config)
     if ckpt is not None:
         trainer.restore(ckpt)
+    return train(trainer, out)
+
+
+def train(trainer: Trainer, out: Path) -> dict:
+    """Rollout -> update -> log -> checkpoint until total_steps or max_minutes."""
+    args = trainer.args
+    start = (trainer.updates, trainer.transitions)  # this process's share is measured
     logger = Logger(out, args.tensorboard)
     bar = tqdm(total=args.total_steps, initial=trainer.global_step, disable=not args.progress,
                unit="step", dynamic_ncols=True)
-    while trainer.global_step < args.total_steps:
+    began, deadline = time.perf_counter(), 60.0 * args.max_minutes
+
+    def progress() -> float:
+        by_time = (time.perf_counter() - began) / deadline if deadline else 0.0
+        return max(trainer.global_step / args.total_steps, by_time)
+
+    while (done := progress()) < 1.0:
         t0 = time.perf_counter()
         buf = trainer.collect()
         t1 = time.perf_counter()
-        stats = trainer.update(buf)
+        stats = trainer.update(buf, done)
         times = (t1 - t0, time.perf_counter() - t1)
         trainer.time_collect += times[0]
         trainer.time_update += times[1]
@@ -384,20 +414,23 @@ def main(args: Args) -> dict:
     final = save_checkpoint(out / "checkpoints" / "final.pt", trainer.state())
     if logger.path.exists():
         plot_fig3(logger.path, out / "fig3.png", f"TransRL-{args.corridors}")
-    return _benchmark(trainer, final)
+    return _benchmark(trainer, final, start)
 
 
-def _benchmark(trainer: Trainer, final: Path) -> dict:
+def _benchmark(trainer: Trainer, final: Path, start: tuple[int, int]) -> dict:
     a = trainer.args
     spent = trainer.time_collect + trainer.time_update
-    steps = trainer.updates * a.rollout_steps * a.num_worlds  # this process's share
+    steps = (trainer.updates - start[0]) * a.rollout_steps * a.num_worlds
+    transitions = trainer.transitions - start[1]
     result = {"checkpoint": str(final), "zeta": trainer.curriculum.zeta,
               "updates": trainer.updates, "global_step": trainer.global_step,
               "window_arrival": (float(np.mean(trainer.curriculum.window))
                                  if trainer.curriculum.window else float("nan")),
               "env_steps_per_s": steps / spent if spent else float("nan"),
+              "transitions_per_s": transitions / spent if spent else float("nan"),
               "collect_fraction": trainer.time_collect / spent if spent else float("nan")}
-    print(f"benchmark: {result['env_steps_per_s']:.0f} env steps/s over {spent:.0f} s "
+    print(f"benchmark: {result['env_steps_per_s']:.0f} env steps/s "
+          f"({result['transitions_per_s']:.0f} UAV transitions/s) over {spent:.0f} s "
           f"({a.num_worlds} worlds x {a.num_uavs} UAVs, {a.mode}, {a.device}); "
           f"collection {100 * result['collect_fraction']:.0f}% / update "
           f"{100 - 100 * result['collect_fraction']:.0f}%; zeta {result['zeta']:.1f}")

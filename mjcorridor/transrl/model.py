@@ -100,11 +100,14 @@ class TransRLNet(nn.Module):
 
     def encode(self, own: torch.Tensor, tokens: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """own (M, SELF_DIM), tokens (M, K, TOKEN_DIM), mask (M, K) -> features (M, hidden)."""
-        keep = torch.cat([torch.ones_like(mask[:, :1], dtype=torch.bool), mask.bool()], dim=1)
-        x = torch.cat([self.null.expand(len(own), 1, -1), self.h2(tokens)], dim=1)  # (M, K+1, d)
+        used = mask.bool().any(0)  # columns that are padding in every row change nothing: skip
+        tokens, mask = tokens[:, used], mask[:, used].bool()
+        null = torch.ones(len(mask), 1, dtype=torch.bool, device=mask.device)
+        keep = torch.cat([null, mask], dim=1)                                        # (M, K'+1)
+        x = torch.cat([self.null.expand(len(own), 1, -1), self.h2(tokens)], dim=1)  # (M,K'+1,d)
         for block in self.blocks:
             x = block(x, keep)
-        w = keep.unsqueeze(-1).to(x.dtype)                                           # (M, K+1, 1)
+        w = keep.unsqueeze(-1).to(x.dtype)                                          # (M,K'+1,1)
         mean = (x * w).sum(1) / w.sum(1)
         top = x.masked_fill(~keep.unsqueeze(-1), float("-inf")).amax(1)
         pooled = self.pool_norm(torch.cat([mean, top], dim=-1))                      # (M, 2d)
