@@ -9,7 +9,8 @@ The scripted baseline is a row everywhere. Per-UAV arrival rate, deterministic p
 
 Each cell (figure, model, route, N) is written on its own as JSON under OUT/cells/ (temp
 file + rename, so a cell is never half-written); a rerun skips the cells already there, so
-an interrupted sweep resumes. Cells run in parallel worker processes. The tables
+an interrupted sweep resumes. Cells run in parallel worker processes, or with
+``--ray [ADDRESS]`` as tasks on a Ray cluster (eval/ray_backend.py). The tables
 (OUT/fig{4,5,6}.csv and .md) and plots (OUT/fig{4,5,6}.png) are rebuilt from all cells.
 """
 
@@ -128,7 +129,12 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--policies", type=Path, default=POLICY_DIR,
                         help="folder holding transrl-{1,2,3,4}.pt")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
-                        help="parallel worker processes")
+                        help="parallel worker processes (with --ray alone: CPUs of the local "
+                             "Ray cluster)")
+    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                        help="run the cells as Ray tasks: alone, on a new local cluster; with "
+                             "an address (auto, host:port, ray://host:port), on that cluster "
+                             "(needs the [distributed] extra)")
     parser.add_argument("--out", type=Path, default=ROOT / "results", help="output folder")
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.workers < 1:
@@ -137,12 +143,20 @@ def main(argv: list[str] | None = None) -> Path:
     cells = plan(args.figures, models, args.episodes, args.seed)
     done = {row_key(r) for r in load_cells(args.out)} if (args.out / "cells").exists() else set()
     todo = [c for c in cells if c.key not in done]
+    where = {None: f"{args.workers} workers", "local": f"a local Ray cluster of {args.workers} "
+             "CPUs"}.get(args.ray, f"the Ray cluster at {args.ray}")
     print(f"{len(cells)} cells, {len(cells) - len(todo)} already done, {len(todo)} to run "
-          f"on {args.workers} workers")
-    if todo:
+          f"on {where}")
+    error = None
+    if todo and args.ray is None:
         run_local(todo, models, args.out, args.workers)
+    elif todo:
+        from eval.ray_backend import run_ray
+        error = run_ray(todo, models, args.out, args.workers, args.ray)
     write_figures(load_cells(args.out), args.figures, args.out)
     print(f"tables and plots in {args.out}/")
+    if error:
+        raise SystemExit(error)
     return args.out
 
 

@@ -1,0 +1,111 @@
+"""Ray backend of the sweeps: a local or existing Ray cluster runs the work as tasks.
+
+Only the driver (the process that called ``python -m eval.arrival --ray`` or
+``python -m train.sweep``) writes files; a task returns its result and never touches the
+output folder, so a task that dies or raises leaves nothing half-written. This module is
+imported only when ``--ray`` is given: the local path never imports Ray.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import asdict
+from pathlib import Path
+
+from tqdm.auto import tqdm
+
+try:
+    import ray
+except ImportError as err:  # the optional [distributed] extra
+    raise SystemExit("error: --ray needs Ray: pip install -e '.[distributed]'") from err
+
+from eval.arrival import Cell, run_cell, write_cell
+
+ROOT = Path(__file__).resolve().parents[1]
+LOCAL = "local"  # Ray's own name for "start a new cluster on this machine"
+# A task is rerun this many times when its worker process or node dies (system failure),
+# and when it raises one of RETRY_EXCEPTIONS (transient: I/O, memory); any other exception
+# is a bug or a bad input that would only fail again, so it is reported at once.
+MAX_RETRIES = 3
+RETRY_EXCEPTIONS = [OSError, MemoryError]
+TASK_OPTIONS = {"num_cpus": 1, "max_retries": MAX_RETRIES, "retry_exceptions": RETRY_EXCEPTIONS}
+
+
+@contextmanager
+def cluster(address: str, num_cpus: int) -> Iterator[None]:
+    """Connect to the Ray cluster at address (host:port, ray://host:port or auto), or start
+    a local one with num_cpus CPUs when address is LOCAL; shut Ray down on exit if this call
+    initialised it. Workers import this
+    repository from ROOT (every node needs it at that path: a shared disk or the same image).
+    An already initialised Ray (e.g. a test's cluster) is used as it is."""
+    if ray.is_initialized():
+        yield
+        return
+    runtime_env = {"env_vars": {"PYTHONPATH": os.pathsep.join(
+        p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}}
+    if address == LOCAL:
+        ray.init(num_cpus=num_cpus, include_dashboard=False, runtime_env=runtime_env)
+    else:
+        ray.init(address=address, runtime_env=runtime_env)
+    try:
+        yield
+    finally:
+        ray.shutdown()
+
+
+def describe(err: BaseException) -> str:
+    """One line for a failed task: the original exception when the task raised."""
+    cause = err.cause if isinstance(err, ray.exceptions.RayTaskError) and err.cause else err
+    text = str(cause).strip().splitlines()
+    return f"{type(cause).__name__}: {text[-1] if text else ''}".rstrip(": ")
+
+
+def gather(tasks: dict, on_result: Callable[[object, object], None], desc: str,
+           unit: str) -> dict[object, str]:
+    """Wait for every task {ObjectRef: label}; call on_result(label, value) as each one
+    finishes (in the driver, in completion order). Returns {label: one-line error} of the
+    tasks that failed after their retries; the others' results are all delivered."""
+    pending, failed = list(tasks), {}
+    with tqdm(total=len(pending), desc=desc, unit=unit) as bar:
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            label = tasks[done[0]]
+            try:
+                value = ray.get(done[0])
+            except ray.exceptions.RayError as err:
+                failed[label] = describe(err)
+            else:
+                on_result(label, value)
+            bar.update()
+    return failed
+
+
+def failure_message(failed: dict[str, str], total: int, what: str) -> str:
+    """'error: 3 of 13 cells failed: A, B (Error: why); C (Other: why)' on one line: the
+    failed labels grouped by their error."""
+    by_error: dict[str, list[str]] = {}
+    for label, why in sorted(failed.items()):
+        by_error.setdefault(why, []).append(label)
+    listed = "; ".join(f"{', '.join(labels)} ({why})" for why, labels in by_error.items())
+    return f"error: {len(failed)} of {total} {what} failed: {listed}"
+
+
+def _evaluate(fields: dict, source: str) -> dict:
+    """The task: evaluate one cell (given as plain fields, so any worker can rebuild it)."""
+    return run_cell(Cell(**fields), source)
+
+
+def run_ray(todo: list[Cell], models: dict[str, str], out: Path, workers: int,
+            address: str) -> str | None:
+    """Evaluate the cells as Ray tasks on the cluster at address (LOCAL: a new one with
+    `workers` CPUs); the driver writes each cell as it arrives, as run_local does. Returns
+    None, or a one-line error naming the cells that failed (all the others are written)."""
+    with cluster(address, workers):
+        task = ray.remote(**TASK_OPTIONS)(_evaluate)
+        refs = {task.remote(asdict(c), models[c.model]): c.key for c in todo}
+        by_key = {c.key: c for c in todo}
+        failed = gather(refs, lambda key, row: write_cell(out, by_key[key], row), "cells",
+                        "cell")
+    return failure_message(failed, len(todo), "cells") if failed else None

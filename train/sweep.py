@@ -1,0 +1,232 @@
+"""Train several TransRL runs in parallel as Ray tasks: every seed x every corridor count.
+
+    python -m train.sweep --seeds 0 1 2 --corridors 1 2 --total-steps 200000 --out runs/sweep
+
+Each run is ``train.transrl.main(Args(...))`` in its own Ray task (1 CPU, torch threads = 1;
+with --device cuda also --gpus-per-run of a GPU), writing to OUT/transrl-{n}_seed{s}/:
+checkpoints/, progress.csv, TensorBoard events, fig3.png and train.log (its console output).
+After training, a task evaluates its final policy on --eval-episodes test routes of its n.
+The driver alone writes OUT/<run>/result.json (atomically) as each run finishes, then prints
+the summary table and writes it as OUT/summary.md and OUT/summary.csv: test_arrival (per-UAV
+arrival rate of the final policy on test routes), train_arrival (over the curriculum's last
+window of training episodes, at complexity zeta), steps (env steps trained), wall_s (the
+task's wall time, training and evaluation), env_steps_per_s and the final checkpoint.
+
+A rerun skips the runs whose result.json has the same settings, and a run without one
+resumes from its last checkpoint (as does a task that Ray retries after its worker died).
+Every trainer option (python -m train.transrl --help) is passed to all runs, except --seed,
+--corridors, --out, --threads, --progress and --resume, which the sweep sets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import os
+import time
+from contextlib import redirect_stderr, redirect_stdout
+from pathlib import Path
+
+import torch
+
+from train.transrl import (
+    RESUME_OVERRIDES,
+    Args,
+    _field_help,
+    check_args,
+    load_checkpoint,
+    main,
+)
+
+SWEEP_SET = ("seed", "corridors", "out", "threads", "progress", "resume")
+COLUMNS = ("run", "corridors", "seed", "test_arrival", "train_arrival", "zeta", "steps",
+           "wall_s", "env_steps_per_s", "checkpoint")
+
+
+def run_name(args: Args) -> str:
+    """A run's label: the name of its folder, transrl-{n}_seed{s}."""
+    return Path(args.out).name
+
+
+def settings(args: Args) -> dict:
+    """The options that make two runs the same run (what resuming keeps)."""
+    return {k: v for k, v in dataclasses.asdict(args).items() if k not in RESUME_OVERRIDES}
+
+
+def request(args: Args) -> dict:
+    """The settings and the training length: what makes a finished run the one asked for."""
+    length = ("total_steps", "max_minutes")
+    return {k: v for k, v in dataclasses.asdict(args).items()
+            if k not in RESUME_OVERRIDES or k in length}
+
+
+def resume_point(args: Args) -> str | None:
+    """The newest checkpoint of a run folder, if it holds the same run (ValueError
+    naming the first differing option otherwise)."""
+    folder = Path(args.out) / "checkpoints"
+    found = sorted(folder.glob("update_*.pt")) + sorted(folder.glob("final.pt"))
+    if not found:
+        return None
+    theirs = settings(Args(**load_checkpoint(found[-1])["args"]))
+    for key, value in settings(args).items():
+        if theirs[key] != value:
+            raise ValueError(f"{args.out} holds a run with {key}={theirs[key]!r}, not "
+                             f"{value!r}: use another --out")
+    return str(found[-1])
+
+
+def train_run(args: Args, eval_episodes: int) -> dict:
+    """The task: one training run (resumed from its last checkpoint if there is one), then
+    the test arrival rate of its final policy. Console output goes to OUT/train.log."""
+    import mjcorridor as mjc
+
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    args = dataclasses.replace(args, resume=resume_point(args))
+    start = time.perf_counter()
+    with (out / "train.log").open("a") as log, redirect_stdout(log), redirect_stderr(log):
+        result = main(args)
+        test = float("nan")
+        if eval_episodes:
+            test = mjc.evaluate(mjc.load_policy(result["checkpoint"]), route=args.corridors,
+                                num_uavs=args.num_uavs, episodes=eval_episodes,
+                                seed=args.seed, test=True).arrival_rate
+    return {"run": out.name, "corridors": args.corridors, "seed": args.seed,
+            "test_arrival": test, "train_arrival": result["window_arrival"],
+            "zeta": result["zeta"], "steps": result["global_step"],
+            "wall_s": time.perf_counter() - start,
+            "env_steps_per_s": result["env_steps_per_s"], "checkpoint": result["checkpoint"],
+            "request": request(args), "eval_episodes": eval_episodes}
+
+
+def write_json(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=1))
+    os.replace(tmp, path)
+
+
+def write_summary(rows: list[dict], out: Path) -> str:
+    """OUT/summary.csv and OUT/summary.md (one row per run, sorted); returns the Markdown."""
+    rows = sorted(rows, key=lambda r: (r["corridors"], r["seed"]))
+    with (out / "summary.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    fmt = {"test_arrival": "{:.3f}", "train_arrival": "{:.3f}", "zeta": "{:.1f}",
+           "wall_s": "{:.0f}", "env_steps_per_s": "{:.0f}"}
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|---" * len(COLUMNS) + "|"]
+    lines += ["| " + " | ".join(fmt.get(c, "{}").format(r[c]) for c in COLUMNS) + " |"
+              for r in rows]
+    text = "\n".join(lines) + "\n"
+    (out / "summary.md").write_text(text)
+    return text
+
+
+def plan(opts: argparse.Namespace, common: dict) -> list[Args]:
+    return [Args(**common, seed=s, corridors=n, threads=1, progress=False,
+                 out=str(opts.out / f"transrl-{n}_seed{s}"))
+            for n in opts.corridors for s in opts.seeds]
+
+
+def finished(args: Args, eval_episodes: int) -> dict | None:
+    """The stored result of a run with exactly these settings, if there is one."""
+    path = Path(args.out) / "result.json"
+    if not path.exists():
+        return None
+    row = json.loads(path.read_text())
+    same = row["request"] == request(args) and row["eval_episodes"] == eval_episodes
+    return row if same else None
+
+
+def sweep(runs: list[Args], opts: argparse.Namespace) -> tuple[list[dict], str | None]:
+    """Train the runs not finished yet as Ray tasks; returns every finished run's row and
+    None or a one-line error naming the runs that failed."""
+    from eval.ray_backend import TASK_OPTIONS, cluster, failure_message, gather, ray
+
+    rows = {run_name(a): row for a in runs if (row := finished(a, opts.eval_episodes))}
+    todo = [a for a in runs if run_name(a) not in rows]
+    print(f"{len(runs)} runs, {len(rows)} already done, {len(todo)} to train")
+    if not todo:
+        return list(rows.values()), None
+
+    def store(name: str, row: dict) -> None:
+        (opts.out / name).mkdir(parents=True, exist_ok=True)
+        write_json(opts.out / name / "result.json", row)
+        rows[name] = row
+
+    gpus = opts.gpus_per_run if opts.gpus_per_run is not None else float(
+        todo[0].device.startswith("cuda"))
+    with cluster(opts.ray, opts.workers):
+        if gpus and ray.cluster_resources().get("GPU", 0.0) < gpus:  # the tasks would wait
+            return list(rows.values()), (f"error: --device {todo[0].device} needs {gpus:g} "
+                                         "GPU per run and the Ray cluster has "
+                                         f"{ray.cluster_resources().get('GPU', 0.0):g}")
+        task = ray.remote(**{**TASK_OPTIONS, "num_gpus": gpus})(train_run)
+        refs = {task.remote(a, opts.eval_episodes): run_name(a) for a in todo}
+        failed = gather(refs, store, "runs", "run")
+    return list(rows.values()), failure_message(failed, len(todo), "runs") if failed else None
+
+
+def parse(argv: list[str] | None = None) -> tuple[argparse.Namespace, dict]:
+    """The sweep's own options and the trainer options common to every run."""
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0],
+                        help="training seeds; one run per seed and corridor count")
+    parser.add_argument("--corridors", type=int, nargs="+", default=[4],
+                        help="n of TransRL-n, one run per n and seed")
+    parser.add_argument("--out", type=Path, default=Path("runs/sweep"),
+                        help="sweep folder: one subfolder per run, summary.md, summary.csv")
+    parser.add_argument("--ray", default="local", metavar="ADDRESS",
+                        help="Ray cluster to run on (auto, host:port, ray://host:port); "
+                             "default: start a local cluster of --workers CPUs")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="CPUs of the local Ray cluster = runs at once (one CPU each)")
+    parser.add_argument("--gpus-per-run", type=float, default=None,
+                        help="GPU share of each run (0.25: four runs per GPU); default 1 "
+                             "with --device cuda, else 0")
+    parser.add_argument("--eval-episodes", type=int, default=200,
+                        help="test episodes for each final policy's test_arrival (0: skip)")
+    trainer = parser.add_argument_group("trainer options (the same for every run)")
+    helps = _field_help()
+    for f in dataclasses.fields(Args):
+        if f.name in SWEEP_SET:
+            continue
+        flag = "--" + f.name.replace("_", "-")
+        if isinstance(f.default, bool):
+            trainer.add_argument(flag, action=argparse.BooleanOptionalAction,
+                                 default=f.default, help=f"{helps[f.name]} ({f.default})")
+        else:
+            trainer.add_argument(flag, type=type(f.default), default=f.default,
+                                 help=f"{helps[f.name]} ({f.default})")
+    opts = parser.parse_args(argv)
+    opts.out = opts.out.resolve()  # the tasks' working folder is not the driver's
+    if opts.workers < 1 or opts.eval_episodes < 0:
+        parser.error("--workers must be >= 1 and --eval-episodes >= 0")
+    names = {f.name for f in dataclasses.fields(Args)} - set(SWEEP_SET)
+    return opts, {k: v for k, v in vars(opts).items() if k in names}
+
+
+def cli(argv: list[str] | None = None) -> list[dict]:
+    """Run the sweep; print and write the summary; exit non-zero naming failed runs."""
+    opts, common = parse(argv)
+    runs = plan(opts, common)
+    try:
+        for args in runs:  # the device is checked where the run lands, not on the driver
+            check_args(dataclasses.replace(args, device="cpu"))
+    except ValueError as err:
+        raise SystemExit(f"error: {err}") from None
+    rows, error = sweep(runs, opts)
+    if rows:
+        print(write_summary(rows, opts.out), end="")
+        print(f"summary in {opts.out}/summary.md and summary.csv")
+    if error:
+        raise SystemExit(error)
+    return rows
+
+
+if __name__ == "__main__":
+    cli()
