@@ -4,7 +4,8 @@
 #                             print the per-UAV outcome table (see eval/demo.py --help)
 #   bash run.sh test [ARGS]   the test suite (pytest ARGS)
 # Both create or reuse the virtual environment .venv (override with MJC_VENV) and install
-# what is missing: torch 2.13.0 (CPU) first, then this package with its [dev] extra.
+# what is missing: torch 2.13.0 (CPU) first, then this package with its [dev] extra (the
+# tests also take the [distributed] extra: Ray).
 set -euo pipefail
 cd "$(dirname "$0")"
 venv=${MJC_VENV:-.venv}
@@ -19,12 +20,12 @@ ensure_gl() {
   fi
 }
 
-ensure_python() {
+ensure_python() {  # $1: the extras to install, e.g. dev or dev,distributed
   [ -x "$python" ] || python3 -m venv "$venv"
   "$python" -c "import torch" 2>/dev/null || "$python" -m pip install -q "torch==2.13.0"
-  local stamp=$venv/.mjcorridor-installed
+  local stamp=$venv/.mjcorridor-installed-${1/,/-}
   if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
-    "$python" -m pip install -q -e ".[dev]"
+    "$python" -m pip install -q -e ".[$1]"
     touch "$stamp"
   fi
 }
@@ -32,7 +33,7 @@ ensure_python() {
 cmd=${1:-}
 [ $# -gt 0 ] && shift
 case "$cmd" in
-  demo) ensure_gl; ensure_python; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m eval.demo "$@" ;;
-  test) ensure_gl; ensure_python; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m pytest "$@" ;;
+  demo) ensure_gl; ensure_python dev; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m eval.demo "$@" ;;
+  test) ensure_gl; ensure_python dev,distributed; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m pytest "$@" ;;
   *) echo "usage: bash run.sh demo|test [ARGS]" >&2; exit 2 ;;
 esac
