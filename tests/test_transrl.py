@@ -12,7 +12,7 @@ from mjcorridor.observations import SELF_DIM, TOKEN_DIM, layout
 from mjcorridor.transrl import TransRLNet, check_layout, load_checkpoint, load_policy
 from mjcorridor.transrl.model import beta_mode, evaluate_actions, obs_to_tensors
 from train.ppo import Curriculum
-from train.transrl import Args, Trainer, main
+from train.transrl import Args, Trainer, _field_help, main, parse_args
 
 
 def random_inputs(m: int = 32, k: int = 6, seed: int = 0):
@@ -160,3 +160,11 @@ def test_mismatched_observation_layout_is_refused(tmp_path):
                                                              lookahead=False))
     with pytest.raises(ValueError, match="lookahead=True, the env has False"):
         load_policy(result["checkpoint"], env_config=no_lookahead)
+
+
+def test_every_option_has_help_and_the_defaults_round_trip():
+    helps = _field_help()
+    assert all(helps.get(f.name) for f in dataclasses.fields(Args))
+    assert parse_args([]) == Args()
+    parsed = parse_args(["--corridors", "2", "--no-lookahead", "--resume", "x.pt"])
+    assert (parsed.corridors, parsed.lookahead, parsed.resume) == (2, False, "x.pt")

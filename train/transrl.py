@@ -117,7 +117,7 @@ class Args:
     resume: str | None = None
     """checkpoint to continue from (its hyperparameters are kept; only total_steps,
     max_minutes, out, checkpoint_every, device, threads, progress and tensorboard are taken
-    from these Args)"""
+    from these Args; physics-mode episodes restart, MuJoCo state cannot be pickled)"""
     progress: bool = True
     """show a tqdm progress bar"""
     tensorboard: bool = True
