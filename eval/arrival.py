@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> Path:
                              "Ray cluster)")
     parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                         help="run the cells as Ray tasks: alone, on a new local cluster; with "
-                             "an address (auto, host:port, ray://host:port), on that cluster "
+                             "an address (auto, or the head node's host:port), on that cluster "
                              "(needs the [distributed] extra)")
     parser.add_argument("--out", type=Path, default=ROOT / "results", help="output folder")
     args = parser.parse_args(argv)

@@ -35,7 +35,7 @@ TASK_OPTIONS = {"num_cpus": 1, "max_retries": MAX_RETRIES, "retry_exceptions": R
 
 @contextmanager
 def cluster(address: str, num_cpus: int) -> Iterator[None]:
-    """Connect to the Ray cluster at address (host:port, ray://host:port or auto), or start
+    """Connect to the Ray cluster at address (auto, or the head node's host:port), or start
     a local one with num_cpus CPUs when address is LOCAL; shut Ray down on exit if this call
     initialised it. Workers import this
     repository from ROOT (every node needs it at that path: a shared disk or the same image).
@@ -45,10 +45,9 @@ def cluster(address: str, num_cpus: int) -> Iterator[None]:
         return
     runtime_env = {"env_vars": {"PYTHONPATH": os.pathsep.join(
         p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}}
-    if address == LOCAL:
-        ray.init(num_cpus=num_cpus, include_dashboard=False, runtime_env=runtime_env)
-    else:
-        ray.init(address=address, runtime_env=runtime_env)
+    # address="local" starts a new cluster even where `ray start` already runs one here
+    extra = {"num_cpus": num_cpus, "include_dashboard": False} if address == LOCAL else {}
+    ray.init(address=address, runtime_env=runtime_env, **extra)
     try:
         yield
     finally:

@@ -181,7 +181,7 @@ def parse(argv: list[str] | None = None) -> tuple[argparse.Namespace, dict]:
     parser.add_argument("--out", type=Path, default=Path("runs/sweep"),
                         help="sweep folder: one subfolder per run, summary.md, summary.csv")
     parser.add_argument("--ray", default="local", metavar="ADDRESS",
-                        help="Ray cluster to run on (auto, host:port, ray://host:port); "
+                        help="Ray cluster to run on (auto, or the head node's host:port); "
                              "default: start a local cluster of --workers CPUs")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                         help="CPUs of the local Ray cluster = runs at once (one CPU each)")
