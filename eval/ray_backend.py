@@ -37,9 +37,9 @@ TASK_OPTIONS = {"num_cpus": 1, "max_retries": MAX_RETRIES, "retry_exceptions": R
 def cluster(address: str, num_cpus: int) -> Iterator[None]:
     """Connect to the Ray cluster at address (auto, or the head node's host:port), or start
     a local one with num_cpus CPUs when address is LOCAL; shut Ray down on exit if this call
-    initialised it. Workers import this
-    repository from ROOT (every node needs it at that path: a shared disk or the same image).
-    An already initialised Ray (e.g. a test's cluster) is used as it is."""
+    initialised it. Workers import this repository from ROOT (every node needs it at that
+    path: a shared disk or the same image). An already initialised Ray (e.g. a test's
+    cluster) is used as it is."""
     if ray.is_initialized():
         yield
         return
