@@ -1,8 +1,18 @@
 """Per-step events (DESIGN section 5): swept collisions, breaches, exit crossings.
 
 Evaluated on a path of positions (one segment in kinematic mode, one per substep in
-physics mode), vectorised over worlds, UAVs and UAV pairs. A UAV that ends on a segment
-is out of the airspace for the later segments of the step.
+physics mode), vectorised over substeps, worlds, UAVs and UAV pairs. The result is that of
+walking the substeps in order, where a UAV that ends on a substep is out of the airspace
+for the later ones and a UAV that crosses an intermediate exit is measured against the
+next corridor from the following substep on. Substep s is the segment path[s] -> path[s+1].
+
+How: each UAV's own timeline (exit crossings, breach or arrival) does not depend on the
+others until it ends, so it is found with one pass over all substeps per corridor visited
+(a second pass only for the few UAVs that crossed an intermediate exit). Collisions need
+order: pair p first comes close at substep F_p, which counts only if neither UAV ended
+before; the earliest candidate collision of a world is always real, so the collisions are
+settled earliest first, one distinct substep per round. The exact swept and exit-disc
+tests run only where cheap bounds (bounding balls, the exit plane) leave a candidate.
 """
 
 from __future__ import annotations
@@ -17,6 +27,12 @@ from .geometry import FloatArray, segment_crosses_disc
 from .routes import Local, PackedRoutes, measure
 
 BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+BOUND_MARGIN = 1e-6
+"""Slack on the bounding-ball test of close_on_substeps, far above rounding errors."""
+PAIR = (np.array([0]), np.array([1]))
+PLANE_SLACK = 1e-9
+"""Slack on the plane test that picks the candidates for the exact exit-disc test."""
 
 
 class StepEvents(NamedTuple):
@@ -25,14 +41,22 @@ class StepEvents(NamedTuple):
     collided: BoolArray
     breached: BoolArray
     arrived: BoolArray
-    exits: NDArray[np.int64]          # intermediate exit discs crossed this step
-    partners: NDArray[np.int64]       # UAVs this one collided with this step
-    pairs: NDArray[np.int64]          # (B,) colliding pairs in the world this step
-    corridor_index: NDArray[np.int64]  # after the step
+    exits: IntArray          # intermediate exit discs crossed this step
+    partners: IntArray       # UAVs this one collided with this step
+    pairs: IntArray          # (B,) colliding pairs in the world this step
+    corridor_index: IntArray  # after the step
+
+
+class Timeline(NamedTuple):
+    """A UAV's own events over the substeps of a step, ignoring the other UAVs."""
+
+    end: IntArray            # (B, N) substep of its breach or arrival; S if none
+    arrives: BoolArray       # (B, N) that end is the arrival
+    crossings: list[tuple[IntArray, IntArray, IntArray]]  # (worlds, uavs, substeps) of exits
 
 
 @functools.lru_cache(maxsize=32)
-def pair_indices(n: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+def pair_indices(n: int) -> tuple[IntArray, IntArray, IntArray]:
     """The N(N-1)/2 unordered UAV pairs (i < j) and their (P, N) incidence matrix."""
     first, second = np.triu_indices(n, 1)
     incidence = np.zeros((len(first), n), dtype=np.int64)
@@ -41,19 +65,148 @@ def pair_indices(n: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[
     return first, second, incidence
 
 
-def swept_close_pairs(p0: FloatArray, p1: FloatArray, d_safe: float, first: NDArray[np.int64],
-                      second: NDArray[np.int64]) -> BoolArray:
-    """(B, P): pair (first[p], second[p]) moving straight from p0 to p1 (B, N, 3) comes
+def swept_close_pairs(p0: FloatArray, p1: FloatArray, d_safe: float, first: IntArray,
+                      second: IntArray) -> BoolArray:
+    """(..., P): pair (first[p], second[p]) moving straight from p0 to p1 (..., N, 3) comes
     closer than d_safe at some time of the segment."""
-    d0 = p0[:, first] - p0[:, second]
-    dd = (p1[:, first] - p1[:, second]) - d0
-    dd2 = np.einsum("bpk,bpk->bp", dd, dd)
-    t = np.clip(np.einsum("bpk,bpk->bp", d0, dd) / np.where(dd2 > 0, -dd2, -1.0), 0.0, 1.0)
+    d0 = p0[..., first, :] - p0[..., second, :]
+    dd = (p1[..., first, :] - p1[..., second, :]) - d0
+    dd2 = np.einsum("...k,...k->...", dd, dd)
+    t = np.clip(np.einsum("...k,...k->...", d0, dd) / np.where(dd2 > 0, -dd2, -1.0), 0.0, 1.0)
     closest = d0 + t[..., None] * dd
-    return np.einsum("bpk,bpk->bp", closest, closest) < d_safe * d_safe
+    return np.einsum("...k,...k->...", closest, closest) < d_safe * d_safe
 
 
-def detect(path: FloatArray, corridor_index: NDArray[np.int64], flying: BoolArray,
+def close_on_substeps(path: FloatArray, flying: BoolArray, d_safe: float, first: IntArray,
+                      second: IntArray) -> BoolArray:
+    """(S, B, P): the swept check of every pair on every substep of `path` (S+1, B, N, 3).
+
+    Pairs with a UAV not flying may come out either way (they do not count). With several
+    substeps, only pairs whose bounding balls over the step (centre midway between the
+    end points, radius the farthest substep point) come within d_safe are checked: the
+    check costs S times the bound, and UAVs seldom come that close.
+    """
+    steps = path.shape[0] - 1
+    if steps == 1:
+        return swept_close_pairs(path[:-1], path[1:], d_safe, first, second)
+    centre = 0.5 * (path[0] + path[-1])                                        # (B, N, 3)
+    offset = path - centre
+    reach = np.sqrt(np.einsum("...k,...k->...", offset, offset)).max(axis=0)   # (B, N)
+    gap = centre[:, first] - centre[:, second]
+    bound = reach[:, first] + reach[:, second] + d_safe + BOUND_MARGIN
+    near = flying[:, first] & flying[:, second] & (np.einsum("bpk,bpk->bp", gap, gap)
+                                                   < bound * bound)
+    close = np.zeros((steps,) + near.shape, dtype=bool)
+    w, p = np.nonzero(near)
+    ends = path[:, w[:, None], np.stack([first[p], second[p]], axis=-1)]       # (S+1, K, 2, 3)
+    close[:, w, p] = swept_close_pairs(ends[:-1], ends[1:], d_safe, PAIR[0], PAIR[1])[..., 0]
+    return close
+
+
+def first_true(mask: BoolArray, none: int) -> IntArray:
+    """Index of the first True along axis 0 of `mask`, `none` where there is none."""
+    return np.where(mask.any(axis=0), mask.argmax(axis=0), none)
+
+
+def exit_crossings(path: FloatArray, local: Local) -> BoolArray:
+    """(S, ...): substep s crosses the exit disc of `local` (see segment_crosses_disc).
+
+    A plane test on the S+1 points (with slack, so it never misses a crossing) picks the
+    candidates; the exact test runs on those only (a few UAVs per step).
+    """
+    side = np.einsum("...k,...k->...", path - local.exit_center, local.exit_normal)
+    through = (side[:-1] < PLANE_SLACK) & (side[1:] >= -PLANE_SLACK)
+    crossed = np.zeros(through.shape, dtype=bool)
+    if through.any():
+        at = np.nonzero(through)
+        uav = at[1:]
+        crossed[at] = segment_crosses_disc(path[:-1][at], path[1:][at],
+                                           local.exit_center[uav], local.exit_normal[uav],
+                                           local.radius[uav])
+    return crossed
+
+
+def first_own_events(path: FloatArray, local: Local, uavs: BoolArray | None = None,
+                     after: IntArray | None = None) -> tuple[tuple, IntArray, BoolArray]:
+    """The UAVs with an event along `path` (S+1, ...): crossing the exit of `local` (...)
+    or ending a substep outside it, counting only substeps s > `after` (...) if given.
+
+    uavs: (...) bool, the UAVs to consider (default all). Returns the indices of the UAVs
+    with an event (a tuple of M-arrays, as np.nonzero), the substep of their first event
+    and whether it is an exit crossing (else a breach), each (M,).
+    """
+    steps = path.shape[0] - 1
+    crossed = exit_crossings(path, local)
+    event = crossed | ~measure(local, path[1:]).inside
+    if after is not None:
+        event &= np.arange(steps).reshape((steps,) + (1,) * (event.ndim - 1)) > after
+    if uavs is not None:
+        event &= uavs
+    who = np.nonzero(event.any(axis=0))
+    when = event[(slice(None),) + who].argmax(axis=0)
+    return who, when, crossed[(when,) + who]
+
+
+def own_timelines(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
+                  routes: PackedRoutes, local: Local) -> Timeline:
+    """Each flying UAV's exit crossings and breach or arrival along `path` (S+1, B, N, 3)."""
+    steps, last = path.shape[0] - 1, routes.num_corridors - 1
+    end = np.full(flying.shape, steps)
+    arrives = np.zeros(flying.shape, dtype=bool)
+    crossings = []
+    (w, i), at, through = first_own_events(path, local, flying)
+    index = corridor_index[w, i]
+    while len(w):
+        on = through & (index < last)           # crossed an intermediate exit
+        end[w, i] = np.where(on, steps, at)
+        arrives[w, i] = through & ~on
+        if not on.any():
+            break
+        w, i, at, index = w[on], i[on], at[on], index[on] + 1
+        crossings.append((w, i, at))
+        more = at < steps - 1                   # substeps left to fly in the next corridor
+        if not more.any():
+            break
+        w, i, at, index = w[more], i[more], at[more], index[more]
+        nxt = Local(*(a[:, 0] for a in routes.local(index[:, None], w)))
+        (m,), at, through = first_own_events(path[:, w, i], nxt, after=at)
+        w, i, index = w[m], i[m], index[m]
+    return Timeline(end, arrives, crossings)
+
+
+def settle_collisions(close: BoolArray, end: IntArray, first: IntArray, second: IntArray,
+                      incidence: IntArray) -> tuple[IntArray, IntArray, BoolArray]:
+    """Collisions in substep order.
+
+    close: (S, B, P) pairs close on each substep. end: (B, N) substep of each UAV's own
+    end (S if none, -1 if not flying). Pair p counts if it comes close first on a substep
+    no later than the ends of both its UAVs, collisions included.
+    Returns the (B, N) collision substep (S + 1 where none), the ends with collisions and
+    the (B, P) pairs that count.
+    """
+    never = close.shape[0] + 1
+    collision = np.full(end.shape, never)
+    if not close.any():
+        return collision, end, np.zeros(close.shape[1:], dtype=bool)
+    if close.shape[0] == 1:                  # one substep: no order, flying pairs count
+        counted = close[0] & (end[:, first] >= 0) & (end[:, second] >= 0)
+        collision = np.where((counted @ incidence) > 0, 0, never)
+        return collision, np.minimum(end, collision), counted
+    touch = first_true(close, never)                                        # (B, P)
+    settled = np.full((end.shape[0], 1), -1)
+    while True:
+        valid = touch <= np.minimum(end[:, first], end[:, second])
+        pending = np.where(valid & (touch > settled), touch, never)
+        earliest = pending.min(axis=1, keepdims=True, initial=never)
+        hit = ((valid & (touch == earliest)) @ incidence) > 0
+        collision = np.where(hit, earliest, collision)
+        end = np.minimum(end, collision)
+        if not ((pending > earliest) & (pending < never)).any():
+            return collision, end, valid    # the pairs still valid stay valid: none later
+        settled = np.where(earliest < never, earliest, settled)
+
+
+def detect(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
            routes: PackedRoutes, d_safe: float, contacts: BoolArray | None = None,
            local: Local | None = None) -> StepEvents:
     """Events of the UAVs in `flying` along `path` (S+1, B, N, 3).
@@ -62,37 +215,19 @@ def detect(path: FloatArray, corridor_index: NDArray[np.int64], flying: BoolArra
     they count as collisions in addition to the swept check.
     local: routes.local(corridor_index), if the caller has it already.
     """
+    steps = path.shape[0] - 1
     first, second, incidence = pair_indices(path.shape[2])
-    last = routes.num_corridors - 1
-    alive = flying.copy()
-    index = corridor_index.copy()
-    collided = np.zeros_like(flying)
-    breached = np.zeros_like(flying)
-    arrived = np.zeros_like(flying)
+    close = close_on_substeps(path, flying, d_safe, first, second)         # (S, B, P)
+    if contacts is not None:
+        close |= contacts[:, :, first, second]
+    own = own_timelines(path, corridor_index, flying, routes,
+                        routes.local(corridor_index) if local is None else local)
+    collision, end, counted = settle_collisions(close, np.where(flying, own.end, -1), first,
+                                                second, incidence)
+    collided = collision <= steps
+    ended_alone = flying & ~collided & (own.end < steps)
     exits = np.zeros(flying.shape, dtype=np.int64)
-    close_any = np.zeros((flying.shape[0], len(first)), dtype=bool)
-    if local is None:
-        local = routes.local(index)
-    for s in range(path.shape[0] - 1):
-        p0, p1 = path[s], path[s + 1]
-        close = swept_close_pairs(p0, p1, d_safe, first, second)
-        if contacts is not None:
-            close |= contacts[s][:, first, second]
-        close &= alive[:, first] & alive[:, second]
-        hit = (close @ incidence) > 0
-        crossed = alive & ~hit & segment_crosses_disc(p0, p1, local.exit_center,
-                                                      local.exit_normal, local.radius)
-        out = alive & ~hit & ~crossed & ~measure(local, p1).inside
-        final = crossed & (index == last)
-        moved_on = crossed & ~final
-        close_any |= close
-        collided |= hit
-        breached |= out
-        arrived |= final
-        exits += moved_on
-        if moved_on.any():
-            index = index + moved_on
-            local = routes.local(index)
-        alive &= ~(hit | out | final)
-    return StepEvents(collided, breached, arrived, exits, close_any @ incidence,
-                      close_any.sum(axis=-1), index)
+    for w, i, at in own.crossings:
+        exits[w, i] += at < end[w, i]
+    return StepEvents(collided, ended_alone & ~own.arrives, ended_alone & own.arrives, exits,
+                      counted @ incidence, counted.sum(axis=-1), corridor_index + exits)

@@ -1,4 +1,7 @@
-"""Events and rewards of DESIGN section 5, on hand-built states."""
+"""Events and rewards of DESIGN section 5, on hand-built states, and the vectorised event
+detection against a plain per-substep loop on random paths."""
+
+import math
 
 import numpy as np
 import pytest
@@ -173,3 +176,153 @@ def test_action_helper_round_trip_matches_direction():
     b.step(a[None, None])
     np.testing.assert_allclose(c.to_standard_vectors(b.velocities[0, 0]), [0, -0.2, 0],
                                atol=1e-12)
+
+
+# ---------------------------------------------------------------- detect against a plain loop
+
+def closest_approach(p0i, p1i, p0j, p1j):
+    """Smallest distance of two points moving straight from p0 to p1 over the same time."""
+    d0 = [a - b for a, b in zip(p0i, p0j, strict=True)]
+    dd = [(a - b) - c for a, b, c in zip(p1i, p1j, d0, strict=True)]
+    dd2 = sum(x * x for x in dd)
+    t = 0.0 if dd2 == 0 else min(1.0, max(0.0, -sum(a * b for a, b in zip(d0, dd, strict=True))
+                                                / dd2))
+    return math.dist([a + t * b for a, b in zip(d0, dd, strict=True)], [0.0, 0.0, 0.0])
+
+
+def slow_detect(path, index, flying, routes, d_safe, contacts):
+    """Walk the substeps in order, UAV by UAV. Returns the fields of StepEvents and counts
+    of the orderings met: pairs close after one of them ended, UAVs that crossed two exits
+    in one step, UAVs that ended after crossing an exit."""
+    steps, worlds, n = path.shape[:3]
+    steps -= 1
+    out = {k: np.zeros((worlds, n), dtype=int) for k in
+           ("collided", "breached", "arrived", "exits", "partners", "corridor_index")}
+    out["pairs"] = np.zeros(worlds, dtype=int)
+    seen = {"late": 0, "two_exits": 0, "exit_then_end": 0}
+    for b in range(worlds):
+        corridors = routes[b].corridors
+        alive = {i for i in range(n) if flying[b, i]}
+        started = set(alive)
+        idx = [int(k) for k in index[b]]
+        for s in range(steps):
+            p0, p1 = path[s, b], path[s + 1, b]
+            hit = set()
+            for i in range(n):
+                for j in range(i + 1, n):
+                    close = (closest_approach(p0[i], p1[i], p0[j], p1[j]) < d_safe
+                             or (contacts is not None and contacts[s, b, i, j]))
+                    if close and i in alive and j in alive:
+                        hit |= {i, j}
+                        out["partners"][b, i] += 1
+                        out["partners"][b, j] += 1
+                        out["pairs"][b] += 1
+                    elif close and i in started and j in started:
+                        seen["late"] += 1
+            ended = set()
+            for i in sorted(alive):
+                corridor = corridors[idx[i]]
+                if i in hit:
+                    out["collided"][b, i] = 1
+                elif corridor.crosses_exit(p0[i], p1[i]):
+                    if idx[i] == len(corridors) - 1:
+                        out["arrived"][b, i] = 1
+                    else:
+                        out["exits"][b, i] += 1
+                        idx[i] += 1
+                        continue
+                elif not corridor.contains(p1[i]):
+                    out["breached"][b, i] = 1
+                else:
+                    continue
+                ended.add(i)
+                seen["exit_then_end"] += out["exits"][b, i] > 0
+            alive -= ended
+        out["corridor_index"][b] = idx
+        seen["two_exits"] += int((out["exits"][b] >= 2).sum())
+    return out, seen
+
+
+def wandering_paths(routes, num_uavs, steps, rng):
+    """(S+1, B, N, 3) paths that follow each world's route centreline at random speeds, with
+    random lateral offsets drifting towards and through the walls, UAVs bunched up, and
+    their starting corridor indices (B, N)."""
+    worlds = len(routes)
+    path = np.empty((steps + 1, worlds, num_uavs, 3))
+    index = np.empty((worlds, num_uavs), dtype=np.int64)
+    for b, route in enumerate(routes):
+        last = route.corridors[-1]
+        points = [c.centerline(np.linspace(0.0, 1.0, 60)) for c in route.corridors]
+        points.append(last.exit_center + np.outer(np.linspace(0.05, 4.0, 20), last.exit_normal))
+        owner = np.concatenate([np.full(len(p), k) for k, p in enumerate(points)])
+        line = np.concatenate(points)
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))])
+        start = rng.uniform(0.0, arc[-1] - 5.0) + rng.uniform(0.0, 1.5, num_uavs)
+        index[b] = np.minimum(owner[np.searchsorted(arc, start)], len(route) - 1)
+        speed = rng.uniform(0.0, 0.15, num_uavs)
+        offset = rng.normal(scale=0.35, size=(num_uavs, 3))
+        drift = rng.normal(scale=0.015, size=(num_uavs, 3))
+        for s in range(steps + 1):
+            along = start + speed * s
+            centre = np.stack([np.interp(along, arc, line[:, k]) for k in range(3)], axis=-1)
+            path[s, b] = centre + offset + s * drift
+    return path, index
+
+
+@pytest.mark.parametrize("steps", [1, 3, 20])
+def test_vectorised_detect_equals_a_plain_substep_loop(steps):
+    from mjcorridor.config import CorridorSampling
+    from mjcorridor.events import detect
+    from mjcorridor.routes import PackedRoutes
+
+    short = CorridorSampling(radius=0.8, l_min=0.3, dl=0.6, major_min=1.0, major_max=1.6)
+    rng = np.random.default_rng(steps)
+    worlds, n, d_safe = 8, 5, 0.4
+    fields = ("collided", "breached", "arrived", "exits", "partners", "pairs", "corridor_index")
+    seen = dict.fromkeys(("late", "two_exits", "exit_then_end"), 0)
+    events = dict.fromkeys(fields, 0)
+    for _ in range(25):
+        packed = PackedRoutes(worlds, 4)
+        packed.draw(np.arange(worlds), 4, rng=rng, difficulty=1.0, test=False, sampling=short)
+        routes = [packed.route(b) for b in range(worlds)]
+        path, index = wandering_paths(routes, n, steps, rng)
+        flying = rng.random((worlds, n)) < 0.85
+        contacts = rng.random((steps, worlds, n, n)) < 0.01
+        contacts |= np.swapaxes(contacts, -1, -2)
+        for with_contacts in (None, contacts):
+            got = detect(path, index, flying, packed, d_safe, with_contacts)
+            want, orderings = slow_detect(path, index, flying, routes, d_safe, with_contacts)
+            for name in fields:
+                np.testing.assert_array_equal(getattr(got, name), want[name], err_msg=name)
+                events[name] += int(np.sum(want[name]))
+            for name, count in orderings.items():
+                seen[name] += count
+    assert all(events[name] > 0 for name in ("collided", "breached", "arrived", "exits"))
+    if steps > 1:
+        assert seen["late"] and seen["exit_then_end"], seen
+    if steps == 20:
+        assert seen["two_exits"], seen
+
+
+def test_a_uav_that_collided_earlier_in_the_step_cannot_collide_again():
+    """UAVs 0-1 touch at substep 2, 1-2 at substep 5: 1 has left by then, so 2 flies on.
+    Without the first contact, 1-2 collide."""
+    from mjcorridor.events import detect
+    from mjcorridor.routes import PackedRoutes
+
+    route = mjc.make_route("c", rng=np.random.default_rng(0), test=True)
+    packed = PackedRoutes(1, 1)
+    packed.set_route(np.array([0]), route)
+    c = route.corridors[0]
+    side = c.rotation[0]
+    mid = c.centerline(0.5)
+    path = np.broadcast_to(mid + np.outer([-1.0, 0.0, 1.0], side), (7, 1, 3, 3))
+    contacts = np.zeros((6, 1, 3, 3), dtype=bool)
+    contacts[5, 0, 1, 2] = contacts[5, 0, 2, 1] = True
+    index, flying = np.zeros((1, 3), np.int64), np.ones((1, 3), bool)
+    late_only = detect(path, index, flying, packed, 0.4, contacts)
+    contacts[2, 0, 0, 1] = contacts[2, 0, 1, 0] = True
+    both = detect(path, index, flying, packed, 0.4, contacts)
+    assert late_only.collided[0].tolist() == [False, True, True]
+    assert both.collided[0].tolist() == [True, True, False]
+    assert both.pairs[0] == 1 and both.partners[0].tolist() == [1, 1, 0]
