@@ -9,7 +9,13 @@ import torch
 from mjcorridor.batch import FLYING, CorridorBatch
 from mjcorridor.config import EnvConfig, ObservationConfig
 from mjcorridor.observations import SELF_DIM, TOKEN_DIM, layout
-from mjcorridor.transrl import TransRLNet, check_layout, load_checkpoint, load_policy
+from mjcorridor.transrl import (
+    TransRLNet,
+    TransRLPolicy,
+    check_layout,
+    load_checkpoint,
+    load_policy,
+)
 from mjcorridor.transrl.model import beta_mode, evaluate_actions, obs_to_tensors
 from train.ppo import Curriculum
 from train.transrl import Args, Trainer, _field_help, main, parse_args
@@ -79,7 +85,6 @@ def test_beta_mode_maximises_the_density_and_actions_lie_in_unit_cube(net):
         assert (dist.log_prob(nearby) <= at_mode + 1e-9).all()
     policy_obs = {"self": own.numpy(), "neighbors": tokens.numpy(),
                   "mask": mask.numpy().astype(np.int8)}
-    from mjcorridor.transrl import TransRLPolicy
     policy = TransRLPolicy(net)
     for deterministic in (True, False):
         acts = policy.act(policy_obs, deterministic=deterministic)
@@ -168,3 +173,13 @@ def test_every_option_has_help_and_the_defaults_round_trip():
     assert parse_args([]) == Args()
     parsed = parse_args(["--corridors", "2", "--no-lookahead", "--resume", "x.pt"])
     assert (parsed.corridors, parsed.lookahead, parsed.resume) == (2, False, "x.pt")
+
+
+def test_act_takes_any_leading_dims_and_refuses_a_wrong_feature_size(net):
+    own, tokens, mask = random_inputs(m=24)
+    flat = {"self": own.numpy(), "neighbors": tokens.numpy(), "mask": mask.numpy()}
+    nested = {k: v.reshape(2, 3, 4, *v.shape[1:]) for k, v in flat.items()}
+    policy = TransRLPolicy(net)
+    np.testing.assert_allclose(policy.act(nested).reshape(24, 3), policy.act(flat), atol=1e-6)
+    with pytest.raises(ValueError, match="self dim 19"):
+        policy.act({**flat, "self": flat["self"][:, :19]})

@@ -2,7 +2,8 @@
 
     python -m train.transrl --corridors 4 --out runs/transrl-4
 
-Reads top to bottom: Args -> curriculum -> GAE -> rollout -> PPO update -> logging -> main.
+Reads top to bottom: Args -> rollout -> PPO update -> checkpoints -> main; the curriculum
+and GAE live in ``train/ppo.py``, the CSV/TensorBoard logging and Fig. 3 in ``train/logs.py``.
 Time is counted in env steps (one step of one world, all its UAVs at once, as the paper's
 "time steps"); every UAV that flew in a step gives one PPO transition. Rollouts run on numpy
 in ``CorridorBatch`` (many worlds, auto-reset); the network runs on ``--device``.

@@ -16,6 +16,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from ..config import EnvConfig
 from ..observations import SELF_DIM, TOKEN_DIM
 
 ACTION_DIM = 3
@@ -130,8 +131,8 @@ def beta_mode(alpha: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
 
 def evaluate_actions(net: TransRLNet, own: torch.Tensor, tokens: torch.Tensor,
                      mask: torch.Tensor, actions: torch.Tensor):
-    """Log-prob (M,), entropy (M,) and value (M,) of given actions; the one code path that
-    both the rollout (under no_grad) and the PPO update use."""
+    """Log-prob (M,), entropy (M,) and value (M,) of given actions (M, 3), as the PPO update
+    sees them; ``sample_actions`` gets the rollout's from the same network and distribution."""
     value, alpha, beta = net(own, tokens, mask)
     dist = torch.distributions.Beta(alpha, beta)
     return dist.log_prob(actions).sum(-1), dist.entropy().sum(-1), value
@@ -148,23 +149,26 @@ def sample_actions(net: TransRLNet, own: torch.Tensor, tokens: torch.Tensor,
 
 
 def obs_to_tensors(obs: dict[str, np.ndarray], device: torch.device | str = "cpu"):
-    """Flatten the leading dims of an observation dict -> (own, tokens, mask) tensors and the
-    leading shape."""
-    own = np.asarray(obs["self"])
+    """Flatten the leading dims of an observation dict.
+
+    Returns ((own (M, SELF_DIM), tokens (M, K, TOKEN_DIM), mask (M, K) bool), leading shape).
+    """
+    own, tokens, mask = (np.asarray(obs[k]) for k in ("self", "neighbors", "mask"))
     lead = own.shape[:-1]
-    k = np.asarray(obs["mask"]).shape[-1]
-    tensors = (torch.as_tensor(own, dtype=torch.float32).reshape(-1, own.shape[-1]),
-               torch.as_tensor(np.asarray(obs["neighbors"]), dtype=torch.float32)
-               .reshape(-1, k, np.asarray(obs["neighbors"]).shape[-1]),
-               torch.as_tensor(np.asarray(obs["mask"])).reshape(-1, k).bool())
-    return tuple(t.to(device) for t in tensors), lead
+    if tokens.shape[:-2] != lead or mask.shape != tokens.shape[:-1]:
+        raise ValueError(f"observation shapes do not fit together: self {own.shape}, "
+                         f"neighbors {tokens.shape}, mask {mask.shape}")
+    flat = (torch.as_tensor(own, dtype=torch.float32).reshape(-1, own.shape[-1]),
+            torch.as_tensor(tokens, dtype=torch.float32).reshape(-1, *tokens.shape[-2:]),
+            torch.as_tensor(mask).reshape(-1, mask.shape[-1]).bool())
+    return tuple(t.to(device) for t in flat), lead
 
 
 class TransRLPolicy:
     """A trained TransRL network behind the policy interface ``act(obs, deterministic)``."""
 
     def __init__(self, net: TransRLNet, device: torch.device | str = "cpu",
-                 layout: dict | None = None, env_config=None):
+                 layout: dict | None = None, env_config: EnvConfig | None = None):
         self.net, self.device = net, torch.device(device)
         self.layout, self.env_config = layout, env_config  # what it was trained on, if known
 
@@ -173,6 +177,11 @@ class TransRLPolicy:
         """obs: "self" (..., SELF_DIM), "neighbors" (..., K, TOKEN_DIM), "mask" (..., K)
         -> actions (..., 3) float64 in [0, 1] (Beta mode when deterministic, else a sample)."""
         (own, tokens, mask), lead = obs_to_tensors(obs, self.device)
+        cfg = self.net.config
+        if own.shape[-1] != cfg.self_dim or tokens.shape[-1] != cfg.token_dim:
+            raise ValueError(f"observation has self dim {own.shape[-1]} and token dim "
+                             f"{tokens.shape[-1]}, the policy expects {cfg.self_dim} and "
+                             f"{cfg.token_dim}")
         if own.shape[0] == 0:
             return np.zeros((*lead, ACTION_DIM))
         action, _, _ = sample_actions(self.net, own, tokens, mask, deterministic)
