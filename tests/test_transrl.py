@@ -1,5 +1,6 @@
 """TransRL network, checkpoints and trainer: invariances, log-prob paths, resume, layout."""
 
+import csv
 import dataclasses
 
 import numpy as np
@@ -126,13 +127,20 @@ def test_curriculum_rises_after_fifty_episodes_at_eighty_percent():
 
 
 def test_tiny_run_writes_a_checkpoint_that_load_policy_flies(tmp_path):
-    result = main(tiny_args(tmp_path))
+    result = main(tiny_args(tmp_path, eval_every=1, eval_episodes=3))
     ckpt = load_checkpoint(result["checkpoint"])
     assert ckpt["layout"] == layout(EnvConfig().observation)
     assert ckpt["counters"]["global_step"] == 4 * 16 * 2
     assert all(not v.is_cuda for v in ckpt["model"].values())
-    assert [p.name for p in (tmp_path / "run" / "checkpoints").iterdir()] == ["final.pt"]
-    assert (tmp_path / "run" / "fig3.png").stat().st_size > 0
+    run = tmp_path / "run"
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["best.pt", "final.pt"]
+    assert (run / "fig3.png").stat().st_size > 0
+    with (run / "progress.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 and all(r["reward_arrival"] != "" for r in rows)
+    validations = [float(r["validation_arrival"]) for r in rows]
+    best = load_checkpoint(run / "checkpoints" / "best.pt")["counters"]["best_validation"]
+    assert best == max(validations) == result["best_validation"]
     policy = load_policy(result["checkpoint"], env_config=EnvConfig())
     assert policy.env_config == EnvConfig()
     batch = CorridorBatch(num_worlds=3, num_uavs=4, route="ct", seed=0)

@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from mjcorridor.batch import ARRIVED, STATUS_NAMES, CorridorBatch
 from mjcorridor.config import EnvConfig, ObservationConfig
+from mjcorridor.evaluate import evaluate
 from mjcorridor.observations import layout
 from mjcorridor.rewards import TERMS
 from mjcorridor.transrl.checkpoint import (
@@ -35,6 +36,7 @@ from mjcorridor.transrl.checkpoint import (
 from mjcorridor.transrl.model import (
     ModelConfig,
     TransRLNet,
+    TransRLPolicy,
     evaluate_actions,
     obs_to_tensors,
     sample_actions,
@@ -113,6 +115,12 @@ class Args:
     """torch CPU threads"""
     out: str = "runs/transrl"
     """output folder: checkpoints/, progress.csv, TensorBoard events, fig3.png"""
+    eval_every: int = 25
+    """every this many updates, fly the deterministic policy on eval_episodes test-mode
+    routes of `corridors` random corridors (fixed seed) and keep the best as
+    checkpoints/best.pt (0 = never); the training policy varies a lot between updates"""
+    eval_episodes: int = 100
+    """episodes per validation"""
     checkpoint_every: int = 50
     """write checkpoints/update_XXXXXX.pt every this many updates (0 = only the last)"""
     resume: str | None = None
@@ -172,6 +180,7 @@ class Trainer:
         self.updates, self.global_step = 0, 0
         self.time_collect = self.time_update = 0.0
         self.transitions = 0
+        self.best = -1.0  # best validation arrival rate so far
 
     # ------------------------------------------------------------------ rollout
     @torch.no_grad()
@@ -284,6 +293,14 @@ class Trainer:
                             ("clip_fraction", ((ratio - 1).abs() > a.clip).float().mean())):
                 stats[name].append(float(x))
 
+    def validate(self) -> float:
+        """Per-UAV arrival rate of the deterministic policy on test-mode routes."""
+        a = self.args
+        policy = TransRLPolicy(self.net, self.device)
+        return evaluate(policy, route=a.corridors, num_uavs=a.num_uavs, episodes=a.eval_episodes,
+                        mode=a.mode, seed=a.seed, test=True, config=self.env_config,
+                        num_worlds=min(a.eval_episodes, 250)).arrival_rate
+
     # ------------------------------------------------------------------ checkpoints
     def state(self) -> dict:
         """Everything needed to resume (tensors on the CPU) and to load the policy alone."""
@@ -303,7 +320,7 @@ class Trainer:
             "args": dataclasses.asdict(self.args),
             "curriculum": self.curriculum.state(),
             "counters": {"updates": self.updates, "global_step": self.global_step,
-                         "transitions": self.transitions},
+                         "transitions": self.transitions, "best_validation": self.best},
             "rng": {"numpy": self.rng.bit_generator.state, "torch": torch.get_rng_state(),
                     "cuda": (torch.cuda.get_rng_state_all() if torch.cuda.is_available()
                              else [])},
@@ -316,7 +333,7 @@ class Trainer:
         self.curriculum.load(ckpt["curriculum"])
         counters = ckpt["counters"]
         self.updates, self.global_step = counters["updates"], counters["global_step"]
-        self.transitions = counters["transitions"]
+        self.transitions, self.best = counters["transitions"], counters["best_validation"]
         self.rng.bit_generator.state = ckpt["rng"]["numpy"]
         torch.set_rng_state(ckpt["rng"]["torch"])
         if ckpt["rng"]["cuda"] and torch.cuda.is_available():
@@ -348,7 +365,7 @@ def check_args(args: Args) -> None:
     if args.mode not in ("kinematic", "physics"):
         raise ValueError(f"--mode must be kinematic or physics, got {args.mode!r}")
     for name in ("corridors", "total_steps", "num_worlds", "num_uavs", "rollout_steps",
-                 "epochs", "minibatch_size", "threads", "promote_window"):
+                 "epochs", "minibatch_size", "threads", "promote_window", "eval_episodes"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if args.device.split(":")[0] not in ("cpu", "cuda"):
@@ -359,8 +376,9 @@ def check_args(args: Args) -> None:
         raise ValueError(f"--zeta-start must be in (0, 1], got {args.zeta_start}")
     if args.max_minutes < 0:
         raise ValueError(f"--max-minutes must be >= 0, got {args.max_minutes}")
-    if args.checkpoint_every < 0:
-        raise ValueError(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
+    for name in ("checkpoint_every", "eval_every"):
+        if getattr(args, name) < 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
 
 
 def main(args: Args) -> dict:
@@ -402,8 +420,14 @@ def train(trainer: Trainer, out: Path) -> dict:
         times = (t1 - t0, time.perf_counter() - t1)
         trainer.time_collect += times[0]
         trainer.time_update += times[1]
+        validation = (trainer.validate() if args.eval_every
+                      and trainer.updates % args.eval_every == 0 else float("nan"))
         row = logger.row(trainer, buf.episodes, stats, times)
+        row["validation_arrival"] = validation
         logger.write(row)
+        if validation > trainer.best:
+            trainer.best = validation
+            save_checkpoint(out / "checkpoints" / "best.pt", trainer.state())
         bar.update(args.rollout_steps * args.num_worlds)
         bar.set_postfix(zeta=f"{row['zeta']:.1f}", arrival=f"{row['arrival_rate']:.2f}",
                         sps=f"{row['env_steps_per_s']:.0f}")
@@ -423,7 +447,10 @@ def _benchmark(trainer: Trainer, final: Path, start: tuple[int, int]) -> dict:
     spent = trainer.time_collect + trainer.time_update
     steps = (trainer.updates - start[0]) * a.rollout_steps * a.num_worlds
     transitions = trainer.transitions - start[1]
+    best = final.parent / "best.pt"
     result = {"checkpoint": str(final), "zeta": trainer.curriculum.zeta,
+              "best_checkpoint": str(best) if best.exists() else None,
+              "best_validation": trainer.best if trainer.best >= 0 else float("nan"),
               "updates": trainer.updates, "global_step": trainer.global_step,
               "window_arrival": (float(np.mean(trainer.curriculum.window))
                                  if trainer.curriculum.window else float("nan")),
@@ -434,7 +461,8 @@ def _benchmark(trainer: Trainer, final: Path, start: tuple[int, int]) -> dict:
           f"({result['transitions_per_s']:.0f} UAV transitions/s) over {spent:.0f} s "
           f"({a.num_worlds} worlds x {a.num_uavs} UAVs, {a.mode}, {a.device}); "
           f"collection {100 * result['collect_fraction']:.0f}% / update "
-          f"{100 - 100 * result['collect_fraction']:.0f}%; zeta {result['zeta']:.1f}")
+          f"{100 - 100 * result['collect_fraction']:.0f}%; zeta {result['zeta']:.1f}; "
+          f"best validation arrival {result['best_validation']:.3f}")
     return result
 
 
