@@ -68,7 +68,7 @@ class Args:
     """UAVs per world, taking off together from the first entry disc"""
     rollout_steps: int = 64
     """env steps per world between two PPO updates"""
-    epochs: int = 4
+    epochs: int = 2
     """passes over each rollout's transitions"""
     minibatch_size: int = 1024
     """transitions per gradient step"""
@@ -130,7 +130,7 @@ class Args:
     progress: bool = True
     """show a tqdm progress bar"""
     tensorboard: bool = True
-    """write TensorBoard events to out/"""
+    """write TensorBoard events to out/tensorboard/"""
 
 
 RESUME_OVERRIDES = ("total_steps", "max_minutes", "out", "checkpoint_every", "device",
