@@ -15,12 +15,15 @@ import time
 import numpy as np
 
 from .batch import CorridorBatch
+from .config import EnvConfig
 
 
 def throughput(num_worlds: int, num_uavs: int, steps: int, repeats: int, mode: str = "kinematic",
-               route: str | int = 4, seed: int = 0) -> float:
-    """Median UAV-steps/s of `steps` random-action steps over `repeats` timed runs."""
-    batch = CorridorBatch(num_worlds, num_uavs, route, mode, seed=seed, auto_reset=True)
+               route: str | int = 4, seed: int = 0, config: EnvConfig | None = None) -> float:
+    """Median UAV-steps/s (B * N per env step) of `steps` random-action steps over
+    `repeats` timed runs."""
+    batch = CorridorBatch(num_worlds, num_uavs, route, mode, seed=seed, config=config,
+                          auto_reset=True)
     batch.reset()
     rng = np.random.default_rng(seed)
     actions = rng.random((repeats, steps, num_worlds, num_uavs, 3))

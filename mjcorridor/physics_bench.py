@@ -13,38 +13,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-import time
 
-import numpy as np
-
-from .batch import CorridorBatch
+from .bench import throughput
 from .config import EnvConfig, PhysicsConfig
 
 PRESETS = {"default": PhysicsConfig, "ideal": PhysicsConfig.ideal,
            "realistic": PhysicsConfig.realistic}
-
-
-def physics_throughput(num_worlds: int, num_uavs: int, steps: int = 50, repeats: int = 3,
-                       physics: PhysicsConfig | None = None, route: str | int = 4,
-                       seed: int = 0) -> float:
-    """Median UAV-steps/s of `steps` random-action physics steps over `repeats` timed runs."""
-    config = EnvConfig() if physics is None else dataclasses.replace(EnvConfig(), physics=physics)
-    batch = CorridorBatch(num_worlds, num_uavs, route, "physics", seed=seed, config=config,
-                          auto_reset=True)
-    batch.reset()
-    rng = np.random.default_rng(seed)
-    actions = rng.random((repeats, steps, num_worlds, num_uavs, 3))
-    # Thrust mostly along the flow, as mjcorridor.bench does, so that episodes last long
-    # enough for the step, not the reset, to dominate as in training.
-    actions[..., 0] *= 0.3
-    actions[..., 1] *= 0.1
-    rates = []
-    for r in range(repeats):
-        start = time.perf_counter()
-        for t in range(steps):
-            batch.step(actions[r, t])
-        rates.append(num_worlds * num_uavs * steps / (time.perf_counter() - start))
-    return float(np.median(rates))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -56,12 +30,13 @@ def main(argv: list[str] | None = None) -> None:
                         help="PhysicsConfig preset")
     args = parser.parse_args(argv)
     physics = PRESETS[args.preset]()
+    config = dataclasses.replace(EnvConfig(), physics=physics)
     print(f"physics mode ({args.preset}: {physics.integrator}, {physics.substeps} x "
           f"{physics.timestep:g}), random actions, {os.cpu_count()} cpus visible")
     print(f"{'B':>5} {'N':>4} {'UAV-steps/s':>14}")
     for b in (1, 64):
         for n in (5, 10):
-            rate = physics_throughput(b, n, args.steps, args.repeats, physics)
+            rate = throughput(b, n, args.steps, args.repeats, "physics", config=config)
             print(f"{b:>5} {n:>4} {rate:>14,.0f}")
 
 
