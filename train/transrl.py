@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from mjcorridor.batch import ARRIVED, STATUS_NAMES, CorridorBatch
+from mjcorridor.batch import ARRIVED, FLYING, STATUS_NAMES, CorridorBatch
 from mjcorridor.config import EnvConfig, ObservationConfig
 from mjcorridor.evaluate import evaluate
 from mjcorridor.observations import layout
@@ -185,10 +185,18 @@ class Trainer:
     # ------------------------------------------------------------------ rollout
     @torch.no_grad()
     def _policy(self, obs: dict[str, np.ndarray]):
-        (own, tokens, mask), lead = obs_to_tensors(obs, self.device)
-        action, logp, value = sample_actions(self.net, own, tokens, mask)
-        return (action.cpu().double().numpy().reshape(*lead, 3),
-                logp.cpu().numpy().reshape(lead), value.cpu().numpy().reshape(lead))
+        """Sampled actions (W, N, 3), log-probs and values (W, N) of the flying UAVs; the rows
+        of the others (ended, waiting for their world to reset) are left at 0.5 / 0."""
+        w, n = obs["mask"].shape[:2]
+        rows = np.flatnonzero(self.batch.status.reshape(-1) == FLYING)
+        actions, logp, values = np.full((w * n, 3), 0.5), np.zeros(w * n), np.zeros(w * n)
+        sub = {k: v.reshape(w * n, *v.shape[2:])[rows] for k, v in obs.items()}
+        (own, tokens, mask), _ = obs_to_tensors(sub, self.device)
+        if len(rows):
+            action, lp, value = sample_actions(self.net, own, tokens, mask)
+            actions[rows], logp[rows] = action.cpu().double().numpy(), lp.cpu().numpy()
+            values[rows] = value.cpu().numpy()
+        return actions.reshape(w, n, 3), logp.reshape(w, n), values.reshape(w, n)
 
     @torch.no_grad()
     def _value(self, obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -276,7 +284,7 @@ class Trainer:
         a = self.args
         logp, entropy, value = evaluate_actions(self.net, own, tokens, mask, actions)
         log_ratio = logp - old_logp
-        ratio = log_ratio.exp()
+        ratio = log_ratio.clamp(max=20.0).exp()  # a far-tail old action must not overflow
         adv = (adv - adv.mean()) / (adv.std() + 1e-8) if len(adv) > 1 else adv * 0.0
         policy_loss = torch.max(-adv * ratio,
                                 -adv * ratio.clamp(1 - a.clip, 1 + a.clip)).mean()
