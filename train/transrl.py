@@ -341,7 +341,8 @@ class Trainer:
         self.curriculum.load(ckpt["curriculum"])
         counters = ckpt["counters"]
         self.updates, self.global_step = counters["updates"], counters["global_step"]
-        self.transitions, self.best = counters["transitions"], counters["best_validation"]
+        self.transitions = counters["transitions"]
+        self.best = counters.get("best_validation", -1.0)  # absent before validation existed
         self.rng.bit_generator.state = ckpt["rng"]["numpy"]
         torch.set_rng_state(ckpt["rng"]["torch"])
         if ckpt["rng"]["cuda"] and torch.cuda.is_available():
