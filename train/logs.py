@@ -86,3 +86,29 @@ def plot_fig3(csv_path: Path, png_path: Path, title: str) -> None:
     fig.tight_layout()
     fig.savefig(png_path, dpi=120)
     plt.close(fig)
+
+
+def summary(trainer, final: Path, start: tuple[int, int]) -> dict:
+    """Print the benchmark line of a run and return its result (start: updates and
+    transitions when this process began, so a resumed run measures only its own share)."""
+    a = trainer.args
+    spent = trainer.time_collect + trainer.time_update
+    steps = (trainer.updates - start[0]) * a.rollout_steps * a.num_worlds
+    transitions = trainer.transitions - start[1]
+    best = final.parent / "best.pt"
+    result = {"checkpoint": str(final), "zeta": trainer.curriculum.zeta,
+              "best_checkpoint": str(best) if best.exists() else None,
+              "best_validation": trainer.best if trainer.best >= 0 else float("nan"),
+              "updates": trainer.updates, "global_step": trainer.global_step,
+              "window_arrival": (float(np.mean(trainer.curriculum.window))
+                                 if trainer.curriculum.window else float("nan")),
+              "env_steps_per_s": steps / spent if spent else float("nan"),
+              "transitions_per_s": transitions / spent if spent else float("nan"),
+              "collect_fraction": trainer.time_collect / spent if spent else float("nan")}
+    print(f"benchmark: {result['env_steps_per_s']:.0f} env steps/s "
+          f"({result['transitions_per_s']:.0f} UAV transitions/s) over {spent:.0f} s "
+          f"({a.num_worlds} worlds x {a.num_uavs} UAVs, {a.mode}, {a.device}); "
+          f"collection {100 * result['collect_fraction']:.0f}% / update "
+          f"{100 - 100 * result['collect_fraction']:.0f}%; zeta {result['zeta']:.1f}; "
+          f"best validation arrival {result['best_validation']:.3f}")
+    return result

@@ -32,6 +32,7 @@ from mjcorridor.transrl.checkpoint import (
     env_config_to_dict,
     load_checkpoint,
     save_checkpoint,
+    to_cpu,
 )
 from mjcorridor.transrl.model import (
     ModelConfig,
@@ -41,7 +42,7 @@ from mjcorridor.transrl.model import (
     obs_to_tensors,
     sample_actions,
 )
-from train.logs import Logger, plot_fig3
+from train.logs import Logger, plot_fig3, summary
 from train.ppo import Curriculum, compute_gae
 
 
@@ -321,7 +322,7 @@ class Trainer:
             env_state = None  # e.g. a physics backend that cannot be pickled: resume resets
         return {
             "model": {k: v.detach().cpu() for k, v in self.net.state_dict().items()},
-            "optimizer": _to_cpu(self.opt.state_dict()),
+            "optimizer": to_cpu(self.opt.state_dict()),
             "model_config": dataclasses.asdict(self.model_config),
             "env_config": env_config_to_dict(self.env_config),
             "layout": layout(self.env_config.observation),
@@ -356,16 +357,6 @@ class Trainer:
         self.batch, self.obs = carry["batch"], carry["obs"]
         self.ep_return, self.ep_discount = carry["ep_return"], carry["ep_discount"]
         self.ep_terms, self.world_zeta = carry["ep_terms"], carry["world_zeta"]
-
-
-def _to_cpu(obj):
-    if isinstance(obj, torch.Tensor):
-        return obj.detach().cpu()
-    if isinstance(obj, dict):
-        return {k: _to_cpu(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return type(obj)(_to_cpu(v) for v in obj)
-    return obj
 
 
 # ---------------------------------------------------------------------- main
@@ -448,31 +439,7 @@ def train(trainer: Trainer, out: Path) -> dict:
     final = save_checkpoint(out / "checkpoints" / "final.pt", trainer.state())
     if logger.path.exists():
         plot_fig3(logger.path, out / "fig3.png", f"TransRL-{args.corridors}")
-    return _benchmark(trainer, final, start)
-
-
-def _benchmark(trainer: Trainer, final: Path, start: tuple[int, int]) -> dict:
-    a = trainer.args
-    spent = trainer.time_collect + trainer.time_update
-    steps = (trainer.updates - start[0]) * a.rollout_steps * a.num_worlds
-    transitions = trainer.transitions - start[1]
-    best = final.parent / "best.pt"
-    result = {"checkpoint": str(final), "zeta": trainer.curriculum.zeta,
-              "best_checkpoint": str(best) if best.exists() else None,
-              "best_validation": trainer.best if trainer.best >= 0 else float("nan"),
-              "updates": trainer.updates, "global_step": trainer.global_step,
-              "window_arrival": (float(np.mean(trainer.curriculum.window))
-                                 if trainer.curriculum.window else float("nan")),
-              "env_steps_per_s": steps / spent if spent else float("nan"),
-              "transitions_per_s": transitions / spent if spent else float("nan"),
-              "collect_fraction": trainer.time_collect / spent if spent else float("nan")}
-    print(f"benchmark: {result['env_steps_per_s']:.0f} env steps/s "
-          f"({result['transitions_per_s']:.0f} UAV transitions/s) over {spent:.0f} s "
-          f"({a.num_worlds} worlds x {a.num_uavs} UAVs, {a.mode}, {a.device}); "
-          f"collection {100 * result['collect_fraction']:.0f}% / update "
-          f"{100 - 100 * result['collect_fraction']:.0f}%; zeta {result['zeta']:.1f}; "
-          f"best validation arrival {result['best_validation']:.3f}")
-    return result
+    return summary(trainer, final, start)
 
 
 def _field_help() -> dict[str, str]:

@@ -47,6 +47,17 @@ def env_config_from_dict(data: dict) -> EnvConfig:
     return EnvConfig(**parts)
 
 
+def to_cpu(obj):
+    """A copy of nested dicts / lists / tuples with every tensor moved to the CPU."""
+    if isinstance(obj, torch.Tensor):
+        return obj.detach().cpu()
+    if isinstance(obj, dict):
+        return {k: to_cpu(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return type(obj)(to_cpu(v) for v in obj)
+    return obj
+
+
 def save_checkpoint(path: str | Path, payload: dict) -> Path:
     """Write payload to path atomically (temp file in the same folder, then os.replace)."""
     path = Path(path)
