@@ -127,7 +127,7 @@ def test_curriculum_rises_after_fifty_episodes_at_eighty_percent():
 
 
 def test_tiny_run_writes_a_checkpoint_that_load_policy_flies(tmp_path):
-    result = main(tiny_args(tmp_path, eval_every=1, eval_episodes=3))
+    result = main(tiny_args(tmp_path, validate_every=1, validate_episodes=3))
     ckpt = load_checkpoint(result["checkpoint"])
     assert ckpt["layout"] == layout(EnvConfig().observation)
     assert ckpt["counters"]["global_step"] == 4 * 16 * 2

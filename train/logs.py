@@ -1,5 +1,6 @@
 """Logging of the TransRL trainer: a CSV row and TensorBoard scalars per update, and the
-paper's Fig. 3 (normalised cumulative reward and arrival rate vs time steps) from the CSV."""
+paper's Fig. 3 (normalised cumulative reward and arrival rate vs time steps) from the CSV,
+and the benchmark line printed at the end of a run."""
 
 from __future__ import annotations
 

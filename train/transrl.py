@@ -116,11 +116,11 @@ class Args:
     """torch CPU threads"""
     out: str = "runs/transrl"
     """output folder: checkpoints/, progress.csv, TensorBoard events, fig3.png"""
-    eval_every: int = 25
-    """every this many updates, fly the deterministic policy on eval_episodes test-mode
+    validate_every: int = 25
+    """every this many updates, fly the deterministic policy on validate_episodes test-mode
     routes of `corridors` random corridors (fixed seed) and keep the best as
     checkpoints/best.pt (0 = never); the training policy varies a lot between updates"""
-    eval_episodes: int = 100
+    validate_episodes: int = 100
     """episodes per validation"""
     checkpoint_every: int = 50
     """write checkpoints/update_XXXXXX.pt every this many updates (0 = only the last)"""
@@ -306,9 +306,10 @@ class Trainer:
         """Per-UAV arrival rate of the deterministic policy on test-mode routes."""
         a = self.args
         policy = TransRLPolicy(self.net, self.device)
-        return evaluate(policy, route=a.corridors, num_uavs=a.num_uavs, episodes=a.eval_episodes,
-                        mode=a.mode, seed=a.seed, test=True, config=self.env_config,
-                        num_worlds=min(a.eval_episodes, 250)).arrival_rate
+        return evaluate(policy, route=a.corridors, num_uavs=a.num_uavs,
+                        episodes=a.validate_episodes, mode=a.mode, seed=a.seed, test=True,
+                        config=self.env_config,
+                        num_worlds=min(a.validate_episodes, 250)).arrival_rate
 
     # ------------------------------------------------------------------ checkpoints
     def state(self) -> dict:
@@ -365,7 +366,7 @@ def check_args(args: Args) -> None:
     if args.mode not in ("kinematic", "physics"):
         raise ValueError(f"--mode must be kinematic or physics, got {args.mode!r}")
     for name in ("corridors", "total_steps", "num_worlds", "num_uavs", "rollout_steps",
-                 "epochs", "minibatch_size", "threads", "promote_window", "eval_episodes"):
+                 "epochs", "minibatch_size", "threads", "promote_window", "validate_episodes"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if args.device.split(":")[0] not in ("cpu", "cuda"):
@@ -376,7 +377,7 @@ def check_args(args: Args) -> None:
         raise ValueError(f"--zeta-start must be in (0, 1], got {args.zeta_start}")
     if args.max_minutes < 0:
         raise ValueError(f"--max-minutes must be >= 0, got {args.max_minutes}")
-    for name in ("checkpoint_every", "eval_every"):
+    for name in ("checkpoint_every", "validate_every"):
         if getattr(args, name) < 0:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
 
@@ -420,8 +421,8 @@ def train(trainer: Trainer, out: Path) -> dict:
         times = (t1 - t0, time.perf_counter() - t1)
         trainer.time_collect += times[0]
         trainer.time_update += times[1]
-        validation = (trainer.validate() if args.eval_every
-                      and trainer.updates % args.eval_every == 0 else float("nan"))
+        validation = (trainer.validate() if args.validate_every
+                      and trainer.updates % args.validate_every == 0 else float("nan"))
         row = logger.row(trainer, buf.episodes, stats, times)
         row["validation_arrival"] = validation
         logger.write(row)
