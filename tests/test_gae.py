@@ -89,3 +89,22 @@ def test_inactive_steps_carry_nothing():
     data = list(synthetic_rollout(np.random.default_rng(7)))
     adv, ret = compute_gae(*data, GAMMA, LAM)
     assert np.all(adv[~data[2]] == 0.0) and np.all(ret[~data[2]] == 0.0)
+
+
+def test_real_rollout_matches_the_loop_and_keeps_trajectories_contiguous(tmp_path):
+    from mjcorridor.config import EnvConfig, Limits
+    from train.transrl import Args, Trainer
+
+    short = EnvConfig(limits=Limits(t_max=12))  # some UAVs are still flying at T_max
+    trainer = Trainer(Args(corridors=1, num_worlds=6, num_uavs=4, rollout_steps=60,
+                           out=str(tmp_path), progress=False, tensorboard=False), short)
+    buf = trainer.collect()
+    ended = buf.terminated | buf.truncated
+    assert buf.terminated.any() and buf.truncated.any() and (~buf.active).any()
+    assert np.all(buf.final_values[buf.truncated] != 0.0)  # V(final observation) was taken
+    # a UAV that flew and did not end flies the next step too: trajectories have no holes
+    assert np.all(buf.active[1:] | ~(buf.active[:-1] & ~ended[:-1]))
+    data = (buf.rewards, buf.values, buf.active, buf.terminated, buf.truncated,
+            buf.final_values, buf.next_values)
+    adv, _ = compute_gae(*data, GAMMA, LAM)
+    np.testing.assert_allclose(adv, reference_gae(*data), rtol=1e-5, atol=1e-6)
