@@ -34,10 +34,10 @@ class ModelConfig:
 
     self_dim: int = SELF_DIM
     token_dim: int = TOKEN_DIM
-    d_model: int = 64
+    d_model: int = 32
     heads: int = 2
     layers: int = 1
-    ff: int = 128
+    ff: int = 64
     hidden: int = 128
 
     def __post_init__(self) -> None:
