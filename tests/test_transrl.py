@@ -191,3 +191,14 @@ def test_act_takes_any_leading_dims_and_refuses_a_wrong_feature_size(net):
     np.testing.assert_allclose(policy.act(nested).reshape(24, 3), policy.act(flat), atol=1e-6)
     with pytest.raises(ValueError, match="self dim 19"):
         policy.act({**flat, "self": flat["self"][:, :19]})
+
+
+def test_tensorboard_logs_every_reward_term_by_name(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from mjcorridor.rewards import TERMS
+    main(tiny_args(tmp_path, total_steps=1, tensorboard=True))
+    events = EventAccumulator(str(tmp_path / "run" / "tensorboard"))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {f"reward/{t}" for t in TERMS} | {"charts/zeta", "losses/approx_kl"} <= tags

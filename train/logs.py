@@ -12,6 +12,19 @@ import numpy as np
 from mjcorridor.batch import STATUS_NAMES
 from mjcorridor.rewards import TERMS
 
+LOSSES = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction")
+TIMING = ("collect_s", "update_s", "env_steps_per_s")
+
+
+def tensorboard_tag(column: str) -> str:
+    """CSV column -> grouped TensorBoard tag: reward/<term>, outcome/<status>, losses/...,
+    perf/..., the rest under charts/."""
+    for prefix, group in (("reward_", "reward/"), ("rate_", "outcome/")):
+        if column.startswith(prefix):
+            return group + column[len(prefix):]
+    group = "losses/" if column in LOSSES else "perf/" if column in TIMING else "charts/"
+    return group + column
+
 
 class Logger:
     """One CSV row (and TensorBoard scalars) per update; Fig. 3 drawn from the CSV."""
@@ -53,7 +66,7 @@ class Logger:
         if self.writer is not None:
             for k, v in row.items():
                 if k not in ("update", "global_step") and np.isfinite(v):
-                    self.writer.add_scalar(k, v, row["global_step"])
+                    self.writer.add_scalar(tensorboard_tag(k), v, row["global_step"])
 
     def close(self) -> None:
         if self.writer is not None:
