@@ -48,11 +48,16 @@ class StepEvents(NamedTuple):
 
 
 class Timeline(NamedTuple):
-    """A UAV's own events over the substeps of a step, ignoring the other UAVs."""
+    """Each UAV's own events over the substeps of a step, ignoring the other UAVs.
 
-    end: IntArray            # (B, N) substep of its breach or arrival; S if none
-    arrives: BoolArray       # (B, N) that end is the arrival
-    crossings: list[tuple[IntArray, IntArray, IntArray]]  # (worlds, uavs, substeps) of exits
+    end: (B, N) substep of its breach or arrival, S if none, -1 if it does not fly.
+    arrives: (B, N) that end is the arrival. crossings: (worlds, uavs, substeps) arrays of
+    the intermediate exits crossed, one entry per corridor pass.
+    """
+
+    end: IntArray
+    arrives: BoolArray
+    crossings: list[tuple[IntArray, IntArray, IntArray]]
 
 
 @functools.lru_cache(maxsize=32)
@@ -65,12 +70,13 @@ def pair_indices(n: int) -> tuple[IntArray, IntArray, IntArray]:
     return first, second, incidence
 
 
-def swept_close_pairs(p0: FloatArray, p1: FloatArray, d_safe: float, first: IntArray,
-                      second: IntArray) -> BoolArray:
-    """(..., P): pair (first[p], second[p]) moving straight from p0 to p1 (..., N, 3) comes
-    closer than d_safe at some time of the segment."""
-    d0 = p0[..., first, :] - p0[..., second, :]
-    dd = (p1[..., first, :] - p1[..., second, :]) - d0
+def swept_close_pairs(path: FloatArray, d_safe: float, first: IntArray, second: IntArray
+                      ) -> BoolArray:
+    """(S, ..., P): pair (first[p], second[p]) moving straight from path[s] to path[s+1]
+    (S+1, ..., N, 3) comes closer than d_safe at some time of substep s."""
+    rel = path[..., first, :] - path[..., second, :]
+    d0 = rel[:-1]
+    dd = rel[1:] - d0
     dd2 = np.einsum("...k,...k->...", dd, dd)
     t = np.clip(np.einsum("...k,...k->...", d0, dd) / np.where(dd2 > 0, -dd2, -1.0), 0.0, 1.0)
     closest = d0 + t[..., None] * dd
@@ -88,7 +94,7 @@ def close_on_substeps(path: FloatArray, flying: BoolArray, d_safe: float, first:
     """
     steps = path.shape[0] - 1
     if steps == 1:
-        return swept_close_pairs(path[:-1], path[1:], d_safe, first, second)
+        return swept_close_pairs(path, d_safe, first, second)
     centre = 0.5 * (path[0] + path[-1])                                        # (B, N, 3)
     offset = path - centre
     reach = np.sqrt(np.einsum("...k,...k->...", offset, offset)).max(axis=0)   # (B, N)
@@ -99,7 +105,7 @@ def close_on_substeps(path: FloatArray, flying: BoolArray, d_safe: float, first:
     close = np.zeros((steps,) + near.shape, dtype=bool)
     w, p = np.nonzero(near)
     ends = path[:, w[:, None], np.stack([first[p], second[p]], axis=-1)]       # (S+1, K, 2, 3)
-    close[:, w, p] = swept_close_pairs(ends[:-1], ends[1:], d_safe, PAIR[0], PAIR[1])[..., 0]
+    close[:, w, p] = swept_close_pairs(ends, d_safe, PAIR[0], PAIR[1])[..., 0]
     return close
 
 
@@ -117,8 +123,8 @@ def exit_crossings(path: FloatArray, local: Local) -> BoolArray:
     side = np.einsum("...k,...k->...", path - local.exit_center, local.exit_normal)
     through = (side[:-1] < PLANE_SLACK) & (side[1:] >= -PLANE_SLACK)
     crossed = np.zeros(through.shape, dtype=bool)
-    if through.any():
-        at = np.nonzero(through)
+    at = np.nonzero(through)
+    if len(at[0]):
         uav = at[1:]
         crossed[at] = segment_crosses_disc(path[:-1][at], path[1:][at],
                                            local.exit_center[uav], local.exit_normal[uav],
@@ -151,7 +157,7 @@ def own_timelines(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
                   routes: PackedRoutes, local: Local) -> Timeline:
     """Each flying UAV's exit crossings and breach or arrival along `path` (S+1, B, N, 3)."""
     steps, last = path.shape[0] - 1, routes.num_corridors - 1
-    end = np.full(flying.shape, steps)
+    end = np.where(flying, steps, -1)
     arrives = np.zeros(flying.shape, dtype=bool)
     crossings = []
     (w, i), at, through = first_own_events(path, local, flying)
@@ -222,10 +228,9 @@ def detect(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
         close |= contacts[:, :, first, second]
     own = own_timelines(path, corridor_index, flying, routes,
                         routes.local(corridor_index) if local is None else local)
-    collision, end, counted = settle_collisions(close, np.where(flying, own.end, -1), first,
-                                                second, incidence)
+    collision, end, counted = settle_collisions(close, own.end, first, second, incidence)
     collided = collision <= steps
-    ended_alone = flying & ~collided & (own.end < steps)
+    ended_alone = (own.end >= 0) & (own.end < steps) & ~collided
     exits = np.zeros(flying.shape, dtype=np.int64)
     for w, i, at in own.crossings:
         exits[w, i] += at < end[w, i]

@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+import torch
 
 import mjcorridor as mjc
 from eval import compare_modes
@@ -55,7 +56,6 @@ def test_ideal_preset_equals_kinematic_mode_and_realistic_departs(scripted_run):
 
 
 def test_policy_option_flies_the_checkpoint_and_preset_picks_the_physics(tmp_path):
-    torch = pytest.importorskip("torch")
     torch.manual_seed(0)
     config = mjc.EnvConfig()
     net = TransRLNet(ModelConfig())
