@@ -23,6 +23,7 @@ from tqdm import tqdm
 import mjcorridor as mjc
 from mjcorridor import names
 from mjcorridor.config import MODES
+from mjcorridor.policies import env_config_for
 from mjcorridor.render import (
     FrameRenderer,
     Recording,
@@ -80,21 +81,22 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def make_policy(name: str, config: mjc.EnvConfig):
+def make_policy(name: str):
     """The scripted baseline or a trained policy loaded from a checkpoint."""
     if name == "scripted":
-        return mjc.ScriptedPolicy(config)
+        return mjc.ScriptedPolicy()
     if not Path(name).is_file():
         raise SystemExit(f"error: policy file {name} does not exist (or use 'scripted')")
     return mjc.load_policy(name)
 
 
-def make_batch(args: argparse.Namespace) -> mjc.CorridorBatch:
+def make_batch(args: argparse.Namespace, config: mjc.EnvConfig) -> mjc.CorridorBatch:
     """A one-world batch on the requested route or scene file."""
     scene = args.route if args.route.endswith(".xml") else None
     route = int(args.route) if args.route.isdigit() else args.route
     return mjc.CorridorBatch(num_worlds=1, num_uavs=args.uavs, route="c" if scene else route,
-                             mode=args.mode, seed=args.seed, test=args.test, scene=scene)
+                             mode=args.mode, seed=args.seed, test=args.test, scene=scene,
+                             config=config)
 
 
 def outcome_table(recording: Recording, dt: float) -> str:
@@ -109,8 +111,8 @@ def outcome_table(recording: Recording, dt: float) -> str:
 
 def main(argv: Sequence[str] | None = None) -> RenderedRollout:
     args = parse_args(argv)
-    batch = make_batch(args)
-    policy = make_policy(args.policy, batch.config)
+    policy = make_policy(args.policy)
+    batch = make_batch(args, env_config_for(policy))
     recording = rollout(batch, policy, seed=args.seed, max_steps=args.max_steps,
                         deterministic=not args.stochastic, progress=not args.quiet)
     still_path = args.still or args.out.with_suffix(".png")

@@ -13,6 +13,7 @@ from tqdm.auto import tqdm
 
 from .batch import ARRIVED, BREACHED, COLLIDED, FLYING, TIMEOUT, CorridorBatch
 from .config import EnvConfig
+from .policies import env_config_for
 from .routes import Route
 
 
@@ -50,11 +51,15 @@ def evaluate(policy, route: str | int | Route = "cttc", num_uavs: int = 5,
              progress: bool = False) -> EvalResult:
     """Evaluate `policy` (anything with ``act(obs, deterministic)``) over `episodes` episodes.
 
+    config: the env; by default the one a trained policy was trained with
+    (see policies.env_config_for), else the defaults.
+
     Episodes run in chunks of `num_worlds` worlds; chunk c is seeded from
     SeedSequence(seed) so results do not depend on the machine.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    config = env_config_for(policy, config)
     chunks = [min(num_worlds, episodes - start) for start in range(0, episodes, num_worlds)]
     seeds = np.random.SeedSequence(seed).generate_state(len(chunks))
     statuses, flights = [], []

@@ -13,7 +13,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .config import ObservationConfig
+from .config import EnvConfig, ObservationConfig
 from .geometry import TORUS, FloatArray
 from .routes import Local, Measure
 
@@ -50,6 +50,17 @@ def layout(cfg: ObservationConfig) -> dict:
         "major_scale": cfg.major_scale,
         "length_scale": cfg.length_scale,
     }
+
+
+def check_layout(checkpoint_layout: dict, env_config: EnvConfig) -> None:
+    """Raise ValueError naming the first field where a checkpoint's observation layout
+    differs from what env_config produces."""
+    env_layout = layout(env_config.observation)
+    for name in sorted(set(checkpoint_layout) | set(env_layout)):
+        ours, theirs = checkpoint_layout.get(name), env_layout.get(name)
+        if ours != theirs:
+            raise ValueError(f"checkpoint was trained with {name}={ours!r}, the env has "
+                             f"{theirs!r}")
 
 
 class Observation(NamedTuple):

@@ -13,6 +13,7 @@ import numpy as np
 
 from .config import EnvConfig
 from .kinematics import acceleration_to_action
+from .observations import check_layout
 
 # Slices of the own-state vector (see observations.SELF_FIELDS).
 POS, VEL, KIND, SHAPE = slice(0, 3), slice(3, 6), slice(6, 8), slice(8, 11)
@@ -104,6 +105,17 @@ class ScriptedPolicy:
         near = (np.asarray(obs["mask"]) > 0) & (dist < g.separation)
         weight = np.where(near, g.push * (g.separation - dist) / g.separation, 0.0)
         return -np.sum(weight[..., None] * rel / np.maximum(dist, 1e-9)[..., None], axis=-2)
+
+
+def env_config_for(policy, config: EnvConfig | None = None) -> EnvConfig:
+    """The EnvConfig to fly `policy` in: `config` if given, else the config the policy was
+    trained with (a loaded checkpoint knows it), else the defaults. A trained policy whose
+    observation layout differs from the config's is refused (ValueError naming the field)."""
+    config = config or getattr(policy, "env_config", None) or EnvConfig()
+    trained = getattr(policy, "layout", None)
+    if trained is not None:
+        check_layout(trained, config)
+    return config
 
 
 def load_policy(path: str | Path):

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import mjcorridor as mjc
+from mjcorridor.observations import layout
 
 
 @pytest.mark.parametrize("n", [5, 10])
@@ -45,3 +46,26 @@ def test_evaluate_counts_match_a_plain_episode_loop():
     assert result.breach_rate == statuses.count(mjc.BREACHED) / 21
     assert result.collision_rate == statuses.count(mjc.COLLIDED) / 21
     assert result.episodes == 7
+
+
+class Recorder(Random):
+    """A 'trained' policy that knows its config and layout, like a loaded checkpoint."""
+
+    def __init__(self, config):
+        super().__init__(0)
+        self.env_config = config
+        self.layout = layout(config.observation)
+        self.seen = set()
+
+    def act(self, obs, deterministic=True):
+        self.seen.add(obs["mask"].shape[-1])
+        return super().act(obs, deterministic)
+
+
+def test_evaluate_flies_a_trained_policy_in_its_own_config_and_refuses_a_mismatch():
+    cfg = mjc.EnvConfig(observation=mjc.ObservationConfig(max_neighbors=4))
+    policy = Recorder(cfg)
+    mjc.evaluate(policy, route="c", num_uavs=3, episodes=2)
+    assert policy.seen == {4}
+    with pytest.raises(ValueError, match="max_neighbors=4, the env has 6"):
+        mjc.evaluate(policy, route="c", num_uavs=3, episodes=2, config=mjc.EnvConfig())

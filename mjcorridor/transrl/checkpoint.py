@@ -24,7 +24,7 @@ from ..config import (
     Rewards,
     SpawnConfig,
 )
-from ..observations import layout
+from ..observations import check_layout
 from .model import ModelConfig, TransRLNet, TransRLPolicy
 
 _ENV_PARTS = {"limits": Limits, "corridors": CorridorSampling, "rewards": Rewards,
@@ -72,17 +72,6 @@ def save_checkpoint(path: str | Path, payload: dict) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
-
-
-def check_layout(checkpoint_layout: dict, env_config: EnvConfig) -> None:
-    """Raise ValueError naming the first field where a checkpoint's observation layout
-    differs from what env_config produces."""
-    env_layout = layout(env_config.observation)
-    for name in sorted(set(checkpoint_layout) | set(env_layout)):
-        ours, theirs = checkpoint_layout.get(name), env_layout.get(name)
-        if ours != theirs:
-            raise ValueError(f"checkpoint was trained with {name}={ours!r}, the env has "
-                             f"{theirs!r}")
 
 
 def load_checkpoint(path: str | Path) -> dict:
