@@ -42,9 +42,10 @@ def net():
 @torch.no_grad()
 def test_padding_tokens_do_not_change_the_output(net):
     own, tokens, mask = random_inputs()
+    g = torch.Generator().manual_seed(1)  # seeded: the result must not depend on test order
     garbage = tokens.clone()
-    garbage[~mask] = 1e3 * torch.randn(int((~mask).sum()), TOKEN_DIM)
-    wider = torch.cat([tokens, torch.randn(len(own), 4, TOKEN_DIM)], dim=1)
+    garbage[~mask] = 1e3 * torch.randn(int((~mask).sum()), TOKEN_DIM, generator=g)
+    wider = torch.cat([tokens, torch.randn(len(own), 4, TOKEN_DIM, generator=g)], dim=1)
     wider_mask = torch.cat([mask, torch.zeros(len(own), 4, dtype=torch.bool)], dim=1)
     reference = net(own, tokens, mask)
     for t, m in ((garbage, mask), (wider, wider_mask)):
@@ -55,7 +56,7 @@ def test_padding_tokens_do_not_change_the_output(net):
 @torch.no_grad()
 def test_permuting_neighbours_does_not_change_the_output(net):
     own, tokens, mask = random_inputs()
-    perm = torch.randperm(tokens.shape[1])
+    perm = torch.randperm(tokens.shape[1], generator=torch.Generator().manual_seed(2))
     for a, b in zip(net(own, tokens, mask), net(own, tokens[:, perm], mask[:, perm]),
                     strict=True):
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
