@@ -9,10 +9,12 @@ from pettingzoo.test import parallel_api_test
 import mjcorridor as mjc
 
 
-def test_parallel_api_test_with_warnings_as_errors():
+@pytest.mark.parametrize("mode", ["kinematic", "physics"])
+def test_parallel_api_test_with_warnings_as_errors(mode):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        parallel_api_test(mjc.parallel_env(route="cttc", num_uavs=4, seed=0), num_cycles=300)
+        parallel_api_test(mjc.parallel_env(route="cttc", num_uavs=4, seed=0, mode=mode),
+                          num_cycles=300)
 
 
 def test_env_and_batch_give_identical_trajectories():
@@ -102,9 +104,10 @@ def test_wrong_batch_action_shape_is_refused():
         batch.step(np.zeros((2, 3)))
 
 
-def test_rgb_array_render_follows_the_route_of_each_episode():
+@pytest.mark.parametrize("mode", ["kinematic", "physics"])
+def test_rgb_array_render_follows_the_route_of_each_episode(mode):
     env = mjc.parallel_env(route=4, num_uavs=3, seed=0, render_mode="rgb_array",
-                           render_size=(160, 120))
+                           render_size=(160, 120), mode=mode)
     env.reset()
     first = env.render()
     assert first.shape == (120, 160, 3) and first.dtype == np.uint8
