@@ -20,6 +20,8 @@ from .rewards import TERMS, reward_terms
 from .routes import PackedRoutes, Route, frames_from_axes, measure, parse_spec
 
 FLYING, ARRIVED, COLLIDED, BREACHED, TIMEOUT = range(5)
+ROUTE_POOL = 256
+"""Routes are drawn this many at a time (one vectorised draw) and handed out on resets."""
 STATUS_NAMES = ("flying", "arrived", "collided", "breached", "timeout")
 
 
@@ -74,10 +76,11 @@ class CorridorBatch:
         self._fixed_route = route if isinstance(route, Route) else None
         self.num_corridors = (len(route) if self._fixed_route is not None
                               else len(parse_spec(route, np.random.default_rng(0))))
-        if not (0.0 < difficulty <= 1.0):
-            raise ValueError(f"difficulty must be in (0, 1], got {difficulty!r}")
+        self._pool: PackedRoutes | None = None
+        self._pool_next = 0
+        self.difficulty = difficulty
         self.num_worlds, self.num_uavs, self.mode = int(num_worlds), int(num_uavs), mode
-        self.test, self.difficulty, self.auto_reset = test, difficulty, auto_reset
+        self.test, self.auto_reset = test, auto_reset
         self._check_capacity()
         b, n = self.num_worlds, self.num_uavs
         self._packed = PackedRoutes(b, self.num_corridors)
@@ -95,6 +98,19 @@ class CorridorBatch:
             self._backend = KinematicBackend(self.config.limits)
         self.rng = np.random.default_rng(seed)
         self._obs: Observation | None = None
+
+    @property
+    def difficulty(self) -> float:
+        """Curriculum zeta in (0, 1] of the routes drawn from now on."""
+        return self._difficulty
+
+    @difficulty.setter
+    def difficulty(self, value: float) -> None:
+        if not (0.0 < value <= 1.0):
+            raise ValueError(f"difficulty must be in (0, 1], got {value!r}")
+        if self._pool is not None and value != self._difficulty:
+            self._pool = None          # routes drawn at the old difficulty are not used
+        self._difficulty = value
 
     # ------------------------------------------------------------------ read-only state
     @property
@@ -155,6 +171,7 @@ class CorridorBatch:
         """Start a new episode in every world. Returns (observation dict, info)."""
         if seed is not None:
             self.rng = np.random.default_rng(seed)
+            self._pool = None
         self._reset_worlds(np.arange(self.num_worlds))
         self._obs = self._observe()
         return self._obs.as_dict(), {"status": self.status}
@@ -163,8 +180,7 @@ class CorridorBatch:
         if self._fixed_route is not None:
             self._packed.set_route(worlds, self._fixed_route)
         else:
-            self._packed.draw(worlds, self.route_spec, rng=self.rng, difficulty=self.difficulty,
-                              test=self.test, sampling=self.config.corridors)
+            self._draw_routes(worlds)
         for b in worlds:
             self._routes[b] = self._fixed_route
         spawn = self.config.spawn
@@ -184,6 +200,20 @@ class CorridorBatch:
         self._steps[worlds] = 0
         self._flight[worlds] = 0
         self._backend.reset_worlds(worlds, self._pos[worlds], self._vel[worlds])
+
+    def _draw_routes(self, worlds: np.ndarray) -> None:
+        """New routes for `worlds`, taken from a pool drawn ROUTE_POOL at a time."""
+        count = len(worlds)
+        if self._pool is None or self._pool_next + count > len(self._pool.kind):
+            size = max(ROUTE_POOL, count)
+            self._pool = PackedRoutes(size, self.num_corridors)
+            self._pool.draw(np.arange(size), self.route_spec, rng=self.rng,
+                            difficulty=self.difficulty, test=self.test,
+                            sampling=self.config.corridors)
+            self._pool_next = 0
+        self._packed.copy_rows(self._pool, np.arange(self._pool_next, self._pool_next + count),
+                               worlds)
+        self._pool_next += count
 
     # ------------------------------------------------------------------ step
     def check_actions(self, actions: np.ndarray) -> np.ndarray:

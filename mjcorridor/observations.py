@@ -117,14 +117,17 @@ def observe(positions: FloatArray, velocities: FloatArray, flying: NDArray[np.bo
     m = order.shape[-1]                                                 # min(N, K)
     pair = (order + (np.arange(b * n) * n).reshape(b, n, 1)).reshape(-1)
     mask = seen.reshape(-1)[pair].reshape(b, n, m)
-    rel_k = rel.reshape(-1, 3)[pair].reshape(b, n, m, 3)
+    keep = mask[..., None]
+    # padding rows are zeroed here, on the small contiguous arrays, before rotating
+    rel_k = np.take(rel.reshape(-1, 3), pair, axis=0).reshape(b, n, m, 3) * keep
     neighbour = (order + (np.arange(b) * n)[:, None, None]).reshape(-1)
-    relv_k = velocities.reshape(-1, 3)[neighbour].reshape(b, n, m, 3) - velocities[:, :, None]
+    relv_k = (np.take(velocities.reshape(-1, 3), neighbour, axis=0).reshape(b, n, m, 3)
+              - velocities[:, :, None]) * keep
     neighbors = np.zeros((b, n, k, TOKEN_DIM), dtype=np.float32)
     neighbors[:, :, :m, 0:3] = np.matmul(rel_k, rot_t) * (1.0 / cfg.sensing_radius)
     neighbors[:, :, :m, 3:6] = np.matmul(relv_k, rot_t) * (1.0 / v_max)
-    neighbors[:, :, :m, 6] = np.sqrt(dist2.reshape(-1)[pair]).reshape(b, n, m) / cfg.sensing_radius
-    neighbors[:, :, :m] *= mask[..., None]
+    neighbors[:, :, :m, 6] = (np.sqrt(dist2.reshape(-1)[pair]).reshape(b, n, m) * mask
+                              / cfg.sensing_radius)
     full_mask = np.zeros((b, n, k), dtype=np.int8)
     full_mask[:, :, :m] = mask
     return Observation(own, neighbors, full_mask)

@@ -162,6 +162,15 @@ class PackedRoutes:
         self.exit_normal = np.zeros((b, k, 3))
         self._rows = np.arange(b)[:, None]
 
+    FIELDS = ("kind", "anchor", "rotation", "radius", "length", "major", "mu", "entry_center",
+              "entry_normal", "exit_center", "exit_normal")
+
+    def copy_rows(self, src: PackedRoutes, src_rows: NDArray[np.int64],
+                  worlds: NDArray[np.int64]) -> None:
+        """Give world worlds[i] the route of src's world src_rows[i]."""
+        for name in self.FIELDS:
+            getattr(self, name)[worlds] = getattr(src, name)[src_rows]
+
     def set_route(self, worlds: NDArray[np.int64], route: Route) -> None:
         """Give every world in `worlds` the same route."""
         if len(route) != self.num_corridors:
