@@ -137,3 +137,15 @@ def test_state_is_read_only():
     batch.reset()
     with pytest.raises(ValueError):
         batch.positions[0, 0, 0] = 1.0
+
+
+def test_routes_after_a_difficulty_change_are_drawn_at_the_new_difficulty():
+    batch = mjc.CorridorBatch(50, 2, route="c", seed=0, difficulty=0.1)
+    batch.reset()
+    short = batch.packed_routes.length[:, 0].copy()
+    assert short.max() <= 5.0 + 15.0 * 0.1
+    batch.difficulty = 1.0
+    batch.reset()
+    assert batch.packed_routes.length[:, 0].max() > 5.0 + 15.0 * 0.5
+    with pytest.raises(ValueError, match="difficulty must be in"):
+        batch.difficulty = 0.0
