@@ -17,7 +17,7 @@ from .events import detect
 from .kinematics import KinematicBackend, action_to_acceleration
 from .observations import Observation, observe
 from .rewards import TERMS, reward_terms
-from .routes import PackedRoutes, Route, frames_from_axes, measure, parse_spec
+from .routes import Local, PackedRoutes, Route, frames_from_axes, measure, parse_spec
 
 FLYING, ARRIVED, COLLIDED, BREACHED, TIMEOUT = range(5)
 ROUTE_POOL = 256
@@ -223,13 +223,12 @@ class CorridorBatch:
         if actions.shape != expected:
             raise ValueError(f"actions must have shape {expected}, got {actions.shape}")
         flying = self._status == FLYING
-        bad = flying & ~np.all(np.isfinite(actions), axis=-1)
-        problem = "is not finite"
-        if not bad.any():
-            bad = flying & np.any((actions < 0.0) | (actions > 1.0), axis=-1)
-            problem = "is outside [0, 1]"
+        # one pass: NaN fails both comparisons, so it is caught here too
+        bad = flying & ~np.all((actions >= 0.0) & (actions <= 1.0), axis=-1)
         if bad.any():
             w, i = map(int, np.argwhere(bad)[0])
+            problem = "is not finite" if not np.all(np.isfinite(actions[w, i])) else (
+                "is outside [0, 1]")
             raise ValueError(f"action of uav_{i} in world {w} {problem}: {actions[w, i].tolist()}")
         return actions
 
@@ -269,7 +268,7 @@ class CorridorBatch:
         terms = reward_terms(events, flying, cfg.rewards)
         rewards = sum(terms[name] for name in TERMS)
         self._backend.park(self._status != FLYING)
-        self._obs = self._observe()
+        self._obs = self._observe(local=None if events.exits.any() else local)
         done = live_world & ~(self._status == FLYING).any(axis=1)
         info = {"reward_terms": terms, "status": self.status.copy(), "active": flying,
                 "done_worlds": done}
@@ -284,11 +283,14 @@ class CorridorBatch:
                 getattr(self._obs, name)[worlds] = value
         return self._obs.as_dict(), rewards, terminated, truncated, info
 
-    def _observe(self, worlds: np.ndarray | None = None) -> Observation:
-        """Observations of all worlds, or of the listed ones only."""
+    def _observe(self, worlds: np.ndarray | None = None, local: Local | None = None
+                 ) -> Observation:
+        """Observations of all worlds, or of the listed ones only; `local` may pass the
+        current corridors when the caller has them already."""
         sel = slice(None) if worlds is None else worlds
         pos, index = self._pos[sel], self._index[sel]
-        local = self._packed.local(index, worlds)
+        if local is None:
+            local = self._packed.local(index, worlds)
         nxt = np.minimum(index + 1, self.num_corridors - 1)
         return observe(pos, self._vel[sel], self._status[sel] == FLYING, index,
                        self.num_corridors, local, measure(local, pos),

@@ -4,6 +4,8 @@
 
 Prints UAV-steps per second with random actions, single-threaded, median of repeats, for
 B in {1, 64, 256} worlds and N in {5, 10} UAVs. Worlds auto-reset, so resets are included.
+Kinematic mode is timed in CPU seconds of this process (it is single-threaded, so that is
+its wall time on an idle core, without the noise of other jobs on a shared machine).
 """
 
 from __future__ import annotations
@@ -19,9 +21,10 @@ from .config import EnvConfig
 
 
 def throughput(num_worlds: int, num_uavs: int, steps: int, repeats: int, mode: str = "kinematic",
-               route: str | int = 4, seed: int = 0, config: EnvConfig | None = None) -> float:
+               route: str | int = 4, seed: int = 0, config: EnvConfig | None = None,
+               clock=time.perf_counter) -> float:
     """Median UAV-steps/s (B * N per env step) of `steps` random-action steps over
-    `repeats` timed runs."""
+    `repeats` timed runs, timed with `clock` (wall time by default)."""
     batch = CorridorBatch(num_worlds, num_uavs, route, mode, seed=seed, config=config,
                           auto_reset=True)
     batch.reset()
@@ -33,10 +36,10 @@ def throughput(num_worlds: int, num_uavs: int, steps: int, repeats: int, mode: s
     actions[..., 1] *= 0.1
     rates = []
     for r in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         for t in range(steps):
             batch.step(actions[r, t])
-        rates.append(num_worlds * num_uavs * steps / (time.perf_counter() - start))
+        rates.append(num_worlds * num_uavs * steps / (clock() - start))
     return float(np.median(rates))
 
 
@@ -48,11 +51,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--physics", action="store_true",
                         help="also time physics mode (see mjcorridor.physics_bench)")
     args = parser.parse_args(argv)
-    print(f"kinematic mode, random actions, {os.cpu_count()} cpus visible, 1 thread used")
+    print(f"kinematic mode, random actions, {os.cpu_count()} cpus visible, 1 thread used, "
+          "CPU time")
     print(f"{'B':>5} {'N':>4} {'UAV-steps/s':>14}")
     for b in (1, 64, 256):
         for n in (5, 10):
-            print(f"{b:>5} {n:>4} {throughput(b, n, args.steps, args.repeats):>14,.0f}")
+            rate = throughput(b, n, args.steps, args.repeats, clock=time.process_time)
+            print(f"{b:>5} {n:>4} {rate:>14,.0f}")
     if args.physics:
         from .physics_bench import main as physics_main
         physics_main()
