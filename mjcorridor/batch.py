@@ -291,12 +291,9 @@ class CorridorBatch:
         pos, index = self._pos[sel], self._index[sel]
         if local is None:
             local = self._packed.local(index, worlds)
-        nxt = np.minimum(index + 1, self.num_corridors - 1)
-        return observe(pos, self._vel[sel], self._status[sel] == FLYING, index,
-                       self.num_corridors, local, measure(local, pos),
-                       self._packed.shape_features(index, worlds),
-                       self._packed.shape_features(nxt, worlds), self.config.observation,
-                       self.config.limits.v_max)
+        return observe(pos, self._vel[sel], self._status[sel] == FLYING, index, local,
+                       measure(local, pos), self._packed.shape_table()[sel],
+                       self.config.observation, self.config.limits.v_max)
 
     def observation(self) -> dict[str, np.ndarray]:
         """The current observation (copies)."""

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .config import EnvConfig, ObservationConfig
-from .geometry import TORUS, FloatArray
+from .geometry import FloatArray
 from .routes import Local, Measure
 
 SELF_FIELDS: tuple[tuple[str, int], ...] = (
@@ -72,41 +72,43 @@ class Observation(NamedTuple):
         return {"self": self.self, "neighbors": self.neighbors, "mask": self.mask}
 
 
-def _write_shape(out: np.ndarray, kind: NDArray[np.int64], shape: FloatArray,
-                 cfg: ObservationConfig) -> None:
-    """Write one-hot kind (2) and scaled [r, l|R, mu] (3) into out[..., 0:5]."""
-    torus = kind == TORUS
-    out[..., 0] = ~torus
-    out[..., 1] = torus
-    out[..., 2] = shape[..., 0] / cfg.radius_scale
-    out[..., 3] = shape[..., 1] / np.where(torus, cfg.major_scale, cfg.length_scale)
-    out[..., 4] = shape[..., 2] / (0.5 * np.pi)
+def shape_weights(cfg: ObservationConfig) -> FloatArray:
+    """(6, 5): routes.shape_table rows [cyl, torus, r, l, R, mu] -> the observed
+    [one-hot kind (2), r, l or R, mu] scaled to order 1 (l and R never both non-zero)."""
+    w = np.zeros((6, 5))
+    w[0, 0] = w[1, 1] = 1.0
+    w[2, 2] = 1.0 / cfg.radius_scale
+    w[3, 3] = 1.0 / cfg.length_scale
+    w[4, 3] = 1.0 / cfg.major_scale
+    w[5, 4] = 1.0 / (0.5 * np.pi)
+    return w
 
 
 def observe(positions: FloatArray, velocities: FloatArray, flying: NDArray[np.bool_],
-            corridor_index: NDArray[np.int64], num_corridors: int, local: Local, where: Measure,
-            shape: tuple[NDArray[np.int64], FloatArray],
-            next_shape: tuple[NDArray[np.int64], FloatArray],
-            cfg: ObservationConfig, v_max: float) -> Observation:
+            corridor_index: NDArray[np.int64], local: Local, where: Measure,
+            shape_table: FloatArray, cfg: ObservationConfig, v_max: float) -> Observation:
     """Build the observations of all UAVs.
 
     positions, velocities: (B, N, 3) world frame. flying: (B, N). corridor_index: (B, N).
     local/where: the current corridors and the measure of `positions` in them.
-    shape/next_shape: (kind, raw shape params) of the current and next corridors.
+    shape_table: (B, K+1, 6) of routes.PackedRoutes.shape_table (for these worlds).
     """
     b, n, _ = positions.shape
+    num_corridors = shape_table.shape[1] - 1
     rot_t = np.swapaxes(local.rotation, -1, -2)
     last = corridor_index == num_corridors - 1
+    rows = np.arange(b)[:, None]
+    nxt = np.where(last | (not cfg.lookahead), num_corridors, corridor_index + 1)
+    weights = shape_weights(cfg)
     own = np.empty((b, n, SELF_DIM), dtype=np.float32)
     own[..., 0:3] = where.q / cfg.position_scale
     own[..., 3:6] = np.matmul(velocities[..., None, :], rot_t)[..., 0, :] / v_max
-    _write_shape(own[..., 6:11], *shape, cfg)
+    own[..., 6:11] = shape_table[rows, corridor_index] @ weights
     own[..., 11] = corridor_index == 0
     own[..., 12] = last
     own[..., 13] = where.wall / local.radius
     own[..., 14] = 1.0 - where.progress
-    _write_shape(own[..., 15:20], *next_shape, cfg)
-    own[..., 15:20] *= ((~last) & cfg.lookahead)[..., None]
+    own[..., 15:20] = shape_table[rows, nxt] @ weights
 
     k = cfg.max_neighbors
     rel = positions[:, None, :, :] - positions[:, :, None, :]          # (B, N, N, 3): j - i

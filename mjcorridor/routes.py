@@ -161,6 +161,7 @@ class PackedRoutes:
         self.exit_center = np.zeros((b, k, 3))
         self.exit_normal = np.zeros((b, k, 3))
         self._rows = np.arange(b)[:, None]
+        self._table: FloatArray | None = None
 
     FIELDS = ("kind", "anchor", "rotation", "radius", "length", "major", "mu", "entry_center",
               "entry_normal", "exit_center", "exit_normal")
@@ -168,6 +169,7 @@ class PackedRoutes:
     def copy_rows(self, src: PackedRoutes, src_rows: NDArray[np.int64],
                   worlds: NDArray[np.int64]) -> None:
         """Give world worlds[i] the route of src's world src_rows[i]."""
+        self._table = None
         for name in self.FIELDS:
             getattr(self, name)[worlds] = getattr(src, name)[src_rows]
 
@@ -176,6 +178,7 @@ class PackedRoutes:
         if len(route) != self.num_corridors:
             raise ValueError(f"route has {len(route)} corridors, the batch expects "
                              f"{self.num_corridors}")
+        self._table = None
         for k, c in enumerate(route.corridors):
             torus = c.kind == TORUS
             self.kind[worlds, k] = c.kind
@@ -201,6 +204,7 @@ class PackedRoutes:
         """
         if not (0.0 < difficulty <= 1.0):
             raise ValueError(f"difficulty must be in (0, 1], got {difficulty!r}")
+        self._table = None
         w, k, s = len(worlds), self.num_corridors, sampling
         if isinstance(spec, str):
             kinds = np.tile([KIND_LETTERS[c] for c in parse_spec(spec, rng)], (w, 1))
@@ -258,13 +262,17 @@ class PackedRoutes:
                      self.radius[rows, idx], self.length[rows, idx], self.major[rows, idx],
                      self.mu[rows, idx], self.exit_center[rows, idx], self.exit_normal[rows, idx])
 
-    def shape_features(self, corridor_index: NDArray[np.int64],
-                       worlds: NDArray[np.int64] | None = None) -> tuple[FloatArray, FloatArray]:
-        """(kind, [r, l or R, mu]) of the given corridors; (B, N) and (B, N, 3)."""
-        rows, idx = self._select(worlds), corridor_index
-        kind = self.kind[rows, idx]
-        second = np.where(kind == TORUS, self.major[rows, idx], self.length[rows, idx])
-        return kind, np.stack([self.radius[rows, idx], second, self.mu[rows, idx]], axis=-1)
+    def shape_table(self) -> FloatArray:
+        """(B, K+1, 6): [is cylinder, is torus, r, l, R, mu] of every corridor (l is 0 for a
+        torus, R and mu 0 for a cylinder); row K is zeros, the 'next corridor' of the last.
+        Built once after the routes change."""
+        if self._table is None:
+            b, k = self.kind.shape
+            torus = self.kind == TORUS
+            self._table = np.zeros((b, k + 1, 6))
+            self._table[:, :k] = np.stack([~torus, torus, self.radius, self.length, self.major,
+                                           self.mu], axis=-1)
+        return self._table
 
 
 def _torus_rows(frame: FloatArray, center: FloatArray, major: FloatArray, mu: FloatArray,
