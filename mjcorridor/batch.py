@@ -15,9 +15,9 @@ import numpy as np
 from .config import MODES, EnvConfig, SpawnConfig
 from .events import detect
 from .kinematics import KinematicBackend, action_to_acceleration
-from .observations import Observation, observe
+from .observations import Observation, neighbor_tokens, no_tokens, own_state, shape_features
 from .rewards import TERMS, reward_terms
-from .routes import Local, PackedRoutes, Route, frames_from_axes, measure, parse_spec
+from .routes import Local, Measure, PackedRoutes, Route, frames_from_axes, measure, parse_spec
 
 FLYING, ARRIVED, COLLIDED, BREACHED, TIMEOUT = range(5)
 ROUTE_POOL = 256
@@ -98,6 +98,8 @@ class CorridorBatch:
             self._backend = KinematicBackend(self.config.limits)
         self.rng = np.random.default_rng(seed)
         self._obs: Observation | None = None
+        self._features: np.ndarray | None = None
+        self._track()
 
     @property
     def difficulty(self) -> float:
@@ -173,7 +175,7 @@ class CorridorBatch:
             self.rng = np.random.default_rng(seed)
             self._pool = None
         self._reset_worlds(np.arange(self.num_worlds))
-        self._obs = self._observe()
+        self._obs = self._observation()
         return self._obs.as_dict(), {"status": self.status}
 
     def _reset_worlds(self, worlds: np.ndarray) -> None:
@@ -200,6 +202,8 @@ class CorridorBatch:
         self._steps[worlds] = 0
         self._flight[worlds] = 0
         self._backend.reset_worlds(worlds, self._pos[worlds], self._vel[worlds])
+        self._features = None
+        self._track((worlds,))
 
     def _draw_routes(self, worlds: np.ndarray) -> None:
         """New routes for `worlds`, taken from a pool drawn ROUTE_POOL at a time."""
@@ -247,7 +251,7 @@ class CorridorBatch:
         actions = self.check_actions(actions)
         cfg = self.config
         flying = self._status == FLYING
-        local = self._packed.local(self._index)
+        local = self._local
         accel = np.matmul(action_to_acceleration(actions, cfg.limits.a_max)[..., None, :],
                           local.rotation)[..., 0, :] * flying[..., None]
         path, vel, contacts = self._backend.advance(self._pos, self._vel, accel, flying)
@@ -256,6 +260,8 @@ class CorridorBatch:
         self._pos = np.where(flying[..., None], path[-1], self._pos)
         self._vel = np.where(flying[..., None], vel, self._vel)
         self._index = events.corridor_index
+        self._where = events.where
+        self._track(np.nonzero(events.exits))
         live_world = flying.any(axis=1)
         self._steps += live_world
         self._flight += flying
@@ -268,32 +274,61 @@ class CorridorBatch:
         terms = reward_terms(events, flying, cfg.rewards)
         rewards = sum(terms[name] for name in TERMS)
         self._backend.park(self._status != FLYING)
-        self._obs = self._observe(local=None if events.exits.any() else local)
+        own = self._own_state()
         done = live_world & ~(self._status == FLYING).any(axis=1)
         info = {"reward_terms": terms, "status": self.status.copy(), "active": flying,
                 "done_worlds": done}
         if self.auto_reset and done.any():
             worlds = np.flatnonzero(done)
-            info["final_observation"] = {k: v[worlds] for k, v in self._obs.as_dict().items()}
+            # no UAV of a done world flies, so all its tokens are padding
+            tokens, mask = no_tokens(len(worlds), self.num_uavs, cfg.observation)
+            info["final_observation"] = Observation(own[worlds], tokens, mask).as_dict()
             info["final_status"] = self._status[worlds]
             info["final_flight_steps"] = self._flight[worlds]
             self._reset_worlds(worlds)
-            fresh = self._observe(worlds)
-            for name, value in fresh.as_dict().items():
-                getattr(self._obs, name)[worlds] = value
+            own[worlds] = self._own_state(worlds)
+        self._obs = Observation(own, *self._tokens())
         return self._obs.as_dict(), rewards, terminated, truncated, info
 
-    def _observe(self, worlds: np.ndarray | None = None, local: Local | None = None
-                 ) -> Observation:
-        """Observations of all worlds, or of the listed ones only; `local` may pass the
-        current corridors when the caller has them already."""
+    def _track(self, rows: tuple[np.ndarray, ...] | None = None) -> None:
+        """Gather the current corridor of the UAVs at `rows` (all; worlds as a 1-tuple; or
+        (worlds, uavs)) and measure their positions in it, into the per-UAV caches that the
+        next step and observation read."""
+        if rows is None:
+            self._local = self._packed.local(self._index)
+            self._where = measure(self._local, self._pos)
+            return
+        if not len(rows[0]):
+            return
+        index = self._index[rows]
+        local = self._packed.local(index if len(rows) == 1 else index[:, None], rows[0])
+        if len(rows) == 2:
+            local = Local(*(a[:, 0] for a in local))
+        where = measure(local, self._pos[rows])
+        for cache, new in zip(self._local + self._where, local + where, strict=True):
+            cache[rows] = new
+
+    def _own_state(self, worlds: np.ndarray | None = None) -> np.ndarray:
+        if self._features is None:
+            self._features = shape_features(self._packed.shape_table(), self.config.observation)
         sel = slice(None) if worlds is None else worlds
-        pos, index = self._pos[sel], self._index[sel]
-        if local is None:
-            local = self._packed.local(index, worlds)
-        return observe(pos, self._vel[sel], self._status[sel] == FLYING, index, local,
-                       measure(local, pos), self._packed.shape_table()[sel],
-                       self.config.observation, self.config.limits.v_max)
+        return own_state(self._vel[sel], self._index[sel], Local(*(a[sel] for a in self._local)),
+                         Measure(*(a[sel] for a in self._where)), self._features[sel],
+                         self.config.observation, self.config.limits.v_max)
+
+    def _tokens(self) -> tuple[np.ndarray, np.ndarray]:
+        cfg = self.config
+        return neighbor_tokens(self._pos, self._vel, self._status == FLYING,
+                               self._local.rotation, cfg.observation, cfg.limits.v_max)
+
+    def _observation(self) -> Observation:
+        return Observation(self._own_state(), *self._tokens())
+
+    def _observe(self) -> Observation:
+        """The observation of the current state, rebuilt from the state arrays alone (for
+        code that sets the state arrays directly)."""
+        self._track()
+        return self._observation()
 
     def observation(self) -> dict[str, np.ndarray]:
         """The current observation (copies)."""

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .geometry import FloatArray, segment_crosses_disc
-from .routes import Local, PackedRoutes, measure
+from .routes import Local, Measure, PackedRoutes, measure
 
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
@@ -45,6 +45,7 @@ class StepEvents(NamedTuple):
     partners: IntArray       # UAVs this one collided with this step
     pairs: IntArray          # (B,) colliding pairs in the world this step
     corridor_index: IntArray  # after the step
+    where: Measure           # of path[-1] in the corridors of the start of the step
 
 
 class Timeline(NamedTuple):
@@ -52,12 +53,14 @@ class Timeline(NamedTuple):
 
     end: (B, N) substep of its breach or arrival, S if none, -1 if it does not fly.
     arrives: (B, N) that end is the arrival. crossings: (worlds, uavs, substeps) arrays of
-    the intermediate exits crossed, one entry per corridor pass.
+    the intermediate exits crossed, one entry per corridor pass. where: the measure of
+    path[-1] in the corridors the UAVs started the step in.
     """
 
     end: IntArray
     arrives: BoolArray
     crossings: list[tuple[IntArray, IntArray, IntArray]]
+    where: Measure
 
 
 @functools.lru_cache(maxsize=32)
@@ -132,10 +135,12 @@ def exit_crossings(path: FloatArray, local: Local) -> BoolArray:
     return crossed
 
 
-def first_own_events(path: FloatArray, local: Local, uavs: BoolArray | None = None,
-                     after: IntArray | None = None) -> tuple[tuple, IntArray, BoolArray]:
+def first_own_events(path: FloatArray, local: Local, inside: BoolArray,
+                     uavs: BoolArray | None = None, after: IntArray | None = None
+                     ) -> tuple[tuple, IntArray, BoolArray]:
     """The UAVs with an event along `path` (S+1, ...): crossing the exit of `local` (...)
-    or ending a substep outside it, counting only substeps s > `after` (...) if given.
+    or ending a substep outside it (`inside`, (S, ...): measure(local, path[1:]).inside),
+    counting only substeps s > `after` (...) if given.
 
     uavs: (...) bool, the UAVs to consider (default all). Returns the indices of the UAVs
     with an event (a tuple of M-arrays, as np.nonzero), the substep of their first event
@@ -143,7 +148,7 @@ def first_own_events(path: FloatArray, local: Local, uavs: BoolArray | None = No
     """
     steps = path.shape[0] - 1
     crossed = exit_crossings(path, local)
-    event = crossed | ~measure(local, path[1:]).inside
+    event = crossed | ~inside
     if after is not None:
         event &= np.arange(steps).reshape((steps,) + (1,) * (event.ndim - 1)) > after
     if uavs is not None:
@@ -160,7 +165,8 @@ def own_timelines(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
     end = np.where(flying, steps, -1)
     arrives = np.zeros(flying.shape, dtype=bool)
     crossings = []
-    (w, i), at, through = first_own_events(path, local, flying)
+    where = measure(local, path[1:])
+    (w, i), at, through = first_own_events(path, local, where.inside, flying)
     index = corridor_index[w, i]
     while len(w):
         on = through & (index < last)           # crossed an intermediate exit
@@ -175,9 +181,10 @@ def own_timelines(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
             break
         w, i, at, index = w[more], i[more], at[more], index[more]
         nxt = Local(*(a[:, 0] for a in routes.local(index[:, None], w)))
-        (m,), at, through = first_own_events(path[:, w, i], nxt, after=at)
+        (m,), at, through = first_own_events(path[:, w, i], nxt,
+                                             measure(nxt, path[1:, w, i]).inside, after=at)
         w, i, index = w[m], i[m], index[m]
-    return Timeline(end, arrives, crossings)
+    return Timeline(end, arrives, crossings, Measure(*(a[-1] for a in where)))
 
 
 def settle_collisions(close: BoolArray, end: IntArray, first: IntArray, second: IntArray,
@@ -235,4 +242,5 @@ def detect(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
     for w, i, at in own.crossings:
         exits[w, i] += at < end[w, i]
     return StepEvents(collided, ended_alone & ~own.arrives, ended_alone & own.arrives, exits,
-                      counted @ incidence, counted.sum(axis=-1), corridor_index + exits)
+                      counted @ incidence, counted.sum(axis=-1), corridor_index + exits,
+                      own.where)

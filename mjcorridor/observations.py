@@ -8,6 +8,7 @@ flying UAVs within the sensing radius, nearest first, in the observer's standard
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -84,52 +85,77 @@ def shape_weights(cfg: ObservationConfig) -> FloatArray:
     return w
 
 
-def observe(positions: FloatArray, velocities: FloatArray, flying: NDArray[np.bool_],
-            corridor_index: NDArray[np.int64], local: Local, where: Measure,
-            shape_table: FloatArray, cfg: ObservationConfig, v_max: float) -> Observation:
-    """Build the observations of all UAVs.
+def shape_features(shape_table: FloatArray, cfg: ObservationConfig) -> FloatArray:
+    """(B, K+1, 5): the observed kind and shape of every corridor of routes.shape_table
+    (row K, the 'next corridor' of the last one, stays zeros)."""
+    return shape_table @ shape_weights(cfg)
 
-    positions, velocities: (B, N, 3) world frame. flying: (B, N). corridor_index: (B, N).
-    local/where: the current corridors and the measure of `positions` in them.
-    shape_table: (B, K+1, 6) of routes.PackedRoutes.shape_table (for these worlds).
+
+def own_state(velocities: FloatArray, corridor_index: NDArray[np.int64], local: Local,
+              where: Measure, features: FloatArray, cfg: ObservationConfig,
+              v_max: float) -> NDArray[np.float32]:
+    """(B, N, SELF_DIM) own-state vectors.
+
+    velocities: (B, N, 3) world frame. corridor_index: (B, N). local/where: the current
+    corridors and the measure of the positions in them. features: shape_features (B, K+1, 5)
+    of these worlds.
     """
-    b, n, _ = positions.shape
-    num_corridors = shape_table.shape[1] - 1
-    rot_t = np.swapaxes(local.rotation, -1, -2)
+    b, n = corridor_index.shape
+    num_corridors = features.shape[1] - 1
     last = corridor_index == num_corridors - 1
     rows = np.arange(b)[:, None]
     nxt = np.where(last | (not cfg.lookahead), num_corridors, corridor_index + 1)
-    weights = shape_weights(cfg)
     own = np.empty((b, n, SELF_DIM), dtype=np.float32)
-    own[..., 0:3] = where.q / cfg.position_scale
-    own[..., 3:6] = np.matmul(velocities[..., None, :], rot_t)[..., 0, :] / v_max
-    own[..., 6:11] = shape_table[rows, corridor_index] @ weights
+    own[..., 0:3] = where.q * (1.0 / cfg.position_scale)
+    own[..., 3:6] = np.einsum("...ij,...j->...i", local.rotation, velocities) * (1.0 / v_max)
+    own[..., 6:11] = features[rows, corridor_index]
     own[..., 11] = corridor_index == 0
     own[..., 12] = last
     own[..., 13] = where.wall / local.radius
     own[..., 14] = 1.0 - where.progress
-    own[..., 15:20] = shape_table[rows, nxt] @ weights
+    own[..., 15:20] = features[rows, nxt]
+    return own
 
+
+def no_tokens(b: int, n: int, cfg: ObservationConfig) -> tuple[NDArray[np.float32],
+                                                                NDArray[np.int8]]:
+    """All-padding tokens and mask for (b, n) UAVs: what UAVs see when none of them flies."""
     k = cfg.max_neighbors
-    rel = positions[:, None, :, :] - positions[:, :, None, :]          # (B, N, N, 3): j - i
-    dist2 = np.einsum("bijk,bijk->bij", rel, rel)                       # (B, N, N)
-    seen = flying[:, :, None] & flying[:, None, :] & ~np.eye(n, dtype=bool)
-    seen &= dist2 < cfg.sensing_radius**2
-    order = np.argsort(np.where(seen, dist2, np.inf), axis=-1, kind="stable")[..., :k]
-    m = order.shape[-1]                                                 # min(N, K)
-    pair = (order + (np.arange(b * n) * n).reshape(b, n, 1)).reshape(-1)
-    mask = seen.reshape(-1)[pair].reshape(b, n, m)
-    keep = mask[..., None]
-    # padding rows are zeroed here, on the small contiguous arrays, before rotating
-    rel_k = np.take(rel.reshape(-1, 3), pair, axis=0).reshape(b, n, m, 3) * keep
-    neighbour = (order + (np.arange(b) * n)[:, None, None]).reshape(-1)
-    relv_k = (np.take(velocities.reshape(-1, 3), neighbour, axis=0).reshape(b, n, m, 3)
-              - velocities[:, :, None]) * keep
-    neighbors = np.zeros((b, n, k, TOKEN_DIM), dtype=np.float32)
-    neighbors[:, :, :m, 0:3] = np.matmul(rel_k, rot_t) * (1.0 / cfg.sensing_radius)
-    neighbors[:, :, :m, 3:6] = np.matmul(relv_k, rot_t) * (1.0 / v_max)
-    neighbors[:, :, :m, 6] = (np.sqrt(dist2.reshape(-1)[pair]).reshape(b, n, m) * mask
-                              / cfg.sensing_radius)
-    full_mask = np.zeros((b, n, k), dtype=np.int8)
-    full_mask[:, :, :m] = mask
-    return Observation(own, neighbors, full_mask)
+    return np.zeros((b, n, k, TOKEN_DIM), dtype=np.float32), np.zeros((b, n, k), dtype=np.int8)
+
+
+@functools.lru_cache(maxsize=32)
+def directed_pairs(n: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The N(N-1) ordered pairs (observer i, other j != i), grouped by observer."""
+    observer, other = np.nonzero(~np.eye(n, dtype=bool))
+    return observer, other
+
+
+def neighbor_tokens(positions: FloatArray, velocities: FloatArray, flying: NDArray[np.bool_],
+                    rotation: FloatArray, cfg: ObservationConfig, v_max: float
+                    ) -> tuple[NDArray[np.float32], NDArray[np.int8]]:
+    """Tokens (B, N, K, TOKEN_DIM) and mask (B, N, K) of the flying UAVs seen by each
+    flying UAV, nearest first, in the observer's standard frame (`rotation`, (B, N, 3, 3))."""
+    b, n, _ = positions.shape
+    tokens, full_mask = no_tokens(b, n, cfg)
+    observer, other = directed_pairs(n)
+    state = np.concatenate([positions, velocities], axis=-1)                 # (B, N, 6)
+    rel = np.take(state, other, axis=1) - np.take(state, observer, axis=1)   # (B, N(N-1), 6)
+    dist2 = (rel[..., 0] ** 2 + rel[..., 1] ** 2 + rel[..., 2] ** 2).reshape(b, n, n - 1)
+    seen = (flying[:, :, None] & np.take(flying, other, axis=1).reshape(b, n, n - 1)
+            & (dist2 < cfg.sensing_radius**2))
+    order = np.argsort(np.where(seen, dist2, np.inf), axis=-1, kind="stable")
+    order = order[..., :cfg.max_neighbors]
+    m = order.shape[-1]                                                      # min(N-1, K)
+    pick = (order + (np.arange(b * n) * (n - 1)).reshape(b, n, 1)).reshape(-1)
+    mask = seen.reshape(-1)[pick]
+    # zeroes the padding rows and scales; a float factor: products with bools are slow
+    keep = mask[:, None] * np.repeat([1.0 / cfg.sensing_radius, 1.0 / v_max], 3)
+    picked = np.take(rel.reshape(-1, 6), pick, axis=0)
+    picked *= keep
+    turned = np.matmul(picked.reshape(b, n, 2 * m, 3),
+                       np.ascontiguousarray(np.swapaxes(rotation, -1, -2)))
+    tokens[:, :, :m, 0:6] = turned.reshape(b, n, m, 6)
+    tokens[:, :, :m, 6] = (np.sqrt(dist2.reshape(-1)[pick]) * keep[:, 0]).reshape(b, n, m)
+    full_mask[:, :, :m] = mask.reshape(b, n, m)
+    return tokens, full_mask
