@@ -17,7 +17,7 @@ from .events import detect
 from .kinematics import KinematicBackend, action_to_acceleration
 from .observations import Observation, neighbor_tokens, no_tokens, own_state, shape_features
 from .rewards import TERMS, reward_terms
-from .routes import Local, Measure, PackedRoutes, Route, frames_from_axes, measure, parse_spec
+from .routes import Local, Measure, PackedRoutes, Route, measure, parse_spec
 
 FLYING, ARRIVED, COLLIDED, BREACHED, TIMEOUT = range(5)
 ROUTE_POOL = 256
@@ -98,7 +98,7 @@ class CorridorBatch:
             self._backend = KinematicBackend(self.config.limits)
         self.rng = np.random.default_rng(seed)
         self._obs: Observation | None = None
-        self._features: np.ndarray | None = None
+        self._features = shape_features(self._packed.shape_table(), self.config.observation)
         self._track()
 
     @property
@@ -190,7 +190,7 @@ class CorridorBatch:
         layer = np.arange(self.num_uavs) // len(offsets)
         order = np.argsort(self.rng.random((len(worlds), layer[-1] + 1, len(offsets))), axis=-1)
         slots = order.reshape(len(worlds), -1)[:, :self.num_uavs]             # (W, N)
-        frame = frames_from_axes(self._packed.entry_normal[worlds, 0])       # (W, 3, 3)
+        frame = self._packed.entry_frame[worlds]                              # (W, 3, 3)
         depth = spawn.depth + layer * spawn.layer_gap                         # (N,)
         self._pos[worlds] = (self._packed.entry_center[worlds, 0][:, None]
                              + depth[None, :, None] * frame[:, None, 2]
@@ -202,7 +202,8 @@ class CorridorBatch:
         self._steps[worlds] = 0
         self._flight[worlds] = 0
         self._backend.reset_worlds(worlds, self._pos[worlds], self._vel[worlds])
-        self._features = None
+        self._features[worlds] = shape_features(self._packed.shape_table(worlds),
+                                                self.config.observation)
         self._track((worlds,))
 
     def _draw_routes(self, worlds: np.ndarray) -> None:
@@ -226,8 +227,10 @@ class CorridorBatch:
         expected = (self.num_worlds, self.num_uavs, 3)
         if actions.shape != expected:
             raise ValueError(f"actions must have shape {expected}, got {actions.shape}")
+        if actions.min() >= 0.0 and actions.max() <= 1.0:    # NaN fails both
+            return actions
         flying = self._status == FLYING
-        # one pass: NaN fails both comparisons, so it is caught here too
+        # NaN fails both comparisons, so it is caught here too
         bad = flying & ~np.all((actions >= 0.0) & (actions <= 1.0), axis=-1)
         if bad.any():
             w, i = map(int, np.argwhere(bad)[0])
@@ -252,8 +255,9 @@ class CorridorBatch:
         cfg = self.config
         flying = self._status == FLYING
         local = self._local
-        accel = np.matmul(action_to_acceleration(actions, cfg.limits.a_max)[..., None, :],
-                          local.rotation)[..., 0, :] * flying[..., None]
+        accel = np.einsum("...ji,...j->...i", local.rotation,   # standard -> world frame
+                          action_to_acceleration(actions, cfg.limits.a_max))
+        accel[~flying] = 0.0
         path, vel, contacts = self._backend.advance(self._pos, self._vel, accel, flying)
         events = detect(path, self._index, flying, self._packed, cfg.limits.d_safe, contacts,
                         local)
@@ -309,8 +313,6 @@ class CorridorBatch:
             cache[rows] = new
 
     def _own_state(self, worlds: np.ndarray | None = None) -> np.ndarray:
-        if self._features is None:
-            self._features = shape_features(self._packed.shape_table(), self.config.observation)
         sel = slice(None) if worlds is None else worlds
         return own_state(self._vel[sel], self._index[sel], Local(*(a[sel] for a in self._local)),
                          Measure(*(a[sel] for a in self._where)), self._features[sel],

@@ -23,7 +23,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .geometry import FloatArray, segment_crosses_disc
+from .geometry import FloatArray, dot, segment_crosses_disc
 from .routes import Local, Measure, PackedRoutes, measure
 
 BoolArray = NDArray[np.bool_]
@@ -77,13 +77,13 @@ def swept_close_pairs(path: FloatArray, d_safe: float, first: IntArray, second: 
                       ) -> BoolArray:
     """(S, ..., P): pair (first[p], second[p]) moving straight from path[s] to path[s+1]
     (S+1, ..., N, 3) comes closer than d_safe at some time of substep s."""
-    rel = path[..., first, :] - path[..., second, :]
+    rel = np.take(path, first, axis=-2) - np.take(path, second, axis=-2)
     d0 = rel[:-1]
     dd = rel[1:] - d0
-    dd2 = np.einsum("...k,...k->...", dd, dd)
-    t = np.clip(np.einsum("...k,...k->...", d0, dd) / np.where(dd2 > 0, -dd2, -1.0), 0.0, 1.0)
+    dd2 = dot(dd, dd)
+    t = np.clip(dot(d0, dd) / np.where(dd2 > 0, -dd2, -1.0), 0.0, 1.0)
     closest = d0 + t[..., None] * dd
-    return np.einsum("...k,...k->...", closest, closest) < d_safe * d_safe
+    return dot(closest, closest) < d_safe * d_safe
 
 
 def close_on_substeps(path: FloatArray, flying: BoolArray, d_safe: float, first: IntArray,
@@ -100,11 +100,10 @@ def close_on_substeps(path: FloatArray, flying: BoolArray, d_safe: float, first:
         return swept_close_pairs(path, d_safe, first, second)
     centre = 0.5 * (path[0] + path[-1])                                        # (B, N, 3)
     offset = path - centre
-    reach = np.sqrt(np.einsum("...k,...k->...", offset, offset)).max(axis=0)   # (B, N)
+    reach = np.sqrt(dot(offset, offset)).max(axis=0)                           # (B, N)
     gap = centre[:, first] - centre[:, second]
     bound = reach[:, first] + reach[:, second] + d_safe + BOUND_MARGIN
-    near = flying[:, first] & flying[:, second] & (np.einsum("bpk,bpk->bp", gap, gap)
-                                                   < bound * bound)
+    near = flying[:, first] & flying[:, second] & (dot(gap, gap) < bound * bound)
     close = np.zeros((steps,) + near.shape, dtype=bool)
     w, p = np.nonzero(near)
     ends = path[:, w[:, None], np.stack([first[p], second[p]], axis=-1)]       # (S+1, K, 2, 3)
@@ -123,7 +122,7 @@ def exit_crossings(path: FloatArray, local: Local) -> BoolArray:
     A plane test on the S+1 points (with slack, so it never misses a crossing) picks the
     candidates; the exact test runs on those only (a few UAVs per step).
     """
-    side = np.einsum("...k,...k->...", path - local.exit_center, local.exit_normal)
+    side = dot(path - local.exit_center, local.exit_normal)
     through = (side[:-1] < PLANE_SLACK) & (side[1:] >= -PLANE_SLACK)
     crossed = np.zeros(through.shape, dtype=bool)
     at = np.nonzero(through)

@@ -53,6 +53,12 @@ def cross(a: ArrayLike, b: ArrayLike) -> FloatArray:
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
+def dot(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Dot products over the last axis (of length 3), broadcasting the leading axes; about
+    twice as fast as np.einsum on (..., 3) arrays."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
 def frame_from_axis(z_axis: FloatArray) -> FloatArray:
     """A right-handed rotation whose rows are (e_x, e_y, e_z) with e_z = z_axis (unit)."""
     helper = (0.0, 0.0, 1.0) if abs(z_axis[2]) < 0.9 else (1.0, 0.0, 0.0)

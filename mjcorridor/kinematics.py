@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import Limits
-from .geometry import FloatArray
+from .geometry import FloatArray, dot
 
 
 def action_to_acceleration(actions: FloatArray, a_max: float) -> FloatArray:
@@ -19,9 +19,12 @@ def action_to_acceleration(actions: FloatArray, a_max: float) -> FloatArray:
     rho = actions[..., 0] * a_max
     theta = actions[..., 1] * np.pi
     phi = (2.0 * actions[..., 2] - 1.0) * np.pi
-    sin_theta = np.sin(theta)
-    return np.stack([rho * sin_theta * np.cos(phi), rho * sin_theta * np.sin(phi),
-                     rho * np.cos(theta)], axis=-1)
+    planar = rho * np.sin(theta)
+    accel = np.empty(np.shape(actions))
+    accel[..., 0] = planar * np.cos(phi)
+    accel[..., 1] = planar * np.sin(phi)
+    accel[..., 2] = rho * np.cos(theta)
+    return accel
 
 
 def acceleration_to_action(accel: FloatArray, a_max: float) -> FloatArray:
@@ -35,7 +38,7 @@ def acceleration_to_action(accel: FloatArray, a_max: float) -> FloatArray:
 
 def limit_speed(v: FloatArray, v_max: float) -> FloatArray:
     """Scale velocities longer than v_max to exactly v_max."""
-    speed = np.linalg.norm(v, axis=-1, keepdims=True)
+    speed = np.sqrt(dot(v, v))[..., None]
     return np.where(speed > v_max, v * (v_max / np.maximum(speed, 1e-300)), v)
 
 

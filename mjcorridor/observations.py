@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .config import EnvConfig, ObservationConfig
-from .geometry import FloatArray
+from .geometry import FloatArray, dot
 from .routes import Local, Measure
 
 SELF_FIELDS: tuple[tuple[str, int], ...] = (
@@ -139,23 +139,26 @@ def neighbor_tokens(positions: FloatArray, velocities: FloatArray, flying: NDArr
     b, n, _ = positions.shape
     tokens, full_mask = no_tokens(b, n, cfg)
     observer, other = directed_pairs(n)
-    state = np.concatenate([positions, velocities], axis=-1)                 # (B, N, 6)
-    rel = np.take(state, other, axis=1) - np.take(state, observer, axis=1)   # (B, N(N-1), 6)
-    dist2 = (rel[..., 0] ** 2 + rel[..., 1] ** 2 + rel[..., 2] ** 2).reshape(b, n, n - 1)
-    seen = (flying[:, :, None] & np.take(flying, other, axis=1).reshape(b, n, n - 1)
-            & (dist2 < cfg.sensing_radius**2))
+    # scaled first, so that differences and distances come out in token units
+    state = np.concatenate([positions * (1.0 / cfg.sensing_radius), velocities * (1.0 / v_max)],
+                           axis=-1).reshape(b * n, 6)
+    start = (np.arange(b) * n)[:, None]
+    pairs = b * n * (n - 1)
+    rel = np.empty((pairs + 1, 6))                  # (B * N(N-1) + 1, 6): j - i, then a zero row
+    np.subtract(np.take(state, (start + other).reshape(-1), axis=0),
+                np.take(state, (start + observer).reshape(-1), axis=0), out=rel[:pairs])
+    rel[pairs] = 0.0
+    dist2 = dot(rel[:pairs], rel[:pairs]).reshape(b, n, n - 1)
+    seen = flying[:, :, None] & np.take(flying, other, axis=1).reshape(b, n, n - 1) & (dist2 < 1.0)
     order = np.argsort(np.where(seen, dist2, np.inf), axis=-1, kind="stable")
     order = order[..., :cfg.max_neighbors]
     m = order.shape[-1]                                                      # min(N-1, K)
     pick = (order + (np.arange(b * n) * (n - 1)).reshape(b, n, 1)).reshape(-1)
     mask = seen.reshape(-1)[pick]
-    # zeroes the padding rows and scales; a float factor: products with bools are slow
-    keep = mask[:, None] * np.repeat([1.0 / cfg.sensing_radius, 1.0 / v_max], 3)
-    picked = np.take(rel.reshape(-1, 6), pick, axis=0)
-    picked *= keep
+    picked = np.take(rel, np.where(mask, pick, pairs), axis=0)   # padding reads the zero row
     turned = np.matmul(picked.reshape(b, n, 2 * m, 3),
                        np.ascontiguousarray(np.swapaxes(rotation, -1, -2)))
     tokens[:, :, :m, 0:6] = turned.reshape(b, n, m, 6)
-    tokens[:, :, :m, 6] = (np.sqrt(dist2.reshape(-1)[pick]) * keep[:, 0]).reshape(b, n, m)
+    tokens[:, :, :m, 6] = np.sqrt(dot(picked[:, :3], picked[:, :3])).reshape(b, n, m)
     full_mask[:, :, :m] = mask.reshape(b, n, m)
     return tokens, full_mask

@@ -128,7 +128,7 @@ class Measure(NamedTuple):
 
 def measure(local: Local, p: FloatArray) -> Measure:
     """Standard-frame position, wall distance, containment and progress of points p."""
-    q = np.matmul(local.rotation, (p - local.anchor)[..., None])[..., 0]
+    q = np.einsum("...ij,...j->...i", local.rotation, p - local.anchor)
     is_torus = local.kind == TORUS
     safe_length = np.where(is_torus, 1.0, local.length)
     wall = np.where(is_torus, torus_wall_distance(q, local.radius, local.major),
@@ -160,16 +160,16 @@ class PackedRoutes:
         self.entry_normal = np.zeros((b, k, 3))
         self.exit_center = np.zeros((b, k, 3))
         self.exit_normal = np.zeros((b, k, 3))
+        self.entry_frame = np.tile(np.eye(3), (b, 1, 1))
         self._rows = np.arange(b)[:, None]
-        self._table: FloatArray | None = None
 
     FIELDS = ("kind", "anchor", "rotation", "radius", "length", "major", "mu", "entry_center",
-              "entry_normal", "exit_center", "exit_normal")
+              "entry_normal", "exit_center", "exit_normal", "entry_frame")
+    """entry_frame: (B, 3, 3) frames_from_axes of the route's entry normal (spawning)."""
 
     def copy_rows(self, src: PackedRoutes, src_rows: NDArray[np.int64],
                   worlds: NDArray[np.int64]) -> None:
         """Give world worlds[i] the route of src's world src_rows[i]."""
-        self._table = None
         for name in self.FIELDS:
             getattr(self, name)[worlds] = getattr(src, name)[src_rows]
 
@@ -178,7 +178,8 @@ class PackedRoutes:
         if len(route) != self.num_corridors:
             raise ValueError(f"route has {len(route)} corridors, the batch expects "
                              f"{self.num_corridors}")
-        self._table = None
+        self.entry_frame[worlds] = frames_from_axes(np.asarray(route.corridors[0].entry_normal,
+                                                               dtype=float)[None])
         for k, c in enumerate(route.corridors):
             torus = c.kind == TORUS
             self.kind[worlds, k] = c.kind
@@ -204,7 +205,6 @@ class PackedRoutes:
         """
         if not (0.0 < difficulty <= 1.0):
             raise ValueError(f"difficulty must be in (0, 1], got {difficulty!r}")
-        self._table = None
         w, k, s = len(worlds), self.num_corridors, sampling
         if isinstance(spec, str):
             kinds = np.tile([KIND_LETTERS[c] for c in parse_spec(spec, rng)], (w, 1))
@@ -221,6 +221,8 @@ class PackedRoutes:
         for j in range(k):
             torus = kinds[:, j] == TORUS
             frame = frames_from_axes(normal)
+            if j == 0:
+                self.entry_frame[worlds] = frame
             tor = _torus_rows(frame, center, major[:, j], mu[:, j], roll[:, j])
             cyl_exit = center + length[:, j, None] * normal
             pick = torus[:, None]
@@ -262,17 +264,17 @@ class PackedRoutes:
                      self.radius[rows, idx], self.length[rows, idx], self.major[rows, idx],
                      self.mu[rows, idx], self.exit_center[rows, idx], self.exit_normal[rows, idx])
 
-    def shape_table(self) -> FloatArray:
-        """(B, K+1, 6): [is cylinder, is torus, r, l, R, mu] of every corridor (l is 0 for a
-        torus, R and mu 0 for a cylinder); row K is zeros, the 'next corridor' of the last.
-        Built once after the routes change."""
-        if self._table is None:
-            b, k = self.kind.shape
-            torus = self.kind == TORUS
-            self._table = np.zeros((b, k + 1, 6))
-            self._table[:, :k] = np.stack([~torus, torus, self.radius, self.length, self.major,
-                                           self.mu], axis=-1)
-        return self._table
+    def shape_table(self, worlds: NDArray[np.int64] | None = None) -> FloatArray:
+        """(B, K+1, 6) for all worlds, or (W, K+1, 6) for `worlds`: [is cylinder, is torus,
+        r, l, R, mu] of every corridor (l is 0 for a torus, R and mu 0 for a cylinder); row K
+        is zeros, the 'next corridor' of the last."""
+        sel = slice(None) if worlds is None else worlds
+        kind = self.kind[sel]
+        torus = kind == TORUS
+        table = np.zeros((kind.shape[0], self.num_corridors + 1, 6))
+        table[:, :-1] = np.stack([~torus, torus, self.radius[sel], self.length[sel],
+                                  self.major[sel], self.mu[sel]], axis=-1)
+        return table
 
 
 def _torus_rows(frame: FloatArray, center: FloatArray, major: FloatArray, mu: FloatArray,
