@@ -4,15 +4,20 @@
 
 Prints UAV-steps per second with random actions, single-threaded, median of repeats, for
 B in {1, 64, 256} worlds and N in {5, 10} UAVs. Worlds auto-reset, so resets are included.
-Kinematic mode is timed in CPU seconds of this process (it is single-threaded, so that is
-its wall time on an idle core, without the noise of other jobs on a shared machine).
+Kinematic mode is timed in CPU seconds of the measuring process (it is single-threaded, so
+that is its wall time on an idle core, without the noise of other jobs on a shared
+machine). Each (B, N) runs in a fresh process: the C allocator's state left by earlier runs
+(how much freed memory it keeps) changes the speed by up to 20%, and a fresh process is
+what a new training or evaluation run starts from.
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
@@ -43,6 +48,10 @@ def throughput(num_worlds: int, num_uavs: int, steps: int, repeats: int, mode: s
     return float(np.median(rates))
 
 
+def _cpu_throughput(num_worlds: int, num_uavs: int, steps: int, repeats: int) -> float:
+    return throughput(num_worlds, num_uavs, steps, repeats, clock=time.process_time)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -52,11 +61,13 @@ def main(argv: list[str] | None = None) -> None:
                         help="also time physics mode (see mjcorridor.physics_bench)")
     args = parser.parse_args(argv)
     print(f"kinematic mode, random actions, {os.cpu_count()} cpus visible, 1 thread used, "
-          "CPU time")
+          "CPU time, a fresh process per row")
     print(f"{'B':>5} {'N':>4} {'UAV-steps/s':>14}")
+    spawn = multiprocessing.get_context("spawn")
     for b in (1, 64, 256):
         for n in (5, 10):
-            rate = throughput(b, n, args.steps, args.repeats, clock=time.process_time)
+            with ProcessPoolExecutor(1, mp_context=spawn) as fresh:
+                rate = fresh.submit(_cpu_throughput, b, n, args.steps, args.repeats).result()
             print(f"{b:>5} {n:>4} {rate:>14,.0f}")
     if args.physics:
         from .physics_bench import main as physics_main
