@@ -1,6 +1,8 @@
 """The vectorised CorridorBatch against the per-UAV reference loop, and whole-episode
 determinism."""
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -130,6 +132,57 @@ def test_auto_reset_keeps_final_observation():
     np.testing.assert_array_equal(obs["self"][done], batch.observation()["self"][done])
     # the final observation is the breached state, outside the wall
     assert np.all(info["final_observation"]["self"][..., 13] > 0)
+
+
+def biased_actions(rng, shape):
+    """Random actions with thrust mostly along the flow, so that episodes last a while."""
+    a = rng.random(shape)
+    a[..., 0] *= 0.3
+    a[..., 1] *= 0.1
+    return a
+
+
+def test_kept_corridors_give_the_observation_rebuilt_from_the_state():
+    """The corridors and measures kept between steps (updated only for exits and resets)
+    give exactly the observation rebuilt from the state arrays, at every step."""
+    batch = mjc.CorridorBatch(16, 5, route=4, seed=3, auto_reset=True)
+    batch.reset()
+    rng = np.random.default_rng(0)
+    exits = resets = 0
+    for _ in range(150):
+        obs, _, _, _, info = batch.step(biased_actions(rng, (16, 5, 3)))
+        exits += int(np.count_nonzero(info["reward_terms"]["exit"]))
+        resets += int(info["done_worlds"].sum())
+        rebuilt = copy.deepcopy(batch)._observe().as_dict()
+        for name, value in obs.items():
+            np.testing.assert_array_equal(value, rebuilt[name], err_msg=name)
+    assert exits > 50 and resets > 20
+
+
+def test_final_observation_is_the_observation_without_reset():
+    """A twin batch without auto-reset shows, for each world's first episode, the
+    observation that the auto-resetting batch reports as final."""
+    kwargs = {"num_worlds": 8, "num_uavs": 4, "route": 3, "seed": 5}
+    resetting = mjc.CorridorBatch(**kwargs, auto_reset=True)
+    twin = mjc.CorridorBatch(**kwargs)
+    resetting.reset(), twin.reset()
+    rng = np.random.default_rng(1)
+    first_episode = np.ones(8, dtype=bool)
+    compared = 0
+    for _ in range(200):
+        actions = biased_actions(rng, (8, 4, 3))
+        _, _, _, _, info = resetting.step(actions)
+        seen, _, _, _, _ = twin.step(actions)
+        done = np.flatnonzero(info["done_worlds"])
+        for row, w in enumerate(done):
+            if first_episode[w]:
+                for name, value in info["final_observation"].items():
+                    np.testing.assert_array_equal(value[row], seen[name][w], err_msg=name)
+                compared += 1
+        first_episode[done] = False
+        if not first_episode.any():
+            break
+    assert compared == 8
 
 
 def test_state_is_read_only():
