@@ -101,6 +101,18 @@ class CorridorBatch:
         self._features = shape_features(self._packed.shape_table(), self.config.observation)
         self._track()
 
+    def __setstate__(self, state: dict) -> None:
+        # batches pickled by earlier versions (the shipped checkpoints): no route pool, the
+        # difficulty a plain attribute, no corridors kept between steps
+        if "difficulty" in state:
+            state["_difficulty"] = state.pop("difficulty")
+        state.setdefault("_pool", None)
+        state.setdefault("_pool_next", 0)
+        self.__dict__.update(state)
+        if "_local" not in state:
+            self._features = shape_features(self._packed.shape_table(), self.config.observation)
+            self._track()
+
     @property
     def difficulty(self) -> float:
         """Curriculum zeta in (0, 1] of the routes drawn from now on."""

@@ -167,6 +167,12 @@ class PackedRoutes:
               "entry_normal", "exit_center", "exit_normal", "entry_frame")
     """entry_frame: (B, 3, 3) frames_from_axes of the route's entry normal (spawning)."""
 
+    def __setstate__(self, state: dict) -> None:
+        state.pop("_table", None)        # pickled before: a cache of shape_table
+        self.__dict__.update(state)
+        if "entry_frame" not in state:
+            self.entry_frame = frames_from_axes(self.entry_normal[:, 0])
+
     def copy_rows(self, src: PackedRoutes, src_rows: NDArray[np.int64],
                   worlds: NDArray[np.int64]) -> None:
         """Give world worlds[i] the route of src's world src_rows[i]."""

@@ -2,6 +2,8 @@
 
 import csv
 import dataclasses
+import pickle
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -203,3 +205,19 @@ def test_tensorboard_logs_every_reward_term_by_name(tmp_path):
     events.Reload()
     tags = set(events.Tags()["scalars"])
     assert {f"reward/{t}" for t in TERMS} | {"charts/zeta", "losses/approx_kl"} <= tags
+
+
+def test_shipped_checkpoint_env_state_resumes():
+    """The batch pickled in a shipped checkpoint (by an earlier version of CorridorBatch)
+    unpickles with the observation it was saved with, and steps on through resets."""
+    ckpt = load_checkpoint(Path(__file__).parents[1] / "assets" / "policies" / "transrl-4.pt")
+    carry = pickle.loads(ckpt["env_state"].numpy().tobytes())
+    batch = carry["batch"]
+    for name, value in batch.observation().items():
+        np.testing.assert_array_equal(value, carry["obs"][name], err_msg=name)
+    rng = np.random.default_rng(0)
+    resets = 0
+    for _ in range(40):
+        _, _, _, _, info = batch.step(rng.random((batch.num_worlds, batch.num_uavs, 3)))
+        resets += int(info["done_worlds"].sum())
+    assert resets > 0 and (batch.status == FLYING).any()
