@@ -124,5 +124,6 @@ def summary(trainer, final: Path, start: tuple[int, int]) -> dict:
           f"({a.num_worlds} worlds x {a.num_uavs} UAVs, {a.mode}, {a.device}); "
           f"collection {100 * result['collect_fraction']:.0f}% / update "
           f"{100 - 100 * result['collect_fraction']:.0f}%; zeta {result['zeta']:.1f}; "
-          f"best validation arrival {result['best_validation']:.3f}")
+          + (f"best validation arrival {result['best_validation']:.3f}"
+             if trainer.best >= 0 else "no validation run"))
     return result
