@@ -148,7 +148,7 @@ def neighbor_tokens(positions: FloatArray, velocities: FloatArray, flying: NDArr
     np.subtract(np.take(state, (start + other).reshape(-1), axis=0),
                 np.take(state, (start + observer).reshape(-1), axis=0), out=rel[:pairs])
     rel[pairs] = 0.0
-    dist2 = dot(rel[:pairs], rel[:pairs]).reshape(b, n, n - 1)
+    dist2 = dot(rel[:pairs, :3], rel[:pairs, :3]).reshape(b, n, n - 1)     # / sensing_radius^2
     seen = flying[:, :, None] & np.take(flying, other, axis=1).reshape(b, n, n - 1) & (dist2 < 1.0)
     order = np.argsort(np.where(seen, dist2, np.inf), axis=-1, kind="stable")
     order = order[..., :cfg.max_neighbors]
