@@ -98,8 +98,7 @@ class CorridorBatch:
             self._backend = KinematicBackend(self.config.limits)
         self.rng = np.random.default_rng(seed)
         self._obs: Observation | None = None
-        self._features = shape_features(self._packed.shape_table(), self.config.observation)
-        self._track()
+        self._rebuild()
 
     def __setstate__(self, state: dict) -> None:
         # batches pickled by earlier versions (the shipped checkpoints): no route pool, the
@@ -110,8 +109,7 @@ class CorridorBatch:
         state.setdefault("_pool_next", 0)
         self.__dict__.update(state)
         if "_local" not in state:
-            self._features = shape_features(self._packed.shape_table(), self.config.observation)
-            self._track()
+            self._rebuild()
 
     @property
     def difficulty(self) -> float:
@@ -306,20 +304,21 @@ class CorridorBatch:
         self._obs = Observation(own, *self._tokens())
         return self._obs.as_dict(), rewards, terminated, truncated, info
 
-    def _track(self, rows: tuple[np.ndarray, ...] | None = None) -> None:
-        """Gather the current corridor of the UAVs at `rows` (all; worlds as a 1-tuple; or
+    def _rebuild(self) -> None:
+        """Derive the shape features and the kept corridors from the routes and state."""
+        self._features = shape_features(self._packed.shape_table(), self.config.observation)
+        self._local = self._packed.local(self._index)
+        self._where = measure(self._local, self._pos)
+
+    def _track(self, rows: tuple[np.ndarray] | tuple[np.ndarray, np.ndarray]) -> None:
+        """Gather the current corridor of the UAVs at `rows` (whole worlds as a 1-tuple, or
         (worlds, uavs)) and measure their positions in it, into the per-UAV caches that the
         next step and observation read."""
-        if rows is None:
-            self._local = self._packed.local(self._index)
-            self._where = measure(self._local, self._pos)
-            return
         if not len(rows[0]):
             return
         index = self._index[rows]
-        local = self._packed.local(index if len(rows) == 1 else index[:, None], rows[0])
-        if len(rows) == 2:
-            local = Local(*(a[:, 0] for a in local))
+        local = (self._packed.local(index, rows[0]) if len(rows) == 1
+                 else self._packed.local_at(rows[0], index))
         where = measure(local, self._pos[rows])
         for cache, new in zip(self._local + self._where, local + where, strict=True):
             cache[rows] = new
@@ -341,7 +340,7 @@ class CorridorBatch:
     def _observe(self) -> Observation:
         """The observation of the current state, rebuilt from the state arrays alone (for
         code that sets the state arrays directly)."""
-        self._track()
+        self._rebuild()
         return self._observation()
 
     def observation(self) -> dict[str, np.ndarray]:

@@ -48,10 +48,6 @@ def throughput(num_worlds: int, num_uavs: int, steps: int, repeats: int, mode: s
     return float(np.median(rates))
 
 
-def _cpu_throughput(num_worlds: int, num_uavs: int, steps: int, repeats: int) -> float:
-    return throughput(num_worlds, num_uavs, steps, repeats, clock=time.process_time)
-
-
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -67,7 +63,8 @@ def main(argv: list[str] | None = None) -> None:
     for b in (1, 64, 256):
         for n in (5, 10):
             with ProcessPoolExecutor(1, mp_context=spawn) as fresh:
-                rate = fresh.submit(_cpu_throughput, b, n, args.steps, args.repeats).result()
+                rate = fresh.submit(throughput, b, n, args.steps, args.repeats,
+                                    clock=time.process_time).result()
             print(f"{b:>5} {n:>4} {rate:>14,.0f}")
     if args.physics:
         from .physics_bench import main as physics_main

@@ -179,7 +179,7 @@ def own_timelines(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
         if not more.any():
             break
         w, i, at, index = w[more], i[more], at[more], index[more]
-        nxt = Local(*(a[:, 0] for a in routes.local(index[:, None], w)))
+        nxt = routes.local_at(w, index)
         (m,), at, through = first_own_events(path[:, w, i], nxt,
                                              measure(nxt, path[1:, w, i]).inside, after=at)
         w, i, index = w[m], i[m], index[m]

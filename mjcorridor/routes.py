@@ -270,6 +270,10 @@ class PackedRoutes:
                      self.radius[rows, idx], self.length[rows, idx], self.major[rows, idx],
                      self.mu[rows, idx], self.exit_center[rows, idx], self.exit_normal[rows, idx])
 
+    def local_at(self, worlds: NDArray[np.int64], corridor_index: NDArray[np.int64]) -> Local:
+        """Gather corridor corridor_index[m] of world worlds[m] for M single UAVs: (M, ...)."""
+        return Local(*(a[:, 0] for a in self.local(corridor_index[:, None], worlds)))
+
     def shape_table(self, worlds: NDArray[np.int64] | None = None) -> FloatArray:
         """(B, K+1, 6) for all worlds, or (W, K+1, 6) for `worlds`: [is cylinder, is torus,
         r, l, R, mu] of every corridor (l is 0 for a torus, R and mu 0 for a cylinder); row K
