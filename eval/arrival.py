@@ -1,4 +1,4 @@
-"""The paper's evaluation protocol (section IV.B, DESIGN section 10) as tables and plots.
+"""The paper's evaluation protocol (section IV.B, docs/design.md section 8) as tables and plots.
 
     python -m eval.arrival --figures 4 5 6 --episodes 2000 --out results
 

@@ -24,7 +24,7 @@ class CorridorParallelEnv(ParallelEnv):
     """N UAVs flying one route; agents ``uav_0 .. uav_{N-1}`` leave ``agents`` when they end.
 
     Observation per agent: Dict(self (20,), neighbors (K, 7), mask (K,) int8 1 = real token).
-    Action per agent: Box [0, 1]^3 -> (rho, theta, phi) as DESIGN section 5.
+    Action per agent: Box [0, 1]^3 -> (rho, theta, phi) as docs/design.md section 4.
     ``env.batch`` is the underlying CorridorBatch (B = 1) with its read-only state.
     """
 

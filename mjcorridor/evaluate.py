@@ -1,4 +1,4 @@
-"""Batched evaluation with the paper's protocol (DESIGN section 10).
+"""Batched evaluation with the paper's protocol (docs/design.md section 8).
 
 Per-UAV arrival rate = UAVs that arrived / (N x episodes); deterministic policy; by default
 test-mode routes. Episodes run as many worlds at once.

@@ -1,4 +1,4 @@
-"""Per-step events (DESIGN section 5): swept collisions, breaches, exit crossings.
+"""Per-step events (docs/design.md section 4): swept collisions, breaches, exit crossings.
 
 Evaluated on a path of positions (one segment in kinematic mode, one per substep in
 physics mode), vectorised over substeps, worlds, UAVs and UAV pairs. The result is that of

@@ -5,7 +5,7 @@ The measuring kernels work in a corridor's *standard frame* and take the shape p
 as arrays, so the same code serves one ``Cylinder`` object and the packed route arrays of
 many worlds (``routes.PackedRoutes``).
 
-Standard frames (DESIGN section 4):
+Standard frames (docs/design.md section 3):
 - cylinder: anchor (centre) at the origin, direction along +z, entry disc at z = -l/2,
   exit disc at z = +l/2;
 - torus: anchor at the origin, axis along +z, exit centre at (0, R, 0), flow

@@ -1,4 +1,4 @@
-"""What each UAV observes (DESIGN section 6), vectorised over worlds and UAVs.
+"""What each UAV observes (docs/design.md section 5), vectorised over worlds and UAVs.
 
 Own state (``self``, float32 ``(B, N, SELF_DIM)``) in the current corridor's standard
 frame; neighbour tokens (``neighbors``, float32 ``(B, N, K, TOKEN_DIM)``) of the other

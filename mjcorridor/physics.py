@@ -1,4 +1,4 @@
-"""MuJoCo backend of CorridorBatch (DESIGN section 7): UAVs as free bodies pushed by forces.
+"""MuJoCo backend of CorridorBatch (docs/design.md section 6): UAVs as free bodies pushed by forces.
 
 One MjModel holds the N UAVs of a world: a free body each with a sphere geom of radius
 d_safe/2 and mass m, gravity compensated, and three force actuators along world x, y, z.

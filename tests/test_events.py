@@ -1,4 +1,4 @@
-"""Events and rewards of DESIGN section 5, on hand-built states, and the vectorised event
+"""Events and rewards of docs/design.md section 4, on hand-built states, and the vectorised event
 detection against a plain per-substep loop on random paths."""
 
 import math

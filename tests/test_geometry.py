@@ -1,4 +1,4 @@
-"""Corridor shapes against slow obvious versions (DESIGN section 4)."""
+"""Corridor shapes against slow obvious versions (docs/design.md section 3)."""
 
 import math
 

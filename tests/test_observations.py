@@ -1,4 +1,4 @@
-"""Observations (DESIGN section 6)."""
+"""Observations (docs/design.md section 5)."""
 
 import dataclasses
 
