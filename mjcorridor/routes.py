@@ -167,11 +167,27 @@ class PackedRoutes:
               "entry_normal", "exit_center", "exit_normal", "entry_frame")
     """entry_frame: (B, 3, 3) frames_from_axes of the route's entry normal (spawning)."""
 
-    def __setstate__(self, state: dict) -> None:
-        state.pop("_table", None)        # pickled before: a cache of shape_table
-        self.__dict__.update(state)
-        if "entry_frame" not in state:
-            self.entry_frame = frames_from_axes(self.entry_normal[:, 0])
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The packed arrays by name (the state to save; inverse: ``from_arrays``)."""
+        return {name: getattr(self, name) for name in self.FIELDS}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> PackedRoutes:
+        """PackedRoutes holding copies of `arrays` (as returned by ``arrays``); ValueError
+        naming a missing or misshapen array."""
+        kind = np.asarray(arrays.get("kind"))
+        if kind.ndim != 2:
+            raise ValueError("packed routes need a (B, K) 'kind' array")
+        packed = cls(*kind.shape)
+        for name in cls.FIELDS:
+            if name not in arrays:
+                raise ValueError(f"packed routes miss the array {name!r}")
+            value, into = np.asarray(arrays[name]), getattr(packed, name)
+            if value.shape != into.shape:
+                raise ValueError(f"packed routes array {name!r} has shape {value.shape}, "
+                                 f"expected {into.shape}")
+            into[...] = value
+        return packed
 
     def copy_rows(self, src: PackedRoutes, src_rows: NDArray[np.int64],
                   worlds: NDArray[np.int64]) -> None:

@@ -2,14 +2,12 @@
 
 import csv
 import dataclasses
-import pickle
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from mjcorridor.batch import FLYING, CorridorBatch
+from mjcorridor.batch import CorridorBatch
 from mjcorridor.config import EnvConfig, ObservationConfig
 from mjcorridor.observations import SELF_DIM, TOKEN_DIM, layout
 from mjcorridor.transrl import (
@@ -21,7 +19,8 @@ from mjcorridor.transrl import (
 )
 from mjcorridor.transrl.model import beta_mode, evaluate_actions, obs_to_tensors
 from train.ppo import Curriculum
-from train.transrl import Args, Trainer, _field_help, main, parse_args
+from train.options import Args, parse_args
+from train.transrl import Trainer, main
 
 
 def random_inputs(m: int = 32, k: int = 6, seed: int = 0):
@@ -148,11 +147,13 @@ def test_tiny_run_writes_a_checkpoint_that_load_policy_flies(tmp_path):
     assert policy.env_config == EnvConfig()
     batch = CorridorBatch(num_worlds=3, num_uavs=4, route="ct", seed=0)
     obs, _ = batch.reset()
+    start = batch.positions.copy()
     for _ in range(5):
         actions = policy.act(obs)
         assert actions.shape == (3, 4, 3) and ((actions >= 0) & (actions <= 1)).all()
         obs, *_ = batch.step(actions)
-    assert (batch.positions != 0).any() and (batch.status != FLYING).sum() >= 0
+    flew = batch.flight_steps > 0
+    assert flew.all() and (np.linalg.norm(batch.positions - start, axis=-1) > 0).all()
 
 
 def test_resume_gives_the_same_parameters_as_an_uninterrupted_run(tmp_path):
@@ -179,8 +180,7 @@ def test_mismatched_observation_layout_is_refused(tmp_path):
 
 
 def test_every_option_has_help_and_the_defaults_round_trip():
-    helps = _field_help()
-    assert all(helps.get(f.name) for f in dataclasses.fields(Args))
+    assert all(f.metadata["help"].strip() for f in dataclasses.fields(Args))
     assert parse_args([]) == Args()
     parsed = parse_args(["--corridors", "2", "--no-lookahead", "--resume", "x.pt"])
     assert (parsed.corridors, parsed.lookahead, parsed.resume) == (2, False, "x.pt")
@@ -205,19 +205,3 @@ def test_tensorboard_logs_every_reward_term_by_name(tmp_path):
     events.Reload()
     tags = set(events.Tags()["scalars"])
     assert {f"reward/{t}" for t in TERMS} | {"charts/zeta", "losses/approx_kl"} <= tags
-
-
-def test_shipped_checkpoint_env_state_resumes():
-    """The batch pickled in a shipped checkpoint (by an earlier version of CorridorBatch)
-    unpickles with the observation it was saved with, and steps on through resets."""
-    ckpt = load_checkpoint(Path(__file__).parents[1] / "assets" / "policies" / "transrl-4.pt")
-    carry = pickle.loads(ckpt["env_state"].numpy().tobytes())
-    batch = carry["batch"]
-    for name, value in batch.observation().items():
-        np.testing.assert_array_equal(value, carry["obs"][name], err_msg=name)
-    rng = np.random.default_rng(0)
-    resets = 0
-    for _ in range(40):
-        _, _, _, _, info = batch.step(rng.random((batch.num_worlds, batch.num_uavs, 3)))
-        resets += int(info["done_worlds"].sum())
-    assert resets > 0 and (batch.status == FLYING).any()

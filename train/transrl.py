@@ -2,8 +2,9 @@
 
     python -m train.transrl --corridors 4 --out runs/transrl-4
 
-Reads top to bottom: Args -> rollout -> PPO update -> checkpoints -> main; the curriculum
-and GAE live in ``train/ppo.py``, the CSV/TensorBoard logging and Fig. 3 in ``train/logs.py``.
+Reads top to bottom: the Trainer (rollout -> PPO update -> validation -> checkpoints), the
+training loop, main. The options are ``train/options.py`` (``--help`` lists them), the
+curriculum and GAE ``train/ppo.py``, the CSV/TensorBoard logging and Fig. 3 ``train/logs.py``.
 Time is counted in env steps (one step of one world, all its UAVs at once, as the paper's
 "time steps"); every UAV that flew in a step gives one PPO transition. Rollouts run on numpy
 in ``CorridorBatch`` (many worlds, auto-reset); the network runs on ``--device``.
@@ -11,9 +12,7 @@ in ``CorridorBatch`` (many worlds, auto-reset); the network runs on ``--device``
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import pickle
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,17 +21,20 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from mjcorridor import cli
 from mjcorridor.batch import ARRIVED, FLYING, STATUS_NAMES, CorridorBatch
 from mjcorridor.config import EnvConfig, ObservationConfig
 from mjcorridor.evaluate import evaluate
 from mjcorridor.observations import layout
 from mjcorridor.rewards import TERMS
 from mjcorridor.transrl.checkpoint import (
+    arrays_to_tensors,
     env_config_from_dict,
     env_config_to_dict,
     load_checkpoint,
+    make_checkpoint,
     save_checkpoint,
-    to_cpu,
+    tensors_to_arrays,
 )
 from mjcorridor.transrl.model import (
     ModelConfig,
@@ -43,99 +45,8 @@ from mjcorridor.transrl.model import (
     sample_actions,
 )
 from train.logs import Logger, plot_fig3, summary
+from train.options import RESUME_OVERRIDES, Args, check_args, parse_args
 from train.ppo import Curriculum, compute_gae
-
-
-@dataclass
-class Args:
-    """Options of a TransRL training run (each field is a command-line flag)."""
-
-    corridors: int = 4
-    """n of TransRL-n: every episode draws a random route of n corridors"""
-    mode: str = "kinematic"
-    """simulator backend: kinematic or physics"""
-    seed: int = 0
-    """seeds the routes, spawns, action sampling and minibatch order"""
-    device: str = "cpu"
-    """where the network runs (cpu or cuda); rollouts always run on numpy"""
-    total_steps: int = 3_000_000
-    """training length in env steps (one step of one world = the paper's time step)"""
-    max_minutes: float = 0.0
-    """also stop after this many minutes of wall-clock time (0 = no limit); the final
-    checkpoint and Fig. 3 are written either way"""
-    num_worlds: int = 64
-    """worlds simulated at once"""
-    num_uavs: int = 5
-    """UAVs per world, taking off together from the first entry disc"""
-    rollout_steps: int = 64
-    """env steps per world between two PPO updates"""
-    epochs: int = 2
-    """passes over each rollout's transitions"""
-    minibatch_size: int = 1024
-    """transitions per gradient step"""
-    lr: float = 1e-3
-    """Adam learning rate (one optimiser for the shared actor-critic)"""
-    anneal_lr: bool = False
-    """decay the learning rate linearly to zero at total_steps (or at max_minutes, whichever
-    comes first)"""
-    gamma: float = 0.99
-    """discount factor"""
-    gae_lambda: float = 0.95
-    """GAE lambda"""
-    clip: float = 0.2
-    """PPO ratio clip"""
-    ent_coef: float = 1e-3
-    """weight of the Beta entropy bonus"""
-    vf_coef: float = 0.5
-    """weight of the value loss"""
-    max_grad_norm: float = 0.5
-    """gradient norm clip"""
-    reward_scale: float = 0.01
-    """rewards are multiplied by this for the value function and advantages"""
-    zeta_start: float = 0.1
-    """first curriculum complexity"""
-    zeta_step: float = 0.1
-    """complexity increment"""
-    promote_rate: float = 0.8
-    """arrival rate over the window that raises the complexity"""
-    promote_window: int = 50
-    """finished episodes (worlds) the arrival rate is measured over"""
-    d_model: int = 32
-    """width of the embeddings and the transformer"""
-    heads: int = 2
-    """attention heads"""
-    layers: int = 1
-    """transformer encoder blocks"""
-    ff: int = 64
-    """feed-forward width inside an encoder block"""
-    hidden: int = 128
-    """width of the shared actor-critic trunk"""
-    lookahead: bool = True
-    """observe the next corridor (the paper's proposed fix); off = the paper's observation"""
-    threads: int = 1
-    """torch CPU threads"""
-    out: str = "runs/transrl"
-    """output folder: checkpoints/, progress.csv, TensorBoard events, fig3.png"""
-    validate_every: int = 25
-    """every this many updates, fly the deterministic policy on validate_episodes test-mode
-    routes of `corridors` random corridors (fixed seed) and keep the best as
-    checkpoints/best.pt (0 = never); the training policy varies a lot between updates"""
-    validate_episodes: int = 100
-    """episodes per validation"""
-    checkpoint_every: int = 50
-    """write checkpoints/update_XXXXXX.pt every this many updates (0 = only the last)"""
-    resume: str | None = None
-    """checkpoint to continue from (its hyperparameters are kept; only total_steps,
-    max_minutes, out, checkpoint_every, device, threads, progress and tensorboard are taken
-    from these Args; physics-mode episodes restart, MuJoCo state cannot be pickled)"""
-    progress: bool = True
-    """show a tqdm progress bar"""
-    tensorboard: bool = True
-    """write TensorBoard events to out/tensorboard/"""
-
-
-RESUME_OVERRIDES = ("total_steps", "max_minutes", "out", "checkpoint_every", "device",
-                    "threads", "progress", "tensorboard", "resume")
 
 
 @dataclass
@@ -312,94 +223,51 @@ class Trainer:
                         num_worlds=min(a.validate_episodes, 250)).arrival_rate
 
     # ------------------------------------------------------------------ checkpoints
-    def state(self) -> dict:
-        """Everything needed to resume (tensors on the CPU) and to load the policy alone."""
-        carry = {"batch": self.batch, "obs": self.obs, "ep_return": self.ep_return,
-                 "ep_discount": self.ep_discount, "ep_terms": self.ep_terms,
-                 "world_zeta": self.world_zeta}
-        try:
-            env_state = torch.frombuffer(bytearray(pickle.dumps(carry)), dtype=torch.uint8)
-        except (TypeError, pickle.PicklingError):
-            env_state = None  # e.g. a physics backend that cannot be pickled: resume resets
-        return {
-            "model": {k: v.detach().cpu() for k, v in self.net.state_dict().items()},
-            "optimizer": to_cpu(self.opt.state_dict()),
-            "model_config": dataclasses.asdict(self.model_config),
-            "env_config": env_config_to_dict(self.env_config),
-            "layout": layout(self.env_config.observation),
-            "args": dataclasses.asdict(self.args),
-            "curriculum": self.curriculum.state(),
-            "counters": {"updates": self.updates, "global_step": self.global_step,
-                         "transitions": self.transitions, "best_validation": self.best},
-            "rng": {"numpy": self.rng.bit_generator.state, "torch": torch.get_rng_state(),
-                    "cuda": (torch.cuda.get_rng_state_all() if torch.cuda.is_available()
-                             else [])},
-            "env_state": env_state,
-        }
+    def checkpoint(self) -> dict:
+        """A training checkpoint: everything needed to resume, and the policy."""
+        env = None
+        if self.args.mode == "kinematic":  # MuJoCo's state is not saved: physics restarts
+            env = arrays_to_tensors({
+                "batch": self.batch.state_dict(), "ep_return": self.ep_return,
+                "ep_discount": self.ep_discount, "ep_terms": self.ep_terms,
+                "world_zeta": self.world_zeta})
+        return make_checkpoint(
+            "training", model=self.net.state_dict(), optimizer=self.opt.state_dict(),
+            model_config=dataclasses.asdict(self.model_config),
+            env_config=env_config_to_dict(self.env_config),
+            layout=layout(self.env_config.observation), args=dataclasses.asdict(self.args),
+            curriculum=self.curriculum.state(),
+            counters={"updates": self.updates, "global_step": self.global_step,
+                      "transitions": self.transitions, "best_validation": self.best},
+            rng={"numpy": self.rng.bit_generator.state, "torch": torch.get_rng_state(),
+                 "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else []},
+            env=env)
 
     def restore(self, ckpt: dict) -> None:
+        """Continue from a training checkpoint; without its env state, episodes restart."""
         self.net.load_state_dict(ckpt["model"])
         self.opt.load_state_dict(ckpt["optimizer"])
         self.curriculum.load(ckpt["curriculum"])
         counters = ckpt["counters"]
         self.updates, self.global_step = counters["updates"], counters["global_step"]
-        self.transitions = counters["transitions"]
-        self.best = counters.get("best_validation", -1.0)  # absent before validation existed
+        self.transitions, self.best = counters["transitions"], counters["best_validation"]
         self.rng.bit_generator.state = ckpt["rng"]["numpy"]
         torch.set_rng_state(ckpt["rng"]["torch"])
         if ckpt["rng"]["cuda"] and torch.cuda.is_available():
             torch.cuda.set_rng_state_all(ckpt["rng"]["cuda"])
-        if ckpt["env_state"] is None:
+        if ckpt["env"] is None:
             self.batch.difficulty = self.curriculum.zeta
             self.world_zeta[:] = self.curriculum.zeta
             self.obs, _ = self.batch.reset(seed=self.args.seed + self.updates)
             return
-        carry = pickle.loads(ckpt["env_state"].numpy().tobytes())
-        self.batch, self.obs = carry["batch"], carry["obs"]
-        self.ep_return, self.ep_discount = carry["ep_return"], carry["ep_discount"]
-        self.ep_terms, self.world_zeta = carry["ep_terms"], carry["world_zeta"]
+        env = tensors_to_arrays(ckpt["env"])
+        self.batch.load_state_dict(env["batch"])
+        self.obs = self.batch.observation()
+        self.ep_return, self.ep_discount = env["ep_return"], env["ep_discount"]
+        self.ep_terms, self.world_zeta = env["ep_terms"], env["world_zeta"]
 
 
-# ---------------------------------------------------------------------- main
-def check_args(args: Args) -> None:
-    """Raise ValueError naming the first bad option."""
-    if args.mode not in ("kinematic", "physics"):
-        raise ValueError(f"--mode must be kinematic or physics, got {args.mode!r}")
-    for name in ("corridors", "total_steps", "num_worlds", "num_uavs", "rollout_steps",
-                 "epochs", "minibatch_size", "threads", "promote_window", "validate_episodes"):
-        if getattr(args, name) < 1:
-            raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
-    if args.device.split(":")[0] not in ("cpu", "cuda"):
-        raise ValueError(f"--device must be cpu or cuda, got {args.device!r}")
-    if args.device.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError("--device cuda was asked for but torch sees no CUDA device")
-    if not 0.0 < args.zeta_start <= 1.0:
-        raise ValueError(f"--zeta-start must be in (0, 1], got {args.zeta_start}")
-    if args.max_minutes < 0:
-        raise ValueError(f"--max-minutes must be >= 0, got {args.max_minutes}")
-    for name in ("checkpoint_every", "validate_every"):
-        if getattr(args, name) < 0:
-            raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
-
-
-def main(args: Args) -> dict:
-    """Train; returns the final checkpoint path, curriculum state and throughput."""
-    ckpt = load_checkpoint(args.resume) if args.resume else None
-    if ckpt is not None:
-        args = Args(**{**ckpt["args"], **{k: getattr(args, k) for k in RESUME_OVERRIDES}})
-        env_config = env_config_from_dict(ckpt["env_config"])
-    else:
-        env_config = EnvConfig(observation=ObservationConfig(lookahead=args.lookahead))
-    check_args(args)
-    torch.set_num_threads(args.threads)
-    out = Path(args.out)
-    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
-    trainer = Trainer(args, env_config)
-    if ckpt is not None:
-        trainer.restore(ckpt)
-    return train(trainer, out)
-
-
+# ---------------------------------------------------------------------- the loop
 def train(trainer: Trainer, out: Path) -> dict:
     """Rollout -> update -> log -> checkpoint until total_steps or max_minutes."""
     args = trainer.args
@@ -428,46 +296,39 @@ def train(trainer: Trainer, out: Path) -> dict:
         logger.write(row)
         if validation > trainer.best:
             trainer.best = validation
-            save_checkpoint(out / "checkpoints" / "best.pt", trainer.state())
+            save_checkpoint(out / "checkpoints" / "best.pt", trainer.checkpoint())
         bar.update(args.rollout_steps * args.num_worlds)
         bar.set_postfix(zeta=f"{row['zeta']:.1f}", arrival=f"{row['arrival_rate']:.2f}",
                         sps=f"{row['env_steps_per_s']:.0f}")
         if args.checkpoint_every and trainer.updates % args.checkpoint_every == 0:
             save_checkpoint(out / "checkpoints" / f"update_{trainer.updates:06d}.pt",
-                            trainer.state())
+                            trainer.checkpoint())
     bar.close()
     logger.close()
-    final = save_checkpoint(out / "checkpoints" / "final.pt", trainer.state())
+    final = save_checkpoint(out / "checkpoints" / "final.pt", trainer.checkpoint())
     if logger.path.exists():
         plot_fig3(logger.path, out / "fig3.png", f"TransRL-{args.corridors}")
     return summary(trainer, final, start)
 
 
-def _field_help() -> dict[str, str]:
-    """The docstring under each Args field (the source is the single place they are written)."""
-    import ast
-    import inspect
-    body = ast.parse(inspect.getsource(Args)).body[0].body
-    return {a.target.id: " ".join(b.value.value.split())
-            for a, b in zip(body, body[1:], strict=False)
-            if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr)
-            and isinstance(b.value, ast.Constant)}
-
-
-def parse_args(argv: list[str] | None = None) -> Args:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    helps = _field_help()
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        if isinstance(f.default, bool):
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default,
-                                help=helps[f.name])
-        else:
-            kind = str if f.default is None else type(f.default)
-            parser.add_argument(flag, type=kind, default=f.default, help=helps[f.name])
-    return Args(**vars(parser.parse_args(argv)))
+# ---------------------------------------------------------------------- main
+def main(args: Args) -> dict:
+    """Train; returns the final checkpoint path, curriculum state and throughput."""
+    ckpt = load_checkpoint(args.resume, kind="training") if args.resume else None
+    if ckpt is not None:
+        args = Args(**{**ckpt["args"], **{k: getattr(args, k) for k in RESUME_OVERRIDES}})
+        env_config = env_config_from_dict(ckpt["env_config"])
+    else:
+        env_config = EnvConfig(observation=ObservationConfig(lookahead=args.lookahead))
+    check_args(args)
+    torch.set_num_threads(args.threads)
+    out = Path(args.out)
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    trainer = Trainer(args, env_config)
+    if ckpt is not None:
+        trainer.restore(ckpt)
+    return train(trainer, out)
 
 
 if __name__ == "__main__":
-    main(parse_args())
+    cli.run(lambda argv: main(parse_args(argv, description=__doc__.split("\n\n")[0])))

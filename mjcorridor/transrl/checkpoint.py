@@ -1,34 +1,49 @@
-"""TransRL checkpoints: written atomically, loadable without the trainer.
+"""TransRL checkpoints: versioned, weights-only, written atomically, loadable without the
+trainer (docs/design.md section 11).
 
-A checkpoint is a ``torch.save`` dict with (at least) ``model`` (state dict, CPU tensors),
-``model_config`` and ``env_config`` (dicts), ``layout`` (``observations.layout``) and
-``args``; the trainer adds optimiser, curriculum, RNG and env state for resuming.
-Everything that ``load_policy`` reads is loadable with ``weights_only=True``.
+A checkpoint is a ``torch.save`` dict of tensors and plain values only (so it loads with
+``torch.load(weights_only=True)``: no pickled code or objects, ever):
+
+    format "mjcorridor-checkpoint", version 2, kind "policy" or "training",
+    model (state dict, CPU tensors), model_config, env_config, layout, args, counters,
+    and for kind "training" also optimizer, curriculum, rng (numpy and torch states) and
+    env (the trainer's episode state: ``CorridorBatch.state_dict`` and returns, arrays as
+    tensors; None in physics mode, whose episodes restart on resume).
+
+A *policy* file (what ``assets/policies/`` ships) is a training checkpoint without the
+training state. Files of version 1 (mjcorridor 0.1: no format marker) still load as
+policies; the environment state they carry (a pickle inside a byte tensor) is never read.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
+import pickle
 import tempfile
+import warnings
+import zipfile
 from pathlib import Path
 
+import numpy as np
 import torch
 
-from ..config import (
-    CorridorSampling,
-    EnvConfig,
-    Limits,
-    ObservationConfig,
-    PhysicsConfig,
-    Rewards,
-    SpawnConfig,
-)
+from ..config import EnvConfig
 from ..observations import check_layout
 from .model import ModelConfig, TransRLNet, TransRLPolicy
 
-_ENV_PARTS = {"limits": Limits, "corridors": CorridorSampling, "rewards": Rewards,
-              "observation": ObservationConfig, "spawn": SpawnConfig, "physics": PhysicsConfig}
+FORMAT = "mjcorridor-checkpoint"
+VERSION = 2
+KINDS = ("policy", "training")
+POLICY_KEYS = ("model", "model_config", "env_config", "layout", "args", "counters")
+TRAINING_KEYS = POLICY_KEYS + ("optimizer", "curriculum", "rng", "env")
+
+
+class NotACheckpoint(ValueError):
+    """The file is not a mjcorridor checkpoint (the message names the file and why)."""
+
+    def __init__(self, path: str | Path, why: str):
+        super().__init__(f"{path} is not a mjcorridor checkpoint ({why})")
 
 
 def env_config_to_dict(config: EnvConfig) -> dict:
@@ -37,25 +52,74 @@ def env_config_to_dict(config: EnvConfig) -> dict:
 
 
 def env_config_from_dict(data: dict) -> EnvConfig:
-    """Rebuild the EnvConfig stored in a checkpoint."""
-    parts = {}
-    for name, cls in _ENV_PARTS.items():
-        values = dict(data[name])
-        if name == "physics":
-            values["wind"] = tuple(values["wind"])
-        parts[name] = cls(**values)
-    return EnvConfig(**parts)
+    """Rebuild a stored EnvConfig. Sections and fields are those of the dataclasses; one
+    missing from `data` (written before it existed) takes its default. ValueError names a
+    section or field that this version does not know."""
+    unknown = sorted(set(data) - {f.name for f in dataclasses.fields(EnvConfig)})
+    if unknown:
+        raise ValueError(f"env_config has an unknown section {unknown[0]!r}")
+    sections = {}
+    for section in dataclasses.fields(EnvConfig):
+        default = section.default_factory()
+        values = dict(data.get(section.name, {}))
+        names = {f.name for f in dataclasses.fields(default)}
+        if extra := sorted(set(values) - names):
+            raise ValueError(f"env_config.{section.name} has an unknown field {extra[0]!r}")
+        for name, value in values.items():
+            if isinstance(getattr(default, name), tuple):
+                values[name] = tuple(value)
+        sections[section.name] = dataclasses.replace(default, **values)
+    return EnvConfig(**sections)
+
+
+def map_nested(obj, leaf):
+    """A copy of nested dicts / lists / tuples with leaf(x) in place of every other value."""
+    if isinstance(obj, dict):
+        return {k: map_nested(v, leaf) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return type(obj)(map_nested(v, leaf) for v in obj)
+    return leaf(obj)
 
 
 def to_cpu(obj):
-    """A copy of nested dicts / lists / tuples with every tensor moved to the CPU."""
-    if isinstance(obj, torch.Tensor):
-        return obj.detach().cpu()
-    if isinstance(obj, dict):
-        return {k: to_cpu(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return type(obj)(to_cpu(v) for v in obj)
-    return obj
+    """Every tensor of a nested structure moved to the CPU."""
+    return map_nested(obj, lambda x: x.detach().cpu() if isinstance(x, torch.Tensor) else x)
+
+
+def arrays_to_tensors(obj):
+    """Every numpy array of a nested structure as a tensor (so that it loads with
+    weights_only; inverse: ``tensors_to_arrays``)."""
+    return map_nested(obj, lambda x: torch.from_numpy(x.copy()) if isinstance(x, np.ndarray)
+                      else x)
+
+
+def tensors_to_arrays(obj):
+    """Every tensor of a nested structure as a numpy array."""
+    return map_nested(obj, lambda x: x.numpy() if isinstance(x, torch.Tensor) else x)
+
+
+def make_checkpoint(kind: str, **parts) -> dict:
+    """The dict to save: format marker, version, kind and exactly the parts of that kind."""
+    if kind not in KINDS:
+        raise ValueError(f"checkpoint kind must be one of {KINDS}, got {kind!r}")
+    keys = TRAINING_KEYS if kind == "training" else POLICY_KEYS
+    if missing := [k for k in keys if k not in parts]:
+        raise ValueError(f"a {kind} checkpoint needs {missing}")
+    if extra := sorted(set(parts) - set(keys)):
+        raise ValueError(f"a {kind} checkpoint does not hold {extra}")
+    return {"format": FORMAT, "version": VERSION, "kind": kind, **to_cpu(parts)}
+
+
+def policy_only(ckpt: dict) -> dict:
+    """The policy checkpoint of a training (or version 1) checkpoint: same weights and
+    configs, no optimiser, curriculum, RNG or environment state."""
+    return make_checkpoint("policy", **{k: ckpt.get(k, {}) for k in POLICY_KEYS})
+
+
+def export_policy(source: str | Path, target: str | Path) -> Path:
+    """Write the policy checkpoint of `source` (a run's checkpoint) to `target`: what to
+    ship or share (no optimiser, curriculum, RNG or episode state)."""
+    return save_checkpoint(target, policy_only(load_checkpoint(source)))
 
 
 def save_checkpoint(path: str | Path, payload: dict) -> Path:
@@ -74,12 +138,48 @@ def save_checkpoint(path: str | Path, payload: dict) -> Path:
     return path
 
 
-def load_checkpoint(path: str | Path) -> dict:
-    """The checkpoint dict (tensors on the CPU); a clear error if the file is missing."""
+def _read(path: Path) -> object:
+    """torch.load with weights_only=True; any failure becomes NotACheckpoint in our words."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")   # torch warns about pickle protocols of odd files
+            return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as err:
+        why = ("it holds pickled Python objects, which are never loaded"
+               if "Unsupported global" in str(err) else "not a torch file, or damaged")
+        raise NotACheckpoint(path, why) from None
+    except (RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError, KeyError,
+            AttributeError, TypeError):
+        raise NotACheckpoint(path, "not a torch file, or truncated") from None
+
+
+def load_checkpoint(path: str | Path, kind: str | None = None) -> dict:
+    """The checkpoint dict (tensors on the CPU), checked: NotACheckpoint (a ValueError)
+    naming the file for anything else; `kind` ("training") also requires the training state.
+    Version 1 files come back as policy checkpoints."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"checkpoint {str(path)!r} does not exist")
-    return torch.load(path, map_location="cpu", weights_only=True)
+    ckpt = _read(path)
+    if not isinstance(ckpt, dict):
+        raise NotACheckpoint(path, f"it holds a {type(ckpt).__name__}, not a dict")
+    if "format" not in ckpt and all(k in ckpt for k in POLICY_KEYS[:4]):
+        ckpt = policy_only(ckpt)          # version 1: written before the format marker
+    if ckpt.get("format") != FORMAT:
+        raise NotACheckpoint(path, "no mjcorridor format marker")
+    version = ckpt.get("version")
+    if not isinstance(version, int) or not 1 <= version <= VERSION:
+        raise NotACheckpoint(path, f"format version {version!r}; this mjcorridor reads "
+                                   f"versions 1 to {VERSION}")
+    if ckpt.get("kind") not in KINDS:
+        raise NotACheckpoint(path, f"unknown kind {ckpt.get('kind')!r}")
+    keys = TRAINING_KEYS if ckpt["kind"] == "training" else POLICY_KEYS
+    if missing := [k for k in keys if k not in ckpt]:
+        raise NotACheckpoint(path, f"missing {', '.join(missing)}")
+    if kind == "training" and ckpt["kind"] != "training":
+        raise ValueError(f"{path} is a policy checkpoint: it holds no training state to "
+                         "resume from (train a new run, or resume from a run's checkpoints/)")
+    return ckpt
 
 
 def load_policy(path: str | Path, env_config: EnvConfig | None = None,
@@ -90,12 +190,14 @@ def load_policy(path: str | Path, env_config: EnvConfig | None = None,
     naming the field otherwise). The policy's ``env_config`` is the one it was trained with.
     """
     ckpt = load_checkpoint(path)
-    missing = sorted({"model", "model_config", "layout", "env_config"} - set(ckpt))
-    if missing:
-        raise ValueError(f"{str(path)!r} is not a TransRL checkpoint (missing {missing})")
+    try:
+        trained = env_config_from_dict(ckpt["env_config"])
+        net = TransRLNet(ModelConfig(**ckpt["model_config"]))
+        net.load_state_dict(ckpt["model"])
+    except (TypeError, ValueError, RuntimeError) as err:
+        raise NotACheckpoint(path, f"its model does not load: {str(err).splitlines()[0]}"
+                             ) from None
     if env_config is not None:
         check_layout(ckpt["layout"], env_config)
-    net = TransRLNet(ModelConfig(**ckpt["model_config"]))
-    net.load_state_dict(ckpt["model"])
     net.to(device).eval()
-    return TransRLPolicy(net, device, ckpt["layout"], env_config_from_dict(ckpt["env_config"]))
+    return TransRLPolicy(net, device, ckpt["layout"], trained)

@@ -1,0 +1,165 @@
+"""The options of a TransRL training run: one dataclass, one flag per field.
+
+``Args`` is what ``train.transrl.main`` takes; ``parse_args`` builds it from the command
+line, with each field's help text (kept next to the field, in its metadata) as the flag's
+``--help``. ``train.sweep`` passes the same options through to every run of a sweep.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from dataclasses import dataclass, field
+
+import torch
+
+from mjcorridor import cli
+from mjcorridor.config import MODES
+
+
+def option(default, help: str):
+    """A field of Args: its default and the help text of its flag."""
+    return field(default=default, metadata={"help": help})
+
+
+@dataclass(frozen=True)
+class Args:
+    """Options of a TransRL training run (each field is a command-line flag)."""
+
+    # what to train on
+    corridors: int = option(4, "n of TransRL-n: every episode draws a random route of n corridors")
+    mode: str = option("kinematic", "simulator backend: kinematic or physics")
+    seed: int = option(0, "seeds the routes, spawns, action sampling and minibatch order")
+    device: str = option(
+        "cpu",
+        "where the network runs (cpu or cuda); rollouts always run on numpy")
+
+    # how long
+    total_steps: int = option(
+        3_000_000,
+        "training length in env steps (one step of one world = the paper's time step)")
+    max_minutes: float = option(
+        0.0,
+        "also stop after this many minutes of wall-clock time (0 = no limit); the final "
+        "checkpoint and Fig. 3 are written either way")
+    num_worlds: int = option(64, "worlds simulated at once")
+    num_uavs: int = option(5, "UAVs per world, taking off together from the first entry disc")
+
+    # PPO
+    rollout_steps: int = option(64, "env steps per world between two PPO updates")
+    epochs: int = option(2, "passes over each rollout's transitions")
+    minibatch_size: int = option(1024, "transitions per gradient step")
+    lr: float = option(1e-3, "Adam learning rate (one optimiser for the shared actor-critic)")
+    anneal_lr: bool = option(
+        False,
+        "decay the learning rate linearly to zero at total_steps (or at max_minutes, whichever "
+        "comes first)")
+    gamma: float = option(0.99, "discount factor")
+    gae_lambda: float = option(0.95, "GAE lambda")
+    clip: float = option(0.2, "PPO ratio clip")
+    ent_coef: float = option(1e-3, "weight of the Beta entropy bonus")
+    vf_coef: float = option(0.5, "weight of the value loss")
+    max_grad_norm: float = option(0.5, "gradient norm clip")
+    reward_scale: float = option(
+        0.01,
+        "rewards are multiplied by this for the value function and advantages")
+
+    # curriculum (paper III)
+    zeta_start: float = option(0.1, "first curriculum complexity")
+    zeta_step: float = option(0.1, "complexity increment")
+    promote_rate: float = option(0.8, "arrival rate over the window that raises the complexity")
+    promote_window: int = option(50, "finished episodes (worlds) the arrival rate is measured over")
+
+    # network (paper Fig. 2)
+    d_model: int = option(32, "width of the embeddings and the transformer")
+    heads: int = option(2, "attention heads")
+    layers: int = option(1, "transformer encoder blocks")
+    ff: int = option(64, "feed-forward width inside an encoder block")
+    hidden: int = option(128, "width of the shared actor-critic trunk")
+    lookahead: bool = option(
+        True,
+        "observe the next corridor (the paper's proposed fix); off = the paper's observation")
+
+    # output and bookkeeping
+    threads: int = option(1, "torch CPU threads")
+    out: str = option(
+        "runs/transrl",
+        "output folder: checkpoints/, progress.csv, TensorBoard events, fig3.png")
+    validate_every: int = option(
+        25,
+        "every this many updates, fly the deterministic policy on validate_episodes test-mode "
+        "routes of `corridors` random corridors (fixed seed) and keep the best as "
+        "checkpoints/best.pt (0 = never); the training policy varies a lot between updates")
+    validate_episodes: int = option(100, "episodes per validation")
+    checkpoint_every: int = option(
+        50,
+        "write checkpoints/update_XXXXXX.pt every this many updates (0 = only the last)")
+    resume: str | None = option(
+        None,
+        "checkpoint to continue from: its hyperparameters, weights, optimiser, curriculum and "
+        "counters are kept (only total_steps, max_minutes, out, checkpoint_every, device, "
+        "threads, progress and tensorboard are taken from these options); episodes restart")
+    progress: bool = option(True, "show a tqdm progress bar")
+    tensorboard: bool = option(True, "write TensorBoard events to out/tensorboard/")
+
+
+RESUME_OVERRIDES = ("total_steps", "max_minutes", "out", "checkpoint_every", "device",
+                    "threads", "progress", "tensorboard", "resume")
+"""The options a resumed run takes from the command line; the rest come from the checkpoint."""
+
+_AT_LEAST_1 = ("corridors", "total_steps", "num_worlds", "num_uavs", "rollout_steps", "epochs",
+               "minibatch_size", "threads", "promote_window", "validate_episodes", "d_model",
+               "heads", "layers", "ff", "hidden")
+
+
+def flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def check_args(args: Args) -> None:
+    """Raise ValueError naming the first bad option."""
+    if args.mode not in MODES:
+        raise ValueError(f"--mode must be one of {', '.join(MODES)}, got {args.mode!r}")
+    for name in _AT_LEAST_1:
+        if getattr(args, name) < 1:
+            raise ValueError(f"{flag(name)} must be >= 1, got {getattr(args, name)}")
+    if args.d_model % args.heads:
+        raise ValueError(f"--d-model ({args.d_model}) must be a multiple of --heads "
+                         f"({args.heads})")
+    if args.device.split(":")[0] not in ("cpu", "cuda"):
+        raise ValueError(f"--device must be cpu or cuda, got {args.device!r}")
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError("--device cuda was asked for but torch sees no CUDA device")
+    for name in ("zeta_start", "zeta_step", "promote_rate"):
+        if not 0.0 < getattr(args, name) <= 1.0:
+            raise ValueError(f"{flag(name)} must be in (0, 1], got {getattr(args, name)}")
+    for name in ("lr", "clip", "reward_scale", "max_grad_norm"):
+        if not getattr(args, name) > 0:
+            raise ValueError(f"{flag(name)} must be > 0, got {getattr(args, name)}")
+    for name in ("gamma", "gae_lambda"):
+        if not 0.0 <= getattr(args, name) <= 1.0:
+            raise ValueError(f"{flag(name)} must be in [0, 1], got {getattr(args, name)}")
+    for name in ("max_minutes", "checkpoint_every", "validate_every", "ent_coef", "vf_coef"):
+        if getattr(args, name) < 0:
+            raise ValueError(f"{flag(name)} must be >= 0, got {getattr(args, name)}")
+
+
+def add_arguments(parser: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -> None:
+    """One flag per field of Args (except `skip`), with the field's default and help."""
+    for f in dataclasses.fields(Args):
+        if f.name in skip:
+            continue
+        helptext = f.metadata["help"]
+        if isinstance(f.default, bool):
+            parser.add_argument(flag(f.name), action=argparse.BooleanOptionalAction,
+                                default=f.default, help=helptext)
+        else:
+            kind = str if f.default is None else type(f.default)
+            parser.add_argument(flag(f.name), type=kind, default=f.default, help=helptext)
+
+
+def parse_args(argv: list[str] | None = None, description: str | None = None) -> Args:
+    """Args from the command line (a bad value: one ``error:`` line and exit 2)."""
+    parser = cli.ArgumentParser(description=description)
+    add_arguments(parser)
+    return Args(**vars(parser.parse_args(argv)))
