@@ -128,6 +128,8 @@ class PhysicsConfig:
     lag: actuator time constant (0 = none; first-order filter on the force).
     drag: fluid density for MuJoCo's inertia-box drag model (0 = none).
     wind: wind velocity (x, y, z) of the medium.
+    threads: rollout threads stepping the worlds (0 = os.cpu_count(); never more than
+      the number of worlds). Results do not depend on it.
     """
 
     timestep: float = 0.05
@@ -137,9 +139,13 @@ class PhysicsConfig:
     lag: float = 0.0
     drag: float = 0.0
     wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    threads: int = 0
 
     def __post_init__(self) -> None:
         _positive(self, "timestep", "substeps", "mass")
+        if isinstance(self.threads, bool) or not isinstance(self.threads, int) or self.threads < 0:
+            raise ValueError(f"PhysicsConfig.threads must be an integer >= 0 (0 = all cores), "
+                             f"got {self.threads!r}")
         if self.integrator not in INTEGRATORS:
             raise ValueError(f"PhysicsConfig.integrator must be one of {INTEGRATORS}, "
                              f"got {self.integrator!r}")
@@ -159,6 +165,58 @@ class PhysicsConfig:
         return cls(timestep=0.05, substeps=20, integrator="RK4", lag=0.1, drag=0.05)
 
 
+@dataclass(frozen=True)
+class ObstacleConfig:
+    """Non-cooperative obstacles (the HTransRL setting): points that ignore UAVs and walls.
+
+    static, mobile: obstacles per world (0 = none). radius: obstacle radius (0 = a point);
+      a UAV hits one when closer than Limits.d_safe + radius.
+    clearance: no static obstacle (and no mobile one's start) is placed closer than this
+      to the centre of the route's first entry disc. The default 3.0 clears the spawn grid
+      of SpawnConfig's defaults (points within about 1.9 of that centre: r - margin = 1.4
+      across, up to depth + 2 layer gaps = 1.25 behind) by d_safe plus the 0.15 a UAV at
+      rest can move in its first step, with about 0.5 to spare.
+    jitter: std (per axis, per env step) of a static obstacle's random displacement about
+      its home point (0 = fixed); HTransRL's +-0.005 uniform is a std of about 0.003.
+    speed_min, speed_max: a mobile obstacle's speed is U(speed_min, speed_max), drawn at
+      reset and again at each waypoint (HTransRL's redraw range).
+    margin: mobile waypoints (and starts) are uniform in the box of the route's corridor
+      anchors and disc centres enlarged by this on every side (HTransRL: 10).
+    """
+
+    static: int = 0
+    mobile: int = 0
+    radius: float = 0.0
+    clearance: float = 3.0
+    jitter: float = 0.0
+    speed_min: float = 0.5
+    speed_max: float = 2.0
+    margin: float = 10.0
+
+    def __post_init__(self) -> None:
+        for name in ("static", "mobile"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"ObstacleConfig.{name} must be a non-negative integer, "
+                                 f"got {value!r}")
+        for name in ("radius", "clearance", "jitter", "speed_min", "speed_max", "margin"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"ObstacleConfig.{name} must be a non-negative number, "
+                                 f"got {value!r}")
+        if self.speed_min > self.speed_max:
+            raise ValueError(f"ObstacleConfig.speed_min ({self.speed_min!r}) must be <= "
+                             f"speed_max ({self.speed_max!r})")
+        if self.mobile > 0 and self.speed_max <= 0:
+            raise ValueError("ObstacleConfig.speed_max must be positive when mobile > 0, "
+                             f"got {self.speed_max!r}")
+
+    @property
+    def count(self) -> int:
+        """Obstacles per world, M = static + mobile."""
+        return self.static + self.mobile
+
+
 MODES = ("kinematic", "physics")
 
 
@@ -172,6 +230,7 @@ class EnvConfig:
     observation: ObservationConfig = field(default_factory=ObservationConfig)
     spawn: SpawnConfig = field(default_factory=SpawnConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
 
     def __post_init__(self) -> None:
         if self.spawn.spacing <= self.limits.d_safe:

@@ -115,3 +115,77 @@ def reference_observation(routes, pos, vel, status, index, cfg):
                     [d / oc.sensing_radius]])
                 mask[b, i, slot] = 1
     return own, tokens, mask
+
+
+def reference_obstacle_advance(state, rng, dt, substeps=1):
+    """One obstacle step with plain loops over worlds, obstacles and substeps, drawing the
+    random numbers in the order documented by obstacles.advance. Works on copies; returns
+    (path (S+1, B, M, 3), positions, velocities, waypoint, speed)."""
+    cfg = state.config
+    b_count, m_count = state.positions.shape[:2]
+    h = dt / substeps
+    pos = state.positions.copy()
+    waypoint, speed, vel = state.waypoint.copy(), state.speed.copy(), state.velocities.copy()
+    path = np.zeros((substeps + 1, b_count, m_count, 3))
+    path[0] = pos
+    target = pos.copy()
+    if cfg.jitter > 0:
+        for b in range(b_count):
+            for m in range(cfg.static):
+                target[b, m] = state.home[b, m] + cfg.jitter * rng.standard_normal(3)
+    for s in range(substeps):
+        reached = []
+        for b in range(b_count):
+            for m in range(m_count):
+                if m < cfg.static:
+                    frac = (s + 1) / substeps
+                    path[s + 1, b, m] = pos[b, m] + frac * (target[b, m] - pos[b, m])
+                    continue
+                p = path[s, b, m]
+                to = waypoint[b, m] - p
+                dist = math.sqrt(to @ to)
+                if dist <= speed[b, m] * h:
+                    path[s + 1, b, m] = waypoint[b, m]
+                    reached.append((b, m))
+                else:
+                    path[s + 1, b, m] = p + to / dist * speed[b, m] * h
+        for b, m in reached:
+            lo, hi = state.box_low[b], state.box_high[b]
+            waypoint[b, m] = lo + (hi - lo) * rng.random(3)
+        for b, m in reached:
+            speed[b, m] = cfg.speed_min + (cfg.speed_max - cfg.speed_min) * rng.random()
+    for b in range(b_count):
+        for m in range(cfg.static, m_count):
+            to = waypoint[b, m] - path[-1, b, m]
+            dist = math.sqrt(to @ to)
+            vel[b, m] = to / dist * speed[b, m] if dist > 0 else 0.0
+    return path, path[-1].copy(), vel, waypoint, speed
+
+
+def reference_obstacle_hits(uav_path, flying, obstacle_path, threshold, tolerance=1e-6):
+    """UAV-obstacle hits with plain loops and a sampled closest approach per substep.
+    Returns hit (B, N), first substep (S where none), first obstacle on it (-1 where none),
+    pairs (B, N, M), and the set of (b, i, m) whose distance is within `tolerance` of the
+    threshold on some substep (ambiguous for the sampled distance)."""
+    steps, b_count, n = uav_path.shape[0] - 1, uav_path.shape[1], uav_path.shape[2]
+    m_count = obstacle_path.shape[2]
+    hit = np.zeros((b_count, n), dtype=bool)
+    substep = np.full((b_count, n), steps)
+    obstacle = np.full((b_count, n), -1)
+    pairs = np.zeros((b_count, n, m_count), dtype=bool)
+    ambiguous = set()
+    for b in range(b_count):
+        for i in range(n):
+            if not flying[b, i]:
+                continue
+            for s in range(steps):
+                for m in range(m_count):
+                    d = swept_min_distance(uav_path[s, b, i], uav_path[s + 1, b, i],
+                                           obstacle_path[s, b, m], obstacle_path[s + 1, b, m])
+                    if abs(d - threshold) < tolerance:
+                        ambiguous.add((b, i, m))
+                    if d < threshold:
+                        pairs[b, i, m] = True
+                        if not hit[b, i]:
+                            hit[b, i], substep[b, i], obstacle[b, i] = True, s, m
+    return hit, substep, obstacle, pairs, ambiguous

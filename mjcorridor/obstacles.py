@@ -1,0 +1,346 @@
+"""Non-cooperative obstacles (DESIGN section 12): static and mobile points, batched.
+
+B worlds with M = static + mobile obstacles each, in a struct of (B, M, ...) arrays; the
+first ``static`` columns are static, the rest mobile (``ObstacleState.kinds``). numpy only.
+
+- ``draw``: at reset. Static obstacle j of a world gets a home point uniform in the volume
+  of corridor order[j mod E] of its route, where order is a random order of the E eligible
+  corridors: those whose exit disc centre lies at least clearance + r from the first entry
+  disc centre, so that a region of positive volume is surely far enough (a short first
+  torus of the curriculum is skipped). So the first E obstacles are in distinct corridors,
+  as in HTransRL. Points within the clearance are redrawn in the same corridor (rejection
+  sampling, at most DRAW_ROUNDS rounds). A mobile obstacle starts uniform in the route's
+  box (corridor anchors and disc centres, enlarged by ``ObstacleConfig.margin``), also
+  beyond the clearance, with a waypoint uniform in that box and a speed
+  U(speed_min, speed_max). The clearance keeps the UAVs' spawn points, around the first
+  entry disc centre, free.
+- ``advance``: one env step of S substeps; returns the (S+1, B, M, 3) path like the UAV
+  path of ``events.detect`` (substep s is the segment path[s] -> path[s+1]).
+- ``obstacle_hits``: the swept test of every UAV against every obstacle on every substep,
+  the same closest-approach test as the UAV pairs of ``events``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .config import ObstacleConfig
+from .geometry import TORUS, FloatArray, dot
+from .routes import PackedRoutes
+
+STATIC, MOBILE = 0, 1
+OBSTACLE_KINDS = ("static", "mobile")
+DRAW_ROUNDS = 1000
+"""Rounds of rejection sampling in `draw` before giving up with an error."""
+BOUND_MARGIN = 1e-6
+"""Slack on the bounding-ball prefilter of `obstacle_hits`, far above rounding errors."""
+
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+
+@dataclass
+class ObstacleState:
+    """Obstacles of B worlds, M = config.static + config.mobile each. Arrays:
+
+    positions, velocities: (B, M, 3); a mobile obstacle's velocity is the one it moves on
+      with (speed towards its waypoint), a static one's is zero (its jitter is not motion).
+    home: (B, M, 3) a static obstacle's home point (a mobile one's: its start).
+    waypoint: (B, M, 3) a mobile obstacle's current target (a static one's: its home).
+    speed: (B, M) a mobile obstacle's current speed (0 for static ones).
+    corridor: (B, M) index of the corridor holding a static obstacle (-1 for mobile ones).
+    box_low, box_high: (B, 3) the box of mobile starts and waypoints of each world.
+    kinds: (M,) STATIC or MOBILE.
+    """
+
+    config: ObstacleConfig
+    positions: FloatArray
+    velocities: FloatArray
+    home: FloatArray
+    waypoint: FloatArray
+    speed: FloatArray
+    corridor: IntArray
+    box_low: FloatArray
+    box_high: FloatArray
+    kinds: IntArray
+
+    @classmethod
+    def empty(cls, num_worlds: int, config: ObstacleConfig) -> ObstacleState:
+        """Zeroed state for num_worlds worlds; `draw` fills it."""
+        b, m = int(num_worlds), config.static + config.mobile
+        kinds = np.repeat([STATIC, MOBILE], [config.static, config.mobile]).astype(np.int64)
+        return cls(config, np.zeros((b, m, 3)), np.zeros((b, m, 3)), np.zeros((b, m, 3)),
+                   np.zeros((b, m, 3)), np.zeros((b, m)),
+                   np.where(kinds == STATIC, 0, -1)[None].repeat(b, axis=0),
+                   np.zeros((b, 3)), np.zeros((b, 3)), kinds)
+
+    @property
+    def num_worlds(self) -> int:
+        return self.positions.shape[0]
+
+    @property
+    def num_obstacles(self) -> int:
+        return self.positions.shape[1]
+
+
+class ObstacleHits(NamedTuple):
+    """UAV-obstacle hits of one step. (B, N) unless noted.
+
+    hit: the UAV came within the threshold of an obstacle on some substep.
+    substep: the first such substep (S where none). obstacle: the lowest-index obstacle
+    hit on that substep (-1 where none). pairs: (B, N, M) the UAV-obstacle pairs that came
+    within the threshold on any substep.
+    """
+
+    hit: BoolArray
+    substep: IntArray
+    obstacle: IntArray
+    pairs: BoolArray
+
+
+def route_box(packed: PackedRoutes, worlds: IntArray, margin: float
+              ) -> tuple[FloatArray, FloatArray]:
+    """(W, 3) low and high corners of the box of the corridor anchors and disc centres of
+    each world's route, enlarged by `margin` on every side."""
+    points = np.concatenate([packed.anchor[worlds], packed.entry_center[worlds],
+                             packed.exit_center[worlds]], axis=1)
+    return points.min(axis=1) - margin, points.max(axis=1) + margin
+
+
+def _in_box(low: FloatArray, high: FloatArray, u: FloatArray) -> FloatArray:
+    return low + (high - low) * u
+
+
+def _corridor_points(rng: np.random.Generator, kind: IntArray, radius: FloatArray,
+                     length: FloatArray, major: FloatArray, mu: FloatArray
+                     ) -> tuple[FloatArray, BoolArray]:
+    """Candidates (P, 3) in the corridors' standard frames and whether each is accepted.
+
+    Uniform in the volume: a point of the cross-section disc (r sqrt(u), uniform angle),
+    placed at a uniform axial position (cylinder) or arc angle (torus); for a torus the
+    volume element grows with the distance R + a from the axis, so a candidate at in-plane
+    offset a is kept with probability (R + a) / (R + r) (at least (R - r) / (R + r) > 0).
+    """
+    u = rng.random((len(kind), 5))
+    rho = radius * np.sqrt(u[:, 0])
+    psi = 2.0 * np.pi * u[:, 1]
+    a, b = rho * np.cos(psi), rho * np.sin(psi)
+    torus = kind == TORUS
+    angle = mu + (0.5 * np.pi - mu) * u[:, 2]
+    ring = major + a
+    q = np.where(torus[:, None],
+                 np.stack([ring * np.cos(angle), ring * np.sin(angle), b], axis=-1),
+                 np.stack([a, b, (u[:, 2] - 0.5) * length], axis=-1))
+    keep = ~torus | (u[:, 3] * (major + radius) < ring)
+    return q, keep
+
+
+def _draw_static(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
+                 rng: np.random.Generator) -> None:
+    cfg, w, k = state.config, len(worlds), packed.num_corridors
+    origin = packed.entry_center[worlds, 0]                                  # (W, 3)
+    reach = np.linalg.norm(packed.exit_center[worlds] - origin[:, None], axis=-1)
+    eligible = reach >= cfg.clearance + packed.radius[worlds]                # (W, K)
+    count = eligible.sum(axis=1)
+    if not count.all():
+        raise ValueError(f"no corridor of world {worlds[np.argmin(count)]} has its exit disc "
+                         f"beyond ObstacleConfig.clearance={cfg.clearance:g} + r of the first "
+                         "entry disc centre, so none can hold a static obstacle")
+    order = np.argsort(rng.random((w, k)) + ~eligible, axis=1)              # eligible first
+    corridor = order[np.arange(w)[:, None], np.arange(cfg.static) % count[:, None]]
+    rows = worlds[:, None]
+    home = np.zeros((w, cfg.static, 3))
+    pending = np.ones((w, cfg.static), dtype=bool)
+    for _ in range(DRAW_ROUNDS):
+        i, j = np.nonzero(pending)
+        if not len(i):
+            break
+        c, r = corridor[i, j], rows[i, 0]
+        q, keep = _corridor_points(rng, packed.kind[r, c], packed.radius[r, c],
+                                   packed.length[r, c], packed.major[r, c], packed.mu[r, c])
+        p = np.einsum("pji,pj->pi", packed.rotation[r, c], q) + packed.anchor[r, c]
+        off = p - origin[i]
+        keep &= dot(off, off) >= cfg.clearance * cfg.clearance
+        home[i[keep], j[keep]] = p[keep]
+        pending[i[keep], j[keep]] = False
+    if pending.any():
+        i, j = np.nonzero(pending)
+        raise ValueError(f"no point of corridor_{corridor[i[0], j[0]]} of world "
+                         f"{worlds[i[0]]} found beyond ObstacleConfig.clearance="
+                         f"{cfg.clearance:g} of the first entry disc centre in "
+                         f"{DRAW_ROUNDS} draws")
+    m = slice(0, cfg.static)
+    state.home[worlds, m] = state.positions[worlds, m] = state.waypoint[worlds, m] = home
+    state.velocities[worlds, m] = 0.0
+    state.speed[worlds, m] = 0.0
+    state.corridor[worlds, m] = corridor
+
+
+def _draw_mobile(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
+                 rng: np.random.Generator) -> None:
+    cfg, w = state.config, len(worlds)
+    low, high = route_box(packed, worlds, cfg.margin)
+    origin = packed.entry_center[worlds, 0]
+    start = np.zeros((w, cfg.mobile, 3))
+    pending = np.ones((w, cfg.mobile), dtype=bool)
+    for _ in range(DRAW_ROUNDS):
+        i, j = np.nonzero(pending)
+        if not len(i):
+            break
+        p = _in_box(low[i], high[i], rng.random((len(i), 3)))
+        off = p - origin[i]
+        keep = dot(off, off) >= cfg.clearance * cfg.clearance
+        start[i[keep], j[keep]] = p[keep]
+        pending[i[keep], j[keep]] = False
+    if pending.any():
+        world = worlds[np.nonzero(pending)[0][0]]
+        raise ValueError(f"no start of a mobile obstacle in world {world} lies beyond"
+                         f" ObstacleConfig.clearance={cfg.clearance:g} of the "
+                         f"first entry disc centre in {DRAW_ROUNDS} draws")
+    m = slice(cfg.static, cfg.static + cfg.mobile)
+    state.box_low[worlds], state.box_high[worlds] = low, high
+    state.home[worlds, m] = state.positions[worlds, m] = start
+    state.waypoint[worlds, m] = _in_box(low[:, None], high[:, None],
+                                        rng.random((w, cfg.mobile, 3)))
+    state.speed[worlds, m] = rng.uniform(cfg.speed_min, cfg.speed_max, (w, cfg.mobile))
+    state.corridor[worlds, m] = -1
+    state.velocities[worlds, m] = _heading(state.positions[worlds, m],
+                                           state.waypoint[worlds, m], state.speed[worlds, m])
+
+
+def _heading(position: FloatArray, waypoint: FloatArray, speed: FloatArray) -> FloatArray:
+    """Velocity of `speed` from position towards waypoint (zero where they coincide)."""
+    to = waypoint - position
+    dist = np.sqrt(dot(to, to))
+    return to * (speed / np.where(dist > 0, dist, 1.0))[..., None]
+
+
+def draw(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
+         rng: np.random.Generator) -> None:
+    """Draw new obstacles for each world in `worlds` (rows of state), on their routes in
+    `packed` (see the module docstring). Raises ValueError when the clearance leaves no
+    room (rejection sampling, DRAW_ROUNDS rounds)."""
+    worlds = np.asarray(worlds, dtype=np.int64).reshape(-1)
+    if not len(worlds):
+        return
+    if state.config.static:
+        _draw_static(state, worlds, packed, rng)
+    if state.config.mobile:
+        _draw_mobile(state, worlds, packed, rng)
+
+
+def advance(state: ObstacleState, rng: np.random.Generator, dt: float, substeps: int = 1
+            ) -> FloatArray:
+    """Move every obstacle one env step of `substeps` substeps of dt / substeps; updates
+    `state` in place and returns the path (S+1, B, M, 3), path[0] the old positions.
+
+    Static: with jitter > 0, the position becomes home + jitter * N(0, 1) per axis (a fresh
+    offset from home each step, not a random walk), reached linearly over the substeps;
+    else it stays at home.
+    Mobile: straight towards the waypoint at the current speed. A substep in which the
+    waypoint is within reach ends exactly on the waypoint (the rest of that substep is
+    forfeited, so the path stays exactly piecewise linear through the waypoints); then a
+    new waypoint (uniform in the box) and speed (U(speed_min, speed_max)) are drawn and
+    followed from the next substep on.
+    Random numbers, in this order: the jitter offsets (B, static, 3) once per step (when
+    jitter > 0); on each substep, for the K mobile obstacles that reached their waypoint
+    (in np.nonzero order over (B, M)), K x 3 uniforms for the waypoints, then K for speeds.
+    """
+    cfg = state.config
+    steps = int(substeps)
+    if steps < 1:
+        raise ValueError(f"substeps must be >= 1, got {substeps!r}")
+    h = dt / steps
+    b, m = state.positions.shape[:2]
+    path = np.empty((steps + 1, b, m, 3))
+    path[0] = state.positions
+    s_ = slice(0, cfg.static)
+    if cfg.static:
+        start = state.positions[:, s_]
+        if cfg.jitter > 0:
+            end = state.home[:, s_] + cfg.jitter * rng.standard_normal((b, cfg.static, 3))
+            frac = (np.arange(1, steps + 1) / steps)[:, None, None, None]
+            path[1:, :, s_] = start + frac * (end - start)
+            path[-1, :, s_] = end
+        else:
+            path[1:, :, s_] = start
+    if cfg.mobile:
+        mob = slice(cfg.static, m)
+        p = state.positions[:, mob].copy()
+        waypoint, speed = state.waypoint[:, mob], state.speed[:, mob]
+        low, high = state.box_low[:, None], state.box_high[:, None]
+        for s in range(steps):
+            to = waypoint - p
+            dist = np.sqrt(dot(to, to))
+            reach = speed * h
+            reached = dist <= reach
+            p = np.where(reached[..., None], waypoint,
+                         p + to * (reach / np.where(reached, 1.0, dist))[..., None])
+            path[s + 1, :, mob] = p
+            if reached.any():
+                w, j = np.nonzero(reached)
+                waypoint[w, j] = _in_box(low[w, 0], high[w, 0], rng.random((len(w), 3)))
+                speed[w, j] = cfg.speed_min + (cfg.speed_max - cfg.speed_min) * rng.random(
+                    len(w))
+        state.velocities[:, mob] = _heading(p, waypoint, speed)
+    state.positions[...] = path[-1]
+    return path
+
+
+def swept_within(start: FloatArray, end: FloatArray, threshold: float) -> BoolArray:
+    """Whether a relative position moving straight from `start` to `end` (..., 3) comes
+    closer than `threshold` to zero: the closest-approach test of events.swept_close_pairs."""
+    dd = end - start
+    dd2 = dot(dd, dd)
+    t = np.clip(dot(start, dd) / np.where(dd2 > 0, -dd2, -1.0), 0.0, 1.0)
+    closest = start + t[..., None] * dd
+    return dot(closest, closest) < threshold * threshold
+
+
+def obstacle_hits(uav_path: FloatArray, uav_flying: BoolArray, obstacle_path: FloatArray,
+                  threshold: float) -> ObstacleHits:
+    """Swept UAV-obstacle test on every substep: UAV i and obstacle m move straight from
+    path[s] to path[s+1] during substep s; a hit when they come closer than `threshold`
+    (Limits.d_safe + ObstacleConfig.radius).
+
+    uav_path: (S+1, B, N, 3). uav_flying: (B, N), others never hit. obstacle_path:
+    (S+1, B, M, 3) from `advance`. With several substeps, only the pairs whose bounding
+    balls over the step (as in events.close_on_substeps) come within the threshold are
+    tested exactly.
+    """
+    steps, b, n = uav_path.shape[:3]
+    steps -= 1
+    m = obstacle_path.shape[2]
+    if steps < 1 or obstacle_path.shape[:2] != (steps + 1, b):
+        raise ValueError(f"obstacle path {obstacle_path.shape} does not match the UAV path "
+                         f"{uav_path.shape}")
+    if m == 0 or n == 0 or not uav_flying.any():
+        close = np.zeros((steps, b, n, m), dtype=bool)
+    elif steps == 1:
+        rel = uav_path[:, :, :, None] - obstacle_path[:, :, None, :]       # (2, B, N, M, 3)
+        close = swept_within(rel[0], rel[1], threshold)[None] & uav_flying[None, :, :, None]
+    else:
+        def ball(path: FloatArray) -> tuple[FloatArray, FloatArray]:
+            centre = 0.5 * (path[0] + path[-1])
+            offset = path - centre
+            return centre, np.sqrt(dot(offset, offset)).max(axis=0)
+        uc, ur = ball(uav_path)
+        oc, orr = ball(obstacle_path)
+        gap = uc[:, :, None] - oc[:, None]                                   # (B, N, M, 3)
+        bound = ur[:, :, None] + orr[:, None] + threshold + BOUND_MARGIN
+        near = uav_flying[:, :, None] & (dot(gap, gap) < bound * bound)
+        close = np.zeros((steps, b, n, m), dtype=bool)
+        w, i, j = np.nonzero(near)
+        if len(w):
+            rel = uav_path[:, w, i] - obstacle_path[:, w, j]                 # (S+1, P, 3)
+            close[:, w, i, j] = swept_within(rel[:-1], rel[1:], threshold)
+    per_uav = close.any(axis=-1)                                            # (S, B, N)
+    hit = per_uav.any(axis=0)
+    substep = np.where(hit, per_uav.argmax(axis=0), steps)
+    at = close[np.minimum(substep, max(steps - 1, 0)), np.arange(b)[:, None], np.arange(n)]
+    obstacle = np.where(hit, at.argmax(axis=-1) if m else 0, -1)
+    return ObstacleHits(hit, substep, obstacle, close.any(axis=0))
