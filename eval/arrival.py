@@ -10,8 +10,9 @@ The scripted baseline is a row everywhere. Per-UAV arrival rate, deterministic p
 Each cell (figure, model, route, N) is written on its own as JSON under OUT/cells/ (temp
 file + rename, so a cell is never half-written); a rerun skips the cells already there, so
 an interrupted sweep resumes. Cells run in parallel worker processes, or with
-``--ray [ADDRESS]`` as tasks on a Ray cluster (eval/ray_backend.py). The tables
-(OUT/fig{4,5,6}.csv and .md) and plots (OUT/fig{4,5,6}.png) are rebuilt from all cells.
+``--ray [ADDRESS]`` as tasks on a Ray cluster (helpers in eval/ray_backend.py). The
+tables (OUT/fig{4,5,6}.csv and .md) and plots (OUT/fig{4,5,6}.png) are rebuilt from all
+cells.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from pathlib import Path
 from tqdm.auto import tqdm
 
 from eval.tables import write_figures
+from mjcorridor import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICY_DIR = ROOT / "assets" / "policies"
@@ -58,7 +60,7 @@ def available_models(policy_dir: Path, wanted: list[str] | None) -> dict[str, st
     if wanted:
         unknown = [m for m in wanted if m not in models]
         if unknown:
-            raise SystemExit(f"error: model {unknown[0]!r} not found (have: {', '.join(models)})")
+            raise ValueError(f"model {unknown[0]!r} not found (have: {', '.join(models)})")
         models = {m: models[m] for m in wanted}
     return models
 
@@ -117,18 +119,42 @@ def run_local(todo: list[Cell], models: dict[str, str], out: Path, workers: int)
             write_cell(out, futures[future], future.result())
 
 
+def evaluate_task(fields: dict, source: str) -> dict:
+    """The Ray task: evaluate one cell (given as plain fields, so any worker rebuilds it)."""
+    return run_cell(Cell(**fields), source)
+
+
+def run_ray(todo: list[Cell], models: dict[str, str], out: Path, workers: int,
+            address: str) -> str | None:
+    """Evaluate the cells as Ray tasks on the cluster at address (LOCAL: a new one with
+    `workers` CPUs); the driver writes each cell as it arrives, as run_local does. Returns
+    None, or a one-line error naming the cells that failed (all the others are written)."""
+    from eval.ray_backend import cluster, failure_message, run_tasks
+
+    by_key = {c.key: c for c in todo}
+    with cluster(address, workers):
+        failed = run_tasks(evaluate_task, {c.key: (asdict(c), models[c.model]) for c in todo},
+                           lambda key, row: write_cell(out, by_key[key], row), "cells", "cell")
+    return failure_message(failed, len(todo), "cells") if failed else None
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The module docstring as written, and each option's default."""
+
+
 def main(argv: list[str] | None = None) -> Path:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = cli.ArgumentParser(prog="python -m eval.arrival", description=__doc__,
+                                formatter_class=HelpFormatter)
     parser.add_argument("--figures", type=int, nargs="+", choices=(4, 5, 6), default=[4, 5, 6],
                         help="which of the paper's figures to compute")
-    parser.add_argument("--episodes", type=int, default=2000, help="episodes per cell")
+    parser.add_argument("--episodes", type=cli.positive_int, default=2000,
+                        help="episodes per cell")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed of every cell")
     parser.add_argument("--models", nargs="+", default=None,
                         help="subset of models (scripted, TransRL-1..4); default: all found")
     parser.add_argument("--policies", type=Path, default=POLICY_DIR,
                         help="folder holding transrl-{1,2,3,4}.pt")
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+    parser.add_argument("--workers", type=cli.positive_int, default=os.cpu_count() or 1,
                         help="parallel worker processes (with --ray alone: CPUs of the local "
                              "Ray cluster)")
     parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
@@ -137,8 +163,10 @@ def main(argv: list[str] | None = None) -> Path:
                              "(needs the [distributed] extra)")
     parser.add_argument("--out", type=Path, default=ROOT / "results", help="output folder")
     args = parser.parse_args(argv)
-    if args.episodes < 1 or args.workers < 1:
-        parser.error("--episodes and --workers must be >= 1")
+    if not args.policies.is_dir():
+        parser.error(f"--policies {args.policies} is not a folder")
+    if args.ray is not None:
+        from eval import ray_backend  # noqa: F401  (no Ray: one error line, before any work)
     models = available_models(args.policies, args.models)
     cells = plan(args.figures, models, args.episodes, args.seed)
     done = {row_key(r) for r in load_cells(args.out)} if (args.out / "cells").exists() else set()
@@ -151,7 +179,6 @@ def main(argv: list[str] | None = None) -> Path:
     if todo and args.ray is None:
         run_local(todo, models, args.out, args.workers)
     elif todo:
-        from eval.ray_backend import run_ray
         error = run_ray(todo, models, args.out, args.workers, args.ray)
     write_figures(load_cells(args.out), args.figures, args.out)
     print(f"tables and plots in {args.out}/")
@@ -165,4 +192,4 @@ def row_key(row: dict) -> str:
 
 
 if __name__ == "__main__":
-    main()
+    cli.run(main)

@@ -30,6 +30,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import mjcorridor as mjc
+from mjcorridor import cli
+from mjcorridor.routes import parse_spec
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -144,37 +146,44 @@ def write_csv(path: Path, columns: tuple[str, ...], rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The module docstring as written, and each option's default."""
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    """The options; a bad one is one ``error:`` line and exit status 2."""
+    parser = cli.ArgumentParser(prog="python -m eval.compare_modes", description=__doc__,
+                                formatter_class=HelpFormatter)
     parser.add_argument("--policy", type=Path, default=None, metavar="PATH.pt",
                         help="TransRL checkpoint to fly (mjcorridor.load_policy); default: "
                              "the scripted baseline")
     parser.add_argument("--preset", nargs="+", choices=sorted(PRESETS),
                         default=["ideal", "realistic"],
                         help="PhysicsConfig presets of physics mode to compare with kinematic "
-                             "mode (default: ideal realistic)")
-    parser.add_argument("--episodes", type=int, default=200,
+                             "mode")
+    parser.add_argument("--episodes", type=cli.positive_int, default=200,
                         help="episodes per mode and preset for the rate table")
     parser.add_argument("--route", default="cttc",
                         help="route letters ('c' cylinder, 't' torus) or a corridor count")
-    parser.add_argument("--num-uavs", type=int, default=5, help="UAVs per world (N)")
+    parser.add_argument("--num-uavs", type=cli.positive_int, default=5, help="UAVs per world (N)")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the episodes and of the divergence worlds")
     parser.add_argument("--test", action=argparse.BooleanOptionalAction, default=True,
                         help="the paper's test-mode routes (default) or training-mode ones")
-    parser.add_argument("--num-worlds", type=int, default=100,
+    parser.add_argument("--num-worlds", type=cli.positive_int, default=100,
                         help="episodes run at once (a batch of worlds) for the rate table")
-    parser.add_argument("--divergence-worlds", type=int, default=32,
+    parser.add_argument("--divergence-worlds", type=cli.positive_int, default=32,
                         help="worlds (episodes) flown in both modes for the divergence plot")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "compare",
                         help="output folder")
     args = parser.parse_args(argv)
-    for name in ("episodes", "num_uavs", "num_worlds", "divergence_worlds"):
-        if getattr(args, name) < 1:
-            parser.error(f"--{name.replace('_', '-')} must be >= 1")
-    if args.policy is not None and not args.policy.exists():
+    if args.policy is not None and not args.policy.is_file():
         parser.error(f"policy file {args.policy} does not exist")
+    try:
+        parse_spec(int(args.route) if args.route.isdigit() else args.route,
+                   np.random.default_rng(0))
+    except ValueError as err:
+        parser.error(f"argument --route: {err}")
     return args
 
 
@@ -217,4 +226,4 @@ def main(argv: list[str] | None = None) -> Path:
 
 
 if __name__ == "__main__":
-    main()
+    cli.run(main)

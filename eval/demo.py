@@ -13,6 +13,7 @@ from pathlib import Path
 
 import mjcorridor as mjc
 from eval import render_rollout
+from mjcorridor import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "assets" / "policies" / "transrl-4.pt"
@@ -24,8 +25,8 @@ def pick_policy(name: str) -> tuple[object, str, str]:
     if name == "scripted" or (name == "auto" and not SHIPPED.exists()):
         return mjc.ScriptedPolicy(), "scripted baseline", "scripted"
     path = SHIPPED if name == "auto" else Path(name)
-    if not path.exists():
-        raise SystemExit(f"error: policy file {path} does not exist")
+    if not path.is_file():
+        raise FileNotFoundError(f"policy file {path} does not exist")
     label = str(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path)
     return mjc.load_policy(path), label, str(path)
 
@@ -39,19 +40,26 @@ def rates_table(result: mjc.EvalResult) -> str:
     return "\n".join(lines)
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The module docstring as written, and each option's default."""
+
+
 def main(argv: list[str] | None = None) -> mjc.EvalResult:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = cli.ArgumentParser(prog="python -m eval.demo", description=__doc__,
+                                formatter_class=HelpFormatter)
     parser.add_argument("--policy", default="auto",
                         help="auto (shipped TransRL-4, else scripted), scripted, or a .pt file")
-    parser.add_argument("--route", default="cttc", help="route letters or a scene .xml file")
-    parser.add_argument("--uavs", type=int, default=7, help="UAVs per episode")
-    parser.add_argument("--episodes", type=int, default=500, help="test-mode episodes")
+    parser.add_argument("--route", type=render_rollout.route_arg, default="cttc",
+                        help="route letters or a scene .xml file")
+    parser.add_argument("--uavs", type=cli.positive_int, default=7, help="UAVs per episode")
+    parser.add_argument("--episodes", type=cli.positive_int, default=500,
+                        help="test-mode episodes")
     parser.add_argument("--mode", choices=mjc.config.MODES, default="kinematic")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--video", type=Path, default=ROOT / "out" / "demo.mp4",
                         help="where the rendered episode goes (a PNG still is written beside)")
-    parser.add_argument("--size", default="640x480", help="video frame size")
+    parser.add_argument("--size", type=render_rollout.parse_size, default="640x480",
+                        help="video frame size WIDTHxHEIGHT (even, at most 1280x720)")
     parser.add_argument("--no-video", action="store_true", help="skip rendering")
     args = parser.parse_args(argv)
     policy, label, source = pick_policy(args.policy)
@@ -67,9 +75,9 @@ def main(argv: list[str] | None = None) -> mjc.EvalResult:
         print(f"\nrendering one episode (seed {args.seed}):")
         render_rollout.main(["--policy", source, "--route", args.route, "--uavs",
                              str(args.uavs), "--mode", args.mode, "--seed", str(args.seed),
-                             "--size", args.size, "--out", str(args.video)])
+                             "--size", "x".join(map(str, args.size)), "--out", str(args.video)])
     return result
 
 
 if __name__ == "__main__":
-    main()
+    cli.run(main)

@@ -1,27 +1,27 @@
-"""Ray backend of the sweeps: a local or existing Ray cluster runs the work as tasks.
+"""Ray helpers of the sweeps: a local or existing Ray cluster runs the work as tasks.
 
-Only the driver (the process that called ``python -m eval.arrival --ray`` or
-``python -m train.sweep``) writes files; a task returns its result and never touches the
-output folder, so a task that dies or raises leaves nothing half-written. This module is
-imported only when ``--ray`` is given: the local path never imports Ray.
+Generic: the callers (``python -m eval.arrival --ray``, ``python -m train.sweep``) pass
+their own task functions; this module imports nothing from them. Only the driver writes
+files; a task returns its result and never touches the output folder, so a task that dies
+or raises leaves nothing half-written. Importing this module without Ray installed prints
+one ``error:`` line and exits with status 2: import it only when Ray is asked for.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Hashable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import asdict
 from pathlib import Path
 
 from tqdm.auto import tqdm
 
+from mjcorridor import cli
+
 try:
     import ray
-except ImportError as err:  # the optional [distributed] extra
-    raise SystemExit("error: --ray needs Ray: pip install -e '.[distributed]'") from err
-
-from eval.arrival import Cell, run_cell, write_cell
+except ImportError:  # the optional [distributed] extra
+    cli.fail("--ray needs Ray: pip install -e '.[distributed]'")
 
 ROOT = Path(__file__).resolve().parents[1]
 LOCAL = "local"  # Ray's own name for "start a new cluster on this machine"
@@ -31,8 +31,6 @@ LOCAL = "local"  # Ray's own name for "start a new cluster on this machine"
 MAX_RETRIES = 3
 RETRY_EXCEPTIONS = [OSError, MemoryError]
 TASK_OPTIONS = {"num_cpus": 1, "max_retries": MAX_RETRIES, "retry_exceptions": RETRY_EXCEPTIONS}
-
-
 @contextmanager
 def cluster(address: str, num_cpus: int) -> Iterator[None]:
     """Connect to the Ray cluster at address (auto, or the head node's host:port), or start
@@ -91,20 +89,13 @@ def failure_message(failed: dict[str, str], total: int, what: str) -> str:
     return f"error: {len(failed)} of {total} {what} failed: {listed}"
 
 
-def _evaluate(fields: dict, source: str) -> dict:
-    """The task: evaluate one cell (given as plain fields, so any worker can rebuild it)."""
-    return run_cell(Cell(**fields), source)
-
-
-def run_ray(todo: list[Cell], models: dict[str, str], out: Path, workers: int,
-            address: str) -> str | None:
-    """Evaluate the cells as Ray tasks on the cluster at address (LOCAL: a new one with
-    `workers` CPUs); the driver writes each cell as it arrives, as run_local does. Returns
-    None, or a one-line error naming the cells that failed (all the others are written)."""
-    with cluster(address, workers):
-        task = ray.remote(**TASK_OPTIONS)(_evaluate)
-        refs = {task.remote(asdict(c), models[c.model]): c.key for c in todo}
-        by_key = {c.key: c for c in todo}
-        failed = gather(refs, lambda key, row: write_cell(out, by_key[key], row), "cells",
-                        "cell")
-    return failure_message(failed, len(todo), "cells") if failed else None
+def run_tasks(fn: Callable, calls: Mapping[Hashable, tuple],
+              on_result: Callable[[object, object], None], desc: str, unit: str,
+              **options) -> dict[object, str]:
+    """Run fn(*args) as one Ray task per {label: args} of calls (TASK_OPTIONS, updated
+    with options, e.g. num_gpus) on the current cluster (see `cluster`) and `gather` them:
+    on_result(label, value) as each one finishes; returns {label: one-line error} of those
+    that failed. fn must be importable by the workers (a module-level function)."""
+    task = ray.remote(**{**TASK_OPTIONS, **options})(fn)
+    refs = {task.remote(*args): label for label, args in calls.items()}
+    return gather(refs, on_result, desc, unit)

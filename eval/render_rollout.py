@@ -12,16 +12,16 @@ the files are and each UAV's outcome.
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import imageio.v2 as imageio
+import numpy as np
 from tqdm import tqdm
 
 import mjcorridor as mjc
-from mjcorridor import names
+from mjcorridor import cli, names
 from mjcorridor.config import MODES
 from mjcorridor.policies import env_config_for
 from mjcorridor.render import (
@@ -32,6 +32,7 @@ from mjcorridor.render import (
     rollout,
     write_mp4,
 )
+from mjcorridor.routes import parse_spec
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,8 @@ class RenderedRollout:
     recording: Recording
 
 
-def _size(text: str) -> tuple[int, int]:
+def parse_size(text: str) -> tuple[int, int]:
+    """argparse type: WIDTHxHEIGHT, even, at most 1280x720 (what H.264 here takes)."""
     try:
         width, height = (int(x) for x in text.lower().split("x"))
     except ValueError:
@@ -55,20 +57,58 @@ def _size(text: str) -> tuple[int, int]:
     return width, height
 
 
+def route_arg(text: str) -> str:
+    """argparse type: corridor letters, a corridor count or an existing scene FILE.xml."""
+    if text.endswith(".xml"):
+        if not Path(text).is_file():
+            raise argparse.ArgumentTypeError(f"scene file {text} does not exist")
+    else:
+        try:
+            parse_spec(int(text) if text.isdigit() else text, np.random.default_rng(0))
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(str(err)) from None
+    return text
+
+
+def policy_arg(text: str) -> str:
+    """argparse type: 'scripted' or an existing checkpoint file (loaded later)."""
+    if text != "scripted" and not Path(text).is_file():
+        raise argparse.ArgumentTypeError(f"policy file {text} does not exist "
+                                         "(or use 'scripted')")
+    return text
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The module docstring as written, and each option's default."""
+
+
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", default="scripted",
+    """The options; a bad one (unknown route letter, missing file, odd size) is one
+    ``error:`` line and exit status 2."""
+    p = cli.ArgumentParser(prog="python eval/render_rollout.py", description=__doc__,
+                           formatter_class=HelpFormatter)
+    p.add_argument("--policy", type=policy_arg, default="scripted",
                    help="'scripted' (the baseline controller) or a checkpoint PATH.pt")
-    p.add_argument("--route", default="cttc",
+    p.add_argument("--route", type=route_arg, default="cttc",
                    help="corridor letters (cttc), a corridor count, or a scene FILE.xml")
-    p.add_argument("--uavs", type=int, default=5, help="number of UAVs")
+    p.add_argument("--uavs", type=cli.positive_int, default=5, help="number of UAVs")
     p.add_argument("--mode", choices=MODES, default="kinematic")
     p.add_argument("--camera", choices=names.CAMERAS, default=names.OVERVIEW_CAMERA)
-    p.add_argument("--size", type=_size, default=(640, 480), help="WIDTHxHEIGHT, e.g. 1280x720")
-    p.add_argument("--fps", type=float, default=10.0, help="frames (env steps) per second")
+    p.add_argument("--size", type=parse_size, default="640x480",
+                   help="WIDTHxHEIGHT, even, at most 1280x720")
+    p.add_argument("--fps", type=positive_float, default=10.0, help="frames (env steps) per second")
     p.add_argument("--seed", type=int, default=0, help="seed of the route draw and the spawn")
-    p.add_argument("--max-steps", type=int, default=None,
+    p.add_argument("--max-steps", type=cli.positive_int, default=None,
                    help="stop after this many steps (default: the episode limit T_max)")
     p.add_argument("--test", action=argparse.BooleanOptionalAction, default=True,
                    help="test-mode routes (quarter tori, longest lanes), as in evaluation")
@@ -86,7 +126,7 @@ def make_policy(name: str):
     if name == "scripted":
         return mjc.ScriptedPolicy()
     if not Path(name).is_file():
-        raise SystemExit(f"error: policy file {name} does not exist (or use 'scripted')")
+        raise FileNotFoundError(f"policy file {name} does not exist (or use 'scripted')")
     return mjc.load_policy(name)
 
 
@@ -133,4 +173,4 @@ def main(argv: Sequence[str] | None = None) -> RenderedRollout:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    cli.run(main)

@@ -1,19 +1,27 @@
 """Throughput of the full CorridorBatch step (dynamics + events + observations + rewards).
 
-    python -m mjcorridor.bench [--steps 200] [--repeats 5] [--physics]
+    python -m mjcorridor.bench [--mode kinematic|physics|both] [--steps N] [--repeats N]
+        [--preset default|ideal|realistic]
 
-Prints UAV-steps per second with random actions, single-threaded, median of repeats, for
-B in {1, 64, 256} worlds and N in {5, 10} UAVs. Worlds auto-reset, so resets are included.
-Kinematic mode is timed in CPU seconds of the measuring process (it is single-threaded, so
-that is its wall time on an idle core, without the noise of other jobs on a shared
-machine). Each (B, N) runs in a fresh process: the C allocator's state left by earlier runs
-(how much freed memory it keeps) changes the speed by up to 20%, and a fresh process is
-what a new training or evaluation run starts from.
+Prints UAV-steps per second (B * N per env step) with random actions, median of repeats.
+Worlds auto-reset, so resets are included.
+
+Kinematic mode (default 200 steps, 5 repeats), B in {1, 64, 256} worlds and N in {5, 10}
+UAVs, single-threaded, timed in CPU seconds of the measuring process (it is
+single-threaded, so that is its wall time on an idle core, without the noise of other jobs
+on a shared machine). Each (B, N) runs in a fresh process: the C allocator's state left by
+earlier runs (how much freed memory it keeps) changes the speed by up to 20%, and a fresh
+process is what a new training or evaluation run starts from.
+
+Physics mode (MuJoCo substeps; default 50 steps, 3 repeats, the --preset PhysicsConfig),
+B in {1, 64} and N in {5, 10}, timed in wall time: MuJoCo steps the worlds on all visible
+cpus (``mujoco.rollout`` threads).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import multiprocessing
 import os
 import time
@@ -21,8 +29,15 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from . import cli
 from .batch import CorridorBatch
-from .config import EnvConfig
+from .config import EnvConfig, PhysicsConfig
+
+PRESETS = {"default": PhysicsConfig, "ideal": PhysicsConfig.ideal,
+           "realistic": PhysicsConfig.realistic}
+MODES = ("kinematic", "physics", "both")
+DEFAULTS = {"kinematic": (200, 5), "physics": (50, 3)}
+"""Per mode: (steps per timed run, timed runs) when --steps / --repeats are not given."""
 
 
 def throughput(num_worlds: int, num_uavs: int, steps: int, repeats: int, mode: str = "kinematic",
@@ -48,28 +63,60 @@ def throughput(num_worlds: int, num_uavs: int, steps: int, repeats: int, mode: s
     return float(np.median(rates))
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=200, help="steps per timed run")
-    parser.add_argument("--repeats", type=int, default=5, help="timed runs; the median is shown")
-    parser.add_argument("--physics", action="store_true",
-                        help="also time physics mode (see mjcorridor.physics_bench)")
-    args = parser.parse_args(argv)
-    print(f"kinematic mode, random actions, {os.cpu_count()} cpus visible, 1 thread used, "
-          "CPU time, a fresh process per row")
+def bench_kinematic(steps: int, repeats: int) -> None:
+    """Print the kinematic table: CPU time, each row in a fresh process."""
+    print(f"kinematic mode, random actions, {steps} steps x {repeats} repeats, "
+          f"{os.cpu_count()} cpus visible, 1 thread used, CPU time, a fresh process per row")
     print(f"{'B':>5} {'N':>4} {'UAV-steps/s':>14}")
     spawn = multiprocessing.get_context("spawn")
     for b in (1, 64, 256):
         for n in (5, 10):
             with ProcessPoolExecutor(1, mp_context=spawn) as fresh:
-                rate = fresh.submit(throughput, b, n, args.steps, args.repeats,
+                rate = fresh.submit(throughput, b, n, steps, repeats,
                                     clock=time.process_time).result()
-            print(f"{b:>5} {n:>4} {rate:>14,.0f}")
-    if args.physics:
-        from .physics_bench import main as physics_main
-        physics_main()
+            print(f"{b:>5} {n:>4} {rate:>14,.0f}", flush=True)
+
+
+def bench_physics(steps: int, repeats: int, preset: str) -> None:
+    """Print the physics table: wall time, in this process."""
+    physics = PRESETS[preset]()
+    config = dataclasses.replace(EnvConfig(), physics=physics)
+    print(f"physics mode ({preset}: {physics.integrator}, {physics.substeps} x "
+          f"{physics.timestep:g}), random actions, {steps} steps x {repeats} repeats, "
+          f"{os.cpu_count()} cpus visible, wall time")
+    print(f"{'B':>5} {'N':>4} {'UAV-steps/s':>14}")
+    for b in (1, 64):
+        for n in (5, 10):
+            rate = throughput(b, n, steps, repeats, "physics", config=config)
+            print(f"{b:>5} {n:>4} {rate:>14,.0f}", flush=True)
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The module docstring as written, and each option's default."""
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = cli.ArgumentParser(prog="python -m mjcorridor.bench", description=__doc__,
+                                formatter_class=HelpFormatter)
+    parser.add_argument("--mode", choices=MODES, default="kinematic", help="which tables")
+    parser.add_argument("--steps", type=cli.positive_int, default=argparse.SUPPRESS,
+                        help="steps per timed run (default: 200 kinematic, 50 physics)")
+    parser.add_argument("--repeats", type=cli.positive_int, default=argparse.SUPPRESS,
+                        help="timed runs; the median is shown (default: 5 kinematic, "
+                             "3 physics)")
+    parser.add_argument("--preset", choices=sorted(PRESETS), default="default",
+                        help="PhysicsConfig preset of physics mode")
+    args = parser.parse_args(argv)
+    for mode in ("kinematic", "physics"):
+        if args.mode not in (mode, "both"):
+            continue
+        steps = getattr(args, "steps", DEFAULTS[mode][0])
+        repeats = getattr(args, "repeats", DEFAULTS[mode][1])
+        if mode == "kinematic":
+            bench_kinematic(steps, repeats)
+        else:
+            bench_physics(steps, repeats, args.preset)
 
 
 if __name__ == "__main__":
-    main()
+    cli.run(main)

@@ -41,5 +41,5 @@ def test_tiny_sweep_writes_tables_and_plots_and_resumes(tmp_path, monkeypatch):
 
 
 def test_unknown_model_is_refused(tmp_path):
-    with pytest.raises(SystemExit, match="model 'TransRL-9' not found"):
+    with pytest.raises(ValueError, match="model 'TransRL-9' not found"):
         run(tmp_path, "--models", "TransRL-9")

@@ -158,7 +158,7 @@ def test_training_sweep_summarises_every_run_and_skips_finished_ones(tmp_path, m
     from train import sweep as training
 
     out = tmp_path / "sweep"
-    rows = training.cli(["--seeds", "0", "1", "--corridors", "1", "--out", str(out), *TINY])
+    rows = training.cli_main(["--seeds", "0", "1", "--corridors", "1", "--out", str(out), *TINY])
     table = (out / "summary.csv").read_text().splitlines()
     assert table[0].split(",") == list(training.COLUMNS) and len(table) == 1 + 2
     assert sorted((r["seed"], r["steps"]) for r in rows) == [(0, 64), (1, 64)]
@@ -170,10 +170,10 @@ def test_training_sweep_summarises_every_run_and_skips_finished_ones(tmp_path, m
         raise AssertionError("a finished run was trained again")
 
     monkeypatch.setattr(ray_backend, "gather", no_tasks)
-    again = training.cli(["--seeds", "0", "1", "--corridors", "1", "--out", str(out), *TINY])
+    again = training.cli_main(["--seeds", "0", "1", "--corridors", "1", "--out", str(out), *TINY])
     assert sorted(again, key=seed) == sorted(rows, key=seed)
     monkeypatch.undo()
     with pytest.raises(SystemExit, match=r"^error: 1 of 1 runs failed: transrl-1_seed0 "
                                          r"\(ValueError: .* holds a run with lr=0.001"):
-        training.cli(["--seeds", "0", "--corridors", "1", "--out", str(out), "--lr", "0.01",
+        training.cli_main(["--seeds", "0", "--corridors", "1", "--out", str(out), "--lr", "0.01",
                       *TINY])

@@ -31,14 +31,10 @@ from pathlib import Path
 
 import torch
 
-from train.transrl import (
-    RESUME_OVERRIDES,
-    Args,
-    _field_help,
-    check_args,
-    load_checkpoint,
-    main,
-)
+from mjcorridor import cli
+from mjcorridor.transrl.checkpoint import load_checkpoint
+from train.options import RESUME_OVERRIDES, Args, add_arguments, check_args
+from train.transrl import main
 
 SWEEP_SET = ("seed", "corridors", "out", "threads", "progress", "resume")
 COLUMNS = ("run", "corridors", "seed", "test_arrival", "train_arrival", "zeta", "steps",
@@ -144,7 +140,7 @@ def finished(args: Args, eval_episodes: int) -> dict | None:
 def sweep(runs: list[Args], opts: argparse.Namespace) -> tuple[list[dict], str | None]:
     """Train the runs not finished yet as Ray tasks; returns every finished run's row and
     None or a one-line error naming the runs that failed."""
-    from eval.ray_backend import TASK_OPTIONS, cluster, failure_message, gather, ray
+    from eval.ray_backend import cluster, failure_message, ray, run_tasks
 
     rows = {run_name(a): row for a in runs if (row := finished(a, opts.eval_episodes))}
     todo = [a for a in runs if run_name(a) not in rows]
@@ -164,61 +160,74 @@ def sweep(runs: list[Args], opts: argparse.Namespace) -> tuple[list[dict], str |
             return list(rows.values()), (f"error: --device {todo[0].device} needs {gpus:g} "
                                          "GPU per run and the Ray cluster has "
                                          f"{ray.cluster_resources().get('GPU', 0.0):g}")
-        task = ray.remote(**{**TASK_OPTIONS, "num_gpus": gpus})(train_run)
-        refs = {task.remote(a, opts.eval_episodes): run_name(a) for a in todo}
-        failed = gather(refs, store, "runs", "run")
+        failed = run_tasks(train_run, {run_name(a): (a, opts.eval_episodes) for a in todo},
+                           store, "runs", "run", num_gpus=gpus)
     return list(rows.values()), failure_message(failed, len(todo), "runs") if failed else None
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The module docstring as written, and each option's default."""
+
+
+def non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
 def parse(argv: list[str] | None = None) -> tuple[argparse.Namespace, dict]:
-    """The sweep's own options and the trainer options common to every run."""
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0],
+    """The sweep's own options and the trainer options common to every run (a bad one:
+    one ``error:`` line, exit status 2)."""
+    parser = cli.ArgumentParser(prog="python -m train.sweep", description=__doc__,
+                                formatter_class=HelpFormatter)
+    parser.add_argument("--seeds", type=non_negative_int, nargs="+", default=[0],
                         help="training seeds; one run per seed and corridor count")
-    parser.add_argument("--corridors", type=int, nargs="+", default=[4],
+    parser.add_argument("--corridors", type=cli.positive_int, nargs="+", default=[4],
                         help="n of TransRL-n, one run per n and seed")
     parser.add_argument("--out", type=Path, default=Path("runs/sweep"),
                         help="sweep folder: one subfolder per run, summary.md, summary.csv")
     parser.add_argument("--ray", default="local", metavar="ADDRESS",
                         help="Ray cluster to run on (auto, or the head node's host:port); "
-                             "default: start a local cluster of --workers CPUs")
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                             "local: start a local cluster of --workers CPUs")
+    parser.add_argument("--workers", type=cli.positive_int, default=os.cpu_count() or 1,
                         help="CPUs of the local Ray cluster = runs at once (one CPU each)")
-    parser.add_argument("--gpus-per-run", type=float, default=None,
+    parser.add_argument("--gpus-per-run", type=non_negative_float, default=None,
                         help="GPU share of each run (0.25: four runs per GPU); default 1 "
                              "with --device cuda, else 0")
-    parser.add_argument("--eval-episodes", type=int, default=200,
+    parser.add_argument("--eval-episodes", type=non_negative_int, default=200,
                         help="test episodes for each final policy's test_arrival (0: skip)")
-    trainer = parser.add_argument_group("trainer options (the same for every run)")
-    helps = _field_help()
-    for f in dataclasses.fields(Args):
-        if f.name in SWEEP_SET:
-            continue
-        flag = "--" + f.name.replace("_", "-")
-        if isinstance(f.default, bool):
-            trainer.add_argument(flag, action=argparse.BooleanOptionalAction,
-                                 default=f.default, help=f"{helps[f.name]} ({f.default})")
-        else:
-            trainer.add_argument(flag, type=type(f.default), default=f.default,
-                                 help=f"{helps[f.name]} ({f.default})")
+    add_arguments(parser.add_argument_group("trainer options (the same for every run)"),
+                  skip=SWEEP_SET)
     opts = parser.parse_args(argv)
     opts.out = opts.out.resolve()  # the tasks' working folder is not the driver's
-    if opts.workers < 1 or opts.eval_episodes < 0:
-        parser.error("--workers must be >= 1 and --eval-episodes >= 0")
     names = {f.name for f in dataclasses.fields(Args)} - set(SWEEP_SET)
     return opts, {k: v for k, v in vars(opts).items() if k in names}
 
 
-def cli(argv: list[str] | None = None) -> list[dict]:
-    """Run the sweep; print and write the summary; exit non-zero naming failed runs."""
+def cli_main(argv: list[str] | None = None) -> list[dict]:
+    """Run the sweep; print and write the summary. A bad option (here or in check_args)
+    raises ValueError (one error line and exit status 2 under cli.run); failed runs exit
+    with status 1 and one line naming them."""
     opts, common = parse(argv)
     runs = plan(opts, common)
-    try:
-        for args in runs:  # the device is checked where the run lands, not on the driver
-            check_args(dataclasses.replace(args, device="cpu"))
-    except ValueError as err:
-        raise SystemExit(f"error: {err}") from None
+    for args in runs:  # the device is checked where the run lands, not on the driver
+        check_args(dataclasses.replace(args, device="cpu"))
+    from eval import ray_backend  # noqa: F401  (no Ray: one error line, before any work)
+
     rows, error = sweep(runs, opts)
     if rows:
         print(write_summary(rows, opts.out), end="")
@@ -229,4 +238,4 @@ def cli(argv: list[str] | None = None) -> list[dict]:
 
 
 if __name__ == "__main__":
-    cli()
+    cli.run(cli_main)

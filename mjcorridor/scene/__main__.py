@@ -8,8 +8,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .. import names
-from ..routes import Route, make_route
+from .. import cli, names
+from ..routes import Route, make_route, parse_spec
 from .files import read_route, regen, save, stale_meshes
 from .mjcf import corridor_fields
 
@@ -34,18 +34,31 @@ def describe(route: Route) -> list[str]:
 
 
 def _route_spec(text: str) -> str | int:
-    return int(text) if text.isdigit() else text
+    """argparse type: corridor letters or a corridor count (checked)."""
+    spec = int(text) if text.isdigit() else text
+    try:
+        parse_spec(spec, np.random.default_rng(0))
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return spec
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The epilog as written, and each option's default."""
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m mjcorridor.scene", description=__doc__,
-                                epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    """The command line; a bad argument is one ``error:`` line and exit status 2."""
+    p = cli.ArgumentParser(prog="python -m mjcorridor.scene", description=__doc__,
+                           epilog=EPILOG, formatter_class=HelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
-    b = sub.add_parser("build", help="draw a route and write its scene XML and meshes")
+    b = sub.add_parser("build", help="draw a route and write its scene XML and meshes",
+                       formatter_class=HelpFormatter)
     b.add_argument("--route", type=_route_spec, default="cttc",
                    help="corridor letters ('c' cylinder, 't' torus) or a corridor count")
     b.add_argument("--seed", type=int, default=0, help="seed of the route draw")
-    b.add_argument("--uavs", type=int, default=5, help="number of UAV bodies in the scene")
+    b.add_argument("--uavs", type=cli.positive_int, default=5,
+                   help="number of UAV bodies in the scene")
     b.add_argument("--test", action="store_true",
                    help="test-mode route: quarter tori and the longest cylinders")
     b.add_argument("--out", required=True, help="XML path; meshes go to <stem>_meshes/ beside it")
@@ -58,30 +71,27 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run one command; returns the exit status (check: 1 when the meshes are stale). A bad
+    file raises ValueError (one ``error:`` line and exit status 2 under cli.run)."""
     args = parser().parse_args(argv)
-    try:
-        if args.command == "build":
-            route = make_route(args.route, rng=np.random.default_rng(args.seed), test=args.test)
-            path = save(route, args.uavs, args.out)
-            print(f"wrote {path} ({len(route)} corridors, route '{route.spec}', "
-                  f"{args.uavs} UAVs)")
-        elif args.command == "regen":
-            route = regen(args.file)
-            print(f"regenerated {args.file} (route '{route.spec}')")
-        else:
-            route = read_route(args.file)
-            problems = stale_meshes(args.file, route)
-            print(f"{args.file}: route '{route.spec}', {len(route)} corridors, "
-                  + ("meshes STALE" if problems else "meshes up to date"))
-            print("\n".join(describe(route)))
-            if problems:
-                print(problems[0], file=sys.stderr)
-                return 1
-    except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
+    if args.command == "build":
+        route = make_route(args.route, rng=np.random.default_rng(args.seed), test=args.test)
+        path = save(route, args.uavs, args.out)
+        print(f"wrote {path} ({len(route)} corridors, route '{route.spec}', {args.uavs} UAVs)")
+    elif args.command == "regen":
+        route = regen(args.file)
+        print(f"regenerated {args.file} (route '{route.spec}')")
+    else:
+        route = read_route(args.file)
+        problems = stale_meshes(args.file, route)
+        print(f"{args.file}: route '{route.spec}', {len(route)} corridors, "
+              + ("meshes STALE" if problems else "meshes up to date"))
+        print("\n".join(describe(route)))
+        if problems:
+            print(problems[0], file=sys.stderr)
+            return 1
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    cli.run(lambda argv: sys.exit(main(argv)))
