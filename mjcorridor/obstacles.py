@@ -1,4 +1,4 @@
-"""Non-cooperative obstacles (DESIGN section 12): static and mobile points, batched.
+"""Non-cooperative obstacles (docs/design.md section 12): static and mobile points, batched.
 
 B worlds with M = static + mobile obstacles each, in a struct of (B, M, ...) arrays; the
 first ``static`` columns are static, the rest mobile (``ObstacleState.kinds``). numpy only.
