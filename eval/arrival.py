@@ -17,7 +17,6 @@ cells.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -138,13 +137,8 @@ def run_ray(todo: list[Cell], models: dict[str, str], out: Path, workers: int,
     return failure_message(failed, len(todo), "cells") if failed else None
 
 
-class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """The module docstring as written, and each option's default."""
-
-
 def main(argv: list[str] | None = None) -> Path:
-    parser = cli.ArgumentParser(prog="python -m eval.arrival", description=__doc__,
-                                formatter_class=HelpFormatter)
+    parser = cli.ArgumentParser(prog="python -m eval.arrival", description=__doc__)
     parser.add_argument("--figures", type=int, nargs="+", choices=(4, 5, 6), default=[4, 5, 6],
                         help="which of the paper's figures to compute")
     parser.add_argument("--episodes", type=cli.positive_int, default=2000,

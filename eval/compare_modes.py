@@ -146,14 +146,9 @@ def write_csv(path: Path, columns: tuple[str, ...], rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
-class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """The module docstring as written, and each option's default."""
-
-
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     """The options; a bad one is one ``error:`` line and exit status 2."""
-    parser = cli.ArgumentParser(prog="python -m eval.compare_modes", description=__doc__,
-                                formatter_class=HelpFormatter)
+    parser = cli.ArgumentParser(prog="python -m eval.compare_modes", description=__doc__)
     parser.add_argument("--policy", type=Path, default=None, metavar="PATH.pt",
                         help="TransRL checkpoint to fly (mjcorridor.load_policy); default: "
                              "the scripted baseline")

@@ -7,7 +7,6 @@ render one episode headless to an MP4 and a PNG still and print each UAV's outco
 
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
 
@@ -40,13 +39,8 @@ def rates_table(result: mjc.EvalResult) -> str:
     return "\n".join(lines)
 
 
-class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """The module docstring as written, and each option's default."""
-
-
 def main(argv: list[str] | None = None) -> mjc.EvalResult:
-    parser = cli.ArgumentParser(prog="python -m eval.demo", description=__doc__,
-                                formatter_class=HelpFormatter)
+    parser = cli.ArgumentParser(prog="python -m eval.demo", description=__doc__)
     parser.add_argument("--policy", default="auto",
                         help="auto (shipped TransRL-4, else scripted), scripted, or a .pt file")
     parser.add_argument("--route", type=render_rollout.route_arg, default="cttc",

@@ -78,25 +78,10 @@ def policy_arg(text: str) -> str:
     return text
 
 
-def positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
-
-
-class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """The module docstring as written, and each option's default."""
-
-
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """The options; a bad one (unknown route letter, missing file, odd size) is one
     ``error:`` line and exit status 2."""
-    p = cli.ArgumentParser(prog="python eval/render_rollout.py", description=__doc__,
-                           formatter_class=HelpFormatter)
+    p = cli.ArgumentParser(prog="python eval/render_rollout.py", description=__doc__)
     p.add_argument("--policy", type=policy_arg, default="scripted",
                    help="'scripted' (the baseline controller) or a checkpoint PATH.pt")
     p.add_argument("--route", type=route_arg, default="cttc",
@@ -106,7 +91,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--camera", choices=names.CAMERAS, default=names.OVERVIEW_CAMERA)
     p.add_argument("--size", type=parse_size, default="640x480",
                    help="WIDTHxHEIGHT, even, at most 1280x720")
-    p.add_argument("--fps", type=positive_float, default=10.0, help="frames (env steps) per second")
+    p.add_argument("--fps", type=cli.positive_float, default=10.0,
+                   help="frames (env steps) per second")
     p.add_argument("--seed", type=int, default=0, help="seed of the route draw and the spawn")
     p.add_argument("--max-steps", type=cli.positive_int, default=None,
                    help="stop after this many steps (default: the episode limit T_max)")

@@ -91,13 +91,8 @@ def bench_physics(steps: int, repeats: int, preset: str) -> None:
             print(f"{b:>5} {n:>4} {rate:>14,.0f}", flush=True)
 
 
-class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """The module docstring as written, and each option's default."""
-
-
 def main(argv: list[str] | None = None) -> None:
-    parser = cli.ArgumentParser(prog="python -m mjcorridor.bench", description=__doc__,
-                                formatter_class=HelpFormatter)
+    parser = cli.ArgumentParser(prog="python -m mjcorridor.bench", description=__doc__)
     parser.add_argument("--mode", choices=MODES, default="kinematic", help="which tables")
     parser.add_argument("--steps", type=cli.positive_int, default=argparse.SUPPRESS,
                         help="steps per timed run (default: 200 kinematic, 50 physics)")

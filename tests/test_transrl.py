@@ -18,8 +18,8 @@ from mjcorridor.transrl import (
     load_policy,
 )
 from mjcorridor.transrl.model import beta_mode, evaluate_actions, obs_to_tensors
-from train.ppo import Curriculum
 from train.options import Args, parse_args
+from train.ppo import Curriculum
 from train.transrl import Trainer, main
 
 

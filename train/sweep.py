@@ -165,36 +165,11 @@ def sweep(runs: list[Args], opts: argparse.Namespace) -> tuple[list[dict], str |
     return list(rows.values()), failure_message(failed, len(todo), "runs") if failed else None
 
 
-class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """The module docstring as written, and each option's default."""
-
-
-def non_negative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value >= 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
-
-
-def non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
-
-
 def parse(argv: list[str] | None = None) -> tuple[argparse.Namespace, dict]:
     """The sweep's own options and the trainer options common to every run (a bad one:
     one ``error:`` line, exit status 2)."""
-    parser = cli.ArgumentParser(prog="python -m train.sweep", description=__doc__,
-                                formatter_class=HelpFormatter)
-    parser.add_argument("--seeds", type=non_negative_int, nargs="+", default=[0],
+    parser = cli.ArgumentParser(prog="python -m train.sweep", description=__doc__)
+    parser.add_argument("--seeds", type=cli.non_negative_int, nargs="+", default=[0],
                         help="training seeds; one run per seed and corridor count")
     parser.add_argument("--corridors", type=cli.positive_int, nargs="+", default=[4],
                         help="n of TransRL-n, one run per n and seed")
@@ -205,10 +180,10 @@ def parse(argv: list[str] | None = None) -> tuple[argparse.Namespace, dict]:
                              "local: start a local cluster of --workers CPUs")
     parser.add_argument("--workers", type=cli.positive_int, default=os.cpu_count() or 1,
                         help="CPUs of the local Ray cluster = runs at once (one CPU each)")
-    parser.add_argument("--gpus-per-run", type=non_negative_float, default=None,
+    parser.add_argument("--gpus-per-run", type=cli.non_negative_float, default=None,
                         help="GPU share of each run (0.25: four runs per GPU); default 1 "
                              "with --device cuda, else 0")
-    parser.add_argument("--eval-episodes", type=non_negative_int, default=200,
+    parser.add_argument("--eval-episodes", type=cli.non_negative_int, default=200,
                         help="test episodes for each final policy's test_arrival (0: skip)")
     add_arguments(parser.add_argument_group("trainer options (the same for every run)"),
                   skip=SWEEP_SET)

@@ -43,17 +43,12 @@ def _route_spec(text: str) -> str | int:
     return spec
 
 
-class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """The epilog as written, and each option's default."""
-
-
 def parser() -> argparse.ArgumentParser:
     """The command line; a bad argument is one ``error:`` line and exit status 2."""
     p = cli.ArgumentParser(prog="python -m mjcorridor.scene", description=__doc__,
-                           epilog=EPILOG, formatter_class=HelpFormatter)
+                           epilog=EPILOG)
     sub = p.add_subparsers(dest="command", required=True)
-    b = sub.add_parser("build", help="draw a route and write its scene XML and meshes",
-                       formatter_class=HelpFormatter)
+    b = sub.add_parser("build", help="draw a route and write its scene XML and meshes")
     b.add_argument("--route", type=_route_spec, default="cttc",
                    help="corridor letters ('c' cylinder, 't' torus) or a corridor count")
     b.add_argument("--seed", type=int, default=0, help="seed of the route draw")
