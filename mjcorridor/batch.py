@@ -6,39 +6,22 @@ B = 1, and the trainer and evaluator use it directly. State arrays are exposed r
 
 from __future__ import annotations
 
-import functools
-import math
 from pathlib import Path
 
 import numpy as np
 
-from .config import MODES, EnvConfig, SpawnConfig
+from .config import MODES, EnvConfig
 from .events import detect
 from .kinematics import KinematicBackend, action_to_acceleration
 from .observations import Observation, neighbor_tokens, no_tokens, own_state, shape_features
 from .rewards import TERMS, reward_terms
 from .routes import Local, Measure, PackedRoutes, Route, measure, parse_spec
+from .spawn import check_capacity, spawn_positions
 
 FLYING, ARRIVED, COLLIDED, BREACHED, TIMEOUT = range(5)
 ROUTE_POOL = 256
 """Routes are drawn this many at a time (one vectorised draw) and handed out on resets."""
 STATUS_NAMES = ("flying", "arrived", "collided", "breached", "timeout")
-
-
-@functools.lru_cache(maxsize=64)
-def spawn_offsets(radius: float, cfg: SpawnConfig) -> np.ndarray:
-    """Hexagonal grid points (M, 2) of pitch cfg.spacing within radius - cfg.margin."""
-    reach = radius - cfg.margin
-    if reach < 0:
-        raise ValueError(f"corridor radius {radius:g} leaves no room for spawning "
-                         f"(SpawnConfig.margin={cfg.margin:g})")
-    rows = int(math.ceil(reach / (cfg.spacing * math.sqrt(3) / 2))) + 1
-    pts = [((i + 0.5 * (j % 2)) * cfg.spacing, j * cfg.spacing * math.sqrt(3) / 2)
-           for j in range(-rows, rows + 1) for i in range(-rows - 1, rows + 2)]
-    pts = np.array([p for p in pts if math.hypot(*p) <= reach + 1e-9])
-    pts = pts[np.argsort(np.hypot(pts[:, 0], pts[:, 1]), kind="stable")]
-    pts.flags.writeable = False
-    return pts
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
@@ -171,13 +154,7 @@ class CorridorBatch:
     def _check_capacity(self) -> None:
         radius = (self._fixed_route.corridors[0].radius if self._fixed_route is not None
                   else self.config.corridors.radius)
-        per_layer = len(spawn_offsets(radius, self.config.spawn))
-        capacity = per_layer * self.config.spawn.max_layers
-        if self.num_uavs > capacity:
-            raise ValueError(
-                f"num_uavs={self.num_uavs} does not fit on the entry disc: at most {capacity} "
-                f"UAVs ({per_layer} per layer x {self.config.spawn.max_layers} layers, spacing "
-                f"{self.config.spawn.spacing:g})")
+        check_capacity(self.num_uavs, radius, self.config.spawn)
 
     def reset(self, seed: int | None = None) -> tuple[dict[str, np.ndarray], dict]:
         """Start a new episode in every world. Returns (observation dict, info)."""
@@ -195,17 +172,9 @@ class CorridorBatch:
             self._draw_routes(worlds)
         for b in worlds:
             self._routes[b] = self._fixed_route
-        spawn = self.config.spawn
-        offsets = spawn_offsets(float(self._packed.radius[worlds[0], 0]), spawn)
-        layer = np.arange(self.num_uavs) // len(offsets)
-        order = np.argsort(self.rng.random((len(worlds), layer[-1] + 1, len(offsets))), axis=-1)
-        slots = order.reshape(len(worlds), -1)[:, :self.num_uavs]             # (W, N)
-        frame = self._packed.entry_frame[worlds]                              # (W, 3, 3)
-        depth = spawn.depth + layer * spawn.layer_gap                         # (N,)
-        self._pos[worlds] = (self._packed.entry_center[worlds, 0][:, None]
-                             + depth[None, :, None] * frame[:, None, 2]
-                             + offsets[slots, :1] * frame[:, None, 0]
-                             + offsets[slots, 1:] * frame[:, None, 1])
+        self._pos[worlds] = spawn_positions(
+            self._packed.entry_center[worlds, 0], self._packed.entry_frame[worlds],
+            float(self._packed.radius[worlds[0], 0]), self.num_uavs, self.config.spawn, self.rng)
         self._vel[worlds] = 0.0
         self._status[worlds] = FLYING
         self._index[worlds] = 0
@@ -229,6 +198,89 @@ class CorridorBatch:
         self._packed.copy_rows(self._pool, np.arange(self._pool_next, self._pool_next + count),
                                worlds)
         self._pool_next += count
+
+    # ------------------------------------------------------------------ setting the state
+    def set_state(self, positions: np.ndarray | None = None,
+                  velocities: np.ndarray | None = None,
+                  corridor_index: np.ndarray | None = None, status: np.ndarray | None = None,
+                  worlds: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Overwrite the UAV state of some or all worlds; returns the new observation.
+
+        worlds: distinct indices of the worlds to set (default: all B); each given array then
+        has W = len(worlds) rows, in that order. positions, velocities: (W, N, 3) world frame,
+        finite. corridor_index: (W, N) integers in [0, K) (K corridors per route). status:
+        (W, N) integers, codes of STATUS_NAMES (FLYING .. TIMEOUT). An argument left None
+        keeps its current values. Everything is validated before anything is written: a bad
+        argument raises a one-line ValueError naming it, and the batch is left unchanged.
+
+        The routes, steps, flight_steps and the RNG are kept; the corridors and measures the
+        next step and observation read are rebuilt from the new state, and so is the
+        observation (``observation()`` returns it too). In physics mode the MuJoCo state of
+        the set worlds restarts from the set positions and velocities (actuator filters idle)
+        and UAVs that are not flying are parked, as after a step (their ``positions`` stay
+        what was set). auto_reset resets a world only in the step that ends its last flying
+        UAV, so a world set with no UAV flying stays as it is until ``reset()``.
+        """
+        if self._obs is None:
+            raise RuntimeError("call reset() before set_state()")
+        b, n, k = self.num_worlds, self.num_uavs, self.num_corridors
+        if worlds is None:
+            rows = np.arange(b)
+        else:
+            rows = np.asarray(worlds)
+            if (rows.ndim != 1 or not len(rows) or not np.issubdtype(rows.dtype, np.integer)
+                    or rows.min() < 0 or rows.max() >= b or len(np.unique(rows)) != len(rows)):
+                raise ValueError(f"worlds must be distinct world indices in [0, {b}), "
+                                 f"got {np.asarray(worlds).tolist()!r}")
+        w = len(rows)
+        new: dict[str, np.ndarray] = {}
+        for name, value in (("positions", positions), ("velocities", velocities)):
+            if value is None:
+                continue
+            try:
+                array = np.array(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(f"{name} must be a numeric array of shape {(w, n, 3)}") from None
+            if array.shape != (w, n, 3):
+                raise ValueError(f"{name} must have shape {(w, n, 3)}, got {array.shape}")
+            finite = np.isfinite(array).all(axis=-1)
+            if not finite.all():
+                r, i = map(int, np.argwhere(~finite)[0])
+                raise ValueError(f"{name} must be finite: uav_{i} in world {int(rows[r])} has "
+                                 f"{array[r, i].tolist()}")
+            new[name] = array
+        for name, value, high, what in (
+                ("corridor_index", corridor_index, k, f"corridor indices in [0, {k})"),
+                ("status", status, len(STATUS_NAMES),
+                 f"status codes in [0, {len(STATUS_NAMES)}) (STATUS_NAMES)")):
+            if value is None:
+                continue
+            array = np.array(value)
+            if array.shape != (w, n):
+                raise ValueError(f"{name} must have shape {(w, n)}, got {array.shape}")
+            if not np.issubdtype(array.dtype, np.integer):
+                raise ValueError(f"{name} must hold integers ({what}), got dtype {array.dtype}")
+            bad = (array < 0) | (array >= high)
+            if bad.any():
+                r, i = map(int, np.argwhere(bad)[0])
+                raise ValueError(f"{name} must hold {what}: uav_{i} in world {int(rows[r])} "
+                                 f"has {int(array[r, i])}")
+            new[name] = array
+        if "positions" in new:
+            self._pos[rows] = new["positions"]
+        if "velocities" in new:
+            self._vel[rows] = new["velocities"]
+        if "corridor_index" in new:
+            self._index[rows] = new["corridor_index"]
+        if "status" in new:
+            self._status[rows] = new["status"]
+        self._backend.reset_worlds(rows, self._pos[rows], self._vel[rows])
+        ended = np.zeros((b, n), dtype=bool)
+        ended[rows] = self._status[rows] != FLYING
+        self._backend.park(ended)
+        self._track((rows,))
+        self._obs = self._observation()
+        return self.observation()
 
     # ------------------------------------------------------------------ step
     def check_actions(self, actions: np.ndarray) -> np.ndarray:
@@ -336,12 +388,6 @@ class CorridorBatch:
 
     def _observation(self) -> Observation:
         return Observation(self._own_state(), *self._tokens())
-
-    def _observe(self) -> Observation:
-        """The observation of the current state, rebuilt from the state arrays alone (for
-        code that sets the state arrays directly)."""
-        self._rebuild()
-        return self._observation()
 
     def observation(self) -> dict[str, np.ndarray]:
         """The current observation (copies)."""

@@ -38,6 +38,35 @@ SELF_DIM = sum(n for _, n in SELF_FIELDS)
 TOKEN_DIM = sum(n for _, n in TOKEN_FIELDS)
 
 
+def field_slices(fields: tuple[tuple[str, int], ...]) -> dict[str, slice]:
+    """{name: slice of its columns} of a (name, width) layout such as SELF_FIELDS."""
+    slices, start = {}, 0
+    for name, width in fields:
+        slices[name] = slice(start, start + width)
+        start += width
+    return slices
+
+
+SELF_SLICES = field_slices(SELF_FIELDS)
+"""Columns of each own-state field, e.g. ``own[..., SELF_SLICES["velocity"]]``."""
+TOKEN_SLICES = field_slices(TOKEN_FIELDS)
+"""Columns of each neighbour-token field."""
+
+
+def _span(slices: dict[str, slice], first: str, last: str) -> slice:
+    """The columns from field `first` to field `last` (adjacent in the layout)."""
+    return slice(slices[first].start, slices[last].stop)
+
+
+_S = SELF_SLICES
+_KIND_SHAPE = _span(_S, "kind", "shape")                 # what shape_features gives, 5 wide
+_NEXT_KIND_SHAPE = _span(_S, "next_kind", "next_shape")
+_FIRST, _LAST = _S["route_position"].start, _S["route_position"].start + 1
+_WALL, _REMAINING = _S["wall_distance"].start, _S["remaining"].start
+_MOTION = _span(TOKEN_SLICES, "rel_position", "rel_velocity")
+_DISTANCE = TOKEN_SLICES["distance"].start
+
+
 def layout(cfg: ObservationConfig) -> dict:
     """Everything a trained policy depends on, for checkpoints to compare against an env."""
     return {
@@ -106,14 +135,15 @@ def own_state(velocities: FloatArray, corridor_index: NDArray[np.int64], local: 
     rows = np.arange(b)[:, None]
     nxt = np.where(last | (not cfg.lookahead), num_corridors, corridor_index + 1)
     own = np.empty((b, n, SELF_DIM), dtype=np.float32)
-    own[..., 0:3] = where.q * (1.0 / cfg.position_scale)
-    own[..., 3:6] = np.einsum("...ij,...j->...i", local.rotation, velocities) * (1.0 / v_max)
-    own[..., 6:11] = features[rows, corridor_index]
-    own[..., 11] = corridor_index == 0
-    own[..., 12] = last
-    own[..., 13] = where.wall / local.radius
-    own[..., 14] = 1.0 - where.progress
-    own[..., 15:20] = features[rows, nxt]
+    own[..., _S["position"]] = where.q * (1.0 / cfg.position_scale)
+    own[..., _S["velocity"]] = (np.einsum("...ij,...j->...i", local.rotation, velocities)
+                                * (1.0 / v_max))
+    own[..., _KIND_SHAPE] = features[rows, corridor_index]
+    own[..., _FIRST] = corridor_index == 0
+    own[..., _LAST] = last
+    own[..., _WALL] = where.wall / local.radius
+    own[..., _REMAINING] = 1.0 - where.progress
+    own[..., _NEXT_KIND_SHAPE] = features[rows, nxt]
     return own
 
 
@@ -158,7 +188,7 @@ def neighbor_tokens(positions: FloatArray, velocities: FloatArray, flying: NDArr
     picked = np.take(rel, np.where(mask, pick, pairs), axis=0)   # padding reads the zero row
     turned = np.matmul(picked.reshape(b, n, 2 * m, 3),
                        np.ascontiguousarray(np.swapaxes(rotation, -1, -2)))
-    tokens[:, :, :m, 0:6] = turned.reshape(b, n, m, 6)
-    tokens[:, :, :m, 6] = np.sqrt(dot(picked[:, :3], picked[:, :3])).reshape(b, n, m)
+    tokens[:, :, :m, _MOTION] = turned.reshape(b, n, m, 6)
+    tokens[:, :, :m, _DISTANCE] = np.sqrt(dot(picked[:, :3], picked[:, :3])).reshape(b, n, m)
     full_mask[:, :, :m] = mask.reshape(b, n, m)
     return tokens, full_mask

@@ -30,8 +30,7 @@ def scrambled_batch(seed, num_worlds=6, num_uavs=7):
     vel = rng.normal(scale=0.8, size=pos.shape)
     status = np.where(rng.random((num_worlds, num_uavs)) < 0.15,
                       rng.integers(1, 5, size=(num_worlds, num_uavs)), FLYING).astype(np.int8)
-    batch._pos[:], batch._vel[:], batch._status[:], batch._index[:] = pos, vel, status, index
-    batch._obs = batch._observe()
+    batch.set_state(positions=pos, velocities=vel, corridor_index=index, status=status)
     return batch, rng
 
 
@@ -153,7 +152,9 @@ def test_kept_corridors_give_the_observation_rebuilt_from_the_state():
         obs, _, _, _, info = batch.step(biased_actions(rng, (16, 5, 3)))
         exits += int(np.count_nonzero(info["reward_terms"]["exit"]))
         resets += int(info["done_worlds"].sum())
-        rebuilt = copy.deepcopy(batch)._observe().as_dict()
+        twin = copy.deepcopy(batch)                  # set_state re-derives the caches
+        rebuilt = twin.set_state(positions=batch.positions, velocities=batch.velocities,
+                                 corridor_index=batch.corridor_index, status=batch.status)
         for name, value in obs.items():
             np.testing.assert_array_equal(value, rebuilt[name], err_msg=name)
     assert exits > 50 and resets > 20

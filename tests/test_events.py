@@ -18,10 +18,8 @@ def batch_with(route, pos, vel, index=None, config=None):
     n = len(pos)
     batch = mjc.CorridorBatch(1, n, route=route, seed=0, test=True, config=config)
     batch.reset()
-    batch._pos[0], batch._vel[0] = pos, vel
-    if index is not None:
-        batch._index[0] = index
-    batch._obs = batch._observe()
+    batch.set_state(positions=np.asarray(pos)[None], velocities=np.asarray(vel)[None],
+                    corridor_index=None if index is None else np.asarray(index)[None])
     return batch
 
 
@@ -105,7 +103,9 @@ def test_liability_goes_only_to_flying_others_and_not_winners():
     vel = np.zeros((5, 3))
     vel[3] = c.direction
     b = batch_with("c", pos, vel)
-    b._status[0, 4] = BREACHED                              # already ended before this step
+    status = b.status.copy()
+    status[0, 4] = BREACHED                                 # already ended before this step
+    b.set_state(status=status)
     _, rew, _, _, info = step(b)
     liab = info["reward_terms"]["liability"][0]
     assert b.status[0].tolist() == [COLLIDED, COLLIDED, FLYING, ARRIVED, BREACHED]
@@ -269,7 +269,7 @@ def wandering_paths(routes, num_uavs, steps, rng):
     return path, index
 
 
-@pytest.mark.parametrize("steps", [1, 3, 20])
+@pytest.mark.parametrize("steps", [1, 3, pytest.param(20, marks=pytest.mark.slow)])
 def test_vectorised_detect_equals_a_plain_substep_loop(steps):
     from mjcorridor.config import CorridorSampling
     from mjcorridor.events import detect

@@ -13,10 +13,11 @@ def test_no_ended_uav_appears_as_a_neighbour():
     batch = mjc.CorridorBatch(1, 4, route="cttc", seed=0)
     obs, _ = batch.reset()
     assert obs["mask"][0].sum(axis=-1).tolist() == [3, 3, 3, 3]
-    batch._status[0, 1], batch._status[0, 2] = ARRIVED, BREACHED
-    obs = batch._observe()
-    assert obs.mask[0, 0].sum() == 1 and obs.mask[0, 3].sum() == 1
-    assert obs.mask[0, 1].sum() == 0
+    status = batch.status.copy()
+    status[0, 1], status[0, 2] = ARRIVED, BREACHED
+    obs = batch.set_state(status=status)
+    assert obs["mask"][0, 0].sum() == 1 and obs["mask"][0, 3].sum() == 1
+    assert obs["mask"][0, 1].sum() == 0
 
 
 def test_a_close_uav_in_the_next_corridor_is_seen():
@@ -57,14 +58,15 @@ def test_permuting_other_uavs_permutes_tokens_only():
         batch.step(np.tile([0.5, 0.1, 0.5], (1, 5, 1)))
     obs = batch.observation()
     perm = np.array([0, 3, 1, 4, 2])
-    batch._pos[0], batch._vel[0] = batch._pos[0, perm], batch._vel[0, perm]
-    batch._status[0], batch._index[0] = batch._status[0, perm], batch._index[0, perm]
-    permuted = batch._observe()
-    np.testing.assert_array_equal(permuted.self[0], obs["self"][0, perm])
+    permuted = batch.set_state(positions=batch.positions[:, perm],
+                               velocities=batch.velocities[:, perm],
+                               corridor_index=batch.corridor_index[:, perm],
+                               status=batch.status[:, perm])
+    np.testing.assert_array_equal(permuted["self"][0], obs["self"][0, perm])
     for i in range(5):
         # the same multiset of tokens (sorted by distance; ties are broken by index)
         a = obs["neighbors"][0, perm[i]]
-        b = permuted.neighbors[0, i]
+        b = permuted["neighbors"][0, i]
         np.testing.assert_allclose(a[np.lexsort(a.T[::-1])], b[np.lexsort(b.T[::-1])], atol=1e-6)
 
 

@@ -14,10 +14,10 @@ import numpy as np
 import trimesh
 
 from .. import names
-from ..batch import spawn_offsets
 from ..config import EnvConfig
 from ..geometry import Corridor, Cylinder, frame_from_axis
 from ..routes import Route
+from ..spawn import spawn_positions
 
 TUBE_SEGMENTS = 40
 TUBE_PITCH = 1.0
@@ -183,13 +183,10 @@ def _add_corridors(spec: mujoco.MjSpec, route: Route) -> None:
 
 def _add_uavs(spec: mujoco.MjSpec, route: Route, num_uavs: int, config: EnvConfig) -> None:
     first = route.corridors[0]
-    offsets = spawn_offsets(first.radius, config.spawn)
-    e_x, e_y, normal = frame_from_axis(first.entry_normal)
-    for i in range(num_uavs):
-        layer, slot = divmod(i, len(offsets))
-        depth = config.spawn.depth + layer * config.spawn.layer_gap
-        pos = (first.entry_center + depth * normal + offsets[slot, 0] * e_x
-               + offsets[slot, 1] * e_y)
+    positions = spawn_positions(np.asarray(first.entry_center, dtype=float)[None],
+                                frame_from_axis(first.entry_normal)[None], first.radius,
+                                num_uavs, config.spawn)[0]
+    for i, pos in enumerate(positions):
         body = spec.worldbody.add_body(name=names.uav(i), pos=pos)
         body.add_freejoint(name=names.uav(i))
         body.add_geom(name=names.uav(i), type=mujoco.mjtGeom.mjGEOM_SPHERE,
