@@ -13,12 +13,12 @@ from .config import (
 from .env import CorridorParallelEnv, parallel_env
 from .evaluate import EvalResult, evaluate
 from .geometry import Cylinder, PartialTorus
-from .policies import ScriptedPolicy, load_policy
+from .policies import Policy, ScriptedPolicy, load_policy
 from .routes import Route, make_route
 
 __all__ = [
     "ARRIVED", "BREACHED", "COLLIDED", "FLYING", "STATUS_NAMES", "TIMEOUT", "CorridorBatch",
     "CorridorParallelEnv", "CorridorSampling", "Cylinder", "EnvConfig", "EvalResult", "Limits",
-    "ObservationConfig", "PartialTorus", "PhysicsConfig", "Rewards", "Route", "ScriptedPolicy",
-    "SpawnConfig", "evaluate", "load_policy", "make_route", "parallel_env",
+    "ObservationConfig", "PartialTorus", "PhysicsConfig", "Policy", "Rewards", "Route",
+    "ScriptedPolicy", "SpawnConfig", "evaluate", "load_policy", "make_route", "parallel_env",
 ]

@@ -67,6 +67,13 @@ class CorridorParallelEnv(ParallelEnv):
         return {a: {k: v[0, self._index[a]].copy() for k, v in obs.items()} for a in agents}
 
     def reset(self, seed: int | None = None, options: dict | None = None):
+        """Start a new episode (a new route unless the env was built on a fixed one).
+
+        seed: reseeds the env's RNG (None: go on with it). options: the env takes no reset
+        options and ignores them; the argument exists because the PettingZoo API has it
+        (its ``parallel_api_test`` passes a non-empty dict, so they are not refused).
+        Returns (observations, infos) for every agent.
+        """
         obs, _ = self.batch.reset(seed)
         self.agents = list(self.possible_agents)
         infos = {a: {"status": "flying"} for a in self.agents}

@@ -13,7 +13,7 @@ from tqdm.auto import tqdm
 
 from .batch import ARRIVED, BREACHED, COLLIDED, FLYING, TIMEOUT, CorridorBatch
 from .config import EnvConfig
-from .policies import env_config_for
+from .policies import Policy, env_config_for
 from .routes import Route
 
 
@@ -36,20 +36,29 @@ class EvalResult:
         return asdict(self)
 
 
-def run_episodes(policy, batch: CorridorBatch, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Run one episode in every world of `batch`; returns final status and flight steps."""
+def run_episodes(policy: Policy, batch: CorridorBatch,
+                 seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Run one episode in every world of `batch`; returns final status and flight steps.
+
+    Actions are not clipped: a policy whose action of a flying UAV is outside [0, 1] or not
+    finite (or of the wrong shape) is refused with a ValueError naming the policy and the UAV.
+    """
     obs, _ = batch.reset(seed)
     while (batch.status == FLYING).any():
-        actions = np.clip(policy.act(obs, deterministic=True), 0.0, 1.0)
+        try:
+            actions = batch.check_actions(policy.act(obs, deterministic=True))
+        except ValueError as err:
+            raise ValueError(f"policy {type(policy).__name__}: {err}") from None
         obs, *_ = batch.step(actions)
     return batch.status.copy(), batch.flight_steps.copy()
 
 
-def evaluate(policy, route: str | int | Route = "cttc", num_uavs: int = 5,
+def evaluate(policy: Policy, route: str | int | Route = "cttc", num_uavs: int = 5,
              episodes: int = 2000, mode: str = "kinematic", seed: int = 0, test: bool = True,
              config: EnvConfig | None = None, num_worlds: int = 250, scene=None,
              progress: bool = False) -> EvalResult:
-    """Evaluate `policy` (anything with ``act(obs, deterministic)``) over `episodes` episodes.
+    """Evaluate `policy` (a Policy: anything with ``act(obs, deterministic)``) over `episodes`
+    episodes.
 
     config: the env; by default the one a trained policy was trained with
     (see policies.env_config_for), else the defaults.

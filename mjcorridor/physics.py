@@ -27,6 +27,7 @@ import dataclasses
 import functools
 import math
 import os
+import weakref
 
 import mujoco
 import numpy as np
@@ -49,6 +50,21 @@ PARK_DEPTH = 1.0e4
 PARK_PITCH = 10.0
 """Distance between the parking spots of UAV i and i+1 along world x."""
 STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+_POOLS: weakref.WeakSet[rollout.Rollout] = weakref.WeakSet()
+"""The live rollout thread pools made in this process."""
+_INHERITED: list[rollout.Rollout] = []
+
+
+def _keep_pools_in_child() -> None:
+    """After os.fork: the child has none of its parent's pool threads, and destroying an
+    inherited pool waits for them forever (a ProcessPoolExecutor worker that garbage-collects
+    a batch hung); the child keeps them instead. Inherited backends make a new pool."""
+    _INHERITED.extend(_POOLS)
+    _POOLS.clear()
+
+
+os.register_at_fork(after_in_child=_keep_pools_in_child)
 
 
 def actuator_name(i: int, axis: int) -> str:
@@ -146,10 +162,12 @@ class PhysicsBackend:
         check_timing(physics, config.limits)
         self.limits, self.physics = config.limits, physics
         self.substeps = physics.substeps
-        self.model = uav_model(num_uavs, physics, config.limits)  # wind hashable for the cache
+        # wind hashable for the cache; the thread count does not change the model
+        self.model = uav_model(num_uavs, dataclasses.replace(physics, threads=0), config.limits)
         b, n, s, m = num_worlds, num_uavs, self.substeps, self.model
-        threads = min(os.cpu_count() or 1, b)
-        self._pool = rollout.Rollout(nthread=threads if threads > 1 else 0)
+        threads = min(physics.threads or os.cpu_count() or 1, b)
+        self._nthread = threads if threads > 1 else 0
+        self._pool = self._new_pool()
         self._data = [mujoco.MjData(m) for _ in range(max(threads, 1))]
         self._models = [m] * b
         rest = np.empty(mujoco.mj_stateSize(m, STATE))
@@ -171,6 +189,13 @@ class PhysicsBackend:
             per_uav.append(act + 3 * np.arange(n)[:, None] + np.arange(3))
         self._uav_cols = np.concatenate(per_uav, axis=1)  # (N, C) every state entry of UAV i
         self._pairs = np.triu_indices(n, 1)
+
+    def _new_pool(self) -> rollout.Rollout:
+        pool = rollout.Rollout(nthread=self._nthread)
+        if self._nthread:
+            _POOLS.add(pool)
+        self._pid = os.getpid()
+        return pool
 
     @property
     def qpos(self) -> FloatArray:
@@ -211,6 +236,8 @@ class PhysicsBackend:
         force = self.physics.mass * commanded_acceleration(v, accel, self.limits)
         force *= flying[..., None]
         self._control[:] = force.reshape(force.shape[0], 1, -1)
+        if self._pid != os.getpid():              # inherited through a fork: no threads
+            self._pool = self._new_pool()
         self._pool.rollout(self._models, self._data, self._state, self._control,
                            skip_checks=True, nstep=self.substeps, state=self._trajectory,
                            sensordata=self._sensors)

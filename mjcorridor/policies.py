@@ -1,23 +1,40 @@
 """A scripted baseline controller that flies from observations alone, and policy loading.
 
-A *policy* maps a batch of observations (dict of arrays with any leading dims) to actions
-in [0, 1]^3: ``policy.act(obs, deterministic=True) -> (..., 3)``.
+A *policy* (the ``Policy`` protocol) maps a batch of observations (dict of arrays with any
+leading dims) to actions in [0, 1]^3: ``policy.act(obs, deterministic=True) -> (..., 3)``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from .config import EnvConfig
 from .kinematics import acceleration_to_action
-from .observations import check_layout
+from .observations import SELF_SLICES, TOKEN_SLICES, check_layout
 
-# Slices of the own-state vector (see observations.SELF_FIELDS).
-POS, VEL, KIND, SHAPE = slice(0, 3), slice(3, 6), slice(6, 8), slice(8, 11)
-ROUTE, WALL, REMAINING, NEXT_KIND, NEXT_SHAPE = slice(11, 13), 13, 14, slice(15, 17), slice(17, 20)
+# Columns of the own-state vector (observations.SELF_FIELDS); one-wide fields as an index.
+POS, VEL = SELF_SLICES["position"], SELF_SLICES["velocity"]
+KIND, SHAPE, ROUTE = SELF_SLICES["kind"], SELF_SLICES["shape"], SELF_SLICES["route_position"]
+WALL, REMAINING = SELF_SLICES["wall_distance"].start, SELF_SLICES["remaining"].start
+NEXT_KIND, NEXT_SHAPE = SELF_SLICES["next_kind"], SELF_SLICES["next_shape"]
+REL_POS = TOKEN_SLICES["rel_position"]
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """Anything that flies UAVs: ScriptedPolicy, a loaded TransRL policy, your own class.
+
+    ``act`` maps an observation dict ("self" (..., SELF_DIM), "neighbors" (..., K, TOKEN_DIM),
+    "mask" (..., K), any leading dims) to actions (..., 3) in [0, 1] (finite; the evaluator
+    refuses others); deterministic=False may sample. ``isinstance(x, Policy)`` checks only
+    that ``x.act`` exists.
+    """
+
+    def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
@@ -100,14 +117,14 @@ class ScriptedPolicy:
     def _separation(self, obs: dict[str, np.ndarray], sensing_radius: float) -> np.ndarray:
         """Velocity (..., 3) away from neighbours closer than gains.separation."""
         g = self.gains
-        rel = np.asarray(obs["neighbors"], dtype=np.float64)[..., :3] * sensing_radius
+        rel = np.asarray(obs["neighbors"], dtype=np.float64)[..., REL_POS] * sensing_radius
         dist = np.linalg.norm(rel, axis=-1)
         near = (np.asarray(obs["mask"]) > 0) & (dist < g.separation)
         weight = np.where(near, g.push * (g.separation - dist) / g.separation, 0.0)
         return -np.sum(weight[..., None] * rel / np.maximum(dist, 1e-9)[..., None], axis=-2)
 
 
-def env_config_for(policy, config: EnvConfig | None = None) -> EnvConfig:
+def env_config_for(policy: Policy, config: EnvConfig | None = None) -> EnvConfig:
     """The EnvConfig to fly `policy` in: `config` if given, else the config the policy was
     trained with (a loaded checkpoint knows it), else the defaults. A trained policy whose
     observation layout differs from the config's is refused (ValueError naming the field)."""
@@ -118,7 +135,7 @@ def env_config_for(policy, config: EnvConfig | None = None) -> EnvConfig:
     return config
 
 
-def load_policy(path: str | Path):
+def load_policy(path: str | Path) -> Policy:
     """Rebuild a trained policy from a checkpoint file (see mjcorridor.transrl)."""
     from .transrl import load_policy as load_transrl
     return load_transrl(path)

@@ -27,6 +27,7 @@ import numpy as np
 from . import names
 from .batch import ARRIVED, BREACHED, COLLIDED, FLYING, TIMEOUT, CorridorBatch
 from .config import EnvConfig
+from .policies import Policy
 from .routes import Route
 
 GL_BACKENDS = ("egl", "osmesa")
@@ -248,8 +249,9 @@ class Recorder:
                          np.stack(self._status), self.batch.flight_steps[self.world].copy())
 
 
-def rollout(batch: CorridorBatch, policy, seed: int | None = None, max_steps: int | None = None,
-            deterministic: bool = True, progress: bool = False) -> Recording:
+def rollout(batch: CorridorBatch, policy: Policy, seed: int | None = None,
+            max_steps: int | None = None, deterministic: bool = True,
+            progress: bool = False) -> Recording:
     """Run one episode of `batch` (auto_reset off) with `policy` and record world 0.
 
     policy: has ``act(obs, deterministic) -> actions (B, N, 3)``. Stops when every UAV of

@@ -104,6 +104,7 @@ def test_env_config_round_trips_and_fills_fields_added_later():
         env_config_from_dict({**data, "gravity": {}})
 
 
+@pytest.mark.slow
 def test_training_checkpoint_resumes_and_exports_a_policy_that_cannot_resume(tmp_path):
     args = Args(corridors=1, num_worlds=4, num_uavs=3, rollout_steps=8, epochs=1,
                 minibatch_size=32, total_steps=64, out=str(tmp_path / "run"),

@@ -104,6 +104,7 @@ def test_wrong_batch_action_shape_is_refused():
         batch.step(np.zeros((2, 3)))
 
 
+@pytest.mark.gl
 @pytest.mark.parametrize("mode", ["kinematic", "physics"])
 def test_rgb_array_render_follows_the_route_of_each_episode(mode):
     env = mjc.parallel_env(route=4, num_uavs=3, seed=0, render_mode="rgb_array",
@@ -115,3 +116,14 @@ def test_rgb_array_render_follows_the_route_of_each_episode(mode):
     second = env.render()
     env.close()
     assert not np.array_equal(first, second)
+
+
+def test_reset_options_are_ignored():
+    """The env takes no reset options; PettingZoo's API test passes some, so they are accepted
+    and change nothing."""
+    plain, given = (mjc.parallel_env(route=3, num_uavs=3, seed=0) for _ in range(2))
+    a, _ = plain.reset(seed=4)
+    b, _ = given.reset(seed=4, options={"difficulty": 0.1})
+    for agent in a:
+        for key in a[agent]:
+            np.testing.assert_array_equal(a[agent][key], b[agent][key])

@@ -2,7 +2,11 @@
 contacts and breaches probed on both sides, parking, determinism and finiteness."""
 
 import dataclasses
+import gc
 import math
+import os
+import signal
+import time
 
 import numpy as np
 import pytest
@@ -240,6 +244,7 @@ def test_physics_episodes_are_deterministic_across_batches_and_resets():
                 np.testing.assert_array_equal(u, q)
 
 
+@pytest.mark.slow
 def test_long_windy_random_run_keeps_mujoco_state_finite():
     physics = dataclasses.replace(PhysicsConfig.realistic(), wind=[0.4, -0.3, 0.2])
     batch = mjc.CorridorBatch(4, 8, "cttc", mode="physics", seed=3, auto_reset=True,
@@ -284,3 +289,68 @@ def test_physics_config_must_fill_one_env_step():
     with pytest.raises(ValueError, match="lag"):
         PhysicsBackend(1, 2, EnvConfig(physics=PhysicsConfig(timestep=1.0, substeps=1,
                                                              lag=0.1)))
+
+
+def test_thread_count_is_configurable_and_does_not_change_results():
+    runs = []
+    for threads in (1, 3, 0):
+        cfg = EnvConfig(physics=dataclasses.replace(PhysicsConfig.realistic(), threads=threads))
+        batch = mjc.CorridorBatch(4, 3, "ct", mode="physics", seed=2, config=cfg)
+        assert len(batch._backend._data) == (threads or min(4, os.cpu_count()))  # its MjData
+        batch.reset()
+        rng = np.random.default_rng(0)
+        for _ in range(5):
+            batch.step(rng.uniform(size=(4, 3, 3)))
+        runs.append((batch.positions.copy(), batch._backend.qpos))
+    for positions, qpos in runs[1:]:
+        np.testing.assert_array_equal(positions, runs[0][0])
+        np.testing.assert_array_equal(qpos, runs[0][1])
+
+
+@pytest.mark.parametrize("threads", [-1, 1.5, True, "2"])
+def test_bad_thread_count_is_refused(threads):
+    with pytest.raises(ValueError, match="PhysicsConfig.threads must be an integer >= 0"):
+        PhysicsConfig(threads=threads)
+
+
+def _run_in_fork(child, timeout_s=30.0) -> int:
+    """Exit status of child() run in a forked process (-1 if it hung and was killed)."""
+    pid = os.fork()
+    if pid == 0:                                 # the child
+        code = 1
+        try:
+            code = child()
+        finally:
+            os._exit(code)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            return os.waitstatus_to_exitcode(status)
+        time.sleep(0.05)
+    os.kill(pid, signal.SIGKILL)
+    os.waitpid(pid, 0)
+    return -1
+
+
+def test_forked_children_can_drop_and_step_inherited_batches():
+    """A forked worker (ProcessPoolExecutor) has none of the parent's rollout threads:
+    collecting an inherited batch must not wait for them, and stepping one makes a new pool."""
+    assert (os.cpu_count() or 1) > 1, "needs a rollout thread pool"
+    garbage = [mjc.CorridorBatch(3, 3, "c", mode="physics", seed=0)]
+    garbage.append(garbage)                      # a cycle: only the child's gc frees it
+    kept = mjc.CorridorBatch(3, 3, "c", mode="physics", seed=0)
+    kept.reset()
+    del garbage
+
+    def collect():
+        gc.collect()
+        return 0
+
+    def step():
+        kept.step(np.full((3, 3, 3), 0.5))
+        return 0 if np.isfinite(kept.positions).all() else 1
+
+    assert _run_in_fork(collect) == 0
+    assert _run_in_fork(step) == 0
+    kept.step(np.full((3, 3, 3), 0.5))           # the parent's pool still works

@@ -69,3 +69,30 @@ def test_evaluate_flies_a_trained_policy_in_its_own_config_and_refuses_a_mismatc
     assert policy.seen == {4}
     with pytest.raises(ValueError, match="max_neighbors=4, the env has 6"):
         mjc.evaluate(policy, route="c", num_uavs=3, episodes=2, config=mjc.EnvConfig())
+
+
+class Overshooting(Random):
+    """Returns a thrust fraction of 1.5 (or NaN) for every UAV."""
+
+    def __init__(self, value):
+        super().__init__(0)
+        self.value = value
+
+    def act(self, obs, deterministic=True):
+        actions = super().act(obs, deterministic)
+        actions[..., 0] = self.value
+        return actions
+
+
+@pytest.mark.parametrize("value, problem", [(1.5, r"is outside \[0, 1\]"),
+                                            (np.nan, "is not finite")])
+def test_evaluate_refuses_bad_actions_instead_of_clipping_them(value, problem):
+    with pytest.raises(ValueError, match=rf"^policy Overshooting: action of uav_0 in world 0 "
+                                         rf"{problem}"):
+        mjc.evaluate(Overshooting(value), route="c", num_uavs=2, episodes=2, num_worlds=2)
+
+
+def test_policies_satisfy_the_policy_protocol():
+    assert isinstance(mjc.ScriptedPolicy(), mjc.Policy)
+    assert isinstance(Random(0), mjc.Policy)
+    assert not isinstance(object(), mjc.Policy)

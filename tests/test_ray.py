@@ -19,6 +19,8 @@ from mjcorridor.transrl import TransRLPolicy, load_checkpoint, load_policy  # no
 from mjcorridor.transrl.checkpoint import save_checkpoint  # noqa: E402
 from train.transrl import Args, Trainer, main  # noqa: E402
 
+pytestmark = pytest.mark.ray
+
 
 @pytest.fixture(scope="module", autouse=True)
 def local_cluster():

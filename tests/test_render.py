@@ -27,6 +27,8 @@ from mjcorridor import (
 from mjcorridor.policies import ScriptedPolicy
 from mjcorridor.render import GL_PACKAGES, STATUS_RGBA, FrameRenderer, replay, rollout
 
+pytestmark = pytest.mark.gl
+
 HAS_PHYSICS = importlib.util.find_spec("mjcorridor.physics") is not None
 MODES = ["kinematic", pytest.param("physics", marks=pytest.mark.skipif(
     not HAS_PHYSICS, reason="mjcorridor.physics is not written yet"))]
