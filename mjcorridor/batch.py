@@ -83,17 +83,6 @@ class CorridorBatch:
         self._obs: Observation | None = None
         self._rebuild()
 
-    def __setstate__(self, state: dict) -> None:
-        # batches pickled by earlier versions (the shipped checkpoints): no route pool, the
-        # difficulty a plain attribute, no corridors kept between steps
-        if "difficulty" in state:
-            state["_difficulty"] = state.pop("difficulty")
-        state.setdefault("_pool", None)
-        state.setdefault("_pool_next", 0)
-        self.__dict__.update(state)
-        if "_local" not in state:
-            self._rebuild()
-
     @property
     def difficulty(self) -> float:
         """Curriculum zeta in (0, 1] of the routes drawn from now on."""
@@ -394,3 +383,55 @@ class CorridorBatch:
         if self._obs is None:
             raise RuntimeError("call reset() first")
         return {k: v.copy() for k, v in self._obs.as_dict().items()}
+
+    # ------------------------------------------------------------------ saving
+    STATE_VERSION = 1
+    _SAVED = (("positions", "_pos"), ("velocities", "_vel"), ("status", "_status"),
+              ("corridor_index", "_index"), ("steps", "_steps"), ("flight_steps", "_flight"))
+    """The per-UAV and per-world state arrays of ``state_dict``, by name and attribute."""
+
+    def state_dict(self) -> dict:
+        """The batch's episode state as arrays and plain values (what a training checkpoint
+        stores; inverse: ``load_state_dict``). Kinematic mode only: MuJoCo's state is not
+        part of it, so a physics-mode batch raises ValueError (its episodes restart)."""
+        if self.mode != "kinematic":
+            raise ValueError("only a kinematic-mode batch can save its episode state")
+        if self._obs is None:
+            raise ValueError("call reset() before state_dict()")
+        return {"version": self.STATE_VERSION, "num_worlds": self.num_worlds,
+                "num_uavs": self.num_uavs, "num_corridors": self.num_corridors,
+                **{name: getattr(self, attr).copy() for name, attr in self._SAVED},
+                "routes": {k: v.copy() for k, v in self._packed.arrays().items()},
+                "pool": None if self._pool is None else self._pool.arrays(),
+                "pool_next": self._pool_next, "difficulty": self._difficulty,
+                "rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Continue the episodes saved by ``state_dict`` (same mode, sizes and route length:
+        ValueError naming what differs, and nothing changes)."""
+        if self.mode != "kinematic":
+            raise ValueError("only a kinematic-mode batch can load an episode state")
+        if state.get("version") != self.STATE_VERSION:
+            raise ValueError(f"batch state version {state.get('version')!r} is not "
+                             f"{self.STATE_VERSION}")
+        for name in ("num_worlds", "num_uavs", "num_corridors"):
+            if state[name] != getattr(self, name):
+                raise ValueError(f"saved batch has {name}={state[name]}, this batch "
+                                 f"{getattr(self, name)}")
+        packed = PackedRoutes.from_arrays(state["routes"])
+        pool = None if state["pool"] is None else PackedRoutes.from_arrays(state["pool"])
+        rng = np.random.default_rng()
+        rng.bit_generator.state = state["rng"]
+        arrays = {attr: np.array(state[name], dtype=getattr(self, attr).dtype)
+                  for name, attr in self._SAVED}
+        for name, attr in self._SAVED:
+            if arrays[attr].shape != getattr(self, attr).shape:
+                raise ValueError(f"saved batch {name} has shape {arrays[attr].shape}, "
+                                 f"expected {getattr(self, attr).shape}")
+        self._packed, self._pool, self._pool_next = packed, pool, int(state["pool_next"])
+        self._difficulty, self.rng = float(state["difficulty"]), rng
+        for attr, value in arrays.items():
+            setattr(self, attr, value)
+        self._routes = [self._fixed_route] * self.num_worlds
+        self._rebuild()
+        self._obs = self._observation()

@@ -129,7 +129,7 @@ def test_checkpoint_of_a_cuda_run_loads_on_cpu_and_acts_the_same(tmp_path, monke
     monkeypatch.setattr(torch.cuda, "get_rng_state_all",  # CPU byte tensors, as CUDA gives
                         lambda: [torch.zeros(16, dtype=torch.uint8)])
     assert trainer.net.state_dict()["beta_head.weight"].is_cuda
-    path = save_checkpoint(tmp_path / "gpu.pt", trainer.state())
+    path = save_checkpoint(tmp_path / "gpu.pt", trainer.checkpoint())
     monkeypatch.undo()
 
     ckpt = torch.load(path, map_location="cpu", weights_only=True)  # refuses OnGPU objects
