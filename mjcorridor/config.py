@@ -6,7 +6,7 @@ Every number the simulator uses lives here; override with ``dataclasses.replace`
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 
 def _positive(obj, *names: str) -> None:
@@ -63,7 +63,11 @@ class CorridorSampling:
 
 @dataclass(frozen=True)
 class Rewards:
-    """Reward of each event (paper III.4). Signs are part of the value."""
+    """Reward of each event (paper III.4). Signs are part of the value.
+
+    obstacle: hitting a non-cooperative obstacle (not in the paper; the UAV-UAV collision
+    penalty by default).
+    """
 
     arrival: float = 160.0
     exit: float = 40.0
@@ -71,6 +75,7 @@ class Rewards:
     collision: float = -80.0
     time: float = -0.2
     liability: float = -10.0
+    obstacle: float = -80.0
 
 
 @dataclass(frozen=True)
@@ -81,12 +86,16 @@ class ObservationConfig:
     max_neighbors: tokens per UAV; the nearest are kept, the rest of the rows are padding.
     lookahead: include the next corridor's type and shape (the paper's proposed fix);
       False reproduces the paper's observation (the fields are then zero).
+    token_types: add a type one-hot (UAV, static obstacle, mobile obstacle) to every token;
+      switched on by EnvConfig whenever obstacles are configured, and settable without
+      obstacles (a policy trained with obstacles then flies without them).
     position_scale, radius_scale, major_scale, length_scale: divisors of positions, r, R, l.
     """
 
     sensing_radius: float = 6.0
     max_neighbors: int = 6
     lookahead: bool = True
+    token_types: bool = False
     position_scale: float = 10.0
     radius_scale: float = 2.0
     major_scale: float = 10.0
@@ -235,3 +244,7 @@ class EnvConfig:
     def __post_init__(self) -> None:
         if self.spawn.spacing <= self.limits.d_safe:
             raise ValueError("SpawnConfig.spacing must exceed Limits.d_safe")
+        if self.obstacles.count and not self.observation.token_types:
+            # obstacles are tokens among the neighbours: the type flags tell them apart
+            object.__setattr__(self, "observation",
+                               replace(self.observation, token_types=True))

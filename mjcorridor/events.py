@@ -41,6 +41,7 @@ class StepEvents(NamedTuple):
     collided: BoolArray
     breached: BoolArray
     arrived: BoolArray
+    obstacle: BoolArray      # hit an obstacle
     exits: IntArray          # intermediate exit discs crossed this step
     partners: IntArray       # UAVs this one collided with this step
     pairs: IntArray          # (B,) colliding pairs in the world this step
@@ -220,12 +221,15 @@ def settle_collisions(close: BoolArray, end: IntArray, first: IntArray, second: 
 
 def detect(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
            routes: PackedRoutes, d_safe: float, contacts: BoolArray | None = None,
-           local: Local | None = None) -> StepEvents:
+           local: Local | None = None, obstacle_hit: IntArray | None = None) -> StepEvents:
     """Events of the UAVs in `flying` along `path` (S+1, B, N, 3).
 
     contacts: optional (S, B, N, N) pair contacts reported by a physics engine per substep;
     they count as collisions in addition to the swept check.
     local: routes.local(corridor_index), if the caller has it already.
+    obstacle_hit: optional (B, N) substep of each UAV's first obstacle hit (S where none).
+    A UAV ends at its first event; on the same substep a collision comes before an obstacle
+    hit, which comes before a breach or an arrival (docs/design.md section 4).
     """
     steps = path.shape[0] - 1
     first, second, incidence = pair_indices(path.shape[2])
@@ -234,12 +238,17 @@ def detect(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
         close |= contacts[:, :, first, second]
     own = own_timelines(path, corridor_index, flying, routes,
                         routes.local(corridor_index) if local is None else local)
-    collision, end, counted = settle_collisions(close, own.end, first, second, incidence)
+    end = own.end
+    if obstacle_hit is not None:    # a hit no later than the UAV's own end ends it there
+        hits = flying & (obstacle_hit < steps) & (obstacle_hit <= own.end)
+        end = np.where(hits, obstacle_hit, own.end)
+    collision, end, counted = settle_collisions(close, end, first, second, incidence)
     collided = collision <= steps
-    ended_alone = (own.end >= 0) & (own.end < steps) & ~collided
+    obstacle = np.zeros_like(collided) if obstacle_hit is None else hits & ~collided
+    ended_alone = (own.end >= 0) & (own.end < steps) & ~collided & ~obstacle
     exits = np.zeros(flying.shape, dtype=np.int64)
     for w, i, at in own.crossings:
         exits[w, i] += at < end[w, i]
-    return StepEvents(collided, ended_alone & ~own.arrives, ended_alone & own.arrives, exits,
-                      counted @ incidence, counted.sum(axis=-1), corridor_index + exits,
-                      own.where)
+    return StepEvents(collided, ended_alone & ~own.arrives, ended_alone & own.arrives,
+                      obstacle, exits, counted @ incidence, counted.sum(axis=-1),
+                      corridor_index + exits, own.where)

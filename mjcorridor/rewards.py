@@ -7,7 +7,7 @@ import numpy as np
 from .config import Rewards
 from .events import BoolArray, StepEvents
 
-TERMS = ("arrival", "exit", "breach", "collision", "time", "liability")
+TERMS = ("arrival", "exit", "breach", "collision", "time", "liability", "obstacle")
 
 
 def reward_terms(events: StepEvents, flying: BoolArray, cfg: Rewards) -> dict[str, np.ndarray]:
@@ -25,4 +25,5 @@ def reward_terms(events: StepEvents, flying: BoolArray, cfg: Rewards) -> dict[st
         "collision": cfg.collision * events.collided,
         "time": cfg.time * flying,
         "liability": cfg.liability * others * charged,
+        "obstacle": cfg.obstacle * events.obstacle,
     }
