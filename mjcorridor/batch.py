@@ -13,15 +13,47 @@ import numpy as np
 from .config import MODES, EnvConfig
 from .events import detect
 from .kinematics import KinematicBackend, action_to_acceleration
-from .observations import Observation, neighbor_tokens, no_tokens, own_state, shape_features
+from .observations import (
+    Observation,
+    Others,
+    neighbor_tokens,
+    no_tokens,
+    own_state,
+    shape_features,
+)
+from .obstacles import ObstacleState, advance, obstacle_hits
+from .obstacles import draw as draw_obstacles
 from .rewards import TERMS, reward_terms
 from .routes import Local, Measure, PackedRoutes, Route, measure, parse_spec
 from .spawn import check_capacity, spawn_positions
 
-FLYING, ARRIVED, COLLIDED, BREACHED, TIMEOUT = range(5)
+FLYING, ARRIVED, COLLIDED, BREACHED, TIMEOUT, OBSTACLE = range(6)
 ROUTE_POOL = 256
 """Routes are drawn this many at a time (one vectorised draw) and handed out on resets."""
-STATUS_NAMES = ("flying", "arrived", "collided", "breached", "timeout")
+STATUS_NAMES = ("flying", "arrived", "collided", "breached", "timeout", "obstacle")
+
+
+def resolve(route: str | int | Route | None, config: EnvConfig | None, test: bool | None,
+            scene: str | Path | None, scenario: str | None
+            ) -> tuple[str | int | Route, EnvConfig, bool]:
+    """The route, config and test flag of an env: from a scenario (which takes no route,
+    config or test of its own), a scene file (its route), or as given (defaults: the
+    paper's route cttc, EnvConfig(), training routes)."""
+    if scenario is not None:
+        given = [name for name, value in (("route", route), ("config", config),
+                                          ("test", test), ("scene", scene)) if value is not None]
+        if given:
+            raise ValueError(f"scenario={scenario!r} sets the route, config and test mode: "
+                             f"do not also give {', '.join(given)}")
+        from .scenarios import scenario as lookup
+        preset = lookup(scenario)
+        return preset.route, preset.config, preset.test
+    if scene is not None:
+        if route is not None:
+            raise ValueError("give a scene or a route, not both")
+        from .scene import load_route
+        route = load_route(scene)
+    return ("cttc" if route is None else route), (config or EnvConfig()), bool(test)
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
@@ -41,20 +73,19 @@ class CorridorBatch:
       observation is kept in ``info["final_observation"]``.
     """
 
-    def __init__(self, num_worlds: int = 1, num_uavs: int = 5, route: str | int | Route = "cttc",
-                 mode: str = "kinematic", seed: int | None = None, config: EnvConfig | None = None,
-                 test: bool = False, difficulty: float = 1.0, auto_reset: bool = False,
-                 scene: str | Path | None = None):
+    def __init__(self, num_worlds: int = 1, num_uavs: int = 5,
+                 route: str | int | Route | None = None, mode: str = "kinematic",
+                 seed: int | None = None, config: EnvConfig | None = None,
+                 test: bool | None = None, difficulty: float = 1.0, auto_reset: bool = False,
+                 scene: str | Path | None = None, scenario: str | None = None):
         if not isinstance(num_worlds, int | np.integer) or num_worlds < 1:
             raise ValueError(f"num_worlds must be a positive integer, got {num_worlds!r}")
         if not isinstance(num_uavs, int | np.integer) or num_uavs < 1:
             raise ValueError(f"num_uavs must be a positive integer, got {num_uavs!r}")
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        self.config = config or EnvConfig()
-        if scene is not None:
-            from .scene import load_route
-            route = load_route(scene)
+        route, config, test = resolve(route, config, test, scene, scenario)
+        self.config, self.scenario = config, scenario
         self.route_spec = route
         self._fixed_route = route if isinstance(route, Route) else None
         self.num_corridors = (len(route) if self._fixed_route is not None
@@ -79,6 +110,8 @@ class CorridorBatch:
             self._backend = PhysicsBackend(b, n, self.config)
         else:
             self._backend = KinematicBackend(self.config.limits)
+        self._obstacles = (ObstacleState.empty(b, self.config.obstacles)
+                           if self.config.obstacles.count else None)
         self.rng = np.random.default_rng(seed)
         self._obs: Observation | None = None
         self._rebuild()
@@ -128,6 +161,29 @@ class CorridorBatch:
         return _read_only(self._flight)
 
     @property
+    def obstacle_positions(self) -> np.ndarray:
+        """(B, M, 3) world-frame positions of the obstacles (M = 0 without obstacles)."""
+        return _read_only(self._obstacle_array("positions"))
+
+    @property
+    def obstacle_velocities(self) -> np.ndarray:
+        """(B, M, 3) world-frame velocities of the obstacles (static ones: zero)."""
+        return _read_only(self._obstacle_array("velocities"))
+
+    @property
+    def obstacle_kinds(self) -> np.ndarray:
+        """(M,) kind of each obstacle: an index into obstacles.OBSTACLE_KINDS (static,
+        mobile); the static ones come first."""
+        if self._obstacles is None:
+            return _read_only(np.zeros(0, dtype=np.int64))
+        return _read_only(self._obstacles.kinds)
+
+    def _obstacle_array(self, name: str) -> np.ndarray:
+        if self._obstacles is None:
+            return np.zeros((self.num_worlds, 0, 3))
+        return getattr(self._obstacles, name)
+
+    @property
     def routes(self) -> tuple[Route, ...]:
         """One Route (corridor objects) per world, rebuilt from the packed arrays on demand."""
         for b, route in enumerate(self._routes):
@@ -170,6 +226,8 @@ class CorridorBatch:
         self._steps[worlds] = 0
         self._flight[worlds] = 0
         self._backend.reset_worlds(worlds, self._pos[worlds], self._vel[worlds])
+        if self._obstacles is not None:
+            draw_obstacles(self._obstacles, worlds, self._packed, self.rng)
         self._features[worlds] = shape_features(self._packed.shape_table(worlds),
                                                 self.config.observation)
         self._track((worlds,))
@@ -310,8 +368,13 @@ class CorridorBatch:
                           action_to_acceleration(actions, cfg.limits.a_max))
         accel[~flying] = 0.0
         path, vel, contacts = self._backend.advance(self._pos, self._vel, accel, flying)
+        hit = None
+        if self._obstacles is not None:
+            moved = advance(self._obstacles, self.rng, cfg.limits.dt, len(path) - 1)
+            hit = obstacle_hits(path, flying, moved,
+                                cfg.limits.d_safe + cfg.obstacles.radius).substep
         events = detect(path, self._index, flying, self._packed, cfg.limits.d_safe, contacts,
-                        local)
+                        local, hit)
         self._pos = np.where(flying[..., None], path[-1], self._pos)
         self._vel = np.where(flying[..., None], vel, self._vel)
         self._index = events.corridor_index
@@ -323,7 +386,8 @@ class CorridorBatch:
         self._status[events.collided] = COLLIDED
         self._status[events.breached] = BREACHED
         self._status[events.arrived] = ARRIVED
-        terminated = events.collided | events.breached | events.arrived
+        self._status[events.obstacle] = OBSTACLE
+        terminated = events.collided | events.breached | events.arrived | events.obstacle
         truncated = (self._status == FLYING) & (self._steps >= cfg.limits.t_max)[:, None]
         self._status[truncated] = TIMEOUT
         terms = reward_terms(events, flying, cfg.rewards)
@@ -372,8 +436,12 @@ class CorridorBatch:
 
     def _tokens(self) -> tuple[np.ndarray, np.ndarray]:
         cfg = self.config
+        others = None
+        if self._obstacles is not None:
+            others = Others(self._obstacles.positions, self._obstacles.velocities,
+                            self._obstacles.kinds + 1)
         return neighbor_tokens(self._pos, self._vel, self._status == FLYING,
-                               self._local.rotation, cfg.observation, cfg.limits.v_max)
+                               self._local.rotation, cfg.observation, cfg.limits.v_max, others)
 
     def _observation(self) -> Observation:
         return Observation(self._own_state(), *self._tokens())

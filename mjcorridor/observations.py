@@ -34,8 +34,12 @@ TOKEN_FIELDS: tuple[tuple[str, int], ...] = (
     ("rel_velocity", 3),    # likewise / v_max
     ("distance", 1),        # / sensing_radius
 )
+TYPE_FIELDS: tuple[tuple[str, int], ...] = (
+    ("type", 3),            # one-hot: UAV, static obstacle, mobile obstacle (token_types only)
+)
 SELF_DIM = sum(n for _, n in SELF_FIELDS)
 TOKEN_DIM = sum(n for _, n in TOKEN_FIELDS)
+"""Token width without type flags; ``token_dim(cfg)`` in general."""
 
 
 def field_slices(fields: tuple[tuple[str, int], ...]) -> dict[str, slice]:
@@ -49,8 +53,18 @@ def field_slices(fields: tuple[tuple[str, int], ...]) -> dict[str, slice]:
 
 SELF_SLICES = field_slices(SELF_FIELDS)
 """Columns of each own-state field, e.g. ``own[..., SELF_SLICES["velocity"]]``."""
-TOKEN_SLICES = field_slices(TOKEN_FIELDS)
-"""Columns of each neighbour-token field."""
+TOKEN_SLICES = field_slices(TOKEN_FIELDS + TYPE_FIELDS)
+"""Columns of each neighbour-token field (``type`` only where cfg.token_types)."""
+
+
+def token_fields(cfg: ObservationConfig) -> tuple[tuple[str, int], ...]:
+    """The token layout: TOKEN_FIELDS, then the type flags if cfg.token_types."""
+    return TOKEN_FIELDS + (TYPE_FIELDS if cfg.token_types else ())
+
+
+def token_dim(cfg: ObservationConfig) -> int:
+    """Width of a neighbour token under cfg."""
+    return sum(n for _, n in token_fields(cfg))
 
 
 def _span(slices: dict[str, slice], first: str, last: str) -> slice:
@@ -65,13 +79,14 @@ _FIRST, _LAST = _S["route_position"].start, _S["route_position"].start + 1
 _WALL, _REMAINING = _S["wall_distance"].start, _S["remaining"].start
 _MOTION = _span(TOKEN_SLICES, "rel_position", "rel_velocity")
 _DISTANCE = TOKEN_SLICES["distance"].start
+_TYPE = TOKEN_SLICES["type"]
 
 
 def layout(cfg: ObservationConfig) -> dict:
     """Everything a trained policy depends on, for checkpoints to compare against an env."""
     return {
         "self_fields": [list(f) for f in SELF_FIELDS],
-        "token_fields": [list(f) for f in TOKEN_FIELDS],
+        "token_fields": [list(f) for f in token_fields(cfg)],
         "max_neighbors": cfg.max_neighbors,
         "lookahead": cfg.lookahead,
         "sensing_radius": cfg.sensing_radius,
@@ -151,39 +166,61 @@ def no_tokens(b: int, n: int, cfg: ObservationConfig) -> tuple[NDArray[np.float3
                                                                 NDArray[np.int8]]:
     """All-padding tokens and mask for (b, n) UAVs: what UAVs see when none of them flies."""
     k = cfg.max_neighbors
-    return np.zeros((b, n, k, TOKEN_DIM), dtype=np.float32), np.zeros((b, n, k), dtype=np.int8)
+    return (np.zeros((b, n, k, token_dim(cfg)), dtype=np.float32),
+            np.zeros((b, n, k), dtype=np.int8))
 
 
 @functools.lru_cache(maxsize=32)
-def directed_pairs(n: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """The N(N-1) ordered pairs (observer i, other j != i), grouped by observer."""
-    observer, other = np.nonzero(~np.eye(n, dtype=bool))
+def directed_pairs(n: int, e: int | None = None) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The N(E-1) ordered pairs (observer i < N, other entity j < E, j != i), grouped by
+    observer; entities are the N UAVs, then the obstacles (E = N without obstacles)."""
+    e = n if e is None else e
+    observer, other = np.nonzero(np.arange(n)[:, None] != np.arange(e)[None, :])
     return observer, other
 
 
+class Others(NamedTuple):
+    """Entities other than UAVs that UAVs observe: (B, M, 3) positions and velocities
+    (world frame) and (M,) types (1 static, 2 mobile obstacle: the token's type flag)."""
+
+    positions: FloatArray
+    velocities: FloatArray
+    types: NDArray[np.int64]
+
+
 def neighbor_tokens(positions: FloatArray, velocities: FloatArray, flying: NDArray[np.bool_],
-                    rotation: FloatArray, cfg: ObservationConfig, v_max: float
+                    rotation: FloatArray, cfg: ObservationConfig, v_max: float,
+                    others: Others | None = None
                     ) -> tuple[NDArray[np.float32], NDArray[np.int8]]:
-    """Tokens (B, N, K, TOKEN_DIM) and mask (B, N, K) of the flying UAVs seen by each
-    flying UAV, nearest first, in the observer's standard frame (`rotation`, (B, N, 3, 3))."""
+    """Tokens (B, N, K, token_dim) and mask (B, N, K) of what each flying UAV sees within the
+    sensing radius, nearest first, in the observer's standard frame (`rotation`,
+    (B, N, 3, 3)): the other flying UAVs and the `others` (obstacles), with type flags if
+    cfg.token_types."""
     b, n, _ = positions.shape
     tokens, full_mask = no_tokens(b, n, cfg)
-    observer, other = directed_pairs(n)
+    visible = flying
+    if others is not None and others.positions.shape[1]:
+        positions = np.concatenate([positions, others.positions], axis=1)
+        velocities = np.concatenate([velocities, others.velocities], axis=1)
+        visible = np.concatenate([flying, np.ones(others.positions.shape[:2], bool)], axis=1)
+    e = positions.shape[1]
+    c = e - 1                                      # candidates per observer
+    observer, other = directed_pairs(n, e)
     # scaled first, so that differences and distances come out in token units
     state = np.concatenate([positions * (1.0 / cfg.sensing_radius), velocities * (1.0 / v_max)],
-                           axis=-1).reshape(b * n, 6)
-    start = (np.arange(b) * n)[:, None]
-    pairs = b * n * (n - 1)
-    rel = np.empty((pairs + 1, 6))                  # (B * N(N-1) + 1, 6): j - i, then a zero row
+                           axis=-1).reshape(b * e, 6)
+    start = (np.arange(b) * e)[:, None]
+    pairs = b * n * c
+    rel = np.empty((pairs + 1, 6))                  # (B * N * c + 1, 6): j - i, then a zero row
     np.subtract(np.take(state, (start + other).reshape(-1), axis=0),
                 np.take(state, (start + observer).reshape(-1), axis=0), out=rel[:pairs])
     rel[pairs] = 0.0
-    dist2 = dot(rel[:pairs, :3], rel[:pairs, :3]).reshape(b, n, n - 1)     # / sensing_radius^2
-    seen = flying[:, :, None] & np.take(flying, other, axis=1).reshape(b, n, n - 1) & (dist2 < 1.0)
+    dist2 = dot(rel[:pairs, :3], rel[:pairs, :3]).reshape(b, n, c)         # / sensing_radius^2
+    seen = flying[:, :, None] & np.take(visible, other, axis=1).reshape(b, n, c) & (dist2 < 1.0)
     order = np.argsort(np.where(seen, dist2, np.inf), axis=-1, kind="stable")
     order = order[..., :cfg.max_neighbors]
-    m = order.shape[-1]                                                      # min(N-1, K)
-    pick = (order + (np.arange(b * n) * (n - 1)).reshape(b, n, 1)).reshape(-1)
+    m = order.shape[-1]                                                      # min(c, K)
+    pick = (order + (np.arange(b * n) * c).reshape(b, n, 1)).reshape(-1)
     mask = seen.reshape(-1)[pick]
     picked = np.take(rel, np.where(mask, pick, pairs), axis=0)   # padding reads the zero row
     turned = np.matmul(picked.reshape(b, n, 2 * m, 3),
@@ -191,4 +228,11 @@ def neighbor_tokens(positions: FloatArray, velocities: FloatArray, flying: NDArr
     tokens[:, :, :m, _MOTION] = turned.reshape(b, n, m, 6)
     tokens[:, :, :m, _DISTANCE] = np.sqrt(dot(picked[:, :3], picked[:, :3])).reshape(b, n, m)
     full_mask[:, :, :m] = mask.reshape(b, n, m)
+    if cfg.token_types:
+        kind = np.zeros(e, dtype=np.int64)         # 0 UAV, then the obstacles' types
+        if e > n:
+            kind[n:] = others.types
+        picked_kind = kind[other.reshape(n, c)][np.arange(n)[None, :, None], order]
+        flags = np.eye(3, dtype=np.float32)[picked_kind] * full_mask[:, :, :m, None]
+        tokens[:, :, :m, _TYPE] = flags
     return tokens, full_mask

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import mjcorridor as mjc
-from mjcorridor.batch import ARRIVED, BREACHED, FLYING, TIMEOUT
+from mjcorridor.batch import ARRIVED, BREACHED, FLYING, STATUS_NAMES, TIMEOUT
 from mjcorridor.observations import own_state, shape_features
 from mjcorridor.physics import parking_spots
 from mjcorridor.routes import measure
@@ -160,7 +160,7 @@ BAD = {
     "velocities inf": ("velocities", _inf, "velocities must be finite: uav_0 in world 0"),
     "positions shape": ("positions", lambda a: a[:, :, :2], r"positions must have shape"),
     "velocities shape": ("velocities", lambda a: a[0], r"velocities must have shape"),
-    "status high": ("status", _set(5), "status must hold status codes .*uav_1 in world 1"),
+    "status high": ("status", _set(len(STATUS_NAMES)), "status must hold status codes .*uav_1 in world 1"),
     "status negative": ("status", _set(-1), "status must hold status codes"),
     "status float": ("status", lambda a: a.astype(float), "status must hold integers"),
     "status shape": ("status", lambda a: a[:, :2], r"status must have shape"),
