@@ -1,11 +1,21 @@
 """mjcorridor: multi-UAV coordination in 3D air corridors (kinematic and MuJoCo physics)."""
 
-from .batch import ARRIVED, BREACHED, COLLIDED, FLYING, STATUS_NAMES, TIMEOUT, CorridorBatch
+from .batch import (
+    ARRIVED,
+    BREACHED,
+    COLLIDED,
+    FLYING,
+    OBSTACLE,
+    STATUS_NAMES,
+    TIMEOUT,
+    CorridorBatch,
+)
 from .config import (
     CorridorSampling,
     EnvConfig,
     Limits,
     ObservationConfig,
+    ObstacleConfig,
     PhysicsConfig,
     Rewards,
     SpawnConfig,
@@ -15,10 +25,12 @@ from .evaluate import EvalResult, evaluate
 from .geometry import Cylinder, PartialTorus
 from .policies import Policy, ScriptedPolicy, load_policy
 from .routes import Route, make_route
+from .scenarios import SCENARIOS, Scenario, scenario
 
 __all__ = [
-    "ARRIVED", "BREACHED", "COLLIDED", "FLYING", "STATUS_NAMES", "TIMEOUT", "CorridorBatch",
-    "CorridorParallelEnv", "CorridorSampling", "Cylinder", "EnvConfig", "EvalResult", "Limits",
-    "ObservationConfig", "PartialTorus", "PhysicsConfig", "Policy", "Rewards", "Route",
-    "ScriptedPolicy", "SpawnConfig", "evaluate", "load_policy", "make_route", "parallel_env",
+    "ARRIVED", "BREACHED", "COLLIDED", "FLYING", "OBSTACLE", "SCENARIOS", "STATUS_NAMES",
+    "TIMEOUT", "CorridorBatch", "CorridorParallelEnv", "CorridorSampling", "Cylinder",
+    "EnvConfig", "EvalResult", "Limits", "ObservationConfig", "ObstacleConfig", "PartialTorus",
+    "PhysicsConfig", "Policy", "Rewards", "Route", "Scenario", "ScriptedPolicy", "SpawnConfig",
+    "evaluate", "load_policy", "make_route", "parallel_env", "scenario",
 ]

@@ -21,7 +21,7 @@ from .observations import (
     own_state,
     shape_features,
 )
-from .obstacles import ObstacleState, advance, obstacle_hits
+from .obstacles import OBSTACLE_ARRAYS, ObstacleState, advance, obstacle_hits, place
 from .obstacles import draw as draw_obstacles
 from .rewards import TERMS, reward_terms
 from .routes import Local, Measure, PackedRoutes, Route, measure, parse_spec
@@ -250,13 +250,16 @@ class CorridorBatch:
     def set_state(self, positions: np.ndarray | None = None,
                   velocities: np.ndarray | None = None,
                   corridor_index: np.ndarray | None = None, status: np.ndarray | None = None,
-                  worlds: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                  worlds: np.ndarray | None = None,
+                  obstacle_positions: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """Overwrite the UAV state of some or all worlds; returns the new observation.
 
         worlds: distinct indices of the worlds to set (default: all B); each given array then
         has W = len(worlds) rows, in that order. positions, velocities: (W, N, 3) world frame,
         finite. corridor_index: (W, N) integers in [0, K) (K corridors per route). status:
-        (W, N) integers, codes of STATUS_NAMES (FLYING .. TIMEOUT). An argument left None
+        (W, N) integers, codes of STATUS_NAMES. obstacle_positions: (W, M, 3) world frame,
+        finite, for a batch with obstacles (a static obstacle's new home point; a mobile one
+        heads from there to its waypoint). An argument left None
         keeps its current values. Everything is validated before anything is written: a bad
         argument raises a one-line ValueError naming it, and the batch is left unchanged.
 
@@ -281,20 +284,27 @@ class CorridorBatch:
                                  f"got {np.asarray(worlds).tolist()!r}")
         w = len(rows)
         new: dict[str, np.ndarray] = {}
-        for name, value in (("positions", positions), ("velocities", velocities)):
+        m = 0 if self._obstacles is None else self._obstacles.num_obstacles
+        if obstacle_positions is not None and not m:
+            raise ValueError("obstacle_positions given, but the batch has no obstacles "
+                             "(EnvConfig.obstacles)")
+        for name, value, shape in (("positions", positions, (w, n, 3)),
+                                   ("velocities", velocities, (w, n, 3)),
+                                   ("obstacle_positions", obstacle_positions, (w, m, 3))):
             if value is None:
                 continue
             try:
                 array = np.array(value, dtype=np.float64)
             except (TypeError, ValueError):
-                raise ValueError(f"{name} must be a numeric array of shape {(w, n, 3)}") from None
-            if array.shape != (w, n, 3):
-                raise ValueError(f"{name} must have shape {(w, n, 3)}, got {array.shape}")
+                raise ValueError(f"{name} must be a numeric array of shape {shape}") from None
+            if array.shape != shape:
+                raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
             finite = np.isfinite(array).all(axis=-1)
             if not finite.all():
                 r, i = map(int, np.argwhere(~finite)[0])
-                raise ValueError(f"{name} must be finite: uav_{i} in world {int(rows[r])} has "
-                                 f"{array[r, i].tolist()}")
+                what = "obstacle" if name == "obstacle_positions" else "uav"
+                raise ValueError(f"{name} must be finite: {what}_{i} in world {int(rows[r])} "
+                                 f"has {array[r, i].tolist()}")
             new[name] = array
         for name, value, high, what in (
                 ("corridor_index", corridor_index, k, f"corridor indices in [0, {k})"),
@@ -321,6 +331,8 @@ class CorridorBatch:
             self._index[rows] = new["corridor_index"]
         if "status" in new:
             self._status[rows] = new["status"]
+        if "obstacle_positions" in new:
+            place(self._obstacles, rows, new["obstacle_positions"])
         self._backend.reset_worlds(rows, self._pos[rows], self._vel[rows])
         ended = np.zeros((b, n), dtype=bool)
         ended[rows] = self._status[rows] != FLYING
@@ -472,7 +484,9 @@ class CorridorBatch:
                 "routes": {k: v.copy() for k, v in self._packed.arrays().items()},
                 "pool": None if self._pool is None else self._pool.arrays(),
                 "pool_next": self._pool_next, "difficulty": self._difficulty,
-                "rng": self.rng.bit_generator.state}
+                "rng": self.rng.bit_generator.state,
+                "obstacles": None if self._obstacles is None else {
+                    name: getattr(self._obstacles, name).copy() for name in OBSTACLE_ARRAYS}}
 
     def load_state_dict(self, state: dict) -> None:
         """Continue the episodes saved by ``state_dict`` (same mode, sizes and route length:
@@ -496,10 +510,20 @@ class CorridorBatch:
             if arrays[attr].shape != getattr(self, attr).shape:
                 raise ValueError(f"saved batch {name} has shape {arrays[attr].shape}, "
                                  f"expected {getattr(self, attr).shape}")
+        saved = state.get("obstacles")
+        if (saved is None) != (self._obstacles is None):
+            raise ValueError("saved batch and this batch differ in having obstacles")
+        for name in OBSTACLE_ARRAYS if saved is not None else ():
+            if np.shape(saved[name]) != getattr(self._obstacles, name).shape:
+                raise ValueError(f"saved obstacle array {name!r} has shape "
+                                 f"{np.shape(saved[name])}, expected "
+                                 f"{getattr(self._obstacles, name).shape}")
         self._packed, self._pool, self._pool_next = packed, pool, int(state["pool_next"])
         self._difficulty, self.rng = float(state["difficulty"]), rng
         for attr, value in arrays.items():
             setattr(self, attr, value)
+        for name in OBSTACLE_ARRAYS if saved is not None else ():
+            getattr(self._obstacles, name)[...] = saved[name]
         self._routes = [self._fixed_route] * self.num_worlds
         self._rebuild()
         self._obs = self._observation()

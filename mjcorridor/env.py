@@ -10,7 +10,7 @@ from pettingzoo import ParallelEnv
 
 from .batch import STATUS_NAMES, CorridorBatch
 from .config import EnvConfig
-from .observations import SELF_DIM, TOKEN_DIM
+from .observations import SELF_DIM, token_dim
 from .routes import Route
 
 RENDER_MODES = ("rgb_array",)
@@ -23,7 +23,8 @@ def agent_name(i: int) -> str:
 class CorridorParallelEnv(ParallelEnv):
     """N UAVs flying one route; agents ``uav_0 .. uav_{N-1}`` leave ``agents`` when they end.
 
-    Observation per agent: Dict(self (20,), neighbors (K, 7), mask (K,) int8 1 = real token).
+    Observation per agent: Dict(self (20,), neighbors (K, 7, or 10 with token type flags),
+    mask (K,) int8 1 = real token). ``scenario=`` names a preset (mjcorridor.scenarios).
     Action per agent: Box [0, 1]^3 -> (rho, theta, phi) as docs/design.md section 4.
     ``env.batch`` is the underlying CorridorBatch (B = 1) with its read-only state.
     """
@@ -31,16 +32,17 @@ class CorridorParallelEnv(ParallelEnv):
     metadata = {"name": "mjcorridor_v0", "render_modes": list(RENDER_MODES), "render_fps": 10,
                 "is_parallelizable": True}
 
-    def __init__(self, route: str | int | Route = "cttc", num_uavs: int = 5,
+    def __init__(self, route: str | int | Route | None = None, num_uavs: int = 5,
                  mode: str = "kinematic", render_mode: str | None = None, seed: int | None = None,
-                 config: EnvConfig | None = None, test: bool = False, difficulty: float = 1.0,
-                 scene: str | Path | None = None, render_size: tuple[int, int] = (640, 480),
-                 camera: str = "overview"):
+                 config: EnvConfig | None = None, test: bool | None = None,
+                 difficulty: float = 1.0, scene: str | Path | None = None,
+                 render_size: tuple[int, int] = (640, 480), camera: str = "overview",
+                 scenario: str | None = None):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, "
                              f"got {render_mode!r}")
         self.batch = CorridorBatch(1, num_uavs, route, mode, seed, config, test, difficulty,
-                                   auto_reset=False, scene=scene)
+                                   auto_reset=False, scene=scene, scenario=scenario)
         self.render_mode = render_mode
         self.render_size, self.camera = render_size, camera
         self._renderer = None
@@ -50,7 +52,8 @@ class CorridorParallelEnv(ParallelEnv):
         k = self.batch.config.observation.max_neighbors
         obs_space = spaces.Dict({
             "self": spaces.Box(-np.inf, np.inf, (SELF_DIM,), np.float32),
-            "neighbors": spaces.Box(-np.inf, np.inf, (k, TOKEN_DIM), np.float32),
+            "neighbors": spaces.Box(-np.inf, np.inf,
+                                    (k, token_dim(self.batch.config.observation)), np.float32),
             "mask": spaces.MultiBinary(k),
         })
         act_space = spaces.Box(0.0, 1.0, (3,), np.float32)

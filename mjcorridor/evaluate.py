@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from tqdm.auto import tqdm
 
-from .batch import ARRIVED, BREACHED, COLLIDED, FLYING, TIMEOUT, CorridorBatch
+from .batch import ARRIVED, BREACHED, COLLIDED, FLYING, OBSTACLE, TIMEOUT, CorridorBatch, resolve
 from .config import EnvConfig
 from .policies import Policy, env_config_for
 from .routes import Route
@@ -31,6 +31,7 @@ class EvalResult:
     breach_rate: float
     timeout_rate: float
     mean_travel_time: float
+    obstacle_rate: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -53,22 +54,29 @@ def run_episodes(policy: Policy, batch: CorridorBatch,
     return batch.status.copy(), batch.flight_steps.copy()
 
 
-def evaluate(policy: Policy, route: str | int | Route = "cttc", num_uavs: int = 5,
-             episodes: int = 2000, mode: str = "kinematic", seed: int = 0, test: bool = True,
-             config: EnvConfig | None = None, num_worlds: int = 250, scene=None,
-             progress: bool = False) -> EvalResult:
+def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: int = 5,
+             episodes: int = 2000, mode: str = "kinematic", seed: int = 0,
+             test: bool | None = None, config: EnvConfig | None = None, num_worlds: int = 250,
+             scene=None, progress: bool = False, scenario: str | None = None) -> EvalResult:
     """Evaluate `policy` (a Policy: anything with ``act(obs, deterministic)``) over `episodes`
     episodes.
 
+    route: default the paper's cttc; test: default True (test-mode routes).
     config: the env; by default the one a trained policy was trained with
     (see policies.env_config_for), else the defaults.
+    scenario: a named scenario (mjcorridor.scenarios) instead of route, config and test;
+    a trained policy must fit its observation layout.
 
     Episodes run in chunks of `num_worlds` worlds; chunk c is seeded from
     SeedSequence(seed) so results do not depend on the machine.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if scenario is not None:
+        route, config, test = resolve(route, config, test, scene, scenario)
     config = env_config_for(policy, config)
+    route = "cttc" if route is None and scene is None else route
+    test = True if test is None else test
     chunks = [min(num_worlds, episodes - start) for start in range(0, episodes, num_worlds)]
     seeds = np.random.SeedSequence(seed).generate_state(len(chunks))
     statuses, flights = [], []
@@ -85,8 +93,8 @@ def evaluate(policy: Policy, route: str | int | Route = "cttc", num_uavs: int = 
     flight = np.concatenate(flights)
     total = status.size
     arrived = status == ARRIVED
-    label = str(scene) if scene is not None else (
-        route.spec if isinstance(route, Route) else str(route))
+    label = scenario or (str(scene) if scene is not None else (
+        route.spec if isinstance(route, Route) else str(route)))
     return EvalResult(
         route=label, num_uavs=num_uavs,
         episodes=episodes, mode=mode,
@@ -94,4 +102,5 @@ def evaluate(policy: Policy, route: str | int | Route = "cttc", num_uavs: int = 
         collision_rate=float((status == COLLIDED).sum() / total),
         breach_rate=float((status == BREACHED).sum() / total),
         timeout_rate=float((status == TIMEOUT).sum() / total),
-        mean_travel_time=float(flight[arrived].mean()) if arrived.any() else float("nan"))
+        mean_travel_time=float(flight[arrived].mean()) if arrived.any() else float("nan"),
+        obstacle_rate=float((status == OBSTACLE).sum() / total))

@@ -43,6 +43,11 @@ BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
 
+OBSTACLE_ARRAYS = ("positions", "velocities", "home", "waypoint", "speed", "corridor", "box_low",
+                   "box_high")
+"""The per-world arrays of ObstacleState (what a saved batch state holds)."""
+
+
 @dataclass
 class ObstacleState:
     """Obstacles of B worlds, M = config.static + config.mobile each. Arrays:
@@ -231,6 +236,17 @@ def draw(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
         _draw_static(state, worlds, packed, rng)
     if state.config.mobile:
         _draw_mobile(state, worlds, packed, rng)
+
+
+def place(state: ObstacleState, worlds: IntArray, positions: FloatArray) -> None:
+    """Move the obstacles of `worlds` to `positions` (W, M, 3): static ones get it as their
+    home point, mobile ones head from it to their current waypoint at their speed."""
+    state.positions[worlds] = positions
+    static = state.kinds == STATIC
+    state.home[worlds[:, None], np.flatnonzero(static)] = positions[:, static]
+    state.velocities[worlds] = np.where(
+        static[None, :, None], 0.0,
+        _heading(positions, state.waypoint[worlds], state.speed[worlds]))
 
 
 def advance(state: ObstacleState, rng: np.random.Generator, dt: float, substeps: int = 1
