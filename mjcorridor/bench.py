@@ -7,7 +7,8 @@ Prints UAV-steps per second (B * N per env step) with random actions, median of 
 Worlds auto-reset, so resets are included.
 
 Kinematic mode (default 200 steps, 5 repeats), B in {1, 64, 256} worlds and N in {5, 10}
-UAVs, single-threaded, timed in CPU seconds of the measuring process (it is
+UAVs on random 4-corridor routes, then with HTransRL's 4 static + 3 mobile obstacles
+(B = 256, N = 5) and the htransrl-l21 scenario (B = 64, N = 12 and 36), single-threaded, timed in CPU seconds of the measuring process (it is
 single-threaded, so that is its wall time on an idle core, without the noise of other jobs
 on a shared machine). Each (B, N) runs in a fresh process: the C allocator's state left by
 earlier runs (how much freed memory it keeps) changes the speed by up to 20%, and a fresh
@@ -32,6 +33,7 @@ import numpy as np
 from . import cli
 from .batch import CorridorBatch
 from .config import EnvConfig, PhysicsConfig
+from .scenarios import HTRANSRL
 
 PRESETS = {"default": PhysicsConfig, "ideal": PhysicsConfig.ideal,
            "realistic": PhysicsConfig.realistic}
@@ -42,11 +44,16 @@ DEFAULTS = {"kinematic": (200, 5), "physics": (50, 3)}
 
 def throughput(num_worlds: int, num_uavs: int, steps: int, repeats: int, mode: str = "kinematic",
                route: str | int = 4, seed: int = 0, config: EnvConfig | None = None,
-               clock=time.perf_counter) -> float:
+               clock=time.perf_counter, scenario: str | None = None) -> float:
     """Median UAV-steps/s (B * N per env step) of `steps` random-action steps over
-    `repeats` timed runs, timed with `clock` (wall time by default)."""
-    batch = CorridorBatch(num_worlds, num_uavs, route, mode, seed=seed, config=config,
-                          auto_reset=True)
+    `repeats` timed runs, timed with `clock` (wall time by default). scenario: a named
+    scenario instead of route and config."""
+    if scenario is not None:
+        batch = CorridorBatch(num_worlds, num_uavs, mode=mode, seed=seed, auto_reset=True,
+                              scenario=scenario)
+    else:
+        batch = CorridorBatch(num_worlds, num_uavs, route, mode, seed=seed, config=config,
+                              auto_reset=True)
     batch.reset()
     rng = np.random.default_rng(seed)
     actions = rng.random((repeats, steps, num_worlds, num_uavs, 3))
@@ -63,18 +70,26 @@ def throughput(num_worlds: int, num_uavs: int, steps: int, repeats: int, mode: s
     return float(np.median(rates))
 
 
+KINEMATIC_ROWS = (
+    [("4 corridors", b, n, {}) for b in (1, 64, 256) for n in (5, 10)]
+    + [("4 corridors, 4+3 obstacles", 256, 5, {"config": HTRANSRL}),
+       ("htransrl-l21", 64, 12, {"scenario": "htransrl-l21"}),
+       ("htransrl-l21", 64, 36, {"scenario": "htransrl-l21"})])
+"""(label, B, N, throughput options) of the kinematic table's rows: random 4-corridor routes
+without obstacles, the same with HTransRL's obstacles, and the HTransRL level-21 scenario."""
+
+
 def bench_kinematic(steps: int, repeats: int) -> None:
     """Print the kinematic table: CPU time, each row in a fresh process."""
     print(f"kinematic mode, random actions, {steps} steps x {repeats} repeats, "
           f"{os.cpu_count()} cpus visible, 1 thread used, CPU time, a fresh process per row")
-    print(f"{'B':>5} {'N':>4} {'UAV-steps/s':>14}")
+    print(f"{'setting':<27} {'B':>5} {'N':>4} {'UAV-steps/s':>14}")
     spawn = multiprocessing.get_context("spawn")
-    for b in (1, 64, 256):
-        for n in (5, 10):
-            with ProcessPoolExecutor(1, mp_context=spawn) as fresh:
-                rate = fresh.submit(throughput, b, n, steps, repeats,
-                                    clock=time.process_time).result()
-            print(f"{b:>5} {n:>4} {rate:>14,.0f}", flush=True)
+    for label, b, n, options in KINEMATIC_ROWS:
+        with ProcessPoolExecutor(1, mp_context=spawn) as fresh:
+            rate = fresh.submit(throughput, b, n, steps, repeats, clock=time.process_time,
+                                **options).result()
+        print(f"{label:<27} {b:>5} {n:>4} {rate:>14,.0f}", flush=True)
 
 
 def bench_physics(steps: int, repeats: int, preset: str) -> None:
