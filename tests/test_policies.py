@@ -96,3 +96,69 @@ def test_policies_satisfy_the_policy_protocol():
     assert isinstance(mjc.ScriptedPolicy(), mjc.Policy)
     assert isinstance(Random(0), mjc.Policy)
     assert not isinstance(object(), mjc.Policy)
+
+
+# ---------------------------------------------------------------- obstacle avoidance
+
+from dataclasses import replace  # noqa: E402
+
+from mjcorridor.observations import TOKEN_DIM  # noqa: E402
+
+
+class Untyped:
+    """ScriptedPolicy fed the tokens without their type flags: it cannot tell obstacles."""
+
+    def __init__(self, config=None):
+        self.policy = mjc.ScriptedPolicy(config)
+
+    def act(self, obs, deterministic=True):
+        return self.policy.act({**obs, "neighbors": obs["neighbors"][..., :TOKEN_DIM]})
+
+
+def test_scripted_policy_without_token_types_is_unchanged():
+    # the paper's layout: the numbers of the shipped results (before obstacle avoidance)
+    result = mjc.evaluate(mjc.ScriptedPolicy(), route="cttc", num_uavs=10, episodes=40,
+                          seed=0)
+    assert result.arrival_rate == 0.995
+    assert result.mean_travel_time == pytest.approx(53.85427135678392, abs=1e-12)
+
+
+def test_without_obstacle_tokens_the_type_flags_change_nothing():
+    cfg = mjc.EnvConfig(observation=mjc.ObservationConfig(token_types=True))
+    batch = mjc.CorridorBatch(4, 8, "cttc", config=cfg, test=True)
+    obs, _ = batch.reset(2)
+    for _ in range(30):
+        typed = mjc.ScriptedPolicy(cfg).act(obs)
+        np.testing.assert_array_equal(typed, Untyped(cfg).act(obs))
+        obs, *_ = batch.step(typed)
+
+
+def one_uav_facing_a_static_obstacle(policy_class):
+    """One UAV at the entry disc centre of a test cylinder, a static point 8 ahead on its
+    path; returns the UAV's final status."""
+    cfg = replace(mjc.EnvConfig(), obstacles=mjc.ObstacleConfig(static=1))
+    batch = mjc.CorridorBatch(1, 1, "c", config=cfg, test=True)
+    batch.reset(0)
+    packed = batch.packed_routes
+    axis = packed.exit_center[0, 0] - packed.entry_center[0, 0]
+    ahead = batch.positions[0, 0] + 8.0 * axis / np.linalg.norm(axis)
+    obs = batch.set_state(obstacle_positions=ahead[None, None])
+    policy = policy_class(cfg)
+    while batch.status[0, 0] == mjc.FLYING:
+        obs, *_ = batch.step(policy.act(obs))
+    return batch.status[0, 0]
+
+
+def test_scripted_policy_steers_round_a_static_obstacle_it_sees():
+    assert one_uav_facing_a_static_obstacle(Untyped) == mjc.OBSTACLE
+    assert one_uav_facing_a_static_obstacle(mjc.ScriptedPolicy) == mjc.ARRIVED
+
+
+def test_scripted_policy_loses_fewer_uavs_to_obstacles_with_type_flags():
+    config = mjc.scenario("htransrl-l20").config
+    kw = dict(scenario="htransrl-l20", num_uavs=6, episodes=30, seed=4)
+    typed = mjc.evaluate(mjc.ScriptedPolicy(config), **kw)
+    blind = mjc.evaluate(Untyped(config), **kw)
+    assert blind.obstacle_rate > 0.05
+    assert typed.obstacle_rate < 0.3 * blind.obstacle_rate
+    assert typed.arrival_rate > blind.arrival_rate
