@@ -1,10 +1,17 @@
 """The paper's evaluation protocol (section IV.B, docs/design.md section 8) as tables and plots.
 
     python -m eval.arrival --figures 4 5 6 --episodes 2000 --out results
+    python -m eval.arrival --figures htransrl --out results
 
 Fig. 4: each TransRL-n on random test routes of n corridors, N = 2..10 UAVs.
 Fig. 5: N = 5 on random test routes of 1..4 corridors, every model.
 Fig. 6: the route cttc, N = 2..10, every model, with the reference implementation's numbers.
+htransrl: HTransRL's obstacle protocol, levels 20 (scenario htransrl-l20, cttcttc) and 21
+(htransrl-l21, cttcttcttc) x N = 6, 9, 12, 18, 24, 36, 300 episodes per cell by default;
+per-UAV arrival, obstacle-hit, collision and breach rates and mean travel time, with the
+published HTransRL-T, HD-F and DS-F rows (eval/htransrl_reference.csv). Only models whose
+observation layout fits the scenario run (the scripted baseline; a trained policy such as
+assets/policies/transrl-obstacles.pt if present); the others are skipped with a note.
 The scripted baseline is a row everywhere. Per-UAV arrival rate, deterministic policies.
 
 Each cell (figure, model, route, N) is written on its own as JSON under OUT/cells/ (temp
@@ -20,33 +27,43 @@ from __future__ import annotations
 import json
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from tqdm.auto import tqdm
 
-from eval.tables import write_figures
+from eval.tables import HTRANSRL, HTRANSRL_LEVELS, write_figures
 from mjcorridor import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICY_DIR = ROOT / "assets" / "policies"
 UAV_COUNTS = tuple(range(2, 11))
 CORRIDOR_COUNTS = (1, 2, 3, 4)
+FIGURES = ("4", "5", "6", HTRANSRL)
+EPISODES = {HTRANSRL: 300}
+"""Default episodes per cell of a figure (others: DEFAULT_EPISODES)."""
+DEFAULT_EPISODES = 2000
+HTRANSRL_UAV_COUNTS = (6, 9, 12, 18, 24, 36)
+OBSTACLE_MODEL = "TransRL-obstacles"
+"""Label of assets/policies/transrl-obstacles.pt, a policy trained with obstacles (htransrl
+figure only: it was trained in another observation layout than the paper's figures)."""
 
 
 @dataclass(frozen=True)
 class Cell:
-    figure: int
+    figure: int | str   # 4, 5, 6 or "htransrl"
     model: str
     route: str          # letters, or a corridor count for random routes
     num_uavs: int
     episodes: int
     seed: int
+    scenario: str = ""  # a named scenario (htransrl figure), which sets route, config, test
 
     @property
     def key(self) -> str:
-        return (f"fig{self.figure}_{self.model}_{self.route}_n{self.num_uavs}"
-                f"_e{self.episodes}_s{self.seed}")
+        name = f"fig{self.figure}" if self.figure != HTRANSRL else HTRANSRL
+        where = self.scenario or self.route
+        return f"{name}_{self.model}_{where}_n{self.num_uavs}_e{self.episodes}_s{self.seed}"
 
 
 def available_models(policy_dir: Path, wanted: list[str] | None) -> dict[str, str]:
@@ -56,6 +73,8 @@ def available_models(policy_dir: Path, wanted: list[str] | None) -> dict[str, st
         path = policy_dir / f"transrl-{n}.pt"
         if path.exists():
             models[f"TransRL-{n}"] = str(path)
+    if (policy_dir / "transrl-obstacles.pt").exists():
+        models[OBSTACLE_MODEL] = str(policy_dir / "transrl-obstacles.pt")
     if wanted:
         unknown = [m for m in wanted if m not in models]
         if unknown:
@@ -64,18 +83,62 @@ def available_models(policy_dir: Path, wanted: list[str] | None) -> dict[str, st
     return models
 
 
-def plan(figures: list[int], models: dict[str, str], episodes: int, seed: int) -> list[Cell]:
+def fitting_models(models: dict[str, str], scenarios: list[str]) -> tuple[dict[str, str],
+                                                                         list[str]]:
+    """The models whose observation layout fits every scenario in `scenarios` (the scripted
+    baseline always does), and a note for each one skipped, saying why."""
+    import mjcorridor as mjc
+    from mjcorridor.policies import env_config_for
+    from mjcorridor.scenarios import scenario
+
+    fit, notes = {}, []
+    for label, source in models.items():
+        if source == "scripted":
+            fit[label] = source
+            continue
+        policy = mjc.load_policy(source)
+        try:
+            for name in scenarios:
+                env_config_for(policy, scenario(name).config)
+        except ValueError as err:
+            notes.append(f"{label}: skipped for the {HTRANSRL} figure, its observation layout "
+                         f"does not fit {name} ({err})")
+            continue
+        fit[label] = source
+    return fit, notes
+
+
+def plan(figures: list, models: dict[str, str], episodes: int | None, seed: int
+         ) -> list[Cell]:
+    """The cells of `figures` (4, 5, 6, "htransrl") for `models`, `episodes` per cell (None:
+    each figure's default, EPISODES). The htransrl figure takes the models as given (filter
+    them with fitting_models first); figures 4-6 take the paper's TransRL-1..4 and the
+    scripted baseline."""
     cells = []
     for model in models:
+        if HTRANSRL in figures:
+            count = episodes or EPISODES[HTRANSRL]
+            for name in HTRANSRL_LEVELS.values():
+                route = str(scenario_route(name))
+                cells += [Cell(HTRANSRL, model, route, u, count, seed, name)
+                          for u in HTRANSRL_UAV_COUNTS]
+        if model == OBSTACLE_MODEL:
+            continue
+        episodes_paper = episodes or DEFAULT_EPISODES
         trained_on = int(model.split("-")[1]) if model.startswith("TransRL-") else None
         if 4 in figures:
             for n in ([trained_on] if trained_on else CORRIDOR_COUNTS):
-                cells += [Cell(4, model, str(n), u, episodes, seed) for u in UAV_COUNTS]
+                cells += [Cell(4, model, str(n), u, episodes_paper, seed) for u in UAV_COUNTS]
         if 5 in figures:
-            cells += [Cell(5, model, str(n), 5, episodes, seed) for n in CORRIDOR_COUNTS]
+            cells += [Cell(5, model, str(n), 5, episodes_paper, seed) for n in CORRIDOR_COUNTS]
         if 6 in figures:
-            cells += [Cell(6, model, "cttc", u, episodes, seed) for u in UAV_COUNTS]
+            cells += [Cell(6, model, "cttc", u, episodes_paper, seed) for u in UAV_COUNTS]
     return cells
+
+
+def scenario_route(name: str) -> str | int:
+    from mjcorridor.scenarios import scenario
+    return scenario(name).route
 
 
 _POLICIES: dict[str, object] = {}
@@ -88,12 +151,18 @@ def run_cell(cell: Cell, source: str) -> dict:
     import mjcorridor as mjc
 
     torch.set_num_threads(1)
-    if source not in _POLICIES:
-        _POLICIES[source] = (mjc.ScriptedPolicy() if source == "scripted"
-                             else mjc.load_policy(source))
-    route = int(cell.route) if cell.route.isdigit() else cell.route
-    result = mjc.evaluate(_POLICIES[source], route=route, num_uavs=cell.num_uavs,
-                          episodes=cell.episodes, seed=cell.seed, test=True)
+    key = (source, cell.scenario)
+    if key not in _POLICIES:
+        config = mjc.scenario(cell.scenario).config if cell.scenario else None
+        _POLICIES[key] = (mjc.ScriptedPolicy(config) if source == "scripted"
+                          else mjc.load_policy(source))
+    if cell.scenario:
+        result = mjc.evaluate(_POLICIES[key], scenario=cell.scenario, num_uavs=cell.num_uavs,
+                              episodes=cell.episodes, seed=cell.seed)
+    else:
+        route = int(cell.route) if cell.route.isdigit() else cell.route
+        result = mjc.evaluate(_POLICIES[key], route=route, num_uavs=cell.num_uavs,
+                              episodes=cell.episodes, seed=cell.seed, test=True)
     return {**asdict(cell), **{k: v for k, v in result.as_dict().items() if k.endswith(
         ("rate", "time"))}}
 
@@ -139,13 +208,16 @@ def run_ray(todo: list[Cell], models: dict[str, str], out: Path, workers: int,
 
 def main(argv: list[str] | None = None) -> Path:
     parser = cli.ArgumentParser(prog="python -m eval.arrival", description=__doc__)
-    parser.add_argument("--figures", type=int, nargs="+", choices=(4, 5, 6), default=[4, 5, 6],
-                        help="which of the paper's figures to compute")
-    parser.add_argument("--episodes", type=cli.positive_int, default=2000,
-                        help="episodes per cell")
+    parser.add_argument("--figures", nargs="+", choices=FIGURES, default=["4", "5", "6"],
+                        help="which figures to compute: the paper's 4, 5, 6, or htransrl "
+                             "(HTransRL's obstacle protocol)")
+    parser.add_argument("--episodes", type=cli.positive_int, default=None,
+                        help=f"episodes per cell (default {DEFAULT_EPISODES}, htransrl "
+                             f"{EPISODES[HTRANSRL]})")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed of every cell")
     parser.add_argument("--models", nargs="+", default=None,
-                        help="subset of models (scripted, TransRL-1..4); default: all found")
+                        help="subset of models (scripted, TransRL-1..4, TransRL-obstacles); "
+                             "default: all found")
     parser.add_argument("--policies", type=Path, default=POLICY_DIR,
                         help="folder holding transrl-{1,2,3,4}.pt")
     parser.add_argument("--workers", type=cli.positive_int, default=os.cpu_count() or 1,
@@ -161,8 +233,14 @@ def main(argv: list[str] | None = None) -> Path:
         parser.error(f"--policies {args.policies} is not a folder")
     if args.ray is not None:
         from eval import ray_backend  # noqa: F401  (no Ray: one error line, before any work)
+    figures = [int(f) if f.isdigit() else f for f in args.figures]
     models = available_models(args.policies, args.models)
-    cells = plan(args.figures, models, args.episodes, args.seed)
+    cells = plan([f for f in figures if f != HTRANSRL], models, args.episodes, args.seed)
+    if HTRANSRL in figures:
+        fit, notes = fitting_models(models, list(HTRANSRL_LEVELS.values()))
+        for note in notes:
+            print(note)
+        cells += plan([HTRANSRL], fit, args.episodes, args.seed)
     done = {row_key(r) for r in load_cells(args.out)} if (args.out / "cells").exists() else set()
     todo = [c for c in cells if c.key not in done]
     where = {None: f"{args.workers} workers", "local": f"a local Ray cluster of {args.workers} "
@@ -174,7 +252,7 @@ def main(argv: list[str] | None = None) -> Path:
         run_local(todo, models, args.out, args.workers)
     elif todo:
         error = run_ray(todo, models, args.out, args.workers, args.ray)
-    write_figures(load_cells(args.out), args.figures, args.out)
+    write_figures(load_cells(args.out), figures, args.out)
     print(f"tables and plots in {args.out}/")
     if error:
         raise SystemExit(error)
@@ -182,7 +260,8 @@ def main(argv: list[str] | None = None) -> Path:
 
 
 def row_key(row: dict) -> str:
-    return Cell(**{k: row[k] for k in Cell.__dataclass_fields__}).key
+    """The key of a cell's row (rows written before a field existed take its default)."""
+    return Cell(**{f.name: row[f.name] for f in fields(Cell) if f.name in row}).key
 
 
 if __name__ == "__main__":

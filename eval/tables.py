@@ -25,6 +25,19 @@ TITLES = {4: "Fig. 4: TransRL-n on n-corridor test routes",
           5: "Fig. 5: N = 5 UAVs, 1..4 corridors",
           6: "Fig. 6: route cttc"}
 
+HTRANSRL = "htransrl"
+HTRANSRL_LEVELS = {20: "htransrl-l20", 21: "htransrl-l21"}
+"""HTransRL test level -> scenario name (mjcorridor.scenarios)."""
+HTRANSRL_REFERENCE = Path(__file__).with_name("htransrl_reference.csv")
+"""HTransRL's published per-UAV rates (source in the file's header comment)."""
+HTRANSRL_REFERENCE_MODELS = ("HTransRL-T", "HD-F", "DS-F")
+"""The published models shown beside ours."""
+HTRANSRL_COLUMNS = ("model", "source", "level", "scenario", "route", "num_uavs", "episodes",
+                    "seed", "arrival_rate", "obstacle_rate", "collision_rate", "breach_rate",
+                    "timeout_rate", "mean_travel_time")
+HTRANSRL_TITLE = ("HTransRL protocol: levels 20 (cttcttc) and 21 (cttcttcttc), 4 static + 3 "
+                  "mobile obstacles, test mode")
+
 
 def series(rows: list[dict], figure: int) -> dict[str, dict[int, float]]:
     """{row label: {x: arrival rate}}; x is N (figs 4, 6) or the corridor count (fig 5)."""
@@ -84,10 +97,14 @@ def plot(table: dict[str, dict[int, float]], figure: int, path: Path) -> None:
     plt.close(fig)
 
 
-def write_figures(rows: list[dict], figures: list[int], out: Path) -> None:
-    """Write OUT/fig{k}.csv (every cell, long form), .md (pivot) and .png for each figure."""
+def write_figures(rows: list[dict], figures: list[int | str], out: Path) -> None:
+    """Write OUT/fig{k}.csv (every cell, long form), .md (pivot) and .png for each figure
+    (and OUT/htransrl.csv, .md, .png for "htransrl", see write_htransrl)."""
     out.mkdir(parents=True, exist_ok=True)
     for figure in figures:
+        if figure == HTRANSRL:
+            write_htransrl(rows, out)
+            continue
         mine = sorted((r for r in rows if r["figure"] == figure),
                       key=lambda r: (r["model"], str(r["route"]), int(r["num_uavs"])))
         with (out / f"fig{figure}.csv").open("w", newline="") as f:
@@ -98,3 +115,105 @@ def write_figures(rows: list[dict], figures: list[int], out: Path) -> None:
         (out / f"fig{figure}.md").write_text(f"{TITLES[figure]}, per-UAV arrival rate\n\n"
                                              + markdown(table, figure))
         plot(table, figure, out / f"fig{figure}.png")
+
+
+def htransrl_reference(path: Path = HTRANSRL_REFERENCE,
+                       models: tuple[str, ...] = HTRANSRL_REFERENCE_MODELS) -> list[dict]:
+    """The published rows of `models` in HTRANSRL_COLUMNS form (label "<model> (reference)";
+    the paper gives no timeout rate, its UAV-UAV collision rate is collision_rate)."""
+    lines = [line for line in path.read_text().splitlines() if not line.startswith("#")]
+    rows = []
+    for r in csv.DictReader(lines):
+        if r["model"] not in models:
+            continue
+        level = int(r["level"])
+        rows.append({"model": f"{r['model']} (reference)", "source": "HTransRL (published)",
+                     "level": level, "scenario": HTRANSRL_LEVELS[level], "route": r["route"],
+                     "num_uavs": int(r["num_uavs"]), "episodes": int(r["episodes"]),
+                     "seed": "", "arrival_rate": float(r["arrival_rate"]),
+                     "obstacle_rate": float(r["obstacle_rate"]),
+                     "collision_rate": float(r["uav_collision_rate"]),
+                     "breach_rate": float(r["breach_rate"]), "timeout_rate": "",
+                     "mean_travel_time": float(r["mean_travel_time"])})
+    order = {m: i for i, m in enumerate(models)}
+    return sorted(rows, key=lambda r: (order[r["model"].removesuffix(" (reference)")],
+                                       r["level"], r["num_uavs"]))
+
+
+def htransrl_rows(rows: list[dict]) -> list[dict]:
+    """Our cells of the htransrl figure in HTRANSRL_COLUMNS form, by model, level and N."""
+    level_of = {name: level for level, name in HTRANSRL_LEVELS.items()}
+    mine = [{**r, "source": "this repository", "level": level_of[r["scenario"]]}
+            for r in rows if r["figure"] == HTRANSRL]
+    return sorted(mine, key=lambda r: (r["model"], r["level"], int(r["num_uavs"])))
+
+
+def _rate(value: object, digits: int = 3) -> str:
+    return "" if value == "" or value is None else f"{float(value):.{digits}f}"
+
+
+def htransrl_markdown(table: list[dict]) -> str:
+    """The arrival pivot (model x N) of each level, then every cell's rates."""
+    lines = [f"{HTRANSRL_TITLE}, per-UAV rates, deterministic policies. Reference rows: "
+             "HTransRL's published numbers (Yu, Li, Ansari, Sun, IEEE Trans. Mobile "
+             "Computing 2025; eval/htransrl_reference.csv).", ""]
+    for level, name in HTRANSRL_LEVELS.items():
+        cells = [r for r in table if r["level"] == level]
+        xs = sorted({int(r["num_uavs"]) for r in cells})
+        route = cells[0]["route"] if cells else ""
+        lines += [f"## Arrival rate, level {level} ({name}, {route})", "",
+                  "| model \\ N | " + " | ".join(map(str, xs)) + " |",
+                  "|---|" + "---|" * len(xs)]
+        for label in dict.fromkeys(r["model"] for r in cells):
+            row = {int(r["num_uavs"]): r["arrival_rate"] for r in cells if r["model"] == label}
+            lines.append(f"| {label} | " + " | ".join(_rate(row.get(x)) for x in xs) + " |")
+        lines.append("")
+    lines += ["## Every cell", "",
+              "| model | level | N | episodes | arrival | obstacle | collision | breach | "
+              "timeout | travel time |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in table:
+        lines.append(f"| {r['model']} | {r['level']} | {r['num_uavs']} | {r['episodes']} | "
+                     + " | ".join(_rate(r[k]) for k in ("arrival_rate", "obstacle_rate",
+                                                        "collision_rate", "breach_rate",
+                                                        "timeout_rate"))
+                     + f" | {_rate(r['mean_travel_time'], 1)} |")
+    return "\n".join(lines) + "\n"
+
+
+def htransrl_plot(table: list[dict], path: Path) -> None:
+    """Arrival vs N, one panel per level; reference rows dashed, like the paper's plot."""
+    fig, axes = plt.subplots(1, len(HTRANSRL_LEVELS), figsize=(11, 4.2), sharey=True)
+    labels = list(dict.fromkeys(r["model"] for r in table))
+    for ax, (level, name) in zip(axes, HTRANSRL_LEVELS.items(), strict=True):
+        for k, label in enumerate(labels):
+            cells = sorted((r for r in table if r["level"] == level and r["model"] == label),
+                           key=lambda r: int(r["num_uavs"]))
+            if not cells:
+                continue
+            reference = label.endswith("(reference)")
+            ax.plot([int(r["num_uavs"]) for r in cells],
+                    [float(r["arrival_rate"]) for r in cells], label=label,
+                    color="k" if label == "scripted" else f"C{k}",
+                    linestyle="--" if reference else "-", marker="s" if reference else "o",
+                    alpha=0.7 if reference else 1.0)
+        ax.set_title(f"level {level} ({name})")
+        ax.set_xlabel("number of UAVs N")
+        ax.set_ylim(0, 1.02)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("per-UAV arrival rate")
+    axes[0].legend(fontsize=7, loc="lower left")
+    fig.suptitle(HTRANSRL_TITLE, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_htransrl(rows: list[dict], out: Path) -> None:
+    """OUT/htransrl.csv (our cells, then the reference rows), .md and .png."""
+    table = htransrl_rows(rows) + htransrl_reference()
+    with (out / f"{HTRANSRL}.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=HTRANSRL_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(table)
+    (out / f"{HTRANSRL}.md").write_text(htransrl_markdown(table))
+    htransrl_plot(table, out / f"{HTRANSRL}.png")

@@ -43,3 +43,56 @@ def test_tiny_sweep_writes_tables_and_plots_and_resumes(tmp_path, monkeypatch):
 def test_unknown_model_is_refused(tmp_path):
     with pytest.raises(ValueError, match="model 'TransRL-9' not found"):
         run(tmp_path, "--models", "TransRL-9")
+
+
+def run_htransrl(out, *extra):
+    return arrival.main(["--figures", "htransrl", "--episodes", "2", "--workers", "1",
+                         "--out", str(out), *extra])
+
+
+def test_htransrl_plan_is_two_levels_by_six_counts_of_300_episodes():
+    cells = arrival.plan(["htransrl"], {"scripted": "scripted"}, None, 0)
+    assert [(c.scenario, c.num_uavs) for c in cells] == [
+        (s, n) for s in ("htransrl-l20", "htransrl-l21") for n in (6, 9, 12, 18, 24, 36)]
+    assert {c.episodes for c in cells} == {300}
+    assert [c.route for c in cells[::6]] == ["cttcttc", "cttcttcttc"]
+    assert {c.episodes for c in arrival.plan([6], {"scripted": "scripted"}, None, 0)} == {2000}
+
+
+def test_htransrl_figure_is_reproducible_and_resumes(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(arrival, "HTRANSRL_UAV_COUNTS", (6,))           # a 2-cell grid
+    run_htransrl(tmp_path / "a", "--models", "scripted", "TransRL-1")
+    assert "TransRL-1: skipped for the htransrl figure" in capsys.readouterr().out
+    run_htransrl(tmp_path / "b", "--models", "scripted")
+    first = (tmp_path / "a" / "htransrl.csv").read_text()
+    assert first == (tmp_path / "b" / "htransrl.csv").read_text()
+    rows = list(csv.DictReader(first.splitlines()))
+    ours = [r for r in rows if r["source"] == "this repository"]
+    assert [(r["model"], r["scenario"], r["num_uavs"]) for r in ours] == [
+        ("scripted", "htransrl-l20", "6"), ("scripted", "htransrl-l21", "6")]
+    for r in ours:
+        rates = [float(r[k]) for k in ("arrival_rate", "obstacle_rate", "collision_rate",
+                                       "breach_rate", "timeout_rate")]
+        assert all(0.0 <= x <= 1.0 for x in rates) and sum(rates) == pytest.approx(1.0)
+    reference = [r for r in rows if r["source"] != "this repository"]
+    assert len(reference) == 3 * 2 * 6
+    assert {r["model"] for r in reference} == {"HTransRL-T (reference)", "HD-F (reference)",
+                                               "DS-F (reference)"}
+    md = (tmp_path / "a" / "htransrl.md").read_text()
+    assert "| HTransRL-T (reference) | 0.971 | 0.969 |" in md and "| scripted |" in md
+    assert (tmp_path / "a" / "htransrl.png").stat().st_size > 1000
+    # an interrupted sweep: one cell missing; the rerun computes exactly that one, same CSV
+    cells = sorted((tmp_path / "a" / "cells").glob("*.json"))
+    assert len(cells) == 2
+    cells[1].unlink()
+    ran = []
+    real = arrival.run_local
+
+    def spy(todo, models, out, workers):
+        ran.extend(todo)
+        real(todo, models, out, workers)
+
+    monkeypatch.setattr(arrival, "run_local", spy)
+    run_htransrl(tmp_path / "a", "--models", "scripted")
+    assert [c.key + ".json" for c in ran] == [cells[1].name]
+    assert (tmp_path / "a" / "htransrl.csv").read_text() == first
