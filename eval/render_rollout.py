@@ -3,10 +3,12 @@
     python eval/render_rollout.py --policy scripted --route cttc --uavs 6 --out cttc.mp4
     python eval/render_rollout.py --policy assets/policies/transrl-4.pt \\
         --route assets/scenes/cttc.xml --mode physics --camera tracking --size 1280x720
+    python eval/render_rollout.py --scenario htransrl-l20 --uavs 9 --out l20.mp4
 
-The episode is simulated first and recorded, then rendered from the recording
-(mjcorridor.render), so the video shows exactly the simulated trajectories. Prints where
-the files are and each UAV's outcome.
+The episode is simulated first and recorded (UAVs and obstacles), then rendered from the
+recording (mjcorridor.render), so the video shows exactly the simulated trajectories.
+Prints where the files are and each UAV's outcome. --scenario (instead of --route) takes
+the route, EnvConfig (obstacles included) and test mode of a named scenario.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from mjcorridor.render import (
     write_mp4,
 )
 from mjcorridor.routes import parse_spec
+from mjcorridor.scenarios import SCENARIOS, scenario
 
 
 @dataclass(frozen=True)
@@ -84,9 +87,14 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p = cli.ArgumentParser(prog="python eval/render_rollout.py", description=__doc__)
     p.add_argument("--policy", type=policy_arg, default="scripted",
                    help="'scripted' (the baseline controller) or a checkpoint PATH.pt")
-    p.add_argument("--route", type=route_arg, default="cttc",
-                   help="corridor letters (cttc), a corridor count, or a scene FILE.xml")
-    p.add_argument("--uavs", type=cli.positive_int, default=5, help="number of UAVs")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--route", type=route_arg, default=None,
+                       help="corridor letters (default cttc), a corridor count, or a scene "
+                            "FILE.xml")
+    where.add_argument("--scenario", choices=sorted(SCENARIOS), default=None,
+                       help="a named scenario: its route, config (obstacles) and test mode")
+    p.add_argument("--uavs", type=cli.positive_int, default=None,
+                   help="number of UAVs (default 5, or the scenario's)")
     p.add_argument("--mode", choices=MODES, default="kinematic")
     p.add_argument("--camera", choices=names.CAMERAS, default=names.OVERVIEW_CAMERA)
     p.add_argument("--size", type=parse_size, default="640x480",
@@ -96,31 +104,46 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0, help="seed of the route draw and the spawn")
     p.add_argument("--max-steps", type=cli.positive_int, default=None,
                    help="stop after this many steps (default: the episode limit T_max)")
-    p.add_argument("--test", action=argparse.BooleanOptionalAction, default=True,
-                   help="test-mode routes (quarter tori, longest lanes), as in evaluation")
+    p.add_argument("--test", action=argparse.BooleanOptionalAction, default=None,
+                   help="test-mode routes (quarter tori, longest lanes), as in evaluation "
+                        "(default; a scenario sets its own)")
     p.add_argument("--stochastic", action="store_true",
                    help="sample actions instead of the deterministic Beta mode")
     p.add_argument("--out", type=Path, default=Path("rollout.mp4"), help="MP4 path")
     p.add_argument("--still", type=Path, default=None,
                    help="PNG of the middle frame (default: the MP4 path with .png)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    if args.scenario is not None:
+        if args.test is not None:
+            p.error("argument --test/--no-test: not allowed with argument --scenario (it "
+                    "sets its own test mode)")
+        args.uavs = args.uavs or scenario(args.scenario).num_uavs
+    else:
+        args.route = args.route or "cttc"
+        args.test = True if args.test is None else args.test
+    args.uavs = args.uavs or 5
+    return args
 
 
-def make_policy(name: str):
-    """The scripted baseline or a trained policy loaded from a checkpoint."""
+def make_policy(name: str, config: mjc.EnvConfig | None = None):
+    """The scripted baseline (for `config`) or a trained policy loaded from a checkpoint."""
     if name == "scripted":
-        return mjc.ScriptedPolicy()
+        return mjc.ScriptedPolicy(config)
     if not Path(name).is_file():
         raise FileNotFoundError(f"policy file {name} does not exist (or use 'scripted')")
     return mjc.load_policy(name)
 
 
 def make_batch(args: argparse.Namespace, config: mjc.EnvConfig) -> mjc.CorridorBatch:
-    """A one-world batch on the requested route or scene file."""
+    """A one-world batch on the requested route or scene file with `config` (a scene with
+    obstacles sets config.obstacles), or on a scenario (its own config)."""
+    if args.scenario is not None:
+        return mjc.CorridorBatch(num_worlds=1, num_uavs=args.uavs, mode=args.mode,
+                                 seed=args.seed, scenario=args.scenario)
     scene = args.route if args.route.endswith(".xml") else None
     route = int(args.route) if args.route.isdigit() else args.route
-    return mjc.CorridorBatch(num_worlds=1, num_uavs=args.uavs, route="c" if scene else route,
+    return mjc.CorridorBatch(num_worlds=1, num_uavs=args.uavs, route=None if scene else route,
                              mode=args.mode, seed=args.seed, test=args.test, scene=scene,
                              config=config)
 
@@ -139,6 +162,10 @@ def main(argv: Sequence[str] | None = None) -> RenderedRollout:
     args = parse_args(argv)
     policy = make_policy(args.policy)
     batch = make_batch(args, env_config_for(policy))
+    if args.policy == "scripted":
+        policy = make_policy(args.policy, batch.config)
+    else:   # a scenario's or scene's obstacles may change the observation layout
+        env_config_for(policy, batch.config)
     recording = rollout(batch, policy, seed=args.seed, max_steps=args.max_steps,
                         deterministic=not args.stochastic, progress=not args.quiet)
     still_path = args.still or args.out.with_suffix(".png")
@@ -153,7 +180,11 @@ def main(argv: Sequence[str] | None = None) -> RenderedRollout:
         imageio.imwrite(still_path, recorded_frame(recording, renderer, still_index))
     print(f"wrote {args.out} ({count} frames, {width}x{height}, {args.fps:g} fps, "
           f"{args.camera} camera) and {still_path} (step {still_index})")
-    print(f"route '{recording.route.spec}', {args.mode} mode, {recording.steps} steps")
+    obstacles = batch.config.obstacles
+    print(f"route '{recording.route.spec}', {args.mode} mode, {recording.steps} steps"
+          + (f", {obstacles.static} static + {obstacles.mobile} mobile obstacles"
+             if obstacles.count else "")
+          + (f" (scenario {args.scenario})" if args.scenario else ""))
     print(outcome_table(recording, batch.config.limits.dt))
     return RenderedRollout(args.out, still_path, count, recording)
 

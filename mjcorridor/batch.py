@@ -6,6 +6,7 @@ B = 1, and the trainer and evaluator use it directly. State arrays are exposed r
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -37,8 +38,9 @@ def resolve(route: str | int | Route | None, config: EnvConfig | None, test: boo
             scene: str | Path | None, scenario: str | None
             ) -> tuple[str | int | Route, EnvConfig, bool]:
     """The route, config and test flag of an env: from a scenario (which takes no route,
-    config or test of its own), a scene file (its route), or as given (defaults: the
-    paper's route cttc, EnvConfig(), training routes)."""
+    config or test of its own), a scene file (its route; a scene with obstacles also
+    replaces config.obstacles), or as given (defaults: the paper's route cttc, EnvConfig(),
+    training routes)."""
     if scenario is not None:
         given = [name for name, value in (("route", route), ("config", config),
                                           ("test", test), ("scene", scene)) if value is not None]
@@ -51,8 +53,10 @@ def resolve(route: str | int | Route | None, config: EnvConfig | None, test: boo
     if scene is not None:
         if route is not None:
             raise ValueError("give a scene or a route, not both")
-        from .scene import load_route
-        route = load_route(scene)
+        from .scene import load_scene
+        route, obstacles = load_scene(scene)
+        if obstacles is not None:        # a scene with obstacles sets EnvConfig.obstacles
+            config = replace(config or EnvConfig(), obstacles=obstacles.config)
     return ("cttc" if route is None else route), (config or EnvConfig()), bool(test)
 
 
@@ -66,7 +70,8 @@ class CorridorBatch:
     """B independent worlds with N UAVs each.
 
     route: letters (``"cttc"``), a corridor count (random types per episode) or a Route.
-    scene: an MJCF scene file written by ``mjcorridor.scene``; its route is used in every world.
+    scene: an MJCF scene file written by ``mjcorridor.scene``; its route is used in every world,
+      and its obstacles, if it has any (EnvConfig.obstacles; static ones where it puts them).
     mode: "kinematic" or "physics". test: the paper's test-mode routes.
     difficulty: curriculum zeta in (0, 1] for newly drawn routes (settable between episodes).
     auto_reset: worlds whose UAVs have all ended are reset inside ``step``; their last
@@ -112,6 +117,10 @@ class CorridorBatch:
             self._backend = KinematicBackend(self.config.limits)
         self._obstacles = (ObstacleState.empty(b, self.config.obstacles)
                            if self.config.obstacles.count else None)
+        self._pinned = None  # a scene's static obstacles, fixed in every episode
+        if scene is not None and self._obstacles is not None:
+            from .scene import read_obstacles
+            self._pinned = read_obstacles(scene, self._fixed_route)
         self.rng = np.random.default_rng(seed)
         self._obs: Observation | None = None
         self._rebuild()
@@ -228,6 +237,8 @@ class CorridorBatch:
         self._backend.reset_worlds(worlds, self._pos[worlds], self._vel[worlds])
         if self._obstacles is not None:
             draw_obstacles(self._obstacles, worlds, self._packed, self.rng)
+            if self._pinned is not None:
+                self._pinned.pin(self._obstacles, worlds)
         self._features[worlds] = shape_features(self._packed.shape_table(worlds),
                                                 self.config.observation)
         self._track((worlds,))
@@ -379,12 +390,16 @@ class CorridorBatch:
         accel = np.einsum("...ji,...j->...i", local.rotation,   # standard -> world frame
                           action_to_acceleration(actions, cfg.limits.a_max))
         accel[~flying] = 0.0
-        path, vel, contacts = self._backend.advance(self._pos, self._vel, accel, flying)
-        hit = None
-        if self._obstacles is not None:
-            moved = advance(self._obstacles, self.rng, cfg.limits.dt, len(path) - 1)
+        moved, hit = None, None
+        if self._obstacles is not None:  # moved first: physics mode puts them into MuJoCo
+            moved = advance(self._obstacles, self.rng, cfg.limits.dt, self._backend.substeps)
+        extra = {} if moved is None or self.mode != "physics" else {"obstacle_path": moved}
+        path, vel, contacts = self._backend.advance(self._pos, self._vel, accel, flying, **extra)
+        if moved is not None:
             hit = obstacle_hits(path, flying, moved,
                                 cfg.limits.d_safe + cfg.obstacles.radius).substep
+            if extra:        # MuJoCo's UAV-obstacle contacts count too, as UAV-UAV ones do
+                hit = np.minimum(hit, self._backend.obstacle_hit_substeps())
         events = detect(path, self._index, flying, self._packed, cfg.limits.d_safe, contacts,
                         local, hit)
         self._pos = np.where(flying[..., None], path[-1], self._pos)

@@ -4,7 +4,10 @@ A UAV i is the body ``uav_i`` with a free joint and a sphere geom of the same na
 Corridor k is the mesh and the geom ``corridor_k``; its parameters are the custom
 elements ``corridor_k_<field>`` (a text for ``type``, numerics for the rest). The discs
 between corridors are the sites ``disc_0 .. disc_K``: disc k is corridor k's entry, disc K
-the route's final exit.
+the route's final exit. Obstacle j is the mocap body ``obstacle_j`` with a sphere geom of
+the same name (the static ones first, as in ``obstacles.ObstacleState``); a scene stores a
+static obstacle's home point as the numeric ``obstacle_j_home`` and the obstacle settings
+(``ObstacleConfig``) as the numerics ``obstacles_<field>`` (``OBSTACLES_FIELDS``).
 """
 
 from __future__ import annotations
@@ -30,8 +33,17 @@ CORRIDOR_FIELDS = {
 }
 """Per corridor type: the custom numerics that hold its parameters, with their sizes."""
 
+OBSTACLE_HOME = "home"
+"""The one field of a static obstacle in a scene: its home point (3 numbers)."""
+OBSTACLES_FIELDS = ("mobile", "radius", "clearance", "jitter", "speed_min", "speed_max",
+                    "margin")
+"""The ObstacleConfig fields a scene stores, one number each, as ``obstacles_<field>``;
+ObstacleConfig.static is the number of ``obstacle_j_home`` numerics."""
+
 UAV_PREFIX = "uav_"
 CORRIDOR_PREFIX = "corridor_"
+OBSTACLE_PREFIX = "obstacle_"
+OBSTACLES_PREFIX = "obstacles_"
 
 
 def uav(i: int) -> str:
@@ -47,6 +59,21 @@ def corridor(k: int) -> str:
 def corridor_field(k: int, field: str) -> str:
     """Custom text (``type``) or numeric (every other field) of corridor k."""
     return f"{CORRIDOR_PREFIX}{k}_{field}"
+
+
+def obstacle(j: int) -> str:
+    """Mocap body and sphere geom of obstacle j (also the name used in error messages)."""
+    return f"{OBSTACLE_PREFIX}{j}"
+
+
+def obstacle_field(j: int, field: str) -> str:
+    """Custom numeric of static obstacle j (``home``)."""
+    return f"{OBSTACLE_PREFIX}{j}_{field}"
+
+
+def obstacles_field(field: str) -> str:
+    """Custom numeric of one of the scene's obstacle settings (OBSTACLES_FIELDS)."""
+    return f"{OBSTACLES_PREFIX}{field}"
 
 
 def disc(j: int) -> str:

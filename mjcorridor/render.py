@@ -1,10 +1,12 @@
 """Headless rendering of corridor rollouts with ``mujoco.Renderer`` (imported lazily).
 
-Rollouts are recorded first (``rollout`` / ``Recorder``: positions and status per step) and
-rendered afterwards (``replay``) by writing the UAV positions into the qpos of the visual
-scene of ``mjcorridor.scene`` and calling ``mj_forward``, so rendering never touches the
-simulation. ``FrameRenderer`` draws one frame from positions and statuses; the env's
-``render_mode="rgb_array"`` uses it directly.
+Rollouts are recorded first (``rollout`` / ``Recorder``: UAV positions and status, and the
+obstacle positions, per step) and rendered afterwards (``replay``) by writing the UAV
+positions into the qpos of the visual scene of ``mjcorridor.scene`` (the obstacles into
+its mocap bodies) and calling ``mj_forward``, so rendering never touches the simulation.
+``FrameRenderer`` draws one frame from positions and statuses; the env's
+``render_mode="rgb_array"`` uses it directly. Obstacles are drawn static grey and mobile
+red, with a trail like the UAVs' in a replay.
 
 GL backend: when ``MUJOCO_GL`` is not set, EGL is tried first and OSMesa second, each in a
 subprocess (a failed GL start cannot be undone inside one process); the first that works
@@ -25,8 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from . import names
-from .batch import ARRIVED, BREACHED, COLLIDED, FLYING, TIMEOUT, CorridorBatch
+from .batch import ARRIVED, BREACHED, COLLIDED, FLYING, OBSTACLE, TIMEOUT, CorridorBatch
 from .config import EnvConfig
+from .obstacles import MOBILE, STATIC
 from .policies import Policy
 from .routes import Route
 
@@ -34,9 +37,10 @@ GL_BACKENDS = ("egl", "osmesa")
 GL_PACKAGES = {"egl": "libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0", "osmesa": "libosmesa6"}
 STATUS_RGBA = {FLYING: (1.0, 0.85, 0.1, 1.0), ARRIVED: (0.2, 0.85, 0.3, 1.0),
                COLLIDED: (0.95, 0.15, 0.1, 1.0), BREACHED: (1.0, 0.45, 0.0, 1.0),
-               TIMEOUT: (0.55, 0.55, 0.55, 1.0)}
+               TIMEOUT: (0.55, 0.55, 0.55, 1.0), OBSTACLE: (0.95, 0.1, 0.75, 1.0)}
 """UAV colour (rgba) by status: flying yellow, arrived green, collided red, breached orange,
-timeout grey."""
+timeout grey, hit an obstacle magenta. Obstacles: scene.obstacles.OBSTACLE_RGBA (static
+grey, mobile red)."""
 TRAIL_STEPS = 15
 TRAIL_WIDTH = 0.06
 HALO_SCALE, HALO_ALPHA = 4.0, 0.3
@@ -99,6 +103,8 @@ class FrameRenderer:
 
     width x height: image size in pixels (at most 1280 x 720). camera: "overview" (the
     whole route) or "tracking" (follows the centroid of the flying UAVs).
+    The scene has config.obstacles.count obstacle bodies (static ones first, as in
+    CorridorBatch.obstacle_positions); a frame shows them where it is told to.
     Call ``close()`` (or use it as a context manager) to free the GL context.
     """
 
@@ -118,14 +124,25 @@ class FrameRenderer:
         backend = gl_backend()
         import mujoco
 
-        from .scene import build
+        from .scene import add_obstacle_bodies, build
         self.route = route
-        self.model = build(route, self.num_uavs, self.config).compile()
+        spec = build(route, self.num_uavs, self.config)
+        obstacles = self.config.obstacles
+        self.obstacle_kinds = np.repeat([STATIC, MOBILE], [obstacles.static, obstacles.mobile])
+        if obstacles.count:      # placed on the route so that they leave the extent as is
+            add_obstacle_bodies(spec, self.obstacle_kinds,
+                                np.tile(route.corridors[0].entry_center, (obstacles.count, 1)),
+                                obstacles.radius)
+        self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         uavs = [names.uav(i) for i in range(self.num_uavs)]
         self._qpos = np.array([self.model.joint(u).qposadr[0] for u in uavs])
         self._geoms = np.array([self.model.geom(u).id for u in uavs])
         self._mocap = self.model.body(names.SWARM_BODY).mocapid[0]
+        ids = [names.obstacle(j) for j in range(obstacles.count)]
+        self._obstacle_mocap = np.array([self.model.body(o).mocapid[0] for o in ids], dtype=int)
+        self._obstacle_geoms = np.array([self.model.geom(o).id for o in ids], dtype=int)
+        self._obstacle_rgba = self.model.geom_rgba[self._obstacle_geoms].copy()
         try:
             self._renderer = mujoco.Renderer(self.model, self.height, self.width)
         except Exception as err:  # each GL backend fails in its own way
@@ -134,14 +151,21 @@ class FrameRenderer:
                                  f"{_install_hint()}, or set MUJOCO_GL to a backend that "
                                  "works") from err
 
+    @property
+    def num_obstacles(self) -> int:
+        return len(self.obstacle_kinds)
+
     def frame(self, positions: np.ndarray, status: np.ndarray, trail: np.ndarray | None = None,
-              route: Route | None = None) -> np.ndarray:
+              route: Route | None = None, obstacles: np.ndarray | None = None,
+              obstacle_trail: np.ndarray | None = None) -> np.ndarray:
         """An RGB image (height, width, 3) uint8.
 
-        positions: (N, 3) world positions; status: (N,) FLYING ... TIMEOUT (colours);
+        positions: (N, 3) world positions; status: (N,) codes of STATUS_NAMES (colours);
         trail: optional (L, N, 3) earlier positions, oldest first, drawn as fading lines;
         route: the route to show, when it may have changed since the last frame (a new
         episode); the scene is rebuilt only if it is a different Route object.
+        obstacles: (M, 3) obstacle positions (M = config.obstacles.count); None hides them.
+        obstacle_trail: optional (L, M, 3) earlier obstacle positions, as trail.
         """
         if self._renderer is None:
             raise RuntimeError("FrameRenderer is closed")
@@ -154,39 +178,60 @@ class FrameRenderer:
         if positions.shape != (self.num_uavs, 3) or status.shape != (self.num_uavs,):
             raise ValueError(f"positions must be ({self.num_uavs}, 3) and status "
                              f"({self.num_uavs},), got {positions.shape} and {status.shape}")
+        m = self.num_obstacles
+        if obstacles is not None:
+            obstacles = np.asarray(obstacles, dtype=np.float64)
+            if obstacles.shape != (m, 3):
+                raise ValueError(f"obstacles must be ({m}, 3) (config.obstacles.count), got "
+                                 f"{obstacles.shape}")
         self.data.qpos[self._qpos[:, None] + np.arange(3)] = positions
         self.data.qpos[self._qpos[:, None] + np.arange(3, 7)] = (1.0, 0.0, 0.0, 0.0)
         rgba = np.array([STATUS_RGBA[int(s)] for s in status])
         self.model.geom_rgba[self._geoms] = rgba
+        if m:
+            shown = self._obstacle_rgba.copy()
+            if obstacles is None:
+                shown[:, 3] = 0.0               # alpha 0: MuJoCo leaves the geom out
+            else:
+                self.data.mocap_pos[self._obstacle_mocap] = obstacles
+            self.model.geom_rgba[self._obstacle_geoms] = shown
         flying = status == FLYING
         self.data.mocap_pos[self._mocap] = positions[flying if flying.any() else slice(None)
                                                      ].mean(axis=0)
         mujoco.mj_forward(self.model, self.data)
         self._renderer.update_scene(self.data, self.camera)
         if self.camera == names.OVERVIEW_CAMERA:
-            self._add_halos(positions, rgba)
+            radius = HALO_SCALE * self.config.limits.d_safe / 2
+            self._add_halos(positions, rgba, radius)
+            if m and obstacles is not None:
+                size = max(self.model.geom_size[self._obstacle_geoms[0], 0], radius)
+                self._add_halos(obstacles, self._obstacle_rgba, size)
         if trail is not None and len(trail):
             self._add_trail(np.concatenate([np.asarray(trail, dtype=np.float64),
                                             positions[None]]), rgba)
+        if m and obstacles is not None and obstacle_trail is not None and len(obstacle_trail):
+            self._add_trail(np.concatenate([np.asarray(obstacle_trail, dtype=np.float64),
+                                            obstacles[None]]), self._obstacle_rgba)
         return self._renderer.render()
 
-    def _add_halos(self, positions: np.ndarray, rgba: np.ndarray) -> None:
+    def _add_halos(self, positions: np.ndarray, rgba: np.ndarray, radius: float) -> None:
+        """A translucent sphere of `radius` around each of positions (P, 3), in rgba (P, 4)."""
         import mujoco
         scene = self._renderer.scene
-        radius = HALO_SCALE * self.config.limits.d_safe / 2
-        for i in range(min(self.num_uavs, scene.maxgeom - scene.ngeom)):
+        for i in range(min(len(positions), scene.maxgeom - scene.ngeom)):
             color = np.array([*rgba[i, :3], HALO_ALPHA], dtype=np.float32)
             mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
                                 np.full(3, radius), positions[i], np.eye(3).ravel(), color)
             scene.ngeom += 1
 
     def _add_trail(self, path: np.ndarray, rgba: np.ndarray) -> None:
-        """Capsules between consecutive points of path (L+1, N, 3), fading towards the past."""
+        """Capsules between consecutive points of path (L+1, P, 3), fading towards the past;
+        rgba (P, 4)."""
         import mujoco
         scene = self._renderer.scene
         steps = len(path) - 1
         for t in range(steps):
-            for i in range(self.num_uavs):
+            for i in range(path.shape[1]):
                 a, b = path[t, i], path[t + 1, i]
                 if scene.ngeom >= scene.maxgeom or np.linalg.norm(b - a) < 1e-9:
                     continue
@@ -219,13 +264,16 @@ class Recording:
     """One world's episode: the state after reset and after every step.
 
     positions: (T+1, N, 3) world positions; status: (T+1, N) int8; flight_steps: (N,)
-    steps each UAV flew (its travel time in steps once it arrived).
+    steps each UAV flew (its travel time in steps once it arrived). obstacle_positions:
+    (T+1, M, 3) (None: no obstacles, M = 0); obstacle_kinds: (M,) STATIC or MOBILE.
     """
 
     route: Route
     positions: np.ndarray
     status: np.ndarray
     flight_steps: np.ndarray
+    obstacle_positions: np.ndarray | None = None
+    obstacle_kinds: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -239,14 +287,19 @@ class Recorder:
         self.batch, self.world = batch, world
         self._positions: list[np.ndarray] = []
         self._status: list[np.ndarray] = []
+        self._obstacles: list[np.ndarray] = []
 
     def record(self) -> None:
         self._positions.append(self.batch.positions[self.world].copy())
         self._status.append(self.batch.status[self.world].copy())
+        self._obstacles.append(self.batch.obstacle_positions[self.world].copy())
 
     def recording(self) -> Recording:
+        kinds = self.batch.obstacle_kinds
         return Recording(self.batch.routes[self.world], np.stack(self._positions),
-                         np.stack(self._status), self.batch.flight_steps[self.world].copy())
+                         np.stack(self._status), self.batch.flight_steps[self.world].copy(),
+                         np.stack(self._obstacles) if len(kinds) else None,
+                         np.array(kinds) if len(kinds) else None)
 
 
 def rollout(batch: CorridorBatch, policy: Policy, seed: int | None = None,
@@ -276,9 +329,20 @@ def rollout(batch: CorridorBatch, policy: Policy, seed: int | None = None,
 
 def recorded_frame(recording: Recording, renderer: FrameRenderer, t: int,
                    trail: int = TRAIL_STEPS) -> np.ndarray:
-    """The frame (H, W, 3) uint8 of recorded state t, with the last `trail` steps as trails."""
+    """The frame (H, W, 3) uint8 of recorded state t, with the last `trail` steps as trails
+    (obstacles' too)."""
+    past = slice(max(0, t - trail), t)
+    obstacles = recording.obstacle_positions
+    if obstacles is not None and renderer.num_obstacles != obstacles.shape[1]:
+        raise ValueError(f"the recording has {obstacles.shape[1]} obstacles, the renderer "
+                         f"{renderer.num_obstacles} (build it with the batch's config)")
+    if obstacles is not None and not np.array_equal(recording.obstacle_kinds,
+                                                    renderer.obstacle_kinds):
+        raise ValueError("the recording's obstacle kinds differ from the renderer's")
     return renderer.frame(recording.positions[t], recording.status[t],
-                          recording.positions[max(0, t - trail):t], recording.route)
+                          recording.positions[past], recording.route,
+                          None if obstacles is None else obstacles[t],
+                          None if obstacles is None else obstacles[past])
 
 
 def replay(recording: Recording, renderer: FrameRenderer,

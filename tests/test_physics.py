@@ -1,5 +1,6 @@
 """The MuJoCo backend: equal to kinematic mode when ideal, physically bounded when not,
-contacts and breaches probed on both sides, parking, determinism and finiteness."""
+contacts and breaches probed on both sides, parking, determinism and finiteness; obstacles
+as mocap bodies (same motion as kinematic mode, detect-only contacts on every substep)."""
 
 import dataclasses
 import gc
@@ -8,17 +9,19 @@ import os
 import signal
 import time
 
+import mujoco
 import numpy as np
 import pytest
 
 import mjcorridor as mjc
-from mjcorridor.batch import ARRIVED, FLYING
-from mjcorridor.config import EnvConfig, PhysicsConfig
+from mjcorridor.batch import ARRIVED, FLYING, OBSTACLE
+from mjcorridor.config import EnvConfig, ObstacleConfig, PhysicsConfig
 from mjcorridor.events import detect
 from mjcorridor.geometry import PartialTorus
-from mjcorridor.physics import PhysicsBackend, parking_spots, uav_model
+from mjcorridor.physics import PARK_DEPTH, PhysicsBackend, parking_spots, uav_model
 from mjcorridor.policies import ScriptedPolicy
 from mjcorridor.routes import PackedRoutes, Route, measure
+from mjcorridor.scenarios import scenario
 
 D_SAFE = EnvConfig().limits.d_safe
 WORLD = np.array([0])
@@ -354,3 +357,192 @@ def test_forked_children_can_drop_and_step_inherited_batches():
     assert _run_in_fork(collect) == 0
     assert _run_in_fork(step) == 0
     kept.step(np.full((3, 3, 3), 0.5))           # the parent's pool still works
+
+
+# ------------------------------------------------------------------ obstacles
+
+
+def obstacle_backend(num_uavs, obstacles, num_worlds=1, physics=None):
+    cfg = EnvConfig(obstacles=obstacles, physics=physics or PhysicsConfig())
+    return PhysicsBackend(num_worlds, num_uavs, cfg)
+
+
+def test_ideal_physics_equals_kinematic_mode_over_whole_episodes_with_obstacles():
+    preset = scenario("htransrl-l20")
+    cfg = dataclasses.replace(preset.config, physics=PhysicsConfig.ideal())
+    assert cfg.obstacles.static and cfg.obstacles.mobile and cfg.obstacles.jitter > 0
+    kin = mjc.CorridorBatch(2, 12, preset.route, mode="kinematic", config=cfg, test=True)
+    phy = mjc.CorridorBatch(2, 12, preset.route, mode="physics", config=cfg, test=True)
+    kin.reset(seed=7)
+    phy.reset(seed=7)
+    # static obstacle 0 on the first lane's axis, 4 ahead of the entry: some UAVs hit it
+    lane = kin.routes[0].corridors[0]
+    placed = kin.obstacle_positions.copy()
+    placed[:, 0] = lane.entry_center + 4.0 * lane.direction
+    obs = kin.set_state(obstacle_positions=placed)
+    phy.set_state(obstacle_positions=placed)
+    policy, rng = ScriptedPolicy(cfg), np.random.default_rng(1)
+    for _ in range(300):
+        actions = noisy_scripted_actions(policy, obs, rng, noise=0.03)
+        obs, r_k, term_k, trunc_k, info_k = kin.step(actions)
+        _, r_p, term_p, trunc_p, info_p = phy.step(actions)
+        np.testing.assert_allclose(phy.positions, kin.positions, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(phy.velocities, kin.velocities, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(phy.obstacle_positions, kin.obstacle_positions)
+        np.testing.assert_array_equal(phy.status, kin.status)
+        np.testing.assert_array_equal(term_p, term_k)
+        np.testing.assert_array_equal(trunc_p, trunc_k)
+        np.testing.assert_allclose(r_p, r_k, rtol=0, atol=1e-9)
+        for name, term in info_k["reward_terms"].items():
+            np.testing.assert_allclose(info_p["reward_terms"][name], term, rtol=0, atol=1e-9)
+        if not (kin.status == FLYING).any():
+            break
+    assert not (kin.status == FLYING).any()
+    assert {OBSTACLE, ARRIVED} <= set(kin.status.ravel().tolist())
+
+
+@pytest.mark.parametrize("radius", [0.0, 0.5, 3.0])
+def test_mujoco_obstacle_contact_iff_centres_closer_than_d_safe_plus_radius(radius):
+    rng = np.random.default_rng(int(radius * 10))
+    be = obstacle_backend(1, ObstacleConfig(static=1, radius=radius))
+    for _ in range(3):
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        centre = np.array([1.0, -2.0, 5.0])
+        for gap, touching in [(D_SAFE + radius - 1e-6, True), (D_SAFE + radius + 1e-6, False)]:
+            p, v = start(be, [centre + gap * direction])
+            still = np.broadcast_to(centre, (be.substeps + 1, 1, 1, 3))
+            path, _, contacts = be.advance(p, v, np.zeros((1, 1, 3)), np.ones((1, 1), bool),
+                                           still)
+            assert be.obstacle_contacts.shape == (be.substeps, 1, 1, 1)
+            assert be.obstacle_contacts.all() == touching and not contacts.any()
+            assert be.obstacle_hit_substeps()[0, 0] == (0 if touching else be.substeps)
+            np.testing.assert_allclose(path, np.broadcast_to(p, path.shape), rtol=0, atol=1e-12)
+
+
+def test_obstacle_contacts_follow_the_given_path_per_substep_and_push_nobody():
+    """Two UAVs fly through a static and a mobile obstacle at constant velocity: the
+    contacts are those of a loop over the substep points, the flight stays the free one, and
+    MuJoCo has no constraint for any contact (nefc = 0), concentric ones included."""
+    obstacles = ObstacleConfig(static=1, mobile=1, radius=0.3)
+    be = obstacle_backend(2, obstacles, num_worlds=2)
+    s = be.substeps
+    t = np.linspace(0.0, 1.0, s + 1)[:, None, None, None]
+    p = np.array([[[0.0, 0.0, 0.0], [0.0, 5.0, 0.0]], [[1.0, 1.0, 1.0], [9.0, 9.0, 9.0]]])
+    v = np.array([[[1.4, 0.0, 0.0], [0.0, 0.0, 1.2]], [[0.0, 1.3, 0.0], [0.0, 0.0, 0.0]]])
+    fixed = np.array([[[0.8, 0.1, 0.0]], [[1.0, 1.9, 1.2]]])            # (B, 1, 3) static
+    mobile = np.array([[[0.0, 5.0, 2.0]], [[9.0, 9.0, 7.0]]]) + t * np.array([0, 0, -2.0])
+    obstacle_path = np.concatenate([np.broadcast_to(fixed, (s + 1, 2, 1, 3)), mobile], axis=2)
+    be.reset_worlds(np.arange(2), p, v)
+    path, v1, contacts = be.advance(p, v, np.zeros_like(p), np.ones((2, 2), bool), obstacle_path)
+    np.testing.assert_allclose(path, p + v * t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(v1, v, rtol=0, atol=1e-12)
+    gaps = np.linalg.norm(path[:-1, :, :, None] - obstacle_path[:-1, :, None], axis=-1)
+    expected = gaps < D_SAFE + obstacles.radius
+    assert expected[:, 0, 0, 0].any() and expected[:, 0, 1, 1].any() and not expected.all()
+    assert expected[:, 1, 0, 0].any() and not expected[:, 1, 1].any()
+    np.testing.assert_array_equal(be.obstacle_contacts, expected)
+    first = expected.any(axis=-1)
+    np.testing.assert_array_equal(be.obstacle_hit_substeps(),
+                                  np.where(first.any(axis=0), first.argmax(axis=0), s))
+    model = be.model
+    data = mujoco.MjData(model)
+    for offset in (0.0, 0.1, 0.45, 0.69):
+        mujoco.mj_resetData(model, data)
+        data.qpos[:3] = [offset, 0.0, 0.0]
+        data.mocap_pos[:] = 0.0
+        mujoco.mj_step(model, data)
+        assert data.ncon >= 1 and data.nefc == 0, (offset, data.ncon, data.nefc)
+        np.testing.assert_allclose(data.qvel, 0.0, atol=1e-12)
+
+
+def _lane_at_exit(uavs=1):
+    """Physics mode on one 20-long lane; uav_0 1.0 before the exit disc at full speed."""
+    cfg = EnvConfig(obstacles=ObstacleConfig(static=1))
+    batch = mjc.CorridorBatch(1, uavs, "c", mode="physics", config=cfg, seed=0, test=True)
+    batch.reset()
+    axis = batch.packed_routes.rotation[0, 0, 2]
+    exit_ = batch.packed_routes.exit_center[0, 0]
+    batch.set_state(positions=(exit_ - 1.0 * axis)[None, None],
+                    velocities=(1.5 * axis)[None, None])
+    return batch, exit_, axis
+
+
+def test_uav_driven_into_a_static_obstacle_ends_with_obstacle_on_the_right_substep():
+    """uav_0 flies 1.5 per step, 0.075 per substep, and crosses the exit disc 1.0 ahead on
+    substep 13. An obstacle 0.2 before the exit is within d_safe after 0.4 (substep 5 of the
+    swept test; MuJoCo sees the contact at the start of substep 6): the UAV ends with
+    OBSTACLE, before it could arrive. One 0.6 beyond the exit would be hit on substep 16:
+    the UAV arrives first."""
+    batch, exit_, axis = _lane_at_exit()
+    assert batch._backend.substeps == 20
+    batch.set_state(obstacle_positions=(exit_ - 0.2 * axis)[None, None])
+    _, rewards, terminated, _, info = batch.step(np.zeros((1, 1, 3)))
+    assert batch.status[0, 0] == OBSTACLE and terminated[0, 0]
+    assert info["reward_terms"]["obstacle"][0, 0] == mjc.Rewards().obstacle
+    assert info["reward_terms"]["arrival"][0, 0] == 0
+    assert batch._backend.obstacle_hit_substeps()[0, 0] == 6
+    assert np.flatnonzero(batch._backend.obstacle_contacts[:, 0, 0, 0])[0] == 6
+
+    batch, exit_, axis = _lane_at_exit()
+    batch.set_state(obstacle_positions=(exit_ + 0.6 * axis)[None, None])
+    batch.step(np.zeros((1, 1, 3)))
+    assert batch.status[0, 0] == ARRIVED
+    assert batch._backend.obstacle_hit_substeps()[0, 0] == 17   # after arriving: no hit
+
+
+def test_contacts_alone_end_a_uav_on_their_substep():
+    """The obstacle_hit that batch.step takes from MuJoCo (no swept test): detect ends the
+    UAV with OBSTACLE on the contact's substep, before a breach later in the step."""
+    be = obstacle_backend(1, ObstacleConfig(static=1))
+    routes = PackedRoutes(1, 1)
+    route = mjc.make_route("c", rng=np.random.default_rng(0), test=True)
+    routes.set_route(WORLD, route)
+    lane = route.corridors[0]
+    centre = lane.centerline(np.array([0.5]))[0]
+    side = lane.rotation[0]                              # across the lane
+    p, v = start(be, [centre + 1.2 * side], [1.5 * side])  # out through the wall (r = 2)
+    obstacle = np.broadcast_to(centre + 1.7 * side, (be.substeps + 1, 1, 1, 3))
+    flying, index = np.ones((1, 1), bool), np.zeros((1, 1), np.int64)
+    path, _, contacts = be.advance(p, v, np.zeros((1, 1, 3)), flying, obstacle)
+    hit = be.obstacle_hit_substeps()
+    # 0.5 away, closing 0.075 per substep: within d_safe at path[2]; outside the wall from
+    # path[11] on (the breach is substep 10)
+    assert hit[0, 0] == 2
+    events = detect(path, index, flying, routes, D_SAFE, contacts, obstacle_hit=hit)
+    assert events.obstacle[0, 0] and not events.breached[0, 0]
+    late = np.full((1, 1), be.substeps - 1)
+    assert detect(path, index, flying, routes, D_SAFE, contacts, obstacle_hit=late).breached[0, 0]
+
+
+def test_parked_uavs_stay_far_below_every_obstacle():
+    preset = scenario("htransrl-l21")
+    batch = mjc.CorridorBatch(8, 4, mode="physics", scenario="htransrl-l21", seed=3,
+                              auto_reset=True)
+    batch.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        batch.step(rng.uniform(size=(8, 4, 3)))
+        assert batch.obstacle_positions[..., 2].min() > -0.01 * PARK_DEPTH
+        assert not batch._backend.obstacle_contacts[:, batch.status != FLYING].any()
+    assert preset.config.obstacles.margin < 0.01 * PARK_DEPTH
+    be = batch._backend
+    low = np.zeros((be.substeps + 1, 8, 7, 3))
+    low[..., 2] = -PARK_DEPTH
+    with pytest.raises(ValueError, match="parked UAVs"):
+        be.advance(batch.positions, batch.velocities, np.zeros((8, 4, 3)),
+                   np.ones((8, 4), bool), low)
+    with pytest.raises(ValueError, match="obstacle_path must have shape"):
+        be.advance(batch.positions, batch.velocities, np.zeros((8, 4, 3)),
+                   np.ones((8, 4), bool))
+
+
+def test_model_without_obstacles_is_unchanged_and_with_them_has_mocap_pairs_and_sensors():
+    cfg = EnvConfig()
+    plain = uav_model(5, cfg.physics, cfg.limits)
+    assert plain.nmocap == 0 and plain.npair == 0 and plain.nsensor == 10
+    m = uav_model(5, cfg.physics, cfg.limits, 7, 0.0)
+    assert m.nmocap == 7 and m.npair == 35 and m.nsensor == 10 + 35
+    assert m.nu == plain.nu and m.nq == plain.nq
+    obstacle_geoms = [m.geom(mjc.names.obstacle(j)).id for j in range(7)]
+    assert not m.geom_contype[obstacle_geoms].any() and not m.geom_conaffinity[obstacle_geoms].any()

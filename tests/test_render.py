@@ -1,5 +1,5 @@
 """Headless rendering: frames, colours, MP4 output, GL backend errors, and that rendering
-never changes the simulation."""
+never changes the simulation; obstacles in frames, recordings and the CLI."""
 
 from __future__ import annotations
 
@@ -13,12 +13,14 @@ import imageio.v2 as imageio
 import numpy as np
 import pytest
 
+import mjcorridor as mjc
 from eval.render_rollout import main as render_rollout
 from mjcorridor import (
     ARRIVED,
     BREACHED,
     COLLIDED,
     FLYING,
+    OBSTACLE,
     STATUS_NAMES,
     TIMEOUT,
     CorridorBatch,
@@ -64,7 +66,8 @@ def _centre_pixel(status: int) -> np.ndarray:
 
 def test_each_uav_is_drawn_in_the_colour_of_its_status():
     palette = {s: np.array(c[:3]) / max(c[:3]) for s, c in STATUS_RGBA.items()}
-    for status in (FLYING, ARRIVED, COLLIDED, BREACHED, TIMEOUT):
+    assert set(palette) == set(range(len(STATUS_NAMES)))
+    for status in (FLYING, ARRIVED, COLLIDED, BREACHED, TIMEOUT, OBSTACLE):
         pixel = _centre_pixel(status)
         seen = pixel / pixel.max()
         nearest = min(palette, key=lambda s: np.linalg.norm(palette[s] - seen))
@@ -170,3 +173,76 @@ def test_unusable_gl_backend_error_names_the_packages(env):
 def test_gl_backend_is_chosen_automatically_after_mujoco_was_imported():
     out = _run_snippet()
     assert out.split()[:2] in (["OK", "egl"], ["OK", "osmesa"]) and out.endswith("(24, 32, 3)")
+
+
+OBSTACLES = mjc.EnvConfig(obstacles=mjc.ObstacleConfig(static=1, mobile=1))
+
+
+def _obstacle_frames():
+    """Tracking views of two UAVs 3 apart above the first lane, their midpoint in the
+    centre: without obstacles, with the static one there, and with the mobile one there."""
+    batch = _batch(uavs=1)
+    batch.reset(seed=0)
+    route = batch.routes[0]
+    lane = route.corridors[0]
+    above = lane.centerline(np.array([0.5]))[0] + [0.0, 0.0, 5.0]
+    side = lane.rotation[0] * 3.0
+    uavs, status = np.stack([above - side, above + side]), np.array([FLYING, FLYING])
+    away = above + 2 * side
+    with FrameRenderer(route, 2, OBSTACLES, 320, 240, "tracking") as renderer:
+        assert renderer.num_obstacles == 2
+        return (renderer.frame(uavs, status),
+                renderer.frame(uavs, status, obstacles=np.stack([above, away])),
+                renderer.frame(uavs, status, obstacles=np.stack([away, above])))
+
+
+def test_obstacles_are_drawn_static_grey_and_mobile_red():
+    plain, static, mobile = (f.astype(int) for f in _obstacle_frames())
+    assert np.abs(static - plain).max() > 50 and np.abs(mobile - plain).max() > 50
+    grey, red, sky = static[120, 160], mobile[120, 160], plain[120, 160]
+    assert np.abs(grey - sky).sum() > 60 and np.abs(red - sky).sum() > 60
+    assert grey.max() - grey.min() < 0.25 * grey.max(), grey
+    assert red[0] > 2.5 * red[1] and red[0] > 2.5 * red[2], red
+
+
+def test_recording_stores_obstacle_positions_and_replays_them():
+    batch = CorridorBatch(num_worlds=1, num_uavs=3, scenario="htransrl-l20", seed=1)
+    recording = rollout(batch, ScriptedPolicy(batch.config), seed=1, max_steps=8)
+    m = batch.config.obstacles.count
+    assert recording.obstacle_positions.shape == (recording.steps + 1, m, 3)
+    np.testing.assert_array_equal(recording.obstacle_kinds, batch.obstacle_kinds)
+    np.testing.assert_array_equal(recording.obstacle_positions[-1], batch.obstacle_positions[0])
+    moved = np.linalg.norm(np.diff(recording.obstacle_positions, axis=0), axis=-1)
+    mobile = recording.obstacle_kinds == 1
+    assert (moved[:, mobile] > 0.4).all() and (moved[:, ~mobile] < 0.05).all()
+    with FrameRenderer(recording.route, 3, batch.config, 160, 120) as renderer:
+        frames = list(replay(recording, renderer))
+        hidden = renderer.frame(recording.positions[-1], recording.status[-1])
+    assert len(frames) == recording.steps + 1
+    assert np.abs(frames[-1].astype(int) - hidden).max() > 0      # the obstacles show
+    plain = rollout(_batch(uavs=3), ScriptedPolicy(), seed=1, max_steps=2)
+    assert plain.obstacle_positions is None and plain.obstacle_kinds is None
+
+
+def test_render_rollout_takes_a_scenario(tmp_path, capsys):
+    out = tmp_path / "l20.mp4"
+    result = render_rollout(["--scenario", "htransrl-l20", "--uavs", "3", "--size", "160x120",
+                             "--max-steps", "4", "--out", str(out), "--quiet"])
+    assert result.frames == 5 and result.recording.route.spec == "cttcttc"
+    assert result.recording.obstacle_positions.shape == (5, 7, 3)
+    assert "4 static + 3 mobile obstacles (scenario htransrl-l20)" in capsys.readouterr().out
+    for bad in (["--route", "cttc"], ["--test"], ["--no-test"]):
+        with pytest.raises(SystemExit) as err:
+            render_rollout(["--scenario", "htransrl-l20", *bad, "--out", str(out), "--quiet"])
+        assert err.value.code == 2
+    assert "not allowed with argument" in capsys.readouterr().err
+
+
+def test_env_render_works_with_obstacles():
+    env = mjc.parallel_env(scenario="htransrl-l20", num_uavs=3, render_mode="rgb_array",
+                           render_size=(160, 120), seed=0)
+    env.reset(seed=0)
+    frame = env.render()
+    env.step({a: np.full(3, 0.5) for a in env.agents})
+    assert frame.shape == (120, 160, 3) and env.render().shape == (120, 160, 3)
+    env.close()

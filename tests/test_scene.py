@@ -1,4 +1,5 @@
-"""MJCF scenes: tube meshes on the analytic walls, round trips, hand edits and bad edits."""
+"""MJCF scenes: tube meshes on the analytic walls, round trips, hand edits and bad edits,
+of corridors and of obstacles."""
 
 from __future__ import annotations
 
@@ -10,10 +11,12 @@ import mujoco
 import numpy as np
 import pytest
 
+import mjcorridor as mjc
 from mjcorridor import names, scene
 from mjcorridor.batch import ARRIVED, FLYING, CorridorBatch
 from mjcorridor.geometry import Cylinder
 from mjcorridor.routes import make_route
+from mjcorridor.scenarios import scenario
 from mjcorridor.scene.__main__ import main as scene_cli
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets" / "scenes"
@@ -203,3 +206,167 @@ def test_committed_example_scenes_load():
     assert [c.shape_params()[1] for c in cttc.corridors if c.letter == "c"] == [20.0, 20.0]
     assert all(abs(c.mu) < 1e-12 for c in cttc.corridors if c.letter == "t")
     assert len(scene.load_route(ASSETS / "six.xml")) == 6
+
+
+# ------------------------------------------------------------------ obstacles
+
+
+def _set_numeric(path: Path, name: str, data: str | None) -> None:
+    """Set the data of custom numeric `name` (None: delete the element)."""
+    pattern = rf'\s*<numeric name="{name}" data="[^"]*" />' if data is None else (
+        rf'(<numeric name="{name}" data=")[^"]*(")')
+    text, count = re.subn(pattern, "" if data is None else rf"\g<1>{data}\g<2>",
+                          path.read_text())
+    assert count == 1, f"{name} not found in {path}"
+    path.write_text(text)
+
+
+@pytest.fixture
+def l20_file(tmp_path):
+    out = tmp_path / "l20.xml"
+    assert scene_cli(["build", "--scenario", "htransrl-l20", "--seed", "3", "--uavs", "4",
+                      "--out", str(out)]) == 0
+    return out
+
+
+def test_scenario_scene_round_trip_keeps_route_and_obstacles(l20_file, capsys):
+    preset = scenario("htransrl-l20")
+    route, obstacles = scene.load_scene(l20_file)
+    assert route.spec == preset.route and obstacles.config == preset.config.obstacles
+    assert obstacles.homes.shape == (4, 3) and len(set(obstacles.corridors.tolist())) == 4
+    for home, k in zip(obstacles.homes, obstacles.corridors, strict=True):
+        assert route.corridors[k].contains(home)
+    # the file shows every obstacle: static ones at their homes, grey; mobile ones red
+    model = mujoco.MjModel.from_xml_path(str(l20_file))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    for j in range(7):
+        body, geom = model.body(names.obstacle(j)), model.geom(names.obstacle(j))
+        assert body.mocapid[0] >= 0 and geom.contype == 0 and geom.conaffinity == 0
+        red = geom.rgba[0] > 2 * geom.rgba[1]
+        assert red == (j >= 4)
+        if j < 4:
+            np.testing.assert_allclose(data.xpos[body.id], obstacles.homes[j], atol=1e-4)
+    capsys.readouterr()
+    assert scene_cli(["check", str(l20_file)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert "4 static + 3 mobile obstacles, meshes up to date" in lines[0]
+    assert [line.split()[:2] for line in lines[-5:]] == [["obstacles", "settings"]] + [
+        [names.obstacle(j), "static"] for j in range(4)]
+    # regen keeps them, exactly
+    before = scene.read_obstacles(l20_file, route)
+    assert scene_cli(["regen", str(l20_file)]) == 0
+    after = scene.load_scene(l20_file)[1]
+    assert after.config == before.config
+    np.testing.assert_array_equal(after.homes, before.homes)
+    assert scene.scene_uavs(l20_file) == 4
+
+
+@pytest.mark.parametrize("mode", ["kinematic", pytest.param("physics", marks=pytest.mark.skipif(
+    not HAS_PHYSICS, reason="mjcorridor.physics is not written yet"))])
+def test_batch_on_a_scene_with_obstacles_brings_them_back(l20_file, mode):
+    _, obstacles = scene.load_scene(l20_file)
+    batch = CorridorBatch(num_worlds=3, num_uavs=4, scene=l20_file, mode=mode, seed=1)
+    assert batch.config.obstacles == obstacles.config and batch.config.observation.token_types
+    batch.reset(seed=2)
+    np.testing.assert_array_equal(batch.obstacle_kinds, [0, 0, 0, 0, 1, 1, 1])
+    for w in range(3):
+        np.testing.assert_array_equal(batch.obstacle_positions[w, :4], obstacles.homes)
+    mobile = batch.obstacle_positions[:, 4:].copy()
+    assert not np.allclose(mobile[0], mobile[1])              # drawn per episode
+    for _ in range(3):
+        batch.step(np.full((3, 4, 3), 0.5))
+    jitter = np.abs(batch.obstacle_positions[:, :4] - obstacles.homes).max()
+    assert 0 < jitter < 10 * obstacles.config.jitter
+    batch.reset(seed=5)
+    np.testing.assert_array_equal(batch.obstacle_positions[1, :4], obstacles.homes)
+
+
+def test_edited_obstacle_moves_and_scene_obstacles_replace_the_configs(l20_file):
+    route, obstacles = scene.load_scene(l20_file)
+    inner = route.corridors[obstacles.corridors[1]].centerline(np.array([0.5]))[0]
+    _set_numeric(l20_file, names.obstacle_field(1, "home"), " ".join(map(str, inner.tolist())))
+    _set_numeric(l20_file, names.obstacles_field("mobile"), "1")
+    _set_numeric(l20_file, names.obstacle_field(3, "home"), None)       # three static left
+    _, edited = scene.load_scene(l20_file)
+    assert edited.config.static == 3 and edited.config.mobile == 1
+    np.testing.assert_array_equal(edited.homes[1], inner)
+    config = mjc.EnvConfig(obstacles=mjc.ObstacleConfig(static=9, radius=1.0))
+    batch = CorridorBatch(num_worlds=1, num_uavs=2, scene=l20_file, config=config, seed=0)
+    assert batch.config.obstacles == edited.config
+    batch.reset()
+    np.testing.assert_array_equal(batch.obstacle_positions[0, 1], inner)
+    assert scene_cli(["regen", str(l20_file)]) == 0
+    model = mujoco.MjModel.from_xml_path(str(l20_file))
+    assert model.nmocap == 1 + 4
+    np.testing.assert_allclose(model.body(names.obstacle(1)).pos, inner, atol=1e-4)
+
+
+def test_scene_without_obstacles_keeps_the_configs_obstacles(cttc_file):
+    assert scene.load_scene(cttc_file)[1] is None
+    config = mjc.EnvConfig(obstacles=mjc.ObstacleConfig(static=2, mobile=1))
+    batch = CorridorBatch(num_worlds=2, num_uavs=3, scene=cttc_file, config=config, seed=0)
+    batch.reset()
+    assert batch.config.obstacles == config.obstacles
+    assert not np.allclose(batch.obstacle_positions[0, :2], batch.obstacle_positions[1, :2])
+
+
+BAD_OBSTACLE_EDITS = [
+    (names.obstacle_field(2, "home"), "500 500 500", "obstacle_2", "home", "outside every"),
+    ("first entry", "", "obstacle_0", "home", "clearance"),
+    (names.obstacle_field(1, "home"), "1 2", "obstacle_1", "home", "needs 3"),
+    (names.obstacle_field(0, "home"), "a b c", "obstacle_0", "home", "not numeric"),
+    (names.obstacle_field(3, "home"), "1 inf 2", "obstacle_3", "home", "finite"),
+    (names.obstacle_field(1, "home"), None, "obstacle_1", "home", "missing"),
+    (names.obstacles_field("mobile"), "-1", "obstacles", "mobile", "non-negative integer"),
+    (names.obstacles_field("mobile"), "1.5", "obstacles", "mobile", "integer"),
+    (names.obstacles_field("radius"), "-0.5", "obstacles", "radius", "non-negative"),
+    (names.obstacles_field("speed_min"), "3", "obstacles", "speed_min", "speed_max"),
+    (names.obstacles_field("jitter"), "small", "obstacles", "jitter", "not numeric"),
+    ("obstacles_speed", "1", "obstacles", "speed", "unknown"),
+    ("obstacle_0_pos", "1 2 3", "obstacle_0", "pos", "unknown"),
+]
+
+
+@pytest.mark.parametrize(("name", "data", "obstacle", "field", "words"), BAD_OBSTACLE_EDITS)
+def test_bad_obstacle_edit_names_the_obstacle_and_the_field(l20_file, name, data, obstacle,
+                                                            field, words):
+    route = scene.load_route(l20_file)
+    if name == "first entry":            # a home 1.0 along the first lane: in the spawn area
+        lane = route.corridors[0]
+        name, data = names.obstacle_field(0, "home"), " ".join(
+            map(str, (lane.entry_center + 1.0 * lane.direction).tolist()))
+    if name in ("obstacles_speed", "obstacle_0_pos"):          # a new (misspelt) element
+        text = l20_file.read_text()
+        l20_file.write_text(text.replace("</custom>",
+                                         f'<numeric name="{name}" data="{data}" /></custom>'))
+    else:
+        _set_numeric(l20_file, name, data)
+    text = l20_file.read_text()
+    meshes = {p.name: p.read_bytes() for p in (l20_file.parent / "l20_meshes").iterdir()}
+    for attempt in (lambda: scene.load_scene(l20_file), lambda: scene.regen(l20_file),
+                    lambda: CorridorBatch(num_worlds=1, num_uavs=2, scene=l20_file)):
+        with pytest.raises(ValueError) as err:
+            attempt()
+        message = str(err.value)
+        assert "\n" not in message and message.startswith(str(l20_file)), message
+        assert f"{obstacle}:" in message and f"'{field}'" in message and words in message, \
+            message
+    assert l20_file.read_text() == text                          # nothing was rewritten
+    assert {p.name: p.read_bytes() for p in (l20_file.parent / "l20_meshes").iterdir()} == meshes
+    with pytest.raises(ValueError, match=obstacle):
+        scene_cli(["check", str(l20_file)])
+
+
+def test_cli_build_refuses_a_scenario_with_a_route_or_test(tmp_path, capsys):
+    for extra in (["--route", "ctc"], ["--test"]):
+        with pytest.raises(SystemExit) as err:
+            scene_cli(["build", "--scenario", "htransrl-l20", *extra, "--out",
+                       str(tmp_path / "x.xml")])
+        assert err.value.code == 2
+    assert not (tmp_path / "x.xml").exists()
+
+
+def test_committed_scenario_scene_loads():
+    route, obstacles = scene.load_scene(ASSETS / "htransrl-l20.xml")
+    assert route.spec == "cttcttc" and obstacles.config == scenario("htransrl-l20").config.obstacles

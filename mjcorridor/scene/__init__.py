@@ -2,14 +2,27 @@
 
 ``build`` makes the scene of a route as an ``mujoco.MjSpec`` (meshes in memory);
 ``save`` writes it as XML plus mesh files; ``load_route`` reads an (edited) file back into
-a ``Route``, refusing bad parameters and stale meshes with a one-line ``ValueError``.
-The corridor parameters in the XML's ``<custom>`` section are the source of truth.
+a ``Route``, refusing bad parameters and stale meshes with a one-line ``ValueError``;
+``load_scene`` also returns its obstacles (``scene.obstacles``: fixed static obstacles and
+the settings of the mobile ones, or None). The corridor and obstacle parameters in the
+XML's ``<custom>`` section are the source of truth.
 
 Command line: ``python -m mjcorridor.scene {build,check,regen} ...`` (see ``--help``).
 """
 
-from .files import load_route, read_route, regen, save, scene_uavs, stale_meshes
-from .mjcf import build, corridor_fields, params_hash, route_bounds, tube_mesh
+from .files import (
+    load_route,
+    load_scene,
+    read_obstacles,
+    read_route,
+    regen,
+    save,
+    scene_uavs,
+    stale_meshes,
+)
+from .mjcf import add_obstacle_bodies, build, corridor_fields, params_hash, route_bounds, tube_mesh
+from .obstacles import SceneObstacles
 
-__all__ = ["build", "corridor_fields", "load_route", "params_hash", "read_route", "regen",
-           "route_bounds", "save", "scene_uavs", "stale_meshes", "tube_mesh"]
+__all__ = ["SceneObstacles", "add_obstacle_bodies", "build", "corridor_fields", "load_route",
+           "load_scene", "params_hash", "read_obstacles", "read_route", "regen", "route_bounds",
+           "save", "scene_uavs", "stale_meshes", "tube_mesh"]

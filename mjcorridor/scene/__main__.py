@@ -9,12 +9,18 @@ from collections.abc import Sequence
 import numpy as np
 
 from .. import cli, names
-from ..routes import Route, make_route, parse_spec
-from .files import read_route, regen, save, stale_meshes
+from ..obstacles import ObstacleState, draw
+from ..routes import PackedRoutes, Route, make_route, parse_spec
+from ..scenarios import SCENARIOS, scenario
+from .files import read_obstacles, read_route, regen, save, stale_meshes
 from .mjcf import corridor_fields
+from .obstacles import SceneObstacles, from_state
+from .obstacles import describe as describe_obstacles
 
 EPILOG = """examples:
   python -m mjcorridor.scene build --route cttc --seed 0 --test --out assets/scenes/cttc.xml
+  python -m mjcorridor.scene build --scenario htransrl-l20 --seed 0 \
+      --out assets/scenes/htransrl-l20.xml
   python -m mjcorridor.scene check assets/scenes/cttc.xml
   (edit a corridor_k_<field> number in the XML)
   python -m mjcorridor.scene regen assets/scenes/cttc.xml
@@ -33,6 +39,10 @@ def describe(route: Route) -> list[str]:
     return lines
 
 
+def _count(obstacles: SceneObstacles) -> str:
+    return f"{obstacles.config.static} static + {obstacles.config.mobile} mobile obstacles"
+
+
 def _route_spec(text: str) -> str | int:
     """argparse type: corridor letters or a corridor count (checked)."""
     spec = int(text) if text.isdigit() else text
@@ -43,19 +53,44 @@ def _route_spec(text: str) -> str | int:
     return spec
 
 
+def scenario_scene(name: str, seed: int) -> tuple[Route, SceneObstacles | None, int]:
+    """A scenario's route (drawn with `seed`, in its test mode), its static obstacles
+    drawn on it by obstacles.draw (then fixed in the scene) and its UAV count."""
+    preset = scenario(name)
+    rng = np.random.default_rng(seed)
+    route = make_route(preset.route, rng=rng, test=preset.test,
+                       sampling=preset.config.corridors)
+    config = preset.config.obstacles
+    if not config.count:
+        return route, None, preset.num_uavs
+    packed = PackedRoutes(1, len(route))
+    packed.set_route(np.array([0]), route)
+    state = ObstacleState.empty(1, config)
+    draw(state, np.array([0]), packed, rng)
+    return route, from_state(config, state), preset.num_uavs
+
+
 def parser() -> argparse.ArgumentParser:
     """The command line; a bad argument is one ``error:`` line and exit status 2."""
     p = cli.ArgumentParser(prog="python -m mjcorridor.scene", description=__doc__,
                            epilog=EPILOG)
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("build", help="draw a route and write its scene XML and meshes")
-    b.add_argument("--route", type=_route_spec, default="cttc",
-                   help="corridor letters ('c' cylinder, 't' torus) or a corridor count")
-    b.add_argument("--seed", type=int, default=0, help="seed of the route draw")
-    b.add_argument("--uavs", type=cli.positive_int, default=5,
-                   help="number of UAV bodies in the scene")
+    what = b.add_mutually_exclusive_group()
+    what.add_argument("--route", type=_route_spec, default=None,
+                      help="corridor letters ('c' cylinder, 't' torus) or a corridor count "
+                           "(default cttc)")
+    what.add_argument("--scenario", choices=sorted(SCENARIOS), default=None,
+                      help="a named scenario: its route, test mode and obstacles (static "
+                           "ones drawn once and fixed in the scene, mobile ones drawn per "
+                           "episode)")
+    b.add_argument("--seed", type=int, default=0,
+                   help="seed of the route draw (and of the scenario's static obstacles)")
+    b.add_argument("--uavs", type=cli.positive_int, default=None,
+                   help="number of UAV bodies in the scene (default 5, or the scenario's)")
     b.add_argument("--test", action="store_true",
-                   help="test-mode route: quarter tori and the longest cylinders")
+                   help="test-mode route: quarter tori and the longest cylinders "
+                        "(a scenario sets its own)")
     b.add_argument("--out", required=True, help="XML path; meshes go to <stem>_meshes/ beside it")
     c = sub.add_parser("check", help="validate a scene file and print its route")
     c.add_argument("file")
@@ -68,20 +103,36 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; returns the exit status (check: 1 when the meshes are stale). A bad
     file raises ValueError (one ``error:`` line and exit status 2 under cli.run)."""
-    args = parser().parse_args(argv)
+    p = parser()
+    args = p.parse_args(argv)
     if args.command == "build":
-        route = make_route(args.route, rng=np.random.default_rng(args.seed), test=args.test)
-        path = save(route, args.uavs, args.out)
-        print(f"wrote {path} ({len(route)} corridors, route '{route.spec}', {args.uavs} UAVs)")
+        obstacles, uavs = None, 5
+        if args.scenario is not None:
+            if args.test:
+                p.error("--test: a scenario sets its own test mode")
+            route, obstacles, uavs = scenario_scene(args.scenario, args.seed)
+        else:
+            route = make_route(args.route or "cttc", rng=np.random.default_rng(args.seed),
+                               test=args.test)
+        uavs = args.uavs or uavs
+        path = save(route, uavs, args.out, obstacles=obstacles)
+        print(f"wrote {path} ({len(route)} corridors, route '{route.spec}', {uavs} UAVs"
+              + (f", {_count(obstacles)})" if obstacles is not None else ")"))
     elif args.command == "regen":
         route = regen(args.file)
-        print(f"regenerated {args.file} (route '{route.spec}')")
+        obstacles = read_obstacles(args.file, route)
+        print(f"regenerated {args.file} (route '{route.spec}'"
+              + (f", {_count(obstacles)})" if obstacles is not None else ")"))
     else:
         route = read_route(args.file)
+        obstacles = read_obstacles(args.file, route)
         problems = stale_meshes(args.file, route)
         print(f"{args.file}: route '{route.spec}', {len(route)} corridors, "
+              + (f"{_count(obstacles)}, " if obstacles is not None else "")
               + ("meshes STALE" if problems else "meshes up to date"))
         print("\n".join(describe(route)))
+        if obstacles is not None:
+            print("\n".join(describe_obstacles(obstacles)))
         if problems:
             print(problems[0], file=sys.stderr)
             return 1

@@ -1,9 +1,11 @@
 """Scene files: the XML with the corridor parameters, the mesh files, and reading them back.
 
 The parameters are the ``<custom>`` elements ``corridor_k_type`` (text) and
-``corridor_k_<field>`` (numerics, ``names.CORRIDOR_FIELDS``), written with full precision.
+``corridor_k_<field>`` (numerics, ``names.CORRIDOR_FIELDS``), written with full precision,
+and, in a scene with obstacles, the numerics ``obstacle_j_home`` and ``obstacles_<field>``
+(``scene.obstacles``: fixed static obstacles, settings of the mobile ones).
 Each mesh file's first line holds a hash of the parameters it was made from, so a mesh
-left stale by an edit is detected on load.
+left stale by an edit is detected on load (obstacles have no meshes).
 """
 
 from __future__ import annotations
@@ -20,6 +22,9 @@ from ..config import EnvConfig
 from ..geometry import Corridor, Cylinder, PartialTorus
 from ..routes import Route
 from .mjcf import build, corridor_fields, params_hash, tube_mesh
+from .obstacles import PARAMS_COMMENT as OBSTACLES_COMMENT
+from .obstacles import SceneObstacles, param_elements
+from .obstacles import read as read_obstacle_params
 
 HASH_TAG = "# mjcorridor-params "
 REGEN_HINT = "run `python -m mjcorridor.scene regen {path}`"
@@ -38,7 +43,8 @@ def _mesh_dir(path: Path) -> Path:
     return path.with_name(f"{path.stem}_meshes")
 
 
-def _write_params(custom: ET.Element, route: Route) -> None:
+def _write_params(custom: ET.Element, route: Route,
+                  obstacles: SceneObstacles | None = None) -> None:
     """The custom section in reading order, numbers in full precision (repr round-trips)."""
     for child in list(custom):
         custom.remove(child)
@@ -49,13 +55,19 @@ def _write_params(custom: ET.Element, route: Route) -> None:
         for field, values in fields.items():
             ET.SubElement(custom, "numeric", name=names.corridor_field(k, field),
                           data=" ".join(repr(float(x)) for x in values))
+    if obstacles is not None:
+        custom.append(ET.Comment(OBSTACLES_COMMENT))
+        for name, values in param_elements(obstacles):
+            ET.SubElement(custom, "numeric", name=name, data=" ".join(
+                repr(x) if isinstance(x, int) else repr(float(x)) for x in values))
 
 
-def save(route: Route, num_uavs: int, path: str | Path,
-         config: EnvConfig | None = None) -> Path:
-    """Write the scene XML at `path` and its tube meshes to ``<stem>_meshes/`` beside it."""
+def save(route: Route, num_uavs: int, path: str | Path, config: EnvConfig | None = None,
+         obstacles: SceneObstacles | None = None) -> Path:
+    """Write the scene XML at `path` and its tube meshes to ``<stem>_meshes/`` beside it;
+    with `obstacles` (scene.obstacles.SceneObstacles), their parameters and bodies too."""
     path = Path(path)
-    spec = build(route, num_uavs, config)
+    spec = build(route, num_uavs, config, obstacles)
     mesh_dir = _mesh_dir(path)
     mesh_dir.mkdir(parents=True, exist_ok=True)
     root = ET.fromstring(spec.to_xml())
@@ -72,7 +84,7 @@ def save(route: Route, num_uavs: int, path: str | Path,
         for attribute in ("pos", "quat"):  # the mesh is in world coordinates
             geom.attrib.pop(attribute, None)
     root.find("compiler").set("meshdir", mesh_dir.name)
-    _write_params(root.find("custom"), route)
+    _write_params(root.find("custom"), route, obstacles)
     ET.indent(root, space="  ")
     path.write_text(ET.tostring(root, encoding="unicode") + "\n")
     return path
@@ -229,6 +241,24 @@ def load_route(path: str | Path, config: EnvConfig | None = None) -> Route:
     return route
 
 
+def read_obstacles(path: str | Path, route: Route) -> SceneObstacles | None:
+    """The obstacles stored in a scene file (None if it has none), validated against its
+    `route`; a bad edit raises a one-line ValueError naming the file, obstacle and field."""
+    path = Path(path)
+    numerics = {e.get("name"): e.get("data") for e in _parse(path).iterfind("custom/numeric")}
+    try:
+        return read_obstacle_params(numerics, route)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
+
+
+def load_scene(path: str | Path, config: EnvConfig | None = None
+               ) -> tuple[Route, SceneObstacles | None]:
+    """The route (as load_route) and the obstacles (as read_obstacles) of a scene file."""
+    route = load_route(path, config)
+    return route, read_obstacles(path, route)
+
+
 def scene_uavs(path: str | Path) -> int:
     """How many UAV bodies (``uav_i``) a scene file has."""
     pattern = re.compile(rf"{names.UAV_PREFIX}\d+")
@@ -236,7 +266,9 @@ def scene_uavs(path: str | Path) -> int:
 
 
 def regen(path: str | Path, config: EnvConfig | None = None) -> Route:
-    """Rebuild a scene (XML and meshes) from its (edited) corridor parameters."""
+    """Rebuild a scene (XML and meshes) from its (edited) corridor and obstacle parameters;
+    everything is read and validated before anything is written."""
     route = read_route(path, config)
-    save(route, max(1, scene_uavs(path)), path, config)
+    obstacles = read_obstacles(path, route)
+    save(route, max(1, scene_uavs(path)), path, config, obstacles)
     return route

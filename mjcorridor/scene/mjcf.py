@@ -1,4 +1,5 @@
-"""Building the MJCF scene of a route: tube meshes, discs, cameras, lights and UAV bodies.
+"""Building the MJCF scene of a route: tube meshes, discs, cameras, lights, UAV bodies and
+obstacle bodies (mocap, visual only).
 
 Tubes are visual only (contype = conaffinity = 0): breaches are measured analytically,
 never by mesh contact (MuJoCo would collide a tube mesh by its convex hull).
@@ -18,6 +19,7 @@ from ..config import EnvConfig
 from ..geometry import Corridor, Cylinder, frame_from_axis
 from ..routes import Route
 from ..spawn import spawn_positions
+from .obstacles import OBSTACLE_RGBA, POINT_RADIUS, SceneObstacles, param_elements
 
 TUBE_SEGMENTS = 40
 TUBE_PITCH = 1.0
@@ -195,11 +197,28 @@ def _add_uavs(spec: mujoco.MjSpec, route: Route, num_uavs: int, config: EnvConfi
                       contype=0, conaffinity=0)
 
 
-def build(route: Route, num_uavs: int, config: EnvConfig | None = None) -> mujoco.MjSpec:
+def add_obstacle_bodies(spec: mujoco.MjSpec, kinds: np.ndarray, positions: np.ndarray,
+                        radius: float) -> None:
+    """Obstacle j as the mocap body ``obstacle_j`` at positions[j] with a sphere geom of the
+    obstacle radius (POINT_RADIUS for points), grey if static, red if mobile; visual only
+    (it collides with nothing). Mocap, so that a renderer moves it by ``mocap_pos``."""
+    size = radius if radius > 0 else POINT_RADIUS
+    for j, (kind, position) in enumerate(zip(kinds, positions, strict=True)):
+        body = spec.worldbody.add_body(name=names.obstacle(j), mocap=True,
+                                       pos=np.asarray(position, dtype=float))
+        body.add_geom(name=names.obstacle(j), type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                      size=[size, 0.0, 0.0], rgba=OBSTACLE_RGBA[int(kind)],
+                      material=names.UAV_MATERIAL, contype=0, conaffinity=0)
+
+
+def build(route: Route, num_uavs: int, config: EnvConfig | None = None,
+          obstacles: SceneObstacles | None = None) -> mujoco.MjSpec:
     """The MJCF scene of a route with `num_uavs` UAV bodies (meshes held in memory).
 
     Visual only: the UAVs are free bodies with spheres of radius d_safe / 2 that collide
-    with nothing; the physics backend builds its own model.
+    with nothing; the physics backend builds its own model. obstacles: the scene's
+    obstacles (scene.obstacles), stored in the custom numerics and shown as bodies (static
+    ones at their homes, mobile ones at an example start).
     """
     if not isinstance(num_uavs, int | np.integer) or num_uavs < 1:
         raise ValueError(f"num_uavs must be a positive integer, got {num_uavs!r}")
@@ -216,9 +235,15 @@ def build(route: Route, num_uavs: int, config: EnvConfig | None = None) -> mujoc
     _add_world(spec, route)
     _add_corridors(spec, route)
     _add_uavs(spec, route, num_uavs, config)
+    if obstacles is not None and obstacles.config.count:
+        add_obstacle_bodies(spec, obstacles.kinds(), obstacles.example_positions(route),
+                            obstacles.config.radius)
     for k, corridor in enumerate(route.corridors):
         kind, fields = corridor_fields(corridor)
         spec.add_text(name=names.corridor_field(k, "type"), data=kind)
         for field, values in fields.items():
             spec.add_numeric(name=names.corridor_field(k, field), data=list(values))
+    if obstacles is not None:
+        for name, values in param_elements(obstacles):
+            spec.add_numeric(name=name, data=values)
     return spec
