@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> mjc.EvalResult:
     policy, label, source = pick_policy(args.policy)
     scene = args.route if args.route.endswith(".xml") else None
     start = time.perf_counter()
-    result = mjc.evaluate(policy, route=args.route if scene is None else "cttc",
+    result = mjc.evaluate(policy, route=args.route if scene is None else None,
                           scene=scene, num_uavs=args.uavs, episodes=args.episodes,
                           mode=args.mode, seed=args.seed, test=True, progress=True)
     print(f"\n{label} on {result.route}, {args.uavs} UAVs, {args.episodes} test episodes, "

@@ -126,7 +126,8 @@ class CorridorParallelEnv(ParallelEnv):
             self._renderer = FrameRenderer(self.batch.routes[0], self.batch.num_uavs,
                                            self.batch.config, width, height, self.camera)
         return self._renderer.frame(self.batch.positions[0], self.batch.status[0],
-                                    route=self.batch.routes[0])
+                                    route=self.batch.routes[0],
+                                    obstacles=self.batch.obstacle_positions[0])
 
     def close(self) -> None:
         if self._renderer is not None:
