@@ -5,7 +5,7 @@
 #   bash run.sh test [ARGS]   the test suite (pytest ARGS)
 # Both create or reuse the virtual environment .venv (override with MJC_VENV) and install
 # what is missing: torch 2.13.0 (CPU) first, then this package with its [dev] extra (the
-# tests also take the [distributed] extra: Ray).
+# tests also take the [distributed] extra: Ray, and [torchrl]: TorchRL, BenchMARL, SB3).
 set -euo pipefail
 cd "$(dirname "$0")"
 venv=${MJC_VENV:-.venv}
@@ -34,6 +34,6 @@ cmd=${1:-}
 [ $# -gt 0 ] && shift
 case "$cmd" in
   demo) ensure_gl; ensure_python dev; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m eval.demo "$@" ;;
-  test) ensure_gl; ensure_python dev,distributed; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m pytest "$@" ;;
+  test) ensure_gl; ensure_python dev,distributed,torchrl; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m pytest "$@" ;;
   *) echo "usage: bash run.sh demo|test [ARGS]" >&2; exit 2 ;;
 esac

@@ -1,0 +1,28 @@
+# python -m train.benchmarl algorithm=mappo task=mjcorridor/cttc
+# BenchMARL's config groups (experiment, algorithm, model) come from its package; the
+# mjcorridor tasks from task/mjcorridor/ here (train/benchmarl.py).
+defaults:
+  - experiment: base_experiment
+  - algorithm: ???
+  - task: mjcorridor/cttc
+  - model: layers/mlp
+  - model@critic_model: layers/mlp
+  - _self_
+
+seed: 0
+# minutes of wall time after which the run stops (a checkpoint is written if
+# experiment.checkpoint_at_end); null: run to experiment.max_n_frames
+time_limit: null
+# write the trained policy (weights and configs, for train.benchmarl.load_policy) here
+export: null
+# torch threads (the collection and training loops are small: one thread is the fastest)
+threads: 1
+
+experiment:
+  loggers: [csv]   # BenchMARL's default also has wandb, which is not installed here
+
+hydra:
+  searchpath:
+    - pkg://benchmarl/conf
+  run:
+    dir: runs/benchmarl/${now:%Y-%m-%d}/${now:%H-%M-%S}
