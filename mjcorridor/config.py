@@ -126,31 +126,60 @@ class SpawnConfig:
 
 
 INTEGRATORS = ("Euler", "implicit", "implicitfast", "RK4")
+BODIES = ("point", "quadrotor")
+GRAVITY = 9.81
+"""MuJoCo's default gravity (m/s^2), which a quadrotor's rotors must carry."""
+QUADROTOR_DEFAULTS = {"timestep": 0.04, "substeps": 25, "integrator": "RK4", "mass": 0.027,
+                      "lag": 0.02, "max_thrust": 2.25 * 0.027 * GRAVITY / 4}
+"""What PhysicsConfig(body="quadrotor") takes for the fields left unset: the Crazyflie 2 class
+airframe of ``control.Airframe.crazyflie`` (27 g, thrust-to-weight 2.25: 0.149 N per rotor,
+0.02 s motor lag; sources in mjcorridor/control.py) flown by its controller at 25 Hz, once
+per RK4 substep of 0.04 (stable up to 0.05, see ``physics.check_timing``)."""
+POINT_DEFAULTS = {"timestep": 0.05, "substeps": 20, "integrator": "RK4", "mass": 1.0,
+                  "lag": 0.0, "max_thrust": None}
 
 
 @dataclass(frozen=True)
 class PhysicsConfig:
     """MuJoCo backend options.
 
+    body: "point" (a gravity-compensated sphere pushed by three world-frame forces) or
+      "quadrotor" (a free body with four rotors under real gravity, flown by the flight
+      controller of ``mjcorridor.control`` at every substep; units read as m, s, kg, N).
     timestep: MuJoCo step (time units); substeps per env step, so timestep * substeps
       should equal Limits.dt. integrator: one of INTEGRATORS. mass: UAV mass.
-    lag: actuator time constant (0 = none; first-order filter on the force).
+    lag: actuator time constant (0 = none; first-order filter on the force, on each rotor's
+      thrust for a quadrotor).
     drag: fluid density for MuJoCo's inertia-box drag model (0 = none).
     wind: wind velocity (x, y, z) of the medium.
     threads: rollout threads stepping the worlds (0 = os.cpu_count(); never more than
       the number of worlds). Results do not depend on it.
+    max_thrust: quadrotor only, the thrust limit of each rotor (N); 4 max_thrust must lift
+      mass * GRAVITY. max_tilt: quadrotor only, the largest tilt (degrees) of the body z
+      axis from vertical that the controller asks for.
+    timestep, substeps, integrator, mass, lag and max_thrust left unset (None) take the
+    body's defaults: POINT_DEFAULTS (0.05 x 20, RK4, mass 1, no lag) or QUADROTOR_DEFAULTS.
     """
 
-    timestep: float = 0.05
-    substeps: int = 20
-    integrator: str = "RK4"
-    mass: float = 1.0
-    lag: float = 0.0
+    timestep: float | None = None
+    substeps: int | None = None
+    integrator: str | None = None
+    mass: float | None = None
+    lag: float | None = None
     drag: float = 0.0
     wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
     threads: int = 0
+    body: str = "point"
+    max_thrust: float | None = None
+    max_tilt: float = 30.0
 
     def __post_init__(self) -> None:
+        if self.body not in BODIES:
+            raise ValueError(f"PhysicsConfig.body must be one of {BODIES}, got {self.body!r}")
+        defaults = QUADROTOR_DEFAULTS if self.body == "quadrotor" else POINT_DEFAULTS
+        for name, value in defaults.items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, value)
         _positive(self, "timestep", "substeps", "mass")
         if isinstance(self.threads, bool) or not isinstance(self.threads, int) or self.threads < 0:
             raise ValueError(f"PhysicsConfig.threads must be an integer >= 0 (0 = all cores), "
@@ -162,6 +191,17 @@ class PhysicsConfig:
             raise ValueError("PhysicsConfig.lag and PhysicsConfig.drag must be >= 0")
         if len(self.wind) != 3:
             raise ValueError("PhysicsConfig.wind must have 3 components")
+        if self.body == "quadrotor":
+            _positive(self, "max_thrust")
+            ratio = 4 * self.max_thrust / (self.mass * GRAVITY)
+            if ratio < 1:
+                raise ValueError(f"PhysicsConfig: thrust-to-weight ratio 4 max_thrust / "
+                                 f"(mass g) = {ratio:.3g} is below 1 (max_thrust "
+                                 f"{self.max_thrust!r} N, mass {self.mass!r} kg): the "
+                                 "quadrotor cannot hover")
+            if not (isinstance(self.max_tilt, int | float) and 0 < self.max_tilt < 90):
+                raise ValueError(f"PhysicsConfig.max_tilt must be in (0, 90) degrees, got "
+                                 f"{self.max_tilt!r}")
 
     @classmethod
     def ideal(cls) -> PhysicsConfig:
@@ -172,6 +212,11 @@ class PhysicsConfig:
     def realistic(cls) -> PhysicsConfig:
         """20 substeps of 0.05, 0.1 actuator lag, light drag in still air."""
         return cls(timestep=0.05, substeps=20, integrator="RK4", lag=0.1, drag=0.05)
+
+    @classmethod
+    def quadrotor(cls) -> PhysicsConfig:
+        """Crazyflie 2 class quadrotors (QUADROTOR_DEFAULTS) in still air without drag."""
+        return cls(body="quadrotor")
 
 
 @dataclass(frozen=True)

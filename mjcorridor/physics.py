@@ -55,6 +55,7 @@ from mujoco import rollout
 
 from . import names
 from .config import EnvConfig, Limits, ObstacleConfig, PhysicsConfig
+from .control import CF2_PROP_RADIUS, ROTOR_SPIN, ROTOR_XY, Airframe, FlightController
 from .geometry import FloatArray
 from .kinematics import commanded_acceleration
 
@@ -98,6 +99,17 @@ def actuator_name(i: int, axis: int) -> str:
     return f"uav_{i}_{AXES[axis]}"
 
 
+def rotor_name(i: int, k: int) -> str:
+    """Site and thrust actuator of rotor k of quadrotor i."""
+    return f"uav_{i}_rotor_{k}"
+
+
+def airframe(physics: PhysicsConfig) -> Airframe:
+    """The quadrotor of a ``PhysicsConfig(body="quadrotor")``: the Crazyflie 2 class airframe
+    (``control.Airframe.crazyflie``) of its mass, rotor thrust limit and tilt limit."""
+    return Airframe.crazyflie(physics.mass, physics.max_thrust, math.radians(physics.max_tilt))
+
+
 def contact_sensor_name(i: int, j: int) -> str:
     return f"contact_{i}_{j}"
 
@@ -136,6 +148,99 @@ def filter_dynamics(physics: PhysicsConfig) -> mujoco.mjtDyn:
     return mujoco.mjtDyn.mjDYN_FILTEREXACT
 
 
+QUADROTOR_PARTS = {"core": (0.016, 0.016, 0.006), "arm": 0.0035, "rotor": 0.002,
+                   "rotor_height": 0.009}
+"""Drawn shape of a quadrotor (m): core box half-sizes, arm half-width and half-height,
+rotor disc half-thickness and its height above the arms; the arms reach the rotor axes
+(``control.CF2_ARM``) and the discs have the propeller radius (``CF2_PROP_RADIUS``)."""
+ROTOR_RGBA = ((0.9, 0.2, 0.2, 0.85), (0.2, 0.2, 0.2, 0.85))
+"""Front rotors red, back rotors dark: the heading reads in a picture."""
+ARM_RGBA = (0.15, 0.15, 0.15, 1.0)
+FRAME_MESH = "quadrotor"
+"""Mesh asset of the airframe in the physics model (one visual geom ``uav_i_frame`` per UAV)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Part:
+    """One drawn part of a quadrotor in its body frame: a box or a cylinder of half-sizes
+    `size` at `pos`, turned by `yaw` about body z."""
+
+    name: str
+    type: mujoco.mjtGeom
+    size: tuple[float, float, float]
+    pos: tuple[float, float, float]
+    yaw: float
+    rgba: tuple[float, float, float, float]
+
+    @property
+    def quat(self) -> list[float]:
+        return [math.cos(self.yaw / 2), 0.0, 0.0, math.sin(self.yaw / 2)]
+
+
+def quadrotor_parts(frame: Airframe, scale: float = 1.0) -> list[Part]:
+    """The core box, four arms (boxes from the centre to the rotor axes) and four rotor
+    discs of an airframe, `scale` times life size (about 0.13 m across with the discs)."""
+    core, arm, disc, height = (QUADROTOR_PARTS[k] for k in ("core", "arm", "rotor",
+                                                            "rotor_height"))
+    parts = [Part("core", mujoco.mjtGeom.mjGEOM_BOX, tuple(scale * h for h in core),
+                  (0.0, 0.0, 0.0), 0.0, ARM_RGBA)]
+    for k, (x, y) in enumerate(frame.arm * ROTOR_XY):
+        parts.append(Part(f"arm_{k}", mujoco.mjtGeom.mjGEOM_BOX,
+                          (scale * frame.arm / 2, scale * arm, scale * arm),
+                          (scale * x / 2, scale * y / 2, 0.0), math.atan2(y, x), ARM_RGBA))
+        parts.append(Part(f"rotor_{k}", mujoco.mjtGeom.mjGEOM_CYLINDER,
+                          (scale * CF2_PROP_RADIUS, scale * disc, 0.0),
+                          (scale * x, scale * y, scale * height), 0.0, ROTOR_RGBA[int(x < 0)]))
+    return parts
+
+
+def quadrotor_mesh(frame: Airframe, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (V, 3), faces (F, 3)) of the parts of ``quadrotor_parts`` as one mesh."""
+    import trimesh
+
+    pieces = []
+    for part in quadrotor_parts(frame, scale):
+        if part.type == mujoco.mjtGeom.mjGEOM_BOX:
+            piece = trimesh.creation.box(extents=2 * np.asarray(part.size))
+        else:
+            piece = trimesh.creation.cylinder(radius=part.size[0], height=2 * part.size[1],
+                                              sections=16)
+        transform = trimesh.transformations.rotation_matrix(part.yaw, [0.0, 0.0, 1.0])
+        transform[:3, 3] = part.pos
+        pieces.append(piece.apply_transform(transform))
+    mesh = trimesh.util.concatenate(pieces)
+    return np.asarray(mesh.vertices), np.asarray(mesh.faces)
+
+
+def add_quadrotor(spec: mujoco.MjSpec, body: mujoco.MjsBody, i: int, frame: Airframe,
+                  physics: PhysicsConfig) -> None:
+    """Make `body` quadrotor i: the airframe's mass and inertia (explicit, centred), the
+    visual core, arms and rotors (``quadrotor_parts`` as the mesh FRAME_MESH), a site per
+    rotor ``uav_i_rotor_k`` on its axis, and a
+    thrust actuator of the same name on it: site transmission with gear (0, 0, 1, 0, 0,
+    spin * torque_coefficient), so ctrl newtons push along body z at the rotor and turn the
+    body about z by the rotor's drag torque; ctrlrange [0, max_thrust]; the first-order
+    motor lag ``physics.lag``."""
+    body.explicitinertial = True
+    body.mass = frame.mass
+    body.inertia = list(frame.inertia)
+    body.ipos = [0.0, 0.0, 0.0]
+    # one mesh, not nine geoms: MuJoCo moves every geom in every RK4 stage (nine cost 25%
+    # of the step, measured; the mesh 5%)
+    body.add_geom(name=f"{names.uav(i)}_frame", type=mujoco.mjtGeom.mjGEOM_MESH,
+                  meshname=FRAME_MESH, contype=0, conaffinity=0, group=3, mass=0.0,
+                  rgba=ARM_RGBA)
+    for k, ((x, y), spin) in enumerate(zip(frame.arm * ROTOR_XY, ROTOR_SPIN, strict=True)):
+        body.add_site(name=rotor_name(i, k), pos=[x, y, 0.0], group=3)
+        actuator = spec.add_actuator(
+            name=rotor_name(i, k), trntype=mujoco.mjtTrn.mjTRN_SITE, target=rotor_name(i, k),
+            gear=[0.0, 0.0, 1.0, 0.0, 0.0, spin * frame.torque_coefficient],
+            ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE, ctrlrange=[0.0, frame.max_thrust])
+        if physics.lag > 0:
+            actuator.dyntype = filter_dynamics(physics)
+            actuator.dynprm = [physics.lag] + [0.0] * 9
+
+
 def uav_spec(num_uavs: int, physics: PhysicsConfig, limits: Limits,
              num_obstacles: int = 0, obstacle_radius: float = 0.0) -> mujoco.MjSpec:
     """The MjSpec of one world's N UAVs, each at its parking spot, and M obstacles (mocap
@@ -148,12 +253,24 @@ def uav_spec(num_uavs: int, physics: PhysicsConfig, limits: Limits,
     opt.viscosity = 0.0
     opt.wind = list(physics.wind)
     radius, force = 0.5 * limits.d_safe, physics.mass * limits.a_max
+    quadrotor = physics.body == "quadrotor"
+    frame = airframe(physics) if quadrotor else None
+    if quadrotor:
+        opt.gravity = [0.0, 0.0, -frame.gravity]
+        mesh = spec.add_mesh(name=FRAME_MESH, inertia=mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL)
+        vertices, faces = quadrotor_mesh(frame)
+        mesh.uservert = vertices.ravel().tolist()
+        mesh.userface = faces.ravel().tolist()
     for i, spot in enumerate(parking_spots(num_uavs)):
-        body = spec.worldbody.add_body(name=names.uav(i), pos=spot.tolist(), gravcomp=1.0)
+        body = spec.worldbody.add_body(name=names.uav(i), pos=spot.tolist(),
+                                       gravcomp=0.0 if quadrotor else 1.0)
         body.add_freejoint(name=names.uav(i))
         body.add_geom(name=names.uav(i), type=mujoco.mjtGeom.mjGEOM_SPHERE,
                       size=[radius, 0.0, 0.0], mass=physics.mass,
                       margin=-limits.d_safe, gap=limits.d_safe)
+        if quadrotor:
+            add_quadrotor(spec, body, i, frame, physics)
+            continue
         for axis in range(3):
             actuator = spec.add_actuator(
                 name=actuator_name(i, axis), trntype=mujoco.mjtTrn.mjTRN_JOINT,
@@ -197,8 +314,20 @@ def uav_model(num_uavs: int, physics: PhysicsConfig, limits: Limits, num_obstacl
     return uav_spec(num_uavs, physics, limits, num_obstacles, obstacle_radius).compile()
 
 
+MAX_CONTROL_PERIOD = {"RK4": 0.05}
+"""Longest substep (s) per integrator at which the quadrotor's closed loop (``control.Gains``,
+0.02 s motor lag) is stable: the flight controller runs once per substep and holds its
+thrust commands over it. Measured by recovering hovering quadrotors from tilts of 5-29
+degrees and body rates of about 2 rad/s. RK4: settled within 3 env steps up to 0.05, slowly
+oscillating at 0.0625, divergent at 0.083. The other integrators update the motor filters
+after the forces, a substep of extra delay in the loop: Euler settles at 0.02 and diverges
+at 0.025, so they get DEFAULT_CONTROL_PERIOD."""
+DEFAULT_CONTROL_PERIOD = 0.02
+
+
 def check_timing(physics: PhysicsConfig, limits: Limits) -> None:
-    """Raise ValueError unless timestep * substeps = dt and RK4 can integrate the lag."""
+    """Raise ValueError unless timestep * substeps = dt, RK4 can integrate the lag and (for a
+    quadrotor) the substep is short enough for its flight controller."""
     if not math.isclose(physics.timestep * physics.substeps, limits.dt, rel_tol=1e-9):
         raise ValueError(f"PhysicsConfig.timestep * substeps = "
                          f"{physics.timestep:g} * {physics.substeps} must equal Limits.dt = "
@@ -206,6 +335,12 @@ def check_timing(physics: PhysicsConfig, limits: Limits) -> None:
     if physics.integrator == "RK4" and 0 < physics.lag < 0.5 * physics.timestep:
         raise ValueError(f"PhysicsConfig.lag = {physics.lag:g} must be at least timestep/2 = "
                          f"{0.5 * physics.timestep:g} with RK4 (stability of the lag filter)")
+    longest = MAX_CONTROL_PERIOD.get(physics.integrator, DEFAULT_CONTROL_PERIOD)
+    if physics.body == "quadrotor" and physics.timestep > longest * (1 + 1e-9):
+        raise ValueError(f"PhysicsConfig.timestep = {physics.timestep:g} is too long for the "
+                         f"quadrotor's flight controller, which runs once per substep: at "
+                         f"most {longest:g} with {physics.integrator} "
+                         f"(PhysicsConfig.quadrotor() uses {physics.quadrotor().timestep:g})")
 
 
 class PhysicsBackend:
@@ -238,6 +373,15 @@ class PhysicsBackend:
         self._models = [m] * b
         rest = np.empty(mujoco.mj_stateSize(m, STATE))
         mujoco.mj_getState(m, self._data[0], rest, STATE)
+        qpos = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)
+        qvel = qpos + m.nq
+        act = qvel + m.nv
+        self.quadrotor = physics.body == "quadrotor"
+        if self.quadrotor:
+            self.airframe = airframe(physics)
+            self._controller = FlightController(self.airframe)
+            rest[act:act + m.na] = self.airframe.hover_thrust     # hovering rotors at rest
+            self._rest_ctrl = np.full(m.nu, self.airframe.hover_thrust)
         self._rest = rest
         self._state = np.tile(rest, (b, 1))
         self._trajectory = np.empty((b, s, rest.size))
@@ -245,16 +389,20 @@ class PhysicsBackend:
         self._control_spec = CONTROL_AND_MOCAP if self.num_obstacles else CONTROL
         self._control = np.zeros((b, s, m.nu + 3 * self.num_obstacles))
         self._obstacle_contacts = np.zeros((s, b, n, self.num_obstacles), dtype=bool)
-        qpos = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)
-        qvel = qpos + m.nq
-        act = qvel + m.nv
         self._qpos_cols, self._qvel_cols = np.arange(qpos, qvel), np.arange(qvel, act)
         self._pos_cols = qpos + 7 * np.arange(n)[:, None] + np.arange(3)
         self._vel_cols = qvel + 6 * np.arange(n)[:, None] + np.arange(3)
         per_uav = [qpos + 7 * np.arange(n)[:, None] + np.arange(7),
                    qvel + 6 * np.arange(n)[:, None] + np.arange(6)]
         if m.na:
-            per_uav.append(act + 3 * np.arange(n)[:, None] + np.arange(3))
+            k = m.na // n                               # 3 force or 4 rotor filters
+            per_uav.append(act + k * np.arange(n)[:, None] + np.arange(k))
+        self._quat_cols = qpos + 7 * np.arange(n)[:, None] + np.arange(3, 7)
+        self._omega_cols = qvel + 6 * np.arange(n)[:, None] + np.arange(3, 6)
+        if self.quadrotor:  # one rollout call per substep: its outputs, (B, 1, .) each
+            self._substates = np.empty((s, b, 1, rest.size))
+            self._subsensors = np.empty((s, b, 1, m.nsensordata))
+            self._step_control = np.zeros((b, 1, self._control.shape[-1]))
         self._uav_cols = np.concatenate(per_uav, axis=1)  # (N, C) every state entry of UAV i
         self._pairs = np.triu_indices(n, 1)
 
@@ -304,10 +452,7 @@ class PhysicsBackend:
         substep s (MuJoCo detects collisions before it integrates). The UAV-obstacle
         contacts of the same substeps are in ``obstacle_contacts``.
         """
-        v = self._state[:, self._vel_cols]
-        force = self.physics.mass * commanded_acceleration(v, accel, self.limits)
-        force *= flying[..., None]
-        b, s = force.shape[0], self.substeps
+        b, s = accel.shape[0], self.substeps
         if self.num_obstacles:
             expected = (s + 1, b, self.num_obstacles, 3)
             if obstacle_path is None or np.shape(obstacle_path) != expected:
@@ -316,17 +461,15 @@ class PhysicsBackend:
             if obstacle_path[..., 2].min() < -0.5 * PARK_DEPTH:
                 raise ValueError(f"an obstacle is below z = {-0.5 * PARK_DEPTH:g}, near the "
                                  "parked UAVs")
-            nu = self.model.nu
-            self._control[:, :, :nu] = force.reshape(b, 1, -1)
-            self._control[:, :, nu:] = np.moveaxis(obstacle_path[:-1], 0, 1).reshape(b, s, -1)
-        else:
-            self._control[:] = force.reshape(b, 1, -1)
         if self._pid != os.getpid():              # inherited through a fork: no threads
             self._pool = self._new_pool()
-        self._pool.rollout(self._models, self._data, self._state, self._control,
-                           control_spec=self._control_spec, skip_checks=True,
-                           nstep=self.substeps, state=self._trajectory, sensordata=self._sensors)
-        self._state[:] = self._trajectory[:, -1]
+        v = self._state[:, self._vel_cols]
+        command = commanded_acceleration(v, accel, self.limits)
+        command *= flying[..., None]
+        if self.quadrotor:
+            self._fly(command, obstacle_path)
+        else:
+            self._push(command, obstacle_path)
         keep = ~flying[..., None]
         path = np.empty((self.substeps + 1,) + positions.shape)
         path[0] = positions
@@ -334,6 +477,65 @@ class PhysicsBackend:
         path[1:] = np.where(keep, positions, path[1:])
         new_velocities = np.where(keep, velocities, self._state[:, self._vel_cols])
         return path, new_velocities, self._contacts()
+
+    def _push(self, accel: FloatArray, obstacle_path: FloatArray | None) -> None:
+        """Point bodies: the force m * accel held over all S substeps, one rollout call."""
+        force = self.physics.mass * accel
+        b, s = force.shape[0], self.substeps
+        if self.num_obstacles:
+            nu = self.model.nu
+            self._control[:, :, :nu] = force.reshape(b, 1, -1)
+            self._control[:, :, nu:] = np.moveaxis(obstacle_path[:-1], 0, 1).reshape(b, s, -1)
+        else:
+            self._control[:] = force.reshape(b, 1, -1)
+        self._pool.rollout(self._models, self._data, self._state, self._control,
+                           control_spec=self._control_spec, skip_checks=True,
+                           nstep=self.substeps, state=self._trajectory, sensordata=self._sensors)
+        self._state[:] = self._trajectory[:, -1]
+
+    def _fly(self, accel: FloatArray, obstacle_path: FloatArray | None) -> None:
+        """Quadrotors: the flight controller sets the rotor thrusts from the state at the
+        start of every substep (one rollout call of one MuJoCo step each), tracking the
+        kinematic path of the command accel from the state at the start of the env step."""
+        b, s, h = accel.shape[0], self.substeps, self.physics.timestep
+        nu, control, ctl = self.model.nu, self._step_control, self._controller
+        state = self._state
+        p0, v0 = state[:, self._pos_cols], state[:, self._vel_cols]
+        # one chunk of worlds per thread: the default (10 per thread) costs more in
+        # dispatch than one MuJoCo step of a few worlds (2.3x the call time, measured)
+        chunk = -(-b // max(self._nthread, 1))
+        for k in range(s):
+            t = k * h
+            thrust = ctl(state[:, self._pos_cols], state[:, self._vel_cols],
+                         state[:, self._quat_cols], state[:, self._omega_cols], accel,
+                         p0 + t * v0 + (0.5 * t * t) * accel, v0 + t * accel)
+            control[:, 0, :nu] = thrust.reshape(b, nu)
+            if self.num_obstacles:
+                control[:, 0, nu:] = obstacle_path[k].reshape(b, -1)
+            out = self._substates[k]
+            self._pool.rollout(self._models, self._data, state, control,
+                               control_spec=self._control_spec, skip_checks=True, nstep=1,
+                               state=out, sensordata=self._subsensors[k], chunk_size=chunk)
+            state = out[:, 0]
+        self._trajectory[:] = np.moveaxis(self._substates[:, :, 0], 0, 1)
+        self._sensors[:] = np.moveaxis(self._subsensors[:, :, 0], 0, 1)
+        self._state[:] = state
+
+    @property
+    def quaternions(self) -> FloatArray:
+        """(B, N, 4) MuJoCo orientations (w, x, y, z) of the UAVs (a copy): the attitude of a
+        quadrotor (a point body never turns)."""
+        return self._state[:, self._quat_cols]
+
+    @property
+    def rotor_thrusts(self) -> FloatArray:
+        """(B, N, 4) current thrust of each rotor (the motor filters' state) of quadrotors."""
+        if not self.quadrotor:
+            raise ValueError("rotor_thrusts: the UAVs are not quadrotors")
+        n = self._pos_cols.shape[0]
+        if self.model.na:
+            return self._state[:, self._uav_cols[:, -4:]].reshape(-1, n, 4)
+        return self._step_control[:, 0, :self.model.nu].reshape(-1, n, 4)
 
     @property
     def obstacle_contacts(self) -> np.ndarray:
