@@ -516,6 +516,14 @@ def write_fig6(rows: list[dict], out: Path) -> None:
     for m in models:
         lines.append(f"| {m} | " + " | ".join(
             f"{cell[m, n]:.3f}" if (m, n) in cell else "" for n in ns) + " |")
+    lines += ["", "Outcome rates per UAV (arrival, collision, breach, timeout) and mean "
+              "travel time of the arrived UAVs (env steps):", "",
+              "| model | N | arrival | collision | breach | timeout | travel time |",
+              "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['model']} | {r['num_uavs']} | " + " | ".join(
+            f"{float(r[k]):.3f}" for k in FIG6_COLUMNS[6:10])
+            + f" | {float(r['mean_travel_time']):.1f} |")
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
 
 
