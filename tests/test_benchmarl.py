@@ -162,3 +162,11 @@ def test_the_readme_sb3_example_trains_and_evaluates_on_a_tiny_budget(tmp_path):
                          text=True, timeout=600, env=env)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-3000:]
     assert "EvalResult(route='cttc', num_uavs=5, episodes=2" in out.stdout
+
+
+@pytest.mark.parametrize("name", ["benchmarl-mappo-random4.pt", "benchmarl-ippo-random4.pt"])
+def test_the_shipped_baselines_load_and_fly(name):
+    policy = load_policy(ROOT / "assets" / "policies" / name)
+    assert policy.n_agents == 5 and policy.observation == "flat"
+    result = mjc.evaluate(policy, num_uavs=6, episodes=3, num_worlds=3)
+    assert result.num_uavs == 6 and result.episodes == 3
