@@ -1,4 +1,5 @@
-"""MuJoCo backend of CorridorBatch (docs/design.md section 6): UAVs as free bodies pushed by forces.
+"""MuJoCo backend of CorridorBatch (docs/design.md section 6): UAVs as free bodies pushed by forces
+(``PhysicsConfig.body = "point"``) or flown on four rotors (``"quadrotor"``, below).
 
 One MjModel holds the N UAVs of a world: a free body each with a sphere geom of radius
 d_safe/2 and mass m, gravity compensated, and three force actuators along world x, y, z.
@@ -39,6 +40,20 @@ ones stay in the box of their route enlarged by ObstacleConfig.margin). Cost: Mu
 computes the obstacle bodies in every RK4 stage; 4 + 3 obstacles add about a third to the
 rollout time of 5 UAVs (measured: mocap bodies 18%, pairs 9%, sensors 5%). Without
 obstacles the model, the control vector and the rollout call are as before.
+
+Quadrotors (``PhysicsConfig.quadrotor()``, units read as m, s, kg, N): each UAV body is the
+airframe of ``control.Airframe`` (mass and inertia explicit, a visual core, four arms and
+rotor discs as one mesh, the same collision sphere), under real gravity (no gravcomp), with
+one thrust actuator per rotor site (site transmission: force along body z, the rotor's drag
+torque about body z through the gear; ctrlrange [0, max_thrust]; first-order motor lag
+``PhysicsConfig.lag``). Hovering needs thrust: the rest state (spawn, reset, parking) is
+level with every motor filter at the hover thrust, and parked quadrotors hover. The policy
+still commands an acceleration; ``control.FlightController`` turns it into rotor thrusts
+at every substep, so ``advance`` runs the S substeps as S rollout calls of one MuJoCo step
+each, the controller in NumPy between them (``_fly``; one chunk of worlds per thread). At
+B = 64, N = 5 the MuJoCo steps take about 85% of it and the controller most of the rest.
+RK4 with 25 substeps of 0.04 (the preset): 2.2 times the wall time of the point body's 20
+RK4 substeps per env step.
 """
 
 from __future__ import annotations
@@ -318,11 +333,12 @@ MAX_CONTROL_PERIOD = {"RK4": 0.05}
 """Longest substep (s) per integrator at which the quadrotor's closed loop (``control.Gains``,
 0.02 s motor lag) is stable: the flight controller runs once per substep and holds its
 thrust commands over it. Measured by recovering hovering quadrotors from tilts of 5-29
-degrees and body rates of about 2 rad/s. RK4: settled within 3 env steps up to 0.05, slowly
-oscillating at 0.0625, divergent at 0.083. The other integrators update the motor filters
-after the forces, a substep of extra delay in the loop: Euler settles at 0.02 and diverges
-at 0.025, so they get DEFAULT_CONTROL_PERIOD."""
-DEFAULT_CONTROL_PERIOD = 0.02
+degrees and body rates of about 2 rad/s: with RK4 they settle within 3 env steps up to a
+substep of 0.0625 and diverge at 0.083, so 0.05 keeps a margin. The other integrators
+update the motor filters after the forces, a substep of extra delay in the loop: Euler
+settles at 0.01 and keeps swinging by 10 degrees at 0.02, so they get
+DEFAULT_CONTROL_PERIOD."""
+DEFAULT_CONTROL_PERIOD = 0.01
 
 
 def check_timing(physics: PhysicsConfig, limits: Limits) -> None:
@@ -443,8 +459,10 @@ class PhysicsBackend:
                 ) -> tuple[FloatArray, FloatArray, np.ndarray]:
         """Run one env step of S substeps.
 
-        accel: (B, N, 3) raw world-frame action accelerations; the force is
-        m * commanded_acceleration(v, accel) (speed limit folded in), zero for UAVs not flying.
+        accel: (B, N, 3) raw world-frame action accelerations; the command is
+        commanded_acceleration(v, accel) (speed limit folded in), zero for UAVs not flying:
+        the force m * command of a point body, or what a quadrotor's flight controller
+        tracks (a UAV that does not fly hovers where it is).
         obstacle_path: (S+1, B, M, 3) from ``obstacles.advance``, required with obstacles:
         obstacle j of world b is at obstacle_path[s, b, j] during substep s.
         Returns path (S+1, B, N, 3) of substep positions, velocities (B, N, 3) and

@@ -1,0 +1,393 @@
+"""Physics mode with quadrotors: the airframe model, the flight controller (hover, step
+response, tilt and thrust limits, mixer), the rotor actuators, the PettingZoo API,
+determinism and bad configurations."""
+
+import dataclasses
+import math
+import warnings
+
+import mujoco
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test
+
+import mjcorridor as mjc
+from mjcorridor import names
+from mjcorridor.batch import FLYING
+from mjcorridor.config import GRAVITY, EnvConfig, PhysicsConfig
+from mjcorridor.control import (
+    CF2_INERTIA,
+    CF2_MASS,
+    Airframe,
+    FlightController,
+    quat_to_matrix,
+    tilt,
+)
+from mjcorridor.physics import PhysicsBackend, airframe, check_timing, rotor_name, uav_model
+from mjcorridor.policies import ScriptedPolicy
+
+QUAD = PhysicsConfig.quadrotor()
+CONFIG = EnvConfig(physics=QUAD)
+LIMITS = CONFIG.limits
+STEP_ERROR, SETTLING = 1e-3, 2.0
+"""Step response: after SETTLING seconds (two env steps) of a constant command the
+acceleration stays within STEP_ERROR m/s^2 (0.3% of a_max) of it on every substep."""
+
+
+def backend(num_worlds, num_uavs, physics=QUAD):
+    return PhysicsBackend(num_worlds, num_uavs, EnvConfig(physics=physics))
+
+
+def start(be, positions, velocities=None):
+    p = np.asarray(positions, dtype=float)
+    v = np.zeros_like(p) if velocities is None else np.asarray(velocities, dtype=float)
+    be.reset_worlds(np.arange(p.shape[0]), p, v)
+    return p, v
+
+
+def substeps(be):
+    """Velocities (B, S, N, 3), quaternions (B, S, N, 4) and rotor thrusts (B, S, N, 4)
+    at the end of each substep of the last advance."""
+    traj = be._trajectory
+    b, s, _ = traj.shape
+    n = be._pos_cols.shape[0]
+    rotors = traj[:, :, be._uav_cols[:, -4:]].reshape(b, s, n, 4)
+    return traj[:, :, be._vel_cols], traj[:, :, be._quat_cols], rotors
+
+
+# ------------------------------------------------------------------ configuration
+
+
+def test_presets_keep_the_point_body_and_the_quadrotor_preset_is_a_crazyflie():
+    assert PhysicsConfig().body == "point"
+    assert PhysicsConfig() == PhysicsConfig(timestep=0.05, substeps=20, integrator="RK4",
+                                            mass=1.0, lag=0.0)
+    assert PhysicsConfig.ideal() == PhysicsConfig(timestep=1.0, substeps=1)
+    assert PhysicsConfig.realistic() == PhysicsConfig(lag=0.1, drag=0.05)
+    assert PhysicsConfig(body="quadrotor") == QUAD
+    assert QUAD.mass == CF2_MASS == 0.027
+    assert 4 * QUAD.max_thrust / (QUAD.mass * GRAVITY) == pytest.approx(2.25)
+    assert QUAD.timestep * QUAD.substeps == pytest.approx(LIMITS.dt)
+    check_timing(QUAD, LIMITS)
+    frame = airframe(QUAD)
+    assert frame.thrust_to_weight == pytest.approx(2.25)
+    span = 2 * frame.arm + 2 * 0.0231
+    assert 0.1 <= span <= 0.15                         # about 10 cm across
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"body": "hexacopter"}, "PhysicsConfig.body must be one of"),
+    ({"body": "quadrotor", "max_thrust": 0.0}, "PhysicsConfig.max_thrust must be a positive"),
+    ({"body": "quadrotor", "max_thrust": -0.1}, "PhysicsConfig.max_thrust must be a positive"),
+    ({"body": "quadrotor", "max_thrust": 0.06}, "thrust-to-weight ratio .* is below 1"),
+    ({"body": "quadrotor", "mass": 1.0}, "thrust-to-weight ratio .* is below 1"),
+    ({"body": "quadrotor", "max_tilt": 90}, "PhysicsConfig.max_tilt must be in"),
+])
+def test_bad_quadrotor_configurations_are_one_line_errors(kwargs, message):
+    with pytest.raises(ValueError, match=message) as err:
+        PhysicsConfig(**kwargs)
+    assert "\n" not in str(err.value)
+
+
+def test_substeps_too_long_for_the_controller_are_refused():
+    slow = dataclasses.replace(QUAD, timestep=0.1, substeps=10, lag=0.05)
+    with pytest.raises(ValueError, match="too long for the quadrotor's flight controller") as err:
+        PhysicsBackend(1, 1, EnvConfig(physics=slow))
+    assert "\n" not in str(err.value)
+    euler = dataclasses.replace(QUAD, integrator="Euler")     # 0.04: Euler needs 0.01
+    with pytest.raises(ValueError, match="at most 0.01 with Euler"):
+        check_timing(euler, LIMITS)
+    check_timing(dataclasses.replace(euler, timestep=0.01, substeps=100), LIMITS)
+
+
+def test_model_has_four_rotor_actuators_per_uav_under_real_gravity():
+    m = uav_model(3, QUAD, LIMITS)
+    frame = airframe(QUAD)
+    assert m.nu == 12 and m.na == 12                        # four motor filters per UAV
+    np.testing.assert_allclose(m.opt.gravity, [0.0, 0.0, -GRAVITY])
+    np.testing.assert_allclose(m.body_gravcomp[1:], 0.0)
+    np.testing.assert_allclose(m.body_mass[1:], CF2_MASS)
+    np.testing.assert_allclose(m.body_inertia[1:], np.tile(CF2_INERTIA, (3, 1)))
+    np.testing.assert_allclose(m.actuator_ctrlrange, np.tile([0.0, frame.max_thrust], (12, 1)))
+    np.testing.assert_allclose(m.actuator_dynprm[:, 0], QUAD.lag)
+    assert (m.actuator_trntype == mujoco.mjtTrn.mjTRN_SITE).all()
+    for i in range(3):
+        assert m.geom(names.uav(i)).size[0] == pytest.approx(LIMITS.d_safe / 2)
+        for k in range(4):
+            site = m.site(rotor_name(i, k))
+            assert np.hypot(*site.pos[:2]) == pytest.approx(frame.arm)
+            gear = m.actuator(rotor_name(i, k)).gear
+            np.testing.assert_allclose(gear[:5], [0, 0, 1, 0, 0])
+            assert abs(gear[5]) == pytest.approx(frame.torque_coefficient)
+
+
+# ------------------------------------------------------------------ rotor actuators
+
+
+def test_rotor_thrust_acts_along_the_body_z_axis():
+    """Level: hover thrust holds; tilted, the same thrusts accelerate it sideways along the
+    tilted body z (minus gravity); rotor drag torques cancel when the thrusts are equal and
+    turn the body about z when they are not."""
+    m = uav_model(1, QUAD, LIMITS)
+    d = mujoco.MjData(m)
+    frame = airframe(QUAD)
+    d.act[:] = frame.hover_thrust
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(d.qacc, 0.0, atol=1e-12)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        q = np.array([1.0, *rng.normal(0.0, 0.3, 3)])
+        q /= np.linalg.norm(q)
+        d.qpos[3:7] = q
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        body_z = quat_to_matrix(q)[:, 2]
+        np.testing.assert_allclose(d.qacc[:3], GRAVITY * body_z - [0.0, 0.0, GRAVITY],
+                                   atol=1e-12)
+        np.testing.assert_allclose(d.qacc[3:], 0.0, atol=1e-9)
+        assert np.hypot(*d.qacc[:2]) > 0.1
+    d.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+    d.act[:] = frame.hover_thrust * np.array([1.1, 0.9, 1.1, 0.9])   # spin up 0 and 2
+    mujoco.mj_forward(m, d)
+    wrench = frame.allocation() @ d.act
+    np.testing.assert_allclose(d.qacc[3:], wrench[1:] / np.array(CF2_INERTIA), rtol=1e-9)
+    assert d.qacc[5] > 0 and abs(d.qacc[3]) < 1e-9 and abs(d.qacc[4]) < 1e-9
+
+
+# ------------------------------------------------------------------ hover, step, limits
+
+
+def test_zero_command_hovers_within_a_millimetre_for_100_steps():
+    be = backend(2, 3)
+    p, v = start(be, [[[1.0, 2.0, 3.0], [4.0, -1.0, 12.0], [0.0, 0.0, 0.0]],
+                      [[-3.0, 5.0, 7.0], [8.0, 8.0, 8.0], [2.0, 2.0, -4.0]]])
+    p0 = p.copy()
+    flying = np.ones((2, 3), bool)
+    for _ in range(100):
+        path, v, _ = be.advance(p, v, np.zeros((2, 3, 3)), flying)
+        p = path[-1]
+        assert np.abs(path - p0).max() < 1e-3
+    assert np.abs(p - p0).max() < 1e-3 and np.abs(v).max() < 1e-3
+    np.testing.assert_allclose(be.rotor_thrusts, airframe(QUAD).hover_thrust, rtol=1e-6)
+    assert np.degrees(tilt(be.quaternions)).max() < 1e-6
+
+
+@pytest.mark.parametrize("accel", [[0.3, 0.0, 0.0], [0.0, -0.2, 0.2], [0.1, 0.1, -0.25],
+                                   [0.0, 0.0, 0.3], [0.17, 0.17, 0.17]])
+def test_step_response_tracks_a_constant_command(accel):
+    """From hover, a constant command (4 steps: below v_max) is tracked to STEP_ERROR after
+    SETTLING seconds; the tilt stays below its limit and every rotor in [0, max_thrust]."""
+    be = backend(1, 1)
+    p, v = start(be, [[[0.0, 0.0, 10.0]]])
+    a = np.array(accel, dtype=float).reshape(1, 1, 3)
+    h, top = QUAD.timestep, airframe(QUAD).max_thrust
+    velocities, tilts, rotors = [v[0, 0]], [], []
+    for _ in range(4):
+        path, v, _ = be.advance(p, v, a, np.ones((1, 1), bool))
+        p = path[-1]
+        vel, quat, thrust = substeps(be)
+        velocities.extend(vel[0, :, 0])
+        tilts.extend(tilt(quat[0, :, 0]))
+        rotors.append(thrust)
+    measured = np.diff(np.array(velocities), axis=0) / h              # per substep
+    t = h * np.arange(1, len(measured) + 1)
+    assert np.abs(measured[t > SETTLING + 1e-9] - a[0, 0]).max() < STEP_ERROR
+    assert np.abs(measured[t <= 1.0] - a[0, 0]).max() > STEP_ERROR   # it did take time
+    assert max(tilts) < math.radians(QUAD.max_tilt)
+    rotors = np.concatenate(rotors)
+    assert rotors.min() >= 0.0 and rotors.max() <= top
+    np.testing.assert_allclose(v[0, 0], 4 * a[0, 0], atol=0.02)      # kinematic: 4 a
+
+
+@pytest.mark.parametrize("max_tilt", [0.5, 1.0])
+def test_tilt_limit_binds_and_is_never_exceeded(max_tilt):
+    """0.3 sideways needs atan(0.3 / g) = 1.75 degrees; below that the tilt saturates at
+    the limit and the acceleration at g tan(limit)."""
+    physics = dataclasses.replace(QUAD, max_tilt=max_tilt)
+    be = backend(2, 4, physics)
+    rng = np.random.default_rng(0)
+    spots = np.zeros((2, 4, 3))
+    spots[..., 0], spots[..., 2] = 3.0 * np.arange(4), 5.0
+    p, v = start(be, spots)
+    worst = 0.0
+    for _ in range(8):
+        a = np.zeros((2, 4, 3))
+        a[..., :2] = rng.uniform(-0.3, 0.3, (2, 4, 2))
+        a[0, 0] = (0.3, 0.0, 0.0)
+        path, v, _ = be.advance(p, v, a, np.ones((2, 4), bool))
+        p = path[-1]
+        _, quat, thrust = substeps(be)
+        worst = max(worst, tilt(quat).max())
+        assert thrust.min() >= 0 and thrust.max() <= physics.max_thrust
+    assert math.radians(max_tilt) * 0.99 < worst <= math.radians(max_tilt)
+
+
+def test_speed_limit_is_folded_into_the_command():
+    be = backend(1, 1)
+    p, v = start(be, [[[0.0, 0.0, 0.0]]])
+    speeds = []
+    for _ in range(12):
+        path, v, _ = be.advance(p, v, np.array([[[0.3, 0.0, 0.0]]]), np.ones((1, 1), bool))
+        p = path[-1]
+        speeds.append(np.linalg.norm(v))
+    assert speeds[-1] == pytest.approx(LIMITS.v_max, abs=2e-3)
+    assert max(speeds) < LIMITS.v_max * 1.01
+
+
+# ------------------------------------------------------------------ controller and mixer
+
+
+def controller(**kwargs):
+    return FlightController(Airframe.crazyflie(**kwargs))
+
+
+def test_mixer_round_trip_when_unsaturated():
+    ctl = controller()
+    frame = ctl.airframe
+    rng = np.random.default_rng(0)
+    thrust = rng.uniform(0.5, 1.5, 200) * 4 * frame.hover_thrust
+    torque = rng.uniform(-1, 1, (200, 3)) * [2e-4, 2e-4, 2e-4]
+    rotors = ctl.mix(thrust, torque)
+    assert rotors.shape == (200, 4)
+    assert rotors.min() > 0 and rotors.max() < frame.max_thrust      # really unsaturated
+    wrench = rotors @ frame.allocation().T
+    np.testing.assert_allclose(wrench[:, 0], thrust, rtol=1e-12)
+    np.testing.assert_allclose(wrench[:, 1:], torque, rtol=1e-9, atol=1e-15)
+
+
+def test_mixer_saturation_keeps_thrust_then_roll_pitch_then_yaw():
+    ctl = controller()
+    frame = ctl.airframe
+    top, allocation = frame.max_thrust, frame.allocation()
+    rng = np.random.default_rng(1)
+    thrust = rng.uniform(0.2, 3.8, 300) * top
+    torque = rng.normal(0.0, 1.0, (300, 3)) * [5e-3, 5e-3, 5e-3]     # far beyond range
+    rotors = ctl.mix(thrust, torque)
+    assert rotors.min() >= 0.0 and rotors.max() <= top
+    wrench = rotors @ allocation.T
+    np.testing.assert_allclose(wrench[:, 0], thrust, rtol=1e-12)       # thrust priority
+    rp, want = wrench[:, 1:3], torque[:, :2]
+    cross = rp[:, 0] * want[:, 1] - rp[:, 1] * want[:, 0]
+    np.testing.assert_allclose(cross, 0.0, atol=1e-15)                 # direction kept
+    assert ((rp * want).sum(axis=1) >= 0).all()
+    scale = np.linalg.norm(rp, axis=1) / np.linalg.norm(want, axis=1)
+    assert (scale <= 1 + 1e-12).all() and (scale < 0.99).any()
+    # yaw: same sign, never more than asked, and cut only where a rotor is at a bound
+    at_bound = ((rotors <= 1e-12) | (rotors >= top - 1e-12)).any(axis=1)
+    yaw = wrench[:, 3]
+    assert (yaw * torque[:, 2] >= -1e-18).all()
+    assert (np.abs(yaw) <= np.abs(torque[:, 2]) * (1 + 1e-12)).all()
+    assert at_bound[np.abs(yaw) < np.abs(torque[:, 2]) * (1 - 1e-9)].all()
+    # without yaw, roll/pitch is cut only as far as the first rotor to reach a bound
+    flat = torque * [1.0, 1.0, 0.0]
+    rotors = ctl.mix(thrust, flat)
+    cut = np.linalg.norm((rotors @ allocation.T)[:, 1:3], axis=1) < np.linalg.norm(
+        flat[:, :2], axis=1) * (1 - 1e-9)
+    assert cut.any()
+    assert ((rotors <= 1e-12) | (rotors >= top - 1e-12))[cut].any(axis=1).all()
+    # beyond full thrust every rotor is at its limit; no thrust, every rotor off
+    np.testing.assert_allclose(ctl.mix(np.array([5 * top]), torque[:1]), top)
+    np.testing.assert_allclose(ctl.mix(np.array([-1.0]), torque[:1]), 0.0)
+
+
+def test_thrust_vector_respects_tilt_and_thrust_limits():
+    ctl = controller(max_tilt=math.radians(20.0))
+    frame = ctl.airframe
+    rng = np.random.default_rng(2)
+    accel = rng.normal(0.0, 30.0, (500, 3))                          # wild demands
+    f = ctl.thrust_vector(accel)
+    angle = np.arccos(f[:, 2] / np.linalg.norm(f, axis=1))
+    assert angle.max() <= math.radians(20.0) + 1e-12
+    assert angle.max() > math.radians(19.9)
+    assert (f[:, 2] > 0).all()
+    assert np.linalg.norm(f, axis=1).max() <= 4 * frame.max_thrust
+    gentle = rng.uniform(-0.3, 0.3, (50, 3))                         # what the policy asks
+    np.testing.assert_allclose(ctl.thrust_vector(gentle),
+                               frame.mass * (gentle + [0.0, 0.0, GRAVITY]), rtol=1e-12)
+    attitude = ctl.attitude(f)
+    np.testing.assert_allclose(attitude @ np.swapaxes(attitude, 1, 2), np.tile(np.eye(3),
+                               (500, 1, 1)), atol=1e-12)
+    np.testing.assert_allclose(attitude[:, :, 2], f / np.linalg.norm(f, axis=1)[:, None],
+                               atol=1e-12)
+    assert (attitude[:, 0, 1] == 0).all()     # heading along x: b2 = b3 x e_x has no x part
+
+
+def test_controller_is_vectorised_over_any_leading_axes():
+    ctl = controller()
+    rng = np.random.default_rng(3)
+    shape = (3, 4)
+    q = np.concatenate([np.ones(shape + (1,)), rng.normal(0, 0.05, shape + (3,))], axis=-1)
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    args = [rng.normal(size=shape + (3,)), rng.normal(size=shape + (3,)), q,
+            rng.normal(size=shape + (3,)), rng.uniform(-0.3, 0.3, shape + (3,)),
+            rng.normal(size=shape + (3,)), rng.normal(size=shape + (3,))]
+    out = ctl(*args)
+    assert out.shape == shape + (4,)
+    for i, j in [(0, 0), (2, 3)]:
+        np.testing.assert_allclose(ctl(*[x[i, j] for x in args]), out[i, j], rtol=1e-13)
+
+
+# ------------------------------------------------------------------ whole episodes
+
+
+def test_parallel_api_test_with_quadrotors():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parallel_api_test(mjc.parallel_env(route="cttc", num_uavs=4, seed=0, mode="physics",
+                                           config=CONFIG), num_cycles=100)
+
+
+def test_quadrotor_episodes_are_deterministic_across_batches_and_resets():
+    def episode(batch):
+        obs, _ = batch.reset(seed=11)
+        rng, record = np.random.default_rng(4), []
+        policy = ScriptedPolicy(CONFIG)
+        while (batch.status == FLYING).any():
+            actions = np.clip(policy.act(obs) + rng.normal(0.0, 0.1, obs["self"].shape[:-1]
+                                                            + (3,)), 0.0, 1.0)
+            obs, rewards, term, trunc, info = batch.step(actions)
+            record.append((obs, rewards, term, trunc, info["status"], batch.positions.copy(),
+                           batch._backend.quaternions))
+        return record
+
+    first = mjc.CorridorBatch(2, 4, "ctc", mode="physics", config=CONFIG)
+    a, b = episode(first), episode(first)
+    c = episode(mjc.CorridorBatch(2, 4, "ctc", mode="physics",
+                                  config=EnvConfig(physics=dataclasses.replace(QUAD,
+                                                                               threads=1))))
+    assert len(a) == len(b) == len(c) > 10
+    for x, y, z in zip(a, b, c, strict=True):
+        for u, w, q in zip(x, y, z, strict=True):
+            if isinstance(u, dict):
+                for key in u:
+                    np.testing.assert_array_equal(u[key], w[key])
+                    np.testing.assert_array_equal(u[key], q[key])
+            else:
+                np.testing.assert_array_equal(u, w)
+                np.testing.assert_array_equal(u, q)
+
+
+def test_scripted_policy_flies_quadrotors_as_it_flies_points():
+    kin = mjc.evaluate(ScriptedPolicy(), "cttc", 5, 4, seed=0, num_worlds=4)
+    quad = mjc.evaluate(ScriptedPolicy(), "cttc", 5, 4, mode="physics", seed=0, num_worlds=4,
+                        config=CONFIG)
+    assert quad.arrival_rate == kin.arrival_rate == 1.0
+    assert abs(quad.mean_travel_time - kin.mean_travel_time) < 2.0
+
+
+@pytest.mark.slow
+def test_long_random_episodes_stay_finite_and_within_limits():
+    batch = mjc.CorridorBatch(4, 6, "cttc", mode="physics", seed=3, auto_reset=True,
+                              config=CONFIG)
+    batch.reset()
+    rng = np.random.default_rng(0)
+    top, limit = airframe(QUAD).max_thrust, math.radians(QUAD.max_tilt)
+    for _ in range(300):
+        batch.step(rng.uniform(size=(4, 6, 3)))
+        be = batch._backend
+        _, quat, thrust = substeps(be)
+        assert tilt(quat).max() <= limit
+        assert thrust.min() >= 0.0 and thrust.max() <= top
+    be = batch._backend
+    assert np.isfinite(be.qpos).all() and np.isfinite(be.qvel).all()
+    assert np.isfinite(batch.positions).all() and np.isfinite(batch.velocities).all()
