@@ -12,8 +12,16 @@ import numpy as np
 from mjcorridor.batch import STATUS_NAMES
 from mjcorridor.rewards import TERMS
 
-LOSSES = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction")
-TIMING = ("collect_s", "update_s", "env_steps_per_s")
+STATS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction")
+"""What each minibatch of an update gives (the row has their means over the update)."""
+LOSSES = STATS + ("lag_kl", "lag_truncated")
+"""... and, for a rollout collected one update behind, the approx KL from the weights that
+collected it to those the update starts from, and the fraction of its importance weights
+truncated (both 0 with --sync)."""
+TIMING = ("collect_s", "update_s", "wait_s", "validate_s", "env_steps_per_s")
+"""Seconds the rollout took to collect (in the actor process: alongside the update), the
+update, the learner's wait for the rollout (0 with --sync) and the validation; env steps
+per second of the learner's loop (collection or wait, and update)."""
 
 
 def tensorboard_tag(column: str) -> str:
@@ -37,7 +45,8 @@ class Logger:
             self.writer = SummaryWriter(str(out / "tensorboard"))
 
     def row(self, trainer, episodes: list[dict], stats: dict[str, float],
-            times: tuple[float, float]) -> dict[str, float]:
+            times: dict[str, float]) -> dict[str, float]:
+        """The CSV row of an update; times are TIMING's seconds and "spent", the loop's."""
         zeta = trainer.curriculum.zeta
         ep = {k: np.array([e[k] for e in episodes]) for k in ("zeta", "return", "arrival")}
         row = {"update": trainer.updates, "global_step": trainer.global_step, "zeta": zeta,
@@ -52,8 +61,9 @@ class Logger:
         for k, name in enumerate(TERMS):
             row[f"reward_{name}"] = float(terms[k]) if terms is not None else float("nan")
         row.update(stats)
-        row["collect_s"], row["update_s"] = times
-        row["env_steps_per_s"] = trainer.args.rollout_steps * trainer.args.num_worlds / sum(times)
+        row.update({k: v for k, v in times.items() if k in TIMING})
+        row["env_steps_per_s"] = (trainer.args.rollout_steps * trainer.args.num_worlds
+                                  / times["spent"])
         return row
 
     def write(self, row: dict[str, float]) -> None:
@@ -104,12 +114,21 @@ def plot_fig3(csv_path: Path, png_path: Path, title: str) -> None:
 
 def summary(trainer, final: Path, start: tuple[int, int]) -> dict:
     """Print the benchmark line of a run and return its result (start: updates and
-    transitions when this process began, so a resumed run measures only its own share)."""
+    transitions when this process began, so a resumed run measures only its own share).
+
+    The time is the learner's loop without validation and logging: collection (with
+    --sync) or waiting for the actor's rollout, and the updates; the collection share of an
+    asynchronous run is the actor's busy time, spent alongside."""
     a = trainer.args
-    spent = trainer.time_collect + trainer.time_update
+    t = trainer.time
+    spent = t["spent"]
     steps = (trainer.updates - start[0]) * a.rollout_steps * a.num_worlds
     transitions = trainer.transitions - start[1]
     best = final.parent / "best.pt"
+
+    def share(seconds: float) -> float:
+        return seconds / spent if spent else float("nan")
+
     result = {"checkpoint": str(final), "zeta": trainer.curriculum.zeta,
               "best_checkpoint": str(best) if best.exists() else None,
               "best_validation": trainer.best if trainer.best >= 0 else float("nan"),
@@ -118,12 +137,18 @@ def summary(trainer, final: Path, start: tuple[int, int]) -> dict:
                                  if trainer.curriculum.window else float("nan")),
               "env_steps_per_s": steps / spent if spent else float("nan"),
               "transitions_per_s": transitions / spent if spent else float("nan"),
-              "collect_fraction": trainer.time_collect / spent if spent else float("nan")}
+              "collect_fraction": share(t["collect_s"]),
+              "update_fraction": share(t["update_s"]),
+              "wait_fraction": share(t["wait_s"]), "validate_s": t["validate_s"]}
+    how = "synchronous" if a.sync else "actor process"
     print(f"benchmark: {result['env_steps_per_s']:.0f} env steps/s "
           f"({result['transitions_per_s']:.0f} UAV transitions/s) over {spent:.0f} s "
-          f"({a.num_worlds} worlds x {a.num_uavs} UAVs, {a.mode}, {a.device}); "
+          f"({a.num_worlds} worlds x {a.num_uavs} UAVs, {a.mode}, {a.device}, {how}); "
           f"collection {100 * result['collect_fraction']:.0f}% / update "
-          f"{100 - 100 * result['collect_fraction']:.0f}%; zeta {result['zeta']:.1f}; "
+          f"{100 * result['update_fraction']:.0f}% / waiting "
+          f"{100 * result['wait_fraction']:.0f}%"
+          + ("" if a.sync else " (collection in the actor, alongside)")
+          + f"; validation {t['validate_s']:.0f} s; zeta {result['zeta']:.1f}; "
           + (f"best validation arrival {result['best_validation']:.3f}"
              if trainer.best >= 0 else "no validation run"))
     return result

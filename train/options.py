@@ -32,7 +32,13 @@ class Args:
     seed: int = option(0, "seeds the routes, spawns, action sampling and minibatch order")
     device: str = option(
         "cpu",
-        "where the network runs (cpu or cuda); rollouts always run on numpy")
+        "where the network is trained (cpu or cuda); rollouts always run on numpy, and the "
+        "actor process runs the network on the CPU")
+    sync: bool = option(
+        False,
+        "collect each rollout in this process between two updates (the trainer before the "
+        "actor process, bit for bit); default: an actor process collects the next rollout "
+        "while this one updates, with weights one update old")
 
     # how long
     total_steps: int = option(
@@ -81,7 +87,7 @@ class Args:
         "observe the next corridor (the paper's proposed fix); off = the paper's observation")
 
     # output and bookkeeping
-    threads: int = option(1, "torch CPU threads")
+    threads: int = option(1, "torch CPU threads of the learner (the actor process uses 1)")
     out: str = option(
         "runs/transrl",
         "output folder: checkpoints/, progress.csv, TensorBoard events, fig3.png")
@@ -98,7 +104,8 @@ class Args:
         None,
         "checkpoint to continue from: its hyperparameters, weights, optimiser, curriculum and "
         "counters are kept (only total_steps, max_minutes, out, checkpoint_every, device, "
-        "threads, progress and tensorboard are taken from these options); episodes restart")
+        "threads, progress and tensorboard are taken from these options); episodes go on where "
+        "they were (kinematic mode; physics: they restart)")
     progress: bool = option(True, "show a tqdm progress bar")
     tensorboard: bool = option(True, "write TensorBoard events to out/tensorboard/")
 

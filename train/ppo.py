@@ -1,5 +1,6 @@
-"""The two algorithmic pieces of the TransRL trainer: the paper's curriculum and GAE over
-per-UAV trajectories (UAVs of a world end at different steps; worlds auto-reset)."""
+"""The algorithmic pieces of the TransRL trainer: the paper's curriculum, GAE over per-UAV
+trajectories (UAVs of a world end at different steps; worlds auto-reset) and the importance
+weights of rollouts collected one update behind."""
 
 from __future__ import annotations
 
@@ -60,3 +61,19 @@ def compute_gae(rewards: np.ndarray, values: np.ndarray, active: np.ndarray,
         adv[t] = last
         following = values[t]
     return adv, np.where(active, adv + values, 0.0)
+
+
+BEHAVIOUR_CLIP = 2.0
+"""Importance weights pi_proximal / pi_behaviour are truncated at this (V-trace's rho-bar)."""
+
+
+def behaviour_weights(proximal_logp: np.ndarray, behaviour_logp: np.ndarray,
+                      clip: float = BEHAVIOUR_CLIP) -> tuple[np.ndarray, float, float]:
+    """Decoupled PPO's weights (Hilton et al. 2022, "Batch size-invariance for policy
+    optimization") of transitions sampled by the behaviour policy and trained from the
+    proximal one (the learner's weights when the update starts): min(pi_prox / pi_behav,
+    clip), float32; with the approx KL(behaviour || proximal) and the fraction truncated."""
+    log_w = proximal_logp.astype(np.float64) - behaviour_logp
+    w = np.exp(np.minimum(log_w, 20.0))  # a far-tail action must not overflow
+    return (np.minimum(w, clip).astype(np.float32), float(np.mean((w - 1.0) - log_w)),
+            float(np.mean(w > clip)))

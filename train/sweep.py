@@ -2,8 +2,9 @@
 
     python -m train.sweep --seeds 0 1 2 --corridors 1 2 --total-steps 200000 --out runs/sweep
 
-Each run is ``train.transrl.main(Args(...))`` in its own Ray task (1 CPU, torch threads = 1;
-with --device cuda also --gpus-per-run of a GPU), writing to OUT/transrl-{n}_seed{s}/:
+Each run is ``train.transrl.main(Args(...))`` in its own Ray task (2 CPUs: the learner and
+its actor process, torch threads 1 each; 1 CPU with --sync; with --device cuda also
+--gpus-per-run of a GPU), writing to OUT/transrl-{n}_seed{s}/:
 checkpoints/, progress.csv, TensorBoard events, fig3.png and train.log (its console output).
 After training, a task evaluates its final policy on --eval-episodes test routes of its n.
 The driver alone writes OUT/<run>/result.json (atomically) as each run finishes, then prints
@@ -160,8 +161,13 @@ def sweep(runs: list[Args], opts: argparse.Namespace) -> tuple[list[dict], str |
             return list(rows.values()), (f"error: --device {todo[0].device} needs {gpus:g} "
                                          "GPU per run and the Ray cluster has "
                                          f"{ray.cluster_resources().get('GPU', 0.0):g}")
+        cpus = 1 if todo[0].sync else 2  # the learner, and the actor process unless --sync
+        if ray.cluster_resources().get("CPU", 0.0) < cpus:
+            return list(rows.values()), (f"error: a run takes {cpus} CPUs (--sync: 1) and the "
+                                         "Ray cluster has "
+                                         f"{ray.cluster_resources().get('CPU', 0.0):g}")
         failed = run_tasks(train_run, {run_name(a): (a, opts.eval_episodes) for a in todo},
-                           store, "runs", "run", num_gpus=gpus)
+                           store, "runs", "run", num_gpus=gpus, num_cpus=cpus)
     return list(rows.values()), failure_message(failed, len(todo), "runs") if failed else None
 
 
@@ -179,7 +185,8 @@ def parse(argv: list[str] | None = None) -> tuple[argparse.Namespace, dict]:
                         help="Ray cluster to run on (auto, or the head node's host:port); "
                              "local: start a local cluster of --workers CPUs")
     parser.add_argument("--workers", type=cli.positive_int, default=os.cpu_count() or 1,
-                        help="CPUs of the local Ray cluster = runs at once (one CPU each)")
+                        help="CPUs of the local Ray cluster (a run takes two, one with "
+                             "--sync)")
     parser.add_argument("--gpus-per-run", type=cli.non_negative_float, default=None,
                         help="GPU share of each run (0.25: four runs per GPU); default 1 "
                              "with --device cuda, else 0")

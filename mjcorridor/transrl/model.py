@@ -21,6 +21,7 @@ from ..observations import SELF_DIM, TOKEN_DIM
 
 ACTION_DIM = 3
 ACTION_EPS = 1e-6  # actions are kept this far inside (0, 1) so log-probs stay finite
+GROUPED_ROWS = 256  # the fast path groups batches of this many rows or more (faster there)
 
 
 @dataclass(frozen=True)
@@ -66,11 +67,11 @@ class EncoderBlock(nn.Module):
         self.proj = nn.Linear(d_model, d_model)
         self.ff = nn.Sequential(nn.Linear(d_model, ff), nn.ReLU(), nn.Linear(ff, d_model))
 
-    def forward(self, x: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
-        """x: (M, T, d_model); keep: (M, T) bool, True for real tokens."""
+    def forward(self, x: torch.Tensor, keep: torch.Tensor | None = None) -> torch.Tensor:
+        """x: (M, T, d_model); keep: (M, T) bool, True for real tokens (None: all are)."""
         m, t, d = x.shape
         q, k, v = self.qkv(self.norm1(x)).view(m, t, 3, self.heads, d // self.heads).unbind(2)
-        attn_mask = keep[:, None, None, :]                                  # (M, 1, 1, T)
+        attn_mask = None if keep is None else keep[:, None, None, :]        # (M, 1, 1, T)
         out = F.scaled_dot_product_attention(q.transpose(1, 2), k.transpose(1, 2),
                                              v.transpose(1, 2), attn_mask=attn_mask)
         x = x + self.proj(out.transpose(1, 2).reshape(m, t, d))
@@ -98,9 +99,20 @@ class TransRLNet(nn.Module):
         for head, gain in ((self.value_head, 1.0), (self.beta_head, 0.01)):
             nn.init.orthogonal_(head.weight, gain)
             nn.init.zeros_(head.bias)
+        self.fast = False
+        """The asynchronous trainer's formulation, faster on a CPU (1.3x to train): rows of
+        256 or more are encoded in groups of equal neighbour count without padding, and the
+        update's Beta terms are taken in closed form. The same function, equal within float
+        rounding but not bit for bit, so it is off by default: the reference."""
 
-    def encode(self, own: torch.Tensor, tokens: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """own (M, SELF_DIM), tokens (M, K, TOKEN_DIM), mask (M, K) -> features (M, hidden)."""
+    def encode(self, own: torch.Tensor, tokens: torch.Tensor, mask: torch.Tensor,
+               groups: list[int] | None = None) -> torch.Tensor:
+        """own (M, SELF_DIM), tokens (M, K, TOKEN_DIM), mask (M, K) -> features (M, hidden).
+
+        groups (the fast path only): the rows are sorted by neighbour count, with their
+        neighbours in the first columns, and groups[c] rows have c of them."""
+        if self.fast and (groups is not None or len(own) >= GROUPED_ROWS):
+            return self._encode_grouped(own, tokens, mask.bool(), groups)
         used = mask.bool().any(0)  # columns that are padding in every row change nothing: skip
         tokens, mask = tokens[:, used], mask[:, used].bool()
         null = torch.ones(len(mask), 1, dtype=torch.bool, device=mask.device)
@@ -114,10 +126,38 @@ class TransRLNet(nn.Module):
         pooled = self.pool_norm(torch.cat([mean, top], dim=-1))                      # (M, 2d)
         return self.trunk(torch.cat([self.h1(own), pooled], dim=-1))
 
-    def forward(self, own: torch.Tensor, tokens: torch.Tensor,
-                mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Returns value (M,), alpha (M, 3), beta (M, 3)."""
-        h = self.encode(own, tokens, mask)
+    def _encode_grouped(self, own: torch.Tensor, tokens: torch.Tensor, mask: torch.Tensor,
+                        groups: list[int] | None) -> torch.Tensor:
+        """``encode`` by groups of rows with c neighbours, c + 1 tokens each (null first), no
+        padding and no attention mask; rows with none share one null-token pass. Without
+        `groups` the rows are sorted here (and put back in their order at the end)."""
+        rows = None
+        if groups is None:
+            counts = mask.sum(1)
+            first = torch.argsort((~mask).to(torch.uint8), dim=1, stable=True)
+            rows = torch.argsort(counts, stable=True)
+            tokens = torch.gather(tokens, 1, first.unsqueeze(-1).expand_as(tokens))[rows]
+            groups = torch.bincount(counts, minlength=mask.shape[1] + 1).tolist()
+        pooled, start = [], 0
+        for c, size in enumerate(groups):
+            if not size:
+                continue
+            x = self.null if c == 0 else torch.cat(
+                [self.null.expand(size, 1, -1), self.h2(tokens[start:start + size, :c])], dim=1)
+            start += size
+            for block in self.blocks:
+                x = block(x)
+            pooled.append(torch.cat([x.mean(1), x.amax(1)], dim=-1).expand(size, -1))
+        pooled = torch.cat(pooled)                                                   # (M, 2d)
+        if rows is not None:
+            pooled = pooled[torch.argsort(rows)]
+        return self.trunk(torch.cat([self.h1(own), self.pool_norm(pooled)], dim=-1))
+
+    def forward(self, own: torch.Tensor, tokens: torch.Tensor, mask: torch.Tensor,
+                groups: list[int] | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Returns value (M,), alpha (M, 3), beta (M, 3) (groups: see ``encode``)."""
+        h = self.encode(own, tokens, mask, groups)
         ab = F.softplus(self.beta_head(h)) + 1.0
         return self.value_head(h).squeeze(-1), ab[:, :ACTION_DIM], ab[:, ACTION_DIM:]
 
@@ -129,12 +169,27 @@ def beta_mode(alpha: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
     return torch.where(safe, (alpha - 1.0) / torch.where(safe, denom, 1.0), 0.5)
 
 
+def beta_terms(alpha: torch.Tensor, beta: torch.Tensor, x: torch.Tensor):
+    """Log-density and entropy of Beta(alpha, beta) at x, elementwise, in closed form (what
+    torch.distributions.Beta computes through a two-class Dirichlet)."""
+    log_b = torch.lgamma(alpha) + torch.lgamma(beta) - torch.lgamma(alpha + beta)
+    log_prob = torch.xlogy(alpha - 1.0, x) + torch.xlogy(beta - 1.0, 1.0 - x) - log_b
+    entropy = (log_b - (alpha - 1.0) * torch.digamma(alpha) - (beta - 1.0) * torch.digamma(beta)
+               + (alpha + beta - 2.0) * torch.digamma(alpha + beta))
+    return log_prob, entropy
+
+
 def evaluate_actions(net: TransRLNet, own: torch.Tensor, tokens: torch.Tensor,
-                     mask: torch.Tensor, actions: torch.Tensor):
+                     mask: torch.Tensor, actions: torch.Tensor,
+                     groups: list[int] | None = None):
     """Log-prob (M,), entropy (M,) and value (M,) of given actions (M, 3), as the PPO update
-    sees them; ``sample_actions`` gets the rollout's from the same network and distribution."""
-    value, alpha, beta = net(own, tokens, mask)
-    dist = torch.distributions.Beta(alpha, beta)
+    sees them; ``sample_actions`` gets the rollout's from the same network and distribution
+    (groups: see ``TransRLNet.encode``)."""
+    value, alpha, beta = net(own, tokens, mask, groups)
+    if net.fast:
+        log_prob, entropy = beta_terms(alpha, beta, actions)
+        return log_prob.sum(-1), entropy.sum(-1), value
+    dist = torch.distributions.Beta(alpha, beta, validate_args=False)
     return dist.log_prob(actions).sum(-1), dist.entropy().sum(-1), value
 
 
@@ -142,7 +197,7 @@ def sample_actions(net: TransRLNet, own: torch.Tensor, tokens: torch.Tensor,
                    mask: torch.Tensor, deterministic: bool = False):
     """Actions (M, 3) in [ACTION_EPS, 1 - ACTION_EPS], their log-prob (M,) and value (M,)."""
     value, alpha, beta = net(own, tokens, mask)
-    dist = torch.distributions.Beta(alpha, beta)
+    dist = torch.distributions.Beta(alpha, beta, validate_args=False)
     action = beta_mode(alpha, beta) if deterministic else dist.sample()
     action = action.clamp(ACTION_EPS, 1.0 - ACTION_EPS)
     return action, dist.log_prob(action).sum(-1), value

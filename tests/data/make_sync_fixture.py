@@ -13,8 +13,8 @@ and curriculum). Regenerate it only when the environment's dynamics change on pu
 from __future__ import annotations
 
 import csv
-import hashlib
 import dataclasses
+import hashlib
 import sys
 import tempfile
 from pathlib import Path

@@ -1,0 +1,385 @@
+"""Rollout collection of the TransRL trainer, in the trainer's process or in an actor process.
+
+``Collector`` owns the batch of worlds, the per-UAV episode bookkeeping and the curriculum,
+and collects one rollout at a time with a network. With ``--sync`` the trainer calls it
+in its own process, between two updates (the paper's loop, bit for bit as before the actor
+existed). By default it runs in an actor process (``Actor``, one spawned process, torch
+threads 1) that collects rollout k+1 while the learner updates on rollout k:
+
+    learner:  update 1 (rollout 1) | update 2 (rollout 2) | update 3 (rollout 3) | ...
+    actor:    rollout 2 (weights 0)| rollout 3 (weights 1)| rollout 4 (weights 2)| ...
+
+so a rollout is collected with the weights of one update before the ones it is trained
+on; the PPO ratio is taken against the log-probabilities of the weights that collected it
+(the behaviour policy), as APPO does. The curriculum lives with the episodes, in the actor:
+zeta changes within a rollout exactly as with ``--sync``.
+
+Messages go through one pipe (a rollout's active transitions, float32, a few MB: 3 to 10 ms
+to receive; shared memory was not worth a second buffer): learner -> actor the weights of
+the next rollout; actor -> learner the rollout's transitions with GAE already taken, its
+finished episodes and a ``snapshot`` of the actor's state at the end of the rollout
+(episodes, curriculum, sampling RNG) from which a checkpoint resumes exactly. The actor
+ignores Ctrl-C and exits when the pipe closes; the learner terminates it at the end and
+raises ``ActorDied`` (one line) if it dies first.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import signal
+import time
+from collections import deque
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import torch
+
+from mjcorridor.batch import ARRIVED, FLYING, STATUS_NAMES, CorridorBatch
+from mjcorridor.config import EnvConfig
+from mjcorridor.rewards import TERMS
+from mjcorridor.transrl.model import (
+    ModelConfig,
+    TransRLNet,
+    obs_to_tensors,
+    sample_actions,
+)
+from train.options import Args
+from train.ppo import Curriculum, compute_gae
+
+
+@dataclass
+class Rollout:
+    """Per-step arrays of one rollout, (T, W, N, ...), and the episode statistics."""
+
+    obs: dict[str, np.ndarray]
+    actions: np.ndarray
+    logp: np.ndarray
+    values: np.ndarray
+    rewards: np.ndarray
+    active: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    final_values: np.ndarray
+    next_values: np.ndarray | None = None
+    episodes: list[dict] = field(default_factory=list)
+
+
+@dataclass
+class Transitions:
+    """The active UAV transitions of a rollout, flat (M, ...) float32 (mask bool): what a PPO
+    update reads. logp is the behaviour policy's (the weights that collected the rollout);
+    adv and ret are GAE advantages and returns, or None with ``steps`` set (the actor's
+    rollouts): the learner takes them with its own values (``with_values``)."""
+
+    own: np.ndarray
+    tokens: np.ndarray
+    mask: np.ndarray
+    actions: np.ndarray
+    logp: np.ndarray
+    adv: np.ndarray | None
+    ret: np.ndarray | None
+    episodes: list[dict] = field(default_factory=list)
+    counts: np.ndarray | None = None
+    """Each transition's number of neighbours, if its tokens are compacted (real ones
+    first): what the fast network's grouped minibatches need."""
+    steps: dict[str, np.ndarray] | None = None
+    """The (T, W, N) arrays GAE needs but the values: rewards, active, terminated,
+    truncated, final_values, next_values."""
+
+    def __len__(self) -> int:
+        return len(self.logp)
+
+    def with_values(self, values: np.ndarray, gamma: float, lam: float) -> Transitions:
+        """A copy with adv and ret from GAE over `values` (M,) of these transitions (the
+        bootstrap values of truncations and of the rollout's end stay the actor's)."""
+        s = self.steps
+        idx = np.flatnonzero(s["active"].reshape(-1))
+        full = np.zeros(s["active"].shape, np.float32)
+        full.reshape(-1)[idx] = values
+        adv, ret = compute_gae(s["rewards"], full, s["active"], s["terminated"],
+                               s["truncated"], s["final_values"], s["next_values"], gamma, lam)
+        return replace(self, adv=adv.reshape(-1)[idx], ret=ret.reshape(-1)[idx])
+
+    def group(self, order: np.ndarray, size: int) -> list[list[int]] | None:
+        """Sort the rows of each minibatch (order[start:start + size]) by neighbour count,
+        in place, and return each one's groups (rows with 0, 1, ... neighbours) for the fast
+        network; None if the tokens are not compacted."""
+        if self.counts is None:
+            return None
+        groups = []
+        for start in range(0, len(order), size):
+            rows = order[start:start + size]
+            rows[:] = rows[np.argsort(self.counts[rows], kind="stable")]
+            groups.append(np.bincount(self.counts[rows],
+                                      minlength=self.mask.shape[1] + 1).tolist())
+        return groups
+
+
+def transitions(buf: Rollout, gamma: float, lam: float, compact: bool = False,
+                gae: bool = True) -> Transitions:
+    """The rollout's active transitions, flattened, with GAE over the rollout (gae=False:
+    without, keeping what GAE needs in ``steps``). compact: each transition's real
+    neighbour tokens moved to the first columns, and their counts kept."""
+    idx = np.flatnonzero(buf.active.reshape(-1))
+
+    def flat(x: np.ndarray, dtype=np.float32) -> np.ndarray:
+        return x.reshape(-1, *x.shape[3:])[idx].astype(dtype, copy=False)
+
+    data = Transitions(own=flat(buf.obs["self"]), tokens=flat(buf.obs["neighbors"]),
+                       mask=flat(buf.obs["mask"], bool), actions=flat(buf.actions),
+                       logp=flat(buf.logp), adv=None, ret=None, episodes=buf.episodes)
+    if gae:
+        adv, ret = compute_gae(buf.rewards, buf.values, buf.active, buf.terminated,
+                               buf.truncated, buf.final_values, buf.next_values, gamma, lam)
+        data.adv, data.ret = flat(adv), flat(ret)
+    else:
+        data.steps = {k: getattr(buf, k) for k in ("rewards", "active", "terminated",
+                                                   "truncated", "final_values", "next_values")}
+    if compact:
+        first = np.argsort(~data.mask, axis=1, kind="stable")
+        data.tokens = np.take_along_axis(data.tokens, first[..., None], axis=1)
+        data.mask = np.take_along_axis(data.mask, first, axis=1)
+        data.counts = data.mask.sum(1)
+    return data
+
+
+class Collector:
+    """The batch of worlds, each UAV's episode so far and the curriculum; ``collect`` flies
+    one rollout with ``net`` (sampling with torch's global RNG)."""
+
+    def __init__(self, args: Args, env_config: EnvConfig, net: TransRLNet,
+                 device: torch.device):
+        self.args, self.net, self.device = args, net, device
+        self.curriculum = Curriculum(args.zeta_start, args.zeta_step, args.promote_rate,
+                                     args.promote_window)
+        self.batch = CorridorBatch(num_worlds=args.num_worlds, num_uavs=args.num_uavs,
+                                   route=args.corridors, mode=args.mode, seed=args.seed,
+                                   config=env_config, difficulty=self.curriculum.zeta,
+                                   auto_reset=True)
+        self.obs, _ = self.batch.reset()
+        shape = (args.num_worlds, args.num_uavs)
+        self.ep_return, self.ep_discount = np.zeros(shape), np.ones(shape)
+        self.ep_terms = np.zeros((*shape, len(TERMS)))
+        self.world_zeta = np.full(args.num_worlds, self.curriculum.zeta)
+
+    @torch.no_grad()
+    def _policy(self, obs: dict[str, np.ndarray]):
+        """Sampled actions (W, N, 3), log-probs and values (W, N) of the flying UAVs; the rows
+        of the others (ended, waiting for their world to reset) are left at 0.5 / 0."""
+        w, n = obs["mask"].shape[:2]
+        rows = np.flatnonzero(self.batch.status.reshape(-1) == FLYING)
+        actions, logp, values = np.full((w * n, 3), 0.5), np.zeros(w * n), np.zeros(w * n)
+        sub = {k: v.reshape(w * n, *v.shape[2:])[rows] for k, v in obs.items()}
+        (own, tokens, mask), _ = obs_to_tensors(sub, self.device)
+        if len(rows):
+            action, lp, value = sample_actions(self.net, own, tokens, mask)
+            actions[rows], logp[rows] = action.cpu().double().numpy(), lp.cpu().numpy()
+            values[rows] = value.cpu().numpy()
+        return actions.reshape(w, n, 3), logp.reshape(w, n), values.reshape(w, n)
+
+    @torch.no_grad()
+    def _value(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        (own, tokens, mask), lead = obs_to_tensors(obs, self.device)
+        return self.net(own, tokens, mask)[0].cpu().numpy().reshape(lead)
+
+    def collect(self) -> Rollout:
+        a, t = self.args, self.args.rollout_steps
+        buf = Rollout(obs={k: np.zeros((t, *v.shape), v.dtype) for k, v in self.obs.items()},
+                      **{name: np.zeros((t, a.num_worlds, a.num_uavs), dtype)
+                         for name, dtype in (("logp", np.float32), ("values", np.float32),
+                                             ("rewards", np.float32), ("active", bool),
+                                             ("terminated", bool), ("truncated", bool),
+                                             ("final_values", np.float32))},
+                      actions=np.zeros((t, a.num_worlds, a.num_uavs, 3)))
+        for step in range(t):
+            for k, v in self.obs.items():
+                buf.obs[k][step] = v
+            buf.actions[step], buf.logp[step], buf.values[step] = self._policy(self.obs)
+            self.obs, rewards, term, trunc, info = self.batch.step(buf.actions[step])
+            buf.rewards[step] = rewards * a.reward_scale
+            buf.active[step], buf.terminated[step], buf.truncated[step] = (
+                info["active"], term, trunc)
+            if trunc.any():  # truncated UAVs end their world: V of its final observation
+                done = np.flatnonzero(info["done_worlds"])
+                buf.final_values[step, done] = np.where(
+                    trunc[done], self._value(info["final_observation"]), 0.0)
+            self._track(rewards, info, buf.episodes)
+        buf.next_values = self._value(self.obs)
+        return buf
+
+    def _track(self, rewards: np.ndarray, info: dict, episodes: list[dict]) -> None:
+        """Per-UAV discounted returns and reward terms; finished worlds feed the curriculum."""
+        active = info["active"]
+        self.ep_return += self.ep_discount * rewards * active
+        self.ep_discount = np.where(active, self.ep_discount * self.args.gamma, self.ep_discount)
+        self.ep_terms += np.stack([info["reward_terms"][k] for k in TERMS], axis=-1)
+        done = np.flatnonzero(info["done_worlds"])
+        if not len(done):
+            return
+        status = info["final_status"]                     # (D, N), the rows of `done`
+        for j, w in enumerate(done):
+            episodes.append({"zeta": self.world_zeta[w], "return": self.ep_return[w].mean(),
+                             "arrival": float(np.mean(status[j] == ARRIVED)),
+                             "status": np.bincount(status[j], minlength=len(STATUS_NAMES)),
+                             "terms": self.ep_terms[w].mean(axis=0)})
+        current = self.world_zeta[done] == self.curriculum.zeta
+        self.curriculum.record(np.mean(status[current] == ARRIVED, axis=1))
+        self.ep_return[done], self.ep_discount[done], self.ep_terms[done] = 0.0, 1.0, 0.0
+        self.world_zeta[done] = self.batch.difficulty
+        self.batch.difficulty = self.curriculum.zeta
+
+    def snapshot(self) -> dict:
+        """What a checkpoint keeps of the collection: the episodes ("env": batch state and
+        returns, None in physics mode, whose MuJoCo state is not saved), the curriculum and
+        torch's RNG (it samples the actions). Arrays are copies."""
+        env = None
+        if self.args.mode == "kinematic":
+            env = {"batch": self.batch.state_dict(), "ep_return": self.ep_return.copy(),
+                   "ep_discount": self.ep_discount.copy(), "ep_terms": self.ep_terms.copy(),
+                   "world_zeta": self.world_zeta.copy()}
+        return {"env": env, "curriculum": self.curriculum.state(),
+                "torch": torch.get_rng_state()}
+
+    def load(self, snapshot: dict, reset_seed: int | None = None) -> None:
+        """Continue from a snapshot. Without its "env" the episodes restart, reset with
+        reset_seed (with None they go on as they are: a new run's)."""
+        self.curriculum.load(snapshot["curriculum"])
+        torch.set_rng_state(snapshot["torch"])
+        env = snapshot["env"]
+        if env is None:
+            self.batch.difficulty = self.curriculum.zeta
+            if reset_seed is not None:
+                self.world_zeta[:] = self.curriculum.zeta
+                self.obs, _ = self.batch.reset(seed=reset_seed)
+            return
+        self.batch.load_state_dict(env["batch"])
+        self.obs = self.batch.observation()
+        self.ep_return, self.ep_discount = env["ep_return"].copy(), env["ep_discount"].copy()
+        self.ep_terms, self.world_zeta = env["ep_terms"].copy(), env["world_zeta"].copy()
+
+
+# ---------------------------------------------------------------------- the actor process
+class ActorDied(RuntimeError):
+    """The actor process ended or failed before the run did (the message is one line)."""
+
+
+def cpu_weights(net: torch.nn.Module) -> dict[str, torch.Tensor]:
+    """A CPU copy of the network's state dict (what the actor is sent)."""
+    return {k: v.detach().to("cpu", copy=True) for k, v in net.state_dict().items()}
+
+
+def _to_pipe(snapshot: dict) -> dict:
+    """The snapshot with its torch RNG state as a numpy array: only plain pickles go through
+    the pipe (torch passes tensors as shared-memory file descriptors, which fail once one
+    side has gone). Weights go as numpy arrays too."""
+    return {**snapshot, "torch": snapshot["torch"].numpy()}
+
+
+def _from_pipe(snapshot: dict) -> dict:
+    return {**snapshot, "torch": torch.from_numpy(snapshot["torch"])}
+
+
+class Actor:
+    """The learner's handle on the actor process.
+
+    ``send(weights)`` queues the weights of a coming rollout (the actor collects one rollout
+    per weights sent, in order); ``receive()`` waits for the next rollout and returns
+    (transitions, snapshot, collect_seconds); ``behaviour`` is the weights of the rollout
+    now being collected (what a checkpoint stores to resume exactly). ``close()`` ends the
+    process (also on errors: use it as a context manager).
+    """
+
+    def __init__(self, args: Args, env_config: EnvConfig, model_config: ModelConfig,
+                 snapshot: dict, reset_seed: int | None, compact: bool):
+        ctx = mp.get_context("spawn")  # never fork a process that holds torch's threads
+        self.conn, child = ctx.Pipe()
+        setup = {"args": args, "env_config": env_config, "model_config": model_config,
+                 "snapshot": _to_pipe(snapshot), "reset_seed": reset_seed,
+                 "fast": True, "compact": compact}
+        self.process = ctx.Process(target=_actor_main, args=(child, setup), daemon=True,
+                                   name="mjcorridor-actor")
+        self.process.start()
+        child.close()
+        self.sent: deque[dict[str, torch.Tensor]] = deque()
+
+    @property
+    def behaviour(self) -> dict[str, torch.Tensor]:
+        return self.sent[0]
+
+    def send(self, weights: dict[str, torch.Tensor]) -> None:
+        self.sent.append(weights)
+        try:
+            self.conn.send({k: v.numpy() for k, v in weights.items()})
+        except (BrokenPipeError, ConnectionResetError, EOFError):
+            raise ActorDied(self._why()) from None
+
+    def receive(self) -> tuple[Transitions, dict, float]:
+        while not self.conn.poll(0.2):
+            if not self.process.is_alive() and not self.conn.poll(0):  # (its last words?)
+                raise ActorDied(self._why())
+        try:
+            message = self.conn.recv()
+        except (EOFError, ConnectionResetError):
+            raise ActorDied(self._why()) from None
+        if message[0] == "error":
+            raise ActorDied(f"the actor process failed: {message[1]}")
+        self.sent.popleft()
+        return message[1], _from_pipe(message[2]), message[3]
+
+    def _why(self) -> str:
+        """Why the actor is gone: its own error message if it sent one, else its exit."""
+        try:
+            if self.conn.poll(0) and (message := self.conn.recv())[0] == "error":
+                return f"the actor process failed: {message[1]}"
+        except (EOFError, OSError):
+            pass
+        self.process.join(1.0)
+        code = self.process.exitcode
+        how = (f"was killed by signal {signal.Signals(-code).name}" if code and code < 0
+               else f"exited with status {code}" if code is not None else "stopped answering")
+        return f"the actor process (pid {self.process.pid}) {how}"
+
+    def close(self) -> None:
+        """End the actor (it may be mid-rollout: that rollout is not needed) and reap it."""
+        self.conn.close()
+        if self.process.is_alive():
+            self.process.terminate()
+        self.process.join(10.0)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join()
+        self.process.close()
+
+    def __enter__(self) -> Actor:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _actor_main(conn, setup: dict) -> None:
+    """The actor process: a Collector with a CPU network; one rollout per weights received."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the learner's to handle
+    torch.set_num_threads(1)
+    try:
+        args = setup["args"]
+        net = TransRLNet(setup["model_config"]).eval()
+        net.fast = setup["fast"]
+        collector = Collector(args, setup["env_config"], net, torch.device("cpu"))
+        collector.load(_from_pipe(setup["snapshot"]), setup["reset_seed"])
+        while True:
+            weights = conn.recv()
+            start = time.perf_counter()
+            net.load_state_dict({k: torch.from_numpy(v) for k, v in weights.items()})
+            data = transitions(collector.collect(), args.gamma, args.gae_lambda,
+                               compact=setup["compact"], gae=False)
+            snapshot = _to_pipe(collector.snapshot())
+            conn.send(("rollout", data, snapshot, time.perf_counter() - start))
+    except (EOFError, BrokenPipeError, ConnectionResetError):
+        return  # the learner is gone or closed the pipe: nothing left to do
+    except Exception as err:  # noqa: BLE001 - reported to the learner, in one line
+        first = str(err).strip().splitlines()[0] if str(err).strip() else ""
+        try:
+            conn.send(("error", f"{type(err).__name__}: {first}"))
+        except OSError:
+            pass
