@@ -6,19 +6,23 @@
 # Both create or reuse the virtual environment .venv (override with MJC_VENV) and install
 # what is missing: torch 2.13.0 (CPU) first, then this package with its [dev] extra (the
 # tests also take the [distributed] extra: Ray, and [torchrl]: TorchRL, BenchMARL, SB3).
+# As root on Debian they also apt-get install what is missing of headless GL and, for test,
+# of a virtual X server (xvfb, libglx-mesa0) for the tests of MuJoCo's viewer window.
 set -euo pipefail
 cd "$(dirname "$0")"
 venv=${MJC_VENV:-.venv}
 python=$venv/bin/python
 
-ensure_gl() {
+ensure_gl() {  # $@: more Debian packages to install with them when missing
   # Headless OpenGL for MP4 rendering (EGL; OSMesa as fallback), Debian package names.
-  local pkgs="libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0 libosmesa6"
+  local pkgs="libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0 libosmesa6 $*"
   if ! dpkg -s $pkgs >/dev/null 2>&1 && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
       --no-install-recommends $pkgs >/dev/null
   fi
 }
+# The viewer-window tests (tests/test_viewer.py) start Xvfb themselves; GLFW draws with GLX.
+DISPLAY_TEST_PKGS="xvfb libglx-mesa0"
 
 ensure_python() {  # $1: the extras to install, e.g. dev or dev,distributed
   [ -x "$python" ] || python3 -m venv "$venv"
@@ -34,6 +38,6 @@ cmd=${1:-}
 [ $# -gt 0 ] && shift
 case "$cmd" in
   demo) ensure_gl; ensure_python dev; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m eval.demo "$@" ;;
-  test) ensure_gl; ensure_python dev,distributed,torchrl; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m pytest "$@" ;;
+  test) ensure_gl $DISPLAY_TEST_PKGS; ensure_python dev,distributed,torchrl; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m pytest "$@" ;;
   *) echo "usage: bash run.sh demo|test [ARGS]" >&2; exit 2 ;;
 esac

@@ -13,7 +13,7 @@ from .config import EnvConfig
 from .observations import SELF_DIM, token_dim
 from .routes import Route
 
-RENDER_MODES = ("rgb_array",)
+RENDER_MODES = ("human", "rgb_array")
 
 
 def agent_name(i: int) -> str:
@@ -27,6 +27,14 @@ class CorridorParallelEnv(ParallelEnv):
     mask (K,) int8 1 = real token). ``scenario=`` names a preset (mjcorridor.scenarios).
     Action per agent: Box [0, 1]^3 -> (rho, theta, phi) as docs/design.md section 4.
     ``env.batch`` is the underlying CorridorBatch (B = 1) with its read-only state.
+
+    Rendering draws what the MP4s of eval/render_rollout.py show (status colours, the last
+    render.TRAIL_STEPS steps as trails, camera "overview" or "tracking"):
+    ``render_mode="rgb_array"``: ``env.render()`` returns a frame of ``render_size``;
+    ``render_mode="human"``: a live MuJoCo viewer window, opened at the first reset, updated
+    by every reset and step at ``metadata["render_fps"]`` and closed by ``close()``
+    (``render()`` returns None). Without a display, "human" raises render.NoDisplayError
+    (one line naming "rgb_array") here, at construction.
     """
 
     metadata = {"name": "mjcorridor_v0", "render_modes": list(RENDER_MODES), "render_fps": 10,
@@ -45,7 +53,18 @@ class CorridorParallelEnv(ParallelEnv):
                                    auto_reset=False, scene=scene, scenario=scenario)
         self.render_mode = render_mode
         self.render_size, self.camera = render_size, camera
-        self._renderer = None
+        self._renderer = None          # FrameRenderer (rgb_array) or LiveViewer (human)
+        self._history: list[tuple[np.ndarray, np.ndarray]] = []   # trails, newest last
+        self._shown = -1               # human: the state (counter) the window shows
+        self._states = 0
+        if render_mode is not None:
+            from . import names, render
+            if camera not in names.CAMERAS:
+                raise ValueError(f"camera must be one of {names.CAMERAS}, got {camera!r}")
+            self._trail_steps = render.TRAIL_STEPS
+            if render_mode == "human":
+                render.require_display()
+                self._pacer = render.FramePacer(self.metadata["render_fps"])
         self.possible_agents = [agent_name(i) for i in range(num_uavs)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
@@ -80,6 +99,9 @@ class CorridorParallelEnv(ParallelEnv):
         obs, _ = self.batch.reset(seed)
         self.agents = list(self.possible_agents)
         infos = {a: {"status": "flying"} for a in self.agents}
+        if self.render_mode is not None:
+            self._history.clear()
+            self._remember()
         return self._split(obs, self.agents), infos
 
     def step(self, actions: dict[str, np.ndarray]):
@@ -114,25 +136,71 @@ class CorridorParallelEnv(ParallelEnv):
                      "reward_terms": {k: float(v[0, self._index[a]]) for k, v in terms.items()}}
                  for a in acting}
         self.agents = [a for a in acting if not (terminations[a] or truncations[a])]
+        if self.render_mode is not None:
+            self._remember()
         return out_obs, rewards, terminations, truncations, infos
 
+    def _remember(self) -> None:
+        """Keep the state just reached for the trails (rendering modes only); in human
+        mode, show it."""
+        self._history.append((self.batch.positions[0].copy(),
+                              self.batch.obstacle_positions[0].copy()))
+        del self._history[:-self._trail_steps - 1]
+        self._states += 1
+        if self.render_mode == "human":
+            self.render()
+
+    def _state(self) -> dict:
+        """The FrameRenderer.frame / LiveViewer.show arguments of the current state."""
+        if not self._history:   # render() before the first reset
+            self._history.append((self.batch.positions[0].copy(),
+                                  self.batch.obstacle_positions[0].copy()))
+        past = self._history[:-1]
+        trail = np.stack([p for p, _ in past]) if past else None
+        obstacles = self.batch.obstacle_positions[0]
+        return dict(positions=self.batch.positions[0], status=self.batch.status[0],
+                    trail=trail, route=self.batch.routes[0],
+                    obstacles=obstacles if obstacles.shape[0] else None,
+                    obstacle_trail=(np.stack([o for _, o in past])
+                                    if past and obstacles.shape[0] else None))
+
     def render(self) -> np.ndarray | None:
-        """An RGB frame (H, W, 3) uint8 of the current state when render_mode="rgb_array"."""
+        """rgb_array: an RGB frame (H, W, 3) uint8 of the current state. human: show the
+        current state in the window (reset and step already do; a state is shown once, at
+        most render_fps times a second) and return None. None: nothing."""
         if self.render_mode is None:
             return None
+        if self.render_mode == "human":
+            return self._render_human()
         if self._renderer is None:
             from .render import FrameRenderer
             width, height = self.render_size
             self._renderer = FrameRenderer(self.batch.routes[0], self.batch.num_uavs,
                                            self.batch.config, width, height, self.camera)
-        return self._renderer.frame(self.batch.positions[0], self.batch.status[0],
-                                    route=self.batch.routes[0],
-                                    obstacles=self.batch.obstacle_positions[0])
+        return self._renderer.frame(**self._state())
+
+    def _render_human(self) -> None:
+        if self._renderer is None:
+            from .render import LiveViewer
+            self._renderer = LiveViewer(self.batch.routes[0], self.batch.num_uavs,
+                                        self.batch.config, self.camera)
+        elif not self._renderer.is_running():
+            return None       # closed by its user: the simulation goes on without it
+        if self._shown == self._states:
+            self._renderer.show(**self._state())     # the same state again: no wait
+            return None
+        self._pacer.wait()
+        self._renderer.show(**self._state())
+        self._shown = self._states
+        return None
 
     def close(self) -> None:
+        """Free the renderer: the GL context (rgb_array) or the window and its thread
+        (human). The env can go on; a later render opens a new one."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+            self._shown = -1
 
 
 def parallel_env(**kwargs) -> CorridorParallelEnv:

@@ -1,4 +1,5 @@
-"""Headless rendering of corridor rollouts with ``mujoco.Renderer`` (imported lazily).
+"""Rendering corridor rollouts: headless frames with ``mujoco.Renderer`` and a live window
+with MuJoCo's viewer (mujoco imported lazily).
 
 Rollouts are recorded first (``rollout`` / ``Recorder``: UAV positions and status, and the
 obstacle positions, per step) and rendered afterwards (``replay``) by writing the UAV
@@ -6,11 +7,18 @@ positions into the qpos of the visual scene of ``mjcorridor.scene`` (the obstacl
 its mocap bodies) and calling ``mj_forward``, so rendering never touches the simulation.
 ``FrameRenderer`` draws one frame from positions and statuses; the env's
 ``render_mode="rgb_array"`` uses it directly. Obstacles are drawn static grey and mobile
-red, with a trail like the UAVs' in a replay.
+red, with a trail like the UAVs' in a replay. ``LiveViewer`` shows the same scene (colours,
+halos, trails, cameras) live in MuJoCo's passive viewer window (``Window``, which
+``python -m mjcorridor.scene view`` uses too); the env's ``render_mode="human"`` uses it,
+paced by ``FramePacer``. A window needs a
+display: without one, ``NoDisplayError`` says so in one line and names ``rgb_array``.
 
-GL backend: when ``MUJOCO_GL`` is not set, EGL is tried first and OSMesa second, each in a
-subprocess (a failed GL start cannot be undone inside one process); the first that works
-is exported as ``MUJOCO_GL``. If none works, ``GLBackendError`` names the packages to install.
+GL backend of the off-screen frames: when ``MUJOCO_GL`` is not set, EGL is tried first and
+OSMesa second, each in a subprocess (a failed GL start cannot be undone inside one process);
+the first that works is exported as ``MUJOCO_GL``. If none works, ``GLBackendError`` names
+the packages to install. The viewer window always uses GLFW on the display, whatever
+``MUJOCO_GL`` says, so off-screen frames (EGL, OSMesa or GLFW) and a window work side by
+side in one process.
 """
 
 from __future__ import annotations
@@ -20,6 +28,8 @@ import importlib
 import os
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,6 +62,12 @@ _PROBE = ("import mujoco; r = mujoco.Renderer(mujoco.MjModel.from_xml_string('<m
 
 class GLBackendError(RuntimeError):
     """No usable OpenGL backend for off-screen rendering."""
+
+
+class NoDisplayError(RuntimeError, ValueError):
+    """No display to open MuJoCo's viewer window on (a headless machine). A RuntimeError,
+    and a ValueError too: like a bad argument, the command-line tools print it as one
+    ``error:`` line (cli.USAGE_ERRORS)."""
 
 
 def _install_hint() -> str:
@@ -98,30 +114,18 @@ def gl_backend() -> str:
     return chosen
 
 
-class FrameRenderer:
-    """Renders frames of N UAVs on a route's scene, from positions and statuses.
+class _UAVScene:
+    """The visual scene of N UAVs on a route (model and data of ``scene.build`` plus the
+    obstacle bodies) and how a state is drawn in it: positions and status colours written
+    into the model, halos and trails added to an ``mujoco.MjvScene``."""
 
-    width x height: image size in pixels (at most 1280 x 720). camera: "overview" (the
-    whole route) or "tracking" (follows the centroid of the flying UAVs).
-    The scene has config.obstacles.count obstacle bodies (static ones first, as in
-    CorridorBatch.obstacle_positions); a frame shows them where it is told to.
-    Call ``close()`` (or use it as a context manager) to free the GL context.
-    """
-
-    def __init__(self, route: Route, num_uavs: int, config: EnvConfig | None = None,
-                 width: int = 640, height: int = 480, camera: str = names.OVERVIEW_CAMERA):
+    def __init__(self, num_uavs: int, config: EnvConfig | None, camera: str):
         if camera not in names.CAMERAS:
             raise ValueError(f"camera must be one of {names.CAMERAS}, got {camera!r}")
-        for value, name, top in ((width, "width", 1280), (height, "height", 720)):
-            if not isinstance(value, int | np.integer) or not 1 <= value <= top:
-                raise ValueError(f"{name} must be an integer in [1, {top}], got {value!r}")
         self.num_uavs, self.config = int(num_uavs), config or EnvConfig()
-        self.width, self.height, self.camera = int(width), int(height), camera
-        self._renderer = None
-        self._load(route)
+        self.camera = camera
 
-    def _load(self, route: Route) -> None:
-        backend = gl_backend()
+    def _build(self, route: Route) -> None:
         import mujoco
 
         from .scene import add_obstacle_bodies, build
@@ -143,35 +147,15 @@ class FrameRenderer:
         self._obstacle_mocap = np.array([self.model.body(o).mocapid[0] for o in ids], dtype=int)
         self._obstacle_geoms = np.array([self.model.geom(o).id for o in ids], dtype=int)
         self._obstacle_rgba = self.model.geom_rgba[self._obstacle_geoms].copy()
-        try:
-            self._renderer = mujoco.Renderer(self.model, self.height, self.width)
-        except Exception as err:  # each GL backend fails in its own way
-            raise GLBackendError(f"MUJOCO_GL={backend} cannot render ({type(err).__name__}: "
-                                 f"{str(err).strip().splitlines()[0] if str(err) else ''}); "
-                                 f"{_install_hint()}, or set MUJOCO_GL to a backend that "
-                                 "works") from err
 
     @property
     def num_obstacles(self) -> int:
         return len(self.obstacle_kinds)
 
-    def frame(self, positions: np.ndarray, status: np.ndarray, trail: np.ndarray | None = None,
-              route: Route | None = None, obstacles: np.ndarray | None = None,
-              obstacle_trail: np.ndarray | None = None) -> np.ndarray:
-        """An RGB image (height, width, 3) uint8.
-
-        positions: (N, 3) world positions; status: (N,) codes of STATUS_NAMES (colours);
-        trail: optional (L, N, 3) earlier positions, oldest first, drawn as fading lines;
-        route: the route to show, when it may have changed since the last frame (a new
-        episode); the scene is rebuilt only if it is a different Route object.
-        obstacles: (M, 3) obstacle positions (M = config.obstacles.count); None hides them.
-        obstacle_trail: optional (L, M, 3) earlier obstacle positions, as trail.
-        """
-        if self._renderer is None:
-            raise RuntimeError("FrameRenderer is closed")
-        if route is not None and route is not self.route:
-            self.close()
-            self._load(route)
+    def _pose(self, positions: np.ndarray, status: np.ndarray,
+              obstacles: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Write a state into model and data (validated) and run mj_forward; returns the
+        positions, the UAV colours (N, 4) and the obstacle positions as float arrays."""
         import mujoco
         positions = np.asarray(positions, dtype=np.float64)
         status = np.asarray(status)
@@ -199,49 +183,108 @@ class FrameRenderer:
         self.data.mocap_pos[self._mocap] = positions[flying if flying.any() else slice(None)
                                                      ].mean(axis=0)
         mujoco.mj_forward(self.model, self.data)
-        self._renderer.update_scene(self.data, self.camera)
+        return positions, rgba, obstacles if m else None
+
+    def _decorate(self, scene, positions: np.ndarray, rgba: np.ndarray,
+                  trail: np.ndarray | None, obstacles: np.ndarray | None,
+                  obstacle_trail: np.ndarray | None) -> None:
+        """Add the halos (overview camera) and trails of a posed state to `scene`."""
         if self.camera == names.OVERVIEW_CAMERA:
             radius = HALO_SCALE * self.config.limits.d_safe / 2
-            self._add_halos(positions, rgba, radius)
-            if m and obstacles is not None:
+            _add_halos(scene, positions, rgba, radius)
+            if obstacles is not None:
                 size = max(self.model.geom_size[self._obstacle_geoms[0], 0], radius)
-                self._add_halos(obstacles, self._obstacle_rgba, size)
+                _add_halos(scene, obstacles, self._obstacle_rgba, size)
         if trail is not None and len(trail):
-            self._add_trail(np.concatenate([np.asarray(trail, dtype=np.float64),
-                                            positions[None]]), rgba)
-        if m and obstacles is not None and obstacle_trail is not None and len(obstacle_trail):
-            self._add_trail(np.concatenate([np.asarray(obstacle_trail, dtype=np.float64),
-                                            obstacles[None]]), self._obstacle_rgba)
-        return self._renderer.render()
+            _add_trail(scene, np.concatenate([np.asarray(trail, dtype=np.float64),
+                                              positions[None]]), rgba)
+        if obstacles is not None and obstacle_trail is not None and len(obstacle_trail):
+            _add_trail(scene, np.concatenate([np.asarray(obstacle_trail, dtype=np.float64),
+                                              obstacles[None]]), self._obstacle_rgba)
 
-    def _add_halos(self, positions: np.ndarray, rgba: np.ndarray, radius: float) -> None:
-        """A translucent sphere of `radius` around each of positions (P, 3), in rgba (P, 4)."""
-        import mujoco
-        scene = self._renderer.scene
-        for i in range(min(len(positions), scene.maxgeom - scene.ngeom)):
-            color = np.array([*rgba[i, :3], HALO_ALPHA], dtype=np.float32)
-            mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
-                                np.full(3, radius), positions[i], np.eye(3).ravel(), color)
+
+def _add_halos(scene, positions: np.ndarray, rgba: np.ndarray, radius: float) -> None:
+    """A translucent sphere of `radius` around each of positions (P, 3), in rgba (P, 4)."""
+    import mujoco
+    for i in range(min(len(positions), scene.maxgeom - scene.ngeom)):
+        color = np.array([*rgba[i, :3], HALO_ALPHA], dtype=np.float32)
+        mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
+                            np.full(3, radius), positions[i], np.eye(3).ravel(), color)
+        scene.ngeom += 1
+
+
+def _add_trail(scene, path: np.ndarray, rgba: np.ndarray) -> None:
+    """Capsules between consecutive points of path (L+1, P, 3), fading towards the past;
+    rgba (P, 4)."""
+    import mujoco
+    steps = len(path) - 1
+    for t in range(steps):
+        for i in range(path.shape[1]):
+            a, b = path[t, i], path[t + 1, i]
+            if scene.ngeom >= scene.maxgeom or np.linalg.norm(b - a) < 1e-9:
+                continue
+            color = rgba[i].copy()
+            color[3] = 0.8 * (t + 1) / steps
+            geom = scene.geoms[scene.ngeom]
+            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3),
+                                np.zeros(3), np.eye(3).ravel(), color.astype(np.float32))
+            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, TRAIL_WIDTH, a, b)
             scene.ngeom += 1
 
-    def _add_trail(self, path: np.ndarray, rgba: np.ndarray) -> None:
-        """Capsules between consecutive points of path (L+1, P, 3), fading towards the past;
-        rgba (P, 4)."""
+
+class FrameRenderer(_UAVScene):
+    """Renders frames of N UAVs on a route's scene, from positions and statuses.
+
+    width x height: image size in pixels (at most 1280 x 720). camera: "overview" (the
+    whole route) or "tracking" (follows the centroid of the flying UAVs).
+    The scene has config.obstacles.count obstacle bodies (static ones first, as in
+    CorridorBatch.obstacle_positions); a frame shows them where it is told to.
+    Call ``close()`` (or use it as a context manager) to free the GL context.
+    """
+
+    def __init__(self, route: Route, num_uavs: int, config: EnvConfig | None = None,
+                 width: int = 640, height: int = 480, camera: str = names.OVERVIEW_CAMERA):
+        super().__init__(num_uavs, config, camera)
+        for value, name, top in ((width, "width", 1280), (height, "height", 720)):
+            if not isinstance(value, int | np.integer) or not 1 <= value <= top:
+                raise ValueError(f"{name} must be an integer in [1, {top}], got {value!r}")
+        self.width, self.height = int(width), int(height)
+        self._renderer = None
+        self._load(route)
+
+    def _load(self, route: Route) -> None:
+        backend = gl_backend()
         import mujoco
-        scene = self._renderer.scene
-        steps = len(path) - 1
-        for t in range(steps):
-            for i in range(path.shape[1]):
-                a, b = path[t, i], path[t + 1, i]
-                if scene.ngeom >= scene.maxgeom or np.linalg.norm(b - a) < 1e-9:
-                    continue
-                color = rgba[i].copy()
-                color[3] = 0.8 * (t + 1) / steps
-                geom = scene.geoms[scene.ngeom]
-                mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3),
-                                    np.zeros(3), np.eye(3).ravel(), color.astype(np.float32))
-                mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, TRAIL_WIDTH, a, b)
-                scene.ngeom += 1
+        self._build(route)
+        try:
+            self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+        except Exception as err:  # each GL backend fails in its own way
+            raise GLBackendError(f"MUJOCO_GL={backend} cannot render ({type(err).__name__}: "
+                                 f"{str(err).strip().splitlines()[0] if str(err) else ''}); "
+                                 f"{_install_hint()}, or set MUJOCO_GL to a backend that "
+                                 "works") from err
+
+    def frame(self, positions: np.ndarray, status: np.ndarray, trail: np.ndarray | None = None,
+              route: Route | None = None, obstacles: np.ndarray | None = None,
+              obstacle_trail: np.ndarray | None = None) -> np.ndarray:
+        """An RGB image (height, width, 3) uint8.
+
+        positions: (N, 3) world positions; status: (N,) codes of STATUS_NAMES (colours);
+        trail: optional (L, N, 3) earlier positions, oldest first, drawn as fading lines;
+        route: the route to show, when it may have changed since the last frame (a new
+        episode); the scene is rebuilt only if it is a different Route object.
+        obstacles: (M, 3) obstacle positions (M = config.obstacles.count); None hides them.
+        obstacle_trail: optional (L, M, 3) earlier obstacle positions, as trail.
+        """
+        if self._renderer is None:
+            raise RuntimeError("FrameRenderer is closed")
+        if route is not None and route is not self.route:
+            self.close()
+            self._load(route)
+        positions, rgba, obstacles = self._pose(positions, status, obstacles)
+        self._renderer.update_scene(self.data, self.camera)
+        self._decorate(self._renderer.scene, positions, rgba, trail, obstacles, obstacle_trail)
+        return self._renderer.render()
 
     def close(self) -> None:
         """Free the renderer and its GL context (idempotent)."""
@@ -254,6 +297,228 @@ class FrameRenderer:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+# ------------------------------------------------------------------ live window
+
+
+_DISPLAY_PROBE = """
+import sys
+import glfw
+glfw.set_error_callback(lambda code, text: print(
+    text.decode(errors="replace") if isinstance(text, bytes) else text, file=sys.stderr))
+if not glfw.init():
+    sys.exit(3)
+glfw.window_hint(glfw.VISIBLE, 0)
+window = glfw.create_window(8, 8, "probe", None, None)
+sys.exit(0 if window else 4)
+"""
+HEADLESS_HINT = ("on a headless machine use render_mode='rgb_array' (frames from env.render()) "
+                 "or write MP4s with eval/render_rollout.py")
+
+
+@functools.cache
+def _probe_display(display: str, wayland: str) -> str | None:
+    """None if GLFW opens an OpenGL window on this display in a fresh process (what
+    MuJoCo's viewer does), else why not. A failed start in the viewer's own thread would
+    leave launch_passive waiting forever, hence the probe."""
+    name = display or wayland
+    try:
+        done = subprocess.run([sys.executable, "-c", _DISPLAY_PROBE], capture_output=True,
+                              text=True, timeout=60)
+    except subprocess.TimeoutExpired:
+        return f"GLFW timed out opening display {name}"
+    if done.returncode == 0:
+        return None
+    lines = [line.strip() for line in done.stderr.strip().splitlines() if line.strip()]
+    why = f" ({lines[-1]})" if lines else ""
+    if done.returncode == 4:
+        return (f"GLFW cannot open an OpenGL window on display {name}{why} (Debian: "
+                f"apt-get install libglx-mesa0 libgl1-mesa-dri)")
+    return f"GLFW cannot open display {name}{why}"
+
+
+def display_problem() -> str | None:
+    """None when MuJoCo's viewer can open a window here, else why not (one line)."""
+    display, wayland = os.environ.get("DISPLAY", ""), os.environ.get("WAYLAND_DISPLAY", "")
+    if sys.platform.startswith("linux") and not (display or wayland):
+        return "there is no display (DISPLAY is not set)"
+    return _probe_display(display, wayland)
+
+
+def require_display(what: str = "render_mode='human'", hint: str = HEADLESS_HINT) -> None:
+    """Raise NoDisplayError (one line: what needs a window, why none opens, `hint`, which
+    by default names rgb_array) if no window can open."""
+    problem = display_problem()
+    if problem is not None:
+        raise NoDisplayError(f"{what} opens a MuJoCo viewer window, but {problem}; {hint}")
+
+
+class Window:
+    """MuJoCo's passive viewer (``mujoco.viewer.launch_passive``) on a model.
+
+    camera: the name of a model camera to look through (None: MuJoCo's free camera).
+    show_ui: show the viewer's side panels (Tab / Shift+Tab toggle them in the window).
+    The window draws what ``sync()`` copies from model and data; change them inside
+    ``with window.lock():``. ``user_scn`` takes extra geoms (trails, halos). ``load``
+    shows another model and keeps the camera. ``close()`` closes the window and waits for
+    the viewer's thread to end. Raises NoDisplayError without a display (what, hint: as
+    require_display).
+    """
+
+    def __init__(self, model, data, camera: str | None = None, show_ui: bool = False,
+                 what: str = "render_mode='human'", hint: str = HEADLESS_HINT):
+        require_display(what, hint)
+        self._show_ui = show_ui
+        self._launch(model, data)
+        if camera is not None:
+            self.look_through(camera)
+
+    def _launch(self, model, data) -> None:
+        import mujoco.viewer
+        self.model, self.data = model, data
+        before = set(threading.enumerate())
+        self._handle = mujoco.viewer.launch_passive(model, data, show_left_ui=self._show_ui,
+                                                    show_right_ui=self._show_ui)
+        self._threads = [t for t in threading.enumerate() if t not in before and t.daemon]
+
+    @property
+    def cam(self):
+        return self._handle.cam
+
+    @property
+    def user_scn(self):
+        return self._handle.user_scn
+
+    def look_through(self, camera: str) -> bool:
+        """Look through the model camera named `camera`; False if the model has none."""
+        import mujoco
+        cam_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if cam_id < 0:
+            return False
+        with self.lock():
+            self.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            self.cam.fixedcamid = cam_id
+        return True
+
+    def is_running(self) -> bool:
+        """False once the window was closed (by close() or by its user)."""
+        return self._handle.is_running()
+
+    def lock(self):
+        return self._handle.lock()
+
+    def sync(self) -> None:
+        """Show the current model and data (and user_scn)."""
+        self._handle.sync()
+
+    def message(self, text: str | None, detail: str = "") -> None:
+        """Show `text` (and `detail` beside it) in the window's top-left corner; None clears."""
+        import mujoco
+        if text is None:
+            self._handle.clear_texts()
+        else:
+            self._handle.set_texts((mujoco.mjtFontScale.mjFONTSCALE_150,
+                                    mujoco.mjtGridPos.mjGRID_TOPLEFT, text, detail))
+
+    def load(self, model, data) -> None:
+        """Show `model` and `data` instead (a rebuilt scene), keeping the camera: the same
+        model camera (by name) if the new model has it, else the same view point."""
+        import mujoco
+        mujoco.mj_forward(model, data)   # a passive viewer draws data as it is
+        cam, kind = self.cam, mujoco.mjtCamera
+        fixed = (self.model.camera(cam.fixedcamid).name
+                 if cam.type == kind.mjCAMERA_FIXED and 0 <= cam.fixedcamid < self.model.ncam
+                 else None)
+        view = (int(cam.type), cam.trackbodyid, cam.lookat.copy(), cam.distance, cam.azimuth,
+                cam.elevation, cam.orthographic)
+        sim = self._handle._get_sim() if hasattr(self._handle, "_get_sim") else None
+        if sim is not None and hasattr(sim, "load"):
+            sim.load(model, data, "")           # the same window; returns once it is shown
+            self.model, self.data = model, data
+        else:                                   # no such API (or closed): a new window
+            self.close()
+            self._launch(model, data)
+        cam = self.cam
+        camera_id = -1 if fixed is None else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA,
+                                                               fixed)
+        with self.lock():
+            (cam.type, cam.trackbodyid, cam.lookat[:], cam.distance, cam.azimuth, cam.elevation,
+             cam.orthographic) = view
+            if camera_id >= 0:
+                cam.fixedcamid = camera_id
+            elif cam.type == kind.mjCAMERA_FIXED or (cam.type == kind.mjCAMERA_TRACKING
+                                                     and cam.trackbodyid >= model.nbody):
+                cam.type = kind.mjCAMERA_FREE
+
+    def close(self, timeout: float = 10.0) -> None:
+        """Close the window and wait (up to timeout s) for the viewer thread (idempotent)."""
+        self._handle.close()
+        for thread in self._threads:
+            thread.join(timeout)
+        self._threads = [t for t in self._threads if t.is_alive()]
+
+
+class LiveViewer(_UAVScene):
+    """Shows N UAVs on a route live in MuJoCo's viewer, drawn as FrameRenderer draws them
+    (status colours, halos in the overview, trails, the "overview" or "tracking" camera).
+
+    ``show()`` takes a state like ``FrameRenderer.frame`` and returns False (drawing
+    nothing) once the window was closed by its user. Raises NoDisplayError without a
+    display. ``close()`` closes the window and ends its thread.
+    """
+
+    def __init__(self, route: Route, num_uavs: int, config: EnvConfig | None = None,
+                 camera: str = names.OVERVIEW_CAMERA, show_ui: bool = False):
+        super().__init__(num_uavs, config, camera)
+        require_display()
+        self._build(route)
+        self.window = Window(self.model, self.data, camera, show_ui)
+
+    def show(self, positions: np.ndarray, status: np.ndarray, trail: np.ndarray | None = None,
+             route: Route | None = None, obstacles: np.ndarray | None = None,
+             obstacle_trail: np.ndarray | None = None) -> bool:
+        """Draw a state in the window (arguments as FrameRenderer.frame); False if closed."""
+        if not self.window.is_running():
+            return False
+        if route is not None and route is not self.route:
+            self._build(route)
+            self.window.load(self.model, self.data)
+        with self.window.lock():
+            positions, rgba, obstacles = self._pose(positions, status, obstacles)
+            scene = self.window.user_scn
+            scene.ngeom = 0
+            self._decorate(scene, positions, rgba, trail, obstacles, obstacle_trail)
+        self.window.sync()
+        return True
+
+    def is_running(self) -> bool:
+        return self.window.is_running()
+
+    def close(self) -> None:
+        """Close the window and end the viewer's thread (idempotent)."""
+        self.window.close()
+
+    def __enter__(self) -> LiveViewer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class FramePacer:
+    """Sleeps so that successive ``wait()`` calls return at most `fps` times a second."""
+
+    def __init__(self, fps: float):
+        self.period = 1.0 / float(fps)
+        self._next = 0.0
+
+    def wait(self) -> None:
+        now = time.perf_counter()
+        if now < self._next:
+            time.sleep(self._next - now)
+            now = self._next
+        self._next = now + self.period
 
 
 # ------------------------------------------------------------------ record, then replay

@@ -1,4 +1,4 @@
-"""``python -m mjcorridor.scene``: build, check and regenerate corridor scene files."""
+"""``python -m mjcorridor.scene``: build, check, regenerate and view corridor scene files."""
 
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ EPILOG = """examples:
   python -m mjcorridor.scene check assets/scenes/cttc.xml
   (edit a corridor_k_<field> number in the XML)
   python -m mjcorridor.scene regen assets/scenes/cttc.xml
+  python -m mjcorridor.scene view assets/scenes/cttc.xml   (needs a display; reloads on edits)
 """
 
 
@@ -97,12 +98,18 @@ def parser() -> argparse.ArgumentParser:
     r = sub.add_parser("regen", help="rebuild a scene's meshes, discs and cameras from its "
                                      "(edited) corridor parameters")
     r.add_argument("file")
+    v = sub.add_parser("view", help="show a scene in MuJoCo's viewer and reload it whenever "
+                                    "the file changes (needs a display)")
+    v.add_argument("file")
+    v.add_argument("--poll", type=cli.positive_float, default=0.25,
+                   help="seconds between looks at the file")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one command; returns the exit status (check: 1 when the meshes are stale). A bad
-    file raises ValueError (one ``error:`` line and exit status 2 under cli.run)."""
+    """Run one command; returns the exit status (check: 1 when the meshes are stale; view:
+    0 once its window is closed). A bad file raises ValueError (one ``error:`` line and exit
+    status 2 under cli.run); view without a display is one ``error:`` line too."""
     p = parser()
     args = p.parse_args(argv)
     if args.command == "build":
@@ -118,6 +125,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         path = save(route, uavs, args.out, obstacles=obstacles)
         print(f"wrote {path} ({len(route)} corridors, route '{route.spec}', {uavs} UAVs"
               + (f", {_count(obstacles)})" if obstacles is not None else ")"))
+    elif args.command == "view":
+        from ..render import NoDisplayError
+        from .view import view
+        try:
+            view(args.file, poll=args.poll)
+        except NoDisplayError as err:
+            cli.fail(str(err))
     elif args.command == "regen":
         route = regen(args.file)
         obstacles = read_obstacles(args.file, route)
