@@ -1,12 +1,14 @@
 """Kinematic against physics mode: one policy, the same seeds and routes, both modes.
 
-    python -m eval.compare_modes [--policy PATH.pt] [--preset ideal realistic]
+    python -m eval.compare_modes [--policy PATH.pt] [--preset ideal realistic quadrotor]
         [--episodes 200] [--route cttc] [--num-uavs 5] [--seed 0] [--out results/compare]
 
 Outcome rates: `mjcorridor.evaluate` runs the policy (deterministic) for the same episodes
 (same seeds, so the same routes and spawns) in kinematic mode and in physics mode with
-each PhysicsConfig preset. Written to OUT/compare.md and OUT/compare.csv: per-UAV arrival,
-collision, breach and timeout rates and the mean travel time (env steps) of arrived UAVs.
+each PhysicsConfig preset (``quadrotor``: Crazyflie class quadrotors on four rotors, flown
+by ``mjcorridor.control``'s flight controller from the same acceleration commands).
+Written to OUT/compare.md and OUT/compare.csv: per-UAV arrival, collision, breach and
+timeout rates and the mean travel time (env steps) of arrived UAVs.
 
 Trajectory divergence: the policy flies the same --divergence-worlds worlds (same seed,
 so the same initial state) once in each mode, each mode in its own closed loop (the
@@ -40,6 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PRESETS: dict[str, Callable[[], mjc.PhysicsConfig]] = {
     "ideal": mjc.PhysicsConfig.ideal,
     "realistic": mjc.PhysicsConfig.realistic,
+    "quadrotor": mjc.PhysicsConfig.quadrotor,
     "default": mjc.PhysicsConfig,
 }
 RATE_COLUMNS = ("mode", "preset", "episodes", "arrival_rate", "collision_rate", "breach_rate",

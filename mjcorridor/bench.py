@@ -8,15 +8,18 @@ Worlds auto-reset, so resets are included.
 
 Kinematic mode (default 200 steps, 5 repeats), B in {1, 64, 256} worlds and N in {5, 10}
 UAVs on random 4-corridor routes, then with HTransRL's 4 static + 3 mobile obstacles
-(B = 256, N = 5) and the htransrl-l21 scenario (B = 64, N = 12 and 36), single-threaded, timed in CPU seconds of the measuring process (it is
-single-threaded, so that is its wall time on an idle core, without the noise of other jobs
-on a shared machine). Each (B, N) runs in a fresh process: the C allocator's state left by
-earlier runs (how much freed memory it keeps) changes the speed by up to 20%, and a fresh
-process is what a new training or evaluation run starts from.
+(B = 256, N = 5) and the htransrl-l21 scenario (B = 64, N = 12 and 36), single-threaded,
+timed in CPU seconds of the measuring process (it is single-threaded, so that is its wall
+time on an idle core, without the noise of other jobs on a shared machine). Each (B, N)
+runs in a fresh process: the C allocator's state left by earlier runs (how much freed
+memory it keeps) changes the speed by up to 20%, and a fresh process is what a new
+training or evaluation run starts from.
 
 Physics mode (MuJoCo substeps; default 50 steps, 3 repeats, the --preset PhysicsConfig),
 B in {1, 64} and N in {5, 10}, timed in wall time: MuJoCo steps the worlds on all visible
-cpus (``mujoco.rollout`` threads).
+cpus (``mujoco.rollout`` threads). Then one row of quadrotors (``PhysicsConfig.quadrotor()``,
+the flight controller at every substep) at B = 64, N = 5, unless --preset quadrotor already
+gave the whole table of them.
 """
 
 from __future__ import annotations
@@ -36,7 +39,9 @@ from .config import EnvConfig, PhysicsConfig
 from .scenarios import HTRANSRL
 
 PRESETS = {"default": PhysicsConfig, "ideal": PhysicsConfig.ideal,
-           "realistic": PhysicsConfig.realistic}
+           "realistic": PhysicsConfig.realistic, "quadrotor": PhysicsConfig.quadrotor}
+QUADROTOR_ROW = (64, 5)
+"""(B, N) of the physics table's quadrotor row."""
 MODES = ("kinematic", "physics", "both")
 DEFAULTS = {"kinematic": (200, 5), "physics": (50, 3)}
 """Per mode: (steps per timed run, timed runs) when --steps / --repeats are not given."""
@@ -96,7 +101,7 @@ def bench_physics(steps: int, repeats: int, preset: str) -> None:
     """Print the physics table: wall time, in this process."""
     physics = PRESETS[preset]()
     config = dataclasses.replace(EnvConfig(), physics=physics)
-    print(f"physics mode ({preset}: {physics.integrator}, {physics.substeps} x "
+    print(f"physics mode ({preset}: {physics.body}, {physics.integrator}, {physics.substeps} x "
           f"{physics.timestep:g}), random actions, {steps} steps x {repeats} repeats, "
           f"{os.cpu_count()} cpus visible, wall time")
     print(f"{'B':>5} {'N':>4} {'UAV-steps/s':>14}")
@@ -104,6 +109,13 @@ def bench_physics(steps: int, repeats: int, preset: str) -> None:
         for n in (5, 10):
             rate = throughput(b, n, steps, repeats, "physics", config=config)
             print(f"{b:>5} {n:>4} {rate:>14,.0f}", flush=True)
+    if preset != "quadrotor":
+        quad = PhysicsConfig.quadrotor()
+        b, n = QUADROTOR_ROW
+        rate = throughput(b, n, steps, repeats, "physics",
+                          config=dataclasses.replace(EnvConfig(), physics=quad))
+        print(f"{b:>5} {n:>4} {rate:>14,.0f}  quadrotor ({quad.integrator}, {quad.substeps} x "
+              f"{quad.timestep:g}, controller every substep)", flush=True)
 
 
 def main(argv: list[str] | None = None) -> None:

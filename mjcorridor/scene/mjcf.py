@@ -16,7 +16,9 @@ import trimesh
 
 from .. import names
 from ..config import EnvConfig
+from ..control import CF2_PROP_RADIUS
 from ..geometry import Corridor, Cylinder, frame_from_axis
+from ..physics import airframe, quadrotor_parts
 from ..routes import Route
 from ..spawn import spawn_positions
 from .obstacles import OBSTACLE_RGBA, POINT_RADIUS, SceneObstacles, param_elements
@@ -191,9 +193,35 @@ def _add_uavs(spec: mujoco.MjSpec, route: Route, num_uavs: int, config: EnvConfi
     for i, pos in enumerate(positions):
         body = spec.worldbody.add_body(name=names.uav(i), pos=pos)
         body.add_freejoint(name=names.uav(i))
+        if config.physics.body == "quadrotor":
+            add_quadrotor_geoms(body, i, config)
+            continue
         body.add_geom(name=names.uav(i), type=mujoco.mjtGeom.mjGEOM_SPHERE,
                       size=[config.limits.d_safe / 2, 0.0, 0.0], rgba=UAV_RGBA,
                       material=names.UAV_MATERIAL,
+                      contype=0, conaffinity=0)
+
+
+def quadrotor_scale(config: EnvConfig) -> float:
+    """How much larger than life a scene draws a quadrotor: so that it spans d_safe (rotor
+    tip to rotor tip across the diagonal), 3.2 times the 0.13 m Crazyflie at d_safe = 0.4
+    (life size it would be a few pixels in a view of the route)."""
+    frame = airframe(config.physics)
+    return config.limits.d_safe / (2 * (frame.arm + CF2_PROP_RADIUS))
+
+
+def add_quadrotor_geoms(body: mujoco.MjsBody, i: int, config: EnvConfig) -> None:
+    """UAV i drawn as a quadrotor on its free body: the core box ``uav_i`` in the UAV colour
+    (the geom a renderer recolours by status), four arms ``uav_i_arm_k`` and four rotor
+    discs ``uav_i_rotor_k`` (front ones red, so heading and attitude read in a frame) of
+    ``physics.quadrotor_parts``, enlarged by ``quadrotor_scale``. Visual only: nothing
+    collides. The body's orientation (qpos) is the quadrotor's attitude."""
+    frame = airframe(config.physics)
+    for part in quadrotor_parts(frame, quadrotor_scale(config)):
+        core = part.name == "core"
+        body.add_geom(name=names.uav(i) if core else f"{names.uav(i)}_{part.name}",
+                      type=part.type, size=list(part.size), pos=list(part.pos), quat=part.quat,
+                      rgba=UAV_RGBA if core else part.rgba, material=names.UAV_MATERIAL,
                       contype=0, conaffinity=0)
 
 
@@ -216,9 +244,10 @@ def build(route: Route, num_uavs: int, config: EnvConfig | None = None,
     """The MJCF scene of a route with `num_uavs` UAV bodies (meshes held in memory).
 
     Visual only: the UAVs are free bodies with spheres of radius d_safe / 2 that collide
-    with nothing; the physics backend builds its own model. obstacles: the scene's
-    obstacles (scene.obstacles), stored in the custom numerics and shown as bodies (static
-    ones at their homes, mobile ones at an example start).
+    with nothing (quadrotors drawn to span d_safe with ``config.physics.body ==
+    "quadrotor"``: ``add_quadrotor_geoms``); the physics backend builds its own model.
+    obstacles: the scene's obstacles (scene.obstacles), stored in the custom numerics and
+    shown as bodies (static ones at their homes, mobile ones at an example start).
     """
     if not isinstance(num_uavs, int | np.integer) or num_uavs < 1:
         raise ValueError(f"num_uavs must be a positive integer, got {num_uavs!r}")
