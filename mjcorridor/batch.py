@@ -22,7 +22,7 @@ from .observations import (
     own_state,
     shape_features,
 )
-from .obstacles import OBSTACLE_ARRAYS, ObstacleState, advance, obstacle_hits, place
+from .obstacles import OBSTACLE_ARRAYS, ObstacleState, advance, first_hit_substep, place
 from .obstacles import draw as draw_obstacles
 from .rewards import TERMS, reward_terms
 from .routes import Local, Measure, PackedRoutes, Route, measure, parse_spec
@@ -97,6 +97,7 @@ class CorridorBatch:
                               else len(parse_spec(route, np.random.default_rng(0))))
         self._pool: PackedRoutes | None = None
         self._pool_next = 0
+        self._pool_obstacles: ObstacleState | None = None   # drawn with the pool's routes
         self.difficulty = difficulty
         self.num_worlds, self.num_uavs, self.mode = int(num_worlds), int(num_uavs), mode
         self.test, self.auto_reset = test, auto_reset
@@ -235,8 +236,8 @@ class CorridorBatch:
         self._steps[worlds] = 0
         self._flight[worlds] = 0
         self._backend.reset_worlds(worlds, self._pos[worlds], self._vel[worlds])
-        if self._obstacles is not None:
-            draw_obstacles(self._obstacles, worlds, self._packed, self.rng)
+        if self._obstacles is not None and self._fixed_route is not None:
+            draw_obstacles(self._obstacles, worlds, self._packed, self.rng)  # else pooled
             if self._pinned is not None:
                 self._pinned.pin(self._obstacles, worlds)
         self._features[worlds] = shape_features(self._packed.shape_table(worlds),
@@ -244,7 +245,8 @@ class CorridorBatch:
         self._track((worlds,))
 
     def _draw_routes(self, worlds: np.ndarray) -> None:
-        """New routes for `worlds`, taken from a pool drawn ROUTE_POOL at a time."""
+        """New routes for `worlds`, taken from a pool drawn ROUTE_POOL at a time, with their
+        obstacles (drawn for the whole pool at once, after its routes)."""
         count = len(worlds)
         if self._pool is None or self._pool_next + count > len(self._pool.kind):
             size = max(ROUTE_POOL, count)
@@ -253,8 +255,15 @@ class CorridorBatch:
                             difficulty=self.difficulty, test=self.test,
                             sampling=self.config.corridors)
             self._pool_next = 0
-        self._packed.copy_rows(self._pool, np.arange(self._pool_next, self._pool_next + count),
-                               worlds)
+            self._pool_obstacles = None
+        if self._obstacles is not None and self._pool_obstacles is None:
+            size = len(self._pool.kind)
+            self._pool_obstacles = ObstacleState.empty(size, self.config.obstacles)
+            draw_obstacles(self._pool_obstacles, np.arange(size), self._pool, self.rng)
+        rows = np.arange(self._pool_next, self._pool_next + count)
+        self._packed.copy_rows(self._pool, rows, worlds)
+        if self._obstacles is not None:
+            self._obstacles.copy_rows(self._pool_obstacles, rows, worlds)
         self._pool_next += count
 
     # ------------------------------------------------------------------ setting the state
@@ -396,8 +405,8 @@ class CorridorBatch:
         extra = {} if moved is None or self.mode != "physics" else {"obstacle_path": moved}
         path, vel, contacts = self._backend.advance(self._pos, self._vel, accel, flying, **extra)
         if moved is not None:
-            hit = obstacle_hits(path, flying, moved,
-                                cfg.limits.d_safe + cfg.obstacles.radius).substep
+            hit = first_hit_substep(path, flying, moved,
+                                    cfg.limits.d_safe + cfg.obstacles.radius)
             if extra:        # MuJoCo's UAV-obstacle contacts count too, as UAV-UAV ones do
                 hit = np.minimum(hit, self._backend.obstacle_hit_substeps())
         events = detect(path, self._index, flying, self._packed, cfg.limits.d_safe, contacts,
@@ -501,7 +510,10 @@ class CorridorBatch:
                 "pool_next": self._pool_next, "difficulty": self._difficulty,
                 "rng": self.rng.bit_generator.state,
                 "obstacles": None if self._obstacles is None else {
-                    name: getattr(self._obstacles, name).copy() for name in OBSTACLE_ARRAYS}}
+                    name: getattr(self._obstacles, name).copy() for name in OBSTACLE_ARRAYS},
+                "pool_obstacles": None if self._pool_obstacles is None else {
+                    name: getattr(self._pool_obstacles, name).copy()
+                    for name in OBSTACLE_ARRAYS}}
 
     def load_state_dict(self, state: dict) -> None:
         """Continue the episodes saved by ``state_dict`` (same mode, sizes and route length:
@@ -533,7 +545,14 @@ class CorridorBatch:
                 raise ValueError(f"saved obstacle array {name!r} has shape "
                                  f"{np.shape(saved[name])}, expected "
                                  f"{getattr(self._obstacles, name).shape}")
+        pool_obstacles = None
+        if saved is not None and state.get("pool_obstacles") is not None:
+            saved_pool = state["pool_obstacles"]
+            pool_obstacles = ObstacleState.empty(len(saved_pool["speed"]), self.config.obstacles)
+            for name in OBSTACLE_ARRAYS:
+                getattr(pool_obstacles, name)[...] = saved_pool[name]
         self._packed, self._pool, self._pool_next = packed, pool, int(state["pool_next"])
+        self._pool_obstacles = pool_obstacles
         self._difficulty, self.rng = float(state["difficulty"]), rng
         for attr, value in arrays.items():
             setattr(self, attr, value)

@@ -17,7 +17,9 @@ first ``static`` columns are static, the rest mobile (``ObstacleState.kinds``). 
 - ``advance``: one env step of S substeps; returns the (S+1, B, M, 3) path like the UAV
   path of ``events.detect`` (substep s is the segment path[s] -> path[s+1]).
 - ``obstacle_hits``: the swept test of every UAV against every obstacle on every substep,
-  the same closest-approach test as the UAV pairs of ``events``.
+  the same closest-approach test as the UAV pairs of ``events``, after a bounding-ball
+  prefilter; ``first_hit_substep``: the first hit substep of each UAV alone (what the batch
+  needs).
 """
 
 from __future__ import annotations
@@ -36,8 +38,13 @@ STATIC, MOBILE = 0, 1
 OBSTACLE_KINDS = ("static", "mobile")
 DRAW_ROUNDS = 1000
 """Rounds of rejection sampling in `draw` before giving up with an error."""
+DRAW_CANDIDATES = 256
+"""Candidates per round of `draw`'s rejection sampling: each pending point gets
+max(2, DRAW_CANDIDATES // pending) of them and keeps the first accepted one (still exact
+rejection sampling), so that the few points of a reset need one round, mostly."""
 BOUND_MARGIN = 1e-6
-"""Slack on the bounding-ball prefilter of `obstacle_hits`, far above rounding errors."""
+"""Slack on the bounding-ball prefilter of `obstacle_hits` and `first_hit_substep`, far
+above rounding errors."""
 
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
@@ -90,6 +97,11 @@ class ObstacleState:
     @property
     def num_obstacles(self) -> int:
         return self.positions.shape[1]
+
+    def copy_rows(self, src: ObstacleState, src_rows: IntArray, worlds: IntArray) -> None:
+        """Give world worlds[i] the obstacles of src's world src_rows[i] (same config)."""
+        for name in OBSTACLE_ARRAYS:
+            getattr(self, name)[worlds] = getattr(src, name)[src_rows]
 
 
 class ObstacleHits(NamedTuple):
@@ -144,6 +156,19 @@ def _corridor_points(rng: np.random.Generator, kind: IntArray, radius: FloatArra
     return q, keep
 
 
+def _tries(pending: int) -> int:
+    """Candidates per pending point in a round of `draw`."""
+    return max(2, DRAW_CANDIDATES // max(pending, 1))
+
+
+def _first_accepted(keep: BoolArray) -> tuple[BoolArray, IntArray]:
+    """keep: (P, T) whether each of the T candidates of each pending point is accepted.
+    Returns which points got one and, for those, the flat index of their first."""
+    done = keep.any(axis=1)
+    first = np.flatnonzero(done) * keep.shape[1] + keep[done].argmax(axis=1)
+    return done, first
+
+
 def _draw_static(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
                  rng: np.random.Generator) -> None:
     cfg, w, k = state.config, len(worlds), packed.num_corridors
@@ -157,27 +182,33 @@ def _draw_static(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
                          "entry disc centre, so none can hold a static obstacle")
     order = np.argsort(rng.random((w, k)) + ~eligible, axis=1)              # eligible first
     corridor = order[np.arange(w)[:, None], np.arange(cfg.static) % count[:, None]]
-    rows = worlds[:, None]
-    home = np.zeros((w, cfg.static, 3))
-    pending = np.ones((w, cfg.static), dtype=bool)
+    # one item per (world, static obstacle), in row-major order
+    item_world = np.repeat(np.arange(w), cfg.static)
+    r, c = worlds[item_world], corridor.reshape(-1)
+    kind, radius, length = packed.kind[r, c], packed.radius[r, c], packed.length[r, c]
+    major, mu = packed.major[r, c], packed.mu[r, c]
+    rotation, anchor, item_origin = packed.rotation[r, c], packed.anchor[r, c], origin[item_world]
+    home = np.zeros((w * cfg.static, 3))
+    pending = np.arange(w * cfg.static)
     for _ in range(DRAW_ROUNDS):
-        i, j = np.nonzero(pending)
-        if not len(i):
+        if not len(pending):
             break
-        c, r = corridor[i, j], rows[i, 0]
-        q, keep = _corridor_points(rng, packed.kind[r, c], packed.radius[r, c],
-                                   packed.length[r, c], packed.major[r, c], packed.mu[r, c])
-        p = np.einsum("pji,pj->pi", packed.rotation[r, c], q) + packed.anchor[r, c]
-        off = p - origin[i]
+        tries = _tries(len(pending))
+        at = np.repeat(pending, tries)
+        q, keep = _corridor_points(rng, kind[at], radius[at], length[at], major[at], mu[at])
+        p = np.einsum("pji,pj->pi", rotation[at], q) + anchor[at]
+        off = p - item_origin[at]
         keep &= dot(off, off) >= cfg.clearance * cfg.clearance
-        home[i[keep], j[keep]] = p[keep]
-        pending[i[keep], j[keep]] = False
-    if pending.any():
-        i, j = np.nonzero(pending)
-        raise ValueError(f"no point of corridor_{corridor[i[0], j[0]]} of world "
-                         f"{worlds[i[0]]} found beyond ObstacleConfig.clearance="
+        done, first = _first_accepted(keep.reshape(-1, tries))
+        home[pending[done]] = p[first]
+        pending = pending[~done]
+    if len(pending):
+        i, j = divmod(int(pending[0]), cfg.static)
+        raise ValueError(f"no point of corridor_{corridor[i, j]} of world "
+                         f"{worlds[i]} found beyond ObstacleConfig.clearance="
                          f"{cfg.clearance:g} of the first entry disc centre in "
-                         f"{DRAW_ROUNDS} draws")
+                         f"{DRAW_ROUNDS} rounds")
+    home = home.reshape(w, cfg.static, 3)
     m = slice(0, cfg.static)
     state.home[worlds, m] = state.positions[worlds, m] = state.waypoint[worlds, m] = home
     state.velocities[worlds, m] = 0.0
@@ -190,25 +221,28 @@ def _draw_mobile(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
     cfg, w = state.config, len(worlds)
     low, high = route_box(packed, worlds, cfg.margin)
     origin = packed.entry_center[worlds, 0]
-    start = np.zeros((w, cfg.mobile, 3))
-    pending = np.ones((w, cfg.mobile), dtype=bool)
+    start = np.zeros((w * cfg.mobile, 3))            # one item per (world, mobile obstacle)
+    item_world = np.repeat(np.arange(w), cfg.mobile)
+    pending = np.arange(w * cfg.mobile)
     for _ in range(DRAW_ROUNDS):
-        i, j = np.nonzero(pending)
-        if not len(i):
+        if not len(pending):
             break
-        p = _in_box(low[i], high[i], rng.random((len(i), 3)))
-        off = p - origin[i]
+        tries = _tries(len(pending))
+        at = item_world[np.repeat(pending, tries)]
+        p = _in_box(low[at], high[at], rng.random((len(at), 3)))
+        off = p - origin[at]
         keep = dot(off, off) >= cfg.clearance * cfg.clearance
-        start[i[keep], j[keep]] = p[keep]
-        pending[i[keep], j[keep]] = False
-    if pending.any():
-        world = worlds[np.nonzero(pending)[0][0]]
+        done, first = _first_accepted(keep.reshape(-1, tries))
+        start[pending[done]] = p[first]
+        pending = pending[~done]
+    if len(pending):
+        world = worlds[item_world[pending[0]]]
         raise ValueError(f"no start of a mobile obstacle in world {world} lies beyond"
                          f" ObstacleConfig.clearance={cfg.clearance:g} of the "
-                         f"first entry disc centre in {DRAW_ROUNDS} draws")
+                         f"first entry disc centre in {DRAW_ROUNDS} rounds")
     m = slice(cfg.static, cfg.static + cfg.mobile)
     state.box_low[worlds], state.box_high[worlds] = low, high
-    state.home[worlds, m] = state.positions[worlds, m] = start
+    state.home[worlds, m] = state.positions[worlds, m] = start.reshape(w, cfg.mobile, 3)
     state.waypoint[worlds, m] = _in_box(low[:, None], high[:, None],
                                         rng.random((w, cfg.mobile, 3)))
     state.speed[worlds, m] = rng.uniform(cfg.speed_min, cfg.speed_max, (w, cfg.mobile))
@@ -279,8 +313,9 @@ def advance(state: ObstacleState, rng: np.random.Generator, dt: float, substeps:
         start = state.positions[:, s_]
         if cfg.jitter > 0:
             end = state.home[:, s_] + cfg.jitter * rng.standard_normal((b, cfg.static, 3))
-            frac = (np.arange(1, steps + 1) / steps)[:, None, None, None]
-            path[1:, :, s_] = start + frac * (end - start)
+            if steps > 1:
+                frac = (np.arange(1, steps) / steps)[:, None, None, None]
+                path[1:-1, :, s_] = start + frac * (end - start)
             path[-1, :, s_] = end
         else:
             path[1:, :, s_] = start
@@ -317,6 +352,55 @@ def swept_within(start: FloatArray, end: FloatArray, threshold: float) -> BoolAr
     return dot(closest, closest) < threshold * threshold
 
 
+def squared_distances(others: FloatArray, own: FloatArray) -> FloatArray:
+    """(N, M, B) squared distances |others[b, j] - own[b, i]|^2 of (B, M, 3) and (B, N, 3)
+    points, summed over the coordinates in order as geometry.dot does. Worlds come last so
+    that numpy's loops run along B, not along the few UAVs or obstacles."""
+    o = np.ascontiguousarray(np.transpose(others, (2, 1, 0)))[:, None]      # (3, 1, M, B)
+    u = np.ascontiguousarray(np.transpose(own, (2, 1, 0)))[:, :, None]      # (3, N, 1, B)
+    dist2 = np.subtract(o[0], u[0])
+    np.multiply(dist2, dist2, out=dist2)
+    term = np.empty_like(dist2)
+    for a in (1, 2):
+        np.subtract(o[a], u[a], out=term)
+        np.multiply(term, term, out=term)
+        dist2 += term
+    return dist2
+
+
+def _near_pairs(uav_path: FloatArray, uav_flying: BoolArray, obstacle_path: FloatArray,
+                threshold: float) -> tuple[IntArray, IntArray, IntArray, BoolArray]:
+    """(w, i, j) of the flying UAV-obstacle pairs that may come within the threshold, and
+    (S, P) whether each does on each substep (the exact swept test).
+
+    The prefilter: every UAV and obstacle stays within a ball about the midpoint of its
+    first and last position whose radius is at most half its path length, so at most
+    sqrt(3) / 2 times the sum over the substeps of the largest move along an axis of any
+    flying UAV (of any obstacle) of the batch; pairs whose midpoints are farther apart than
+    the two bounds plus the threshold (and BOUND_MARGIN) cannot come within it. The
+    distances are computed worlds last (`squared_distances`)."""
+    def reach(path: FloatArray) -> float:
+        moves = np.abs(path[1:] - path[:-1]).reshape(len(path) - 1, -1).max(axis=1)  # (S,)
+        return 0.5 * np.sqrt(3.0) * float(moves.sum())
+    bound = reach(uav_path[:, uav_flying]) + reach(obstacle_path) + (threshold + BOUND_MARGIN)
+    near = squared_distances(0.5 * (obstacle_path[0] + obstacle_path[-1]),
+                             0.5 * (uav_path[0] + uav_path[-1])) < bound * bound  # (N, M, B)
+    i, rest = np.divmod(np.flatnonzero(near), near.shape[1] * near.shape[2])
+    j, w = np.divmod(rest, near.shape[2])
+    flying = uav_flying[w, i]
+    w, i, j = w[flying], i[flying], j[flying]
+    rel = uav_path[:, w, i] - obstacle_path[:, w, j]                         # (S+1, P, 3)
+    return w, i, j, swept_within(rel[:-1], rel[1:], threshold)
+
+
+def _check_paths(uav_path: FloatArray, obstacle_path: FloatArray) -> int:
+    steps, b = uav_path.shape[0] - 1, uav_path.shape[1]
+    if steps < 1 or obstacle_path.shape[:2] != (steps + 1, b):
+        raise ValueError(f"obstacle path {obstacle_path.shape} does not match the UAV path "
+                         f"{uav_path.shape}")
+    return steps
+
+
 def obstacle_hits(uav_path: FloatArray, uav_flying: BoolArray, obstacle_path: FloatArray,
                   threshold: float) -> ObstacleHits:
     """Swept UAV-obstacle test on every substep: UAV i and obstacle m move straight from
@@ -324,39 +408,35 @@ def obstacle_hits(uav_path: FloatArray, uav_flying: BoolArray, obstacle_path: Fl
     (Limits.d_safe + ObstacleConfig.radius).
 
     uav_path: (S+1, B, N, 3). uav_flying: (B, N), others never hit. obstacle_path:
-    (S+1, B, M, 3) from `advance`. With several substeps, only the pairs whose bounding
-    balls over the step (as in events.close_on_substeps) come within the threshold are
-    tested exactly.
+    (S+1, B, M, 3) from `advance`. Only the pairs that a bounding-ball prefilter keeps
+    (`_near_pairs`) are tested exactly. `first_hit_substep` gives the substep alone,
+    faster.
     """
-    steps, b, n = uav_path.shape[:3]
-    steps -= 1
-    m = obstacle_path.shape[2]
-    if steps < 1 or obstacle_path.shape[:2] != (steps + 1, b):
-        raise ValueError(f"obstacle path {obstacle_path.shape} does not match the UAV path "
-                         f"{uav_path.shape}")
-    if m == 0 or n == 0 or not uav_flying.any():
-        close = np.zeros((steps, b, n, m), dtype=bool)
-    elif steps == 1:
-        rel = uav_path[:, :, :, None] - obstacle_path[:, :, None, :]       # (2, B, N, M, 3)
-        close = swept_within(rel[0], rel[1], threshold)[None] & uav_flying[None, :, :, None]
-    else:
-        def ball(path: FloatArray) -> tuple[FloatArray, FloatArray]:
-            centre = 0.5 * (path[0] + path[-1])
-            offset = path - centre
-            return centre, np.sqrt(dot(offset, offset)).max(axis=0)
-        uc, ur = ball(uav_path)
-        oc, orr = ball(obstacle_path)
-        gap = uc[:, :, None] - oc[:, None]                                   # (B, N, M, 3)
-        bound = ur[:, :, None] + orr[:, None] + threshold + BOUND_MARGIN
-        near = uav_flying[:, :, None] & (dot(gap, gap) < bound * bound)
-        close = np.zeros((steps, b, n, m), dtype=bool)
-        w, i, j = np.nonzero(near)
-        if len(w):
-            rel = uav_path[:, w, i] - obstacle_path[:, w, j]                 # (S+1, P, 3)
-            close[:, w, i, j] = swept_within(rel[:-1], rel[1:], threshold)
+    steps = _check_paths(uav_path, obstacle_path)
+    b, n, m = uav_path.shape[1], uav_path.shape[2], obstacle_path.shape[2]
+    close = np.zeros((steps, b, n, m), dtype=bool)
+    if m and n and uav_flying.any():
+        w, i, j, pair_close = _near_pairs(uav_path, uav_flying, obstacle_path, threshold)
+        close[:, w, i, j] = pair_close
     per_uav = close.any(axis=-1)                                            # (S, B, N)
     hit = per_uav.any(axis=0)
     substep = np.where(hit, per_uav.argmax(axis=0), steps)
     at = close[np.minimum(substep, max(steps - 1, 0)), np.arange(b)[:, None], np.arange(n)]
     obstacle = np.where(hit, at.argmax(axis=-1) if m else 0, -1)
     return ObstacleHits(hit, substep, obstacle, close.any(axis=0))
+
+
+def first_hit_substep(uav_path: FloatArray, uav_flying: BoolArray, obstacle_path: FloatArray,
+                      threshold: float) -> IntArray:
+    """(B, N) the first substep on which each UAV hits an obstacle (S where none): what
+    `obstacle_hits(...).substep` gives, without the rest."""
+    steps = _check_paths(uav_path, obstacle_path)
+    b, n, m = uav_path.shape[1], uav_path.shape[2], obstacle_path.shape[2]
+    substep = np.full((b, n), steps, dtype=np.int64)
+    if m and n and uav_flying.any():
+        w, i, _, pair_close = _near_pairs(uav_path, uav_flying, obstacle_path, threshold)
+        hit = pair_close.any(axis=0)
+        if hit.any():
+            # the earliest substep over each UAV's pairs
+            np.minimum.at(substep, (w[hit], i[hit]), pair_close[:, hit].argmax(axis=0))
+    return substep

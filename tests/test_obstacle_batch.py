@@ -220,6 +220,37 @@ def test_state_dict_round_trip_with_obstacles():
             np.testing.assert_array_equal(oa[key], ob[key])
 
 
+def test_pooled_obstacles_fit_their_routes_and_survive_a_state_round_trip():
+    """Random routes come from a pool with their obstacles: after resets every static
+    obstacle lies in its corridor of its world's current route beyond the clearance, and a
+    batch loaded from a state dict draws the same ones as the original."""
+    config = mjc.scenario("htransrl-train").config
+    a = CorridorBatch(4, 5, 4, config=config, seed=3, auto_reset=True)
+    a.reset()
+    rng = np.random.default_rng(1)
+    actions = rng.random((80, 4, 5, 3))
+    for step in actions[:10]:
+        a.step(step)
+    b = CorridorBatch(4, 5, 4, config=config, seed=50, auto_reset=True)
+    b.load_state_dict(a.state_dict())
+    resets = 0
+    for step in actions[10:]:
+        _, ra, *_, info = a.step(step)
+        _, rb, *_ = b.step(step)
+        resets += info["done_worlds"].sum()
+        np.testing.assert_array_equal(ra, rb)
+        np.testing.assert_array_equal(a.obstacle_positions, b.obstacle_positions)
+    assert resets > 0
+    obstacles = config.obstacles
+    origin = a.packed_routes.entry_center[:, 0]
+    for w in range(4):
+        route = a.packed_routes.route(w)
+        for j in range(obstacles.static):
+            home = a._obstacles.home[w, j]
+            assert route.corridors[a._obstacles.corridor[w, j]].contains(home)
+            assert np.linalg.norm(home - origin[w]) >= obstacles.clearance
+
+
 def test_shipped_transrl4_scores_as_before_on_the_paper_route():
     """TransRL-4 on cttc, N=5, 500 test episodes, seed 0 gave arrival 0.9932 (collision
     0.0024, breach 0.0044) before obstacles existed; the same episodes give the same now."""

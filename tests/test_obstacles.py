@@ -13,6 +13,7 @@ from mjcorridor.obstacles import (
     ObstacleState,
     advance,
     draw,
+    first_hit_substep,
     obstacle_hits,
     route_box,
     swept_within,
@@ -131,6 +132,32 @@ def test_no_obstacles_no_hits():
                          np.zeros((3, 2, 0, 3)), D_SAFE)
     assert hits.hit.shape == (2, 4) and not hits.hit.any() and (hits.substep == 2).all()
     assert hits.pairs.shape == (2, 4, 0)
+    substep = first_hit_substep(np.zeros((3, 2, 4, 3)), np.ones((2, 4), dtype=bool),
+                                np.zeros((3, 2, 0, 3)), D_SAFE)
+    assert substep.shape == (2, 4) and (substep == 2).all()
+
+
+def test_first_hit_substep_is_that_of_obstacle_hits_with_fast_grounded_uavs():
+    """Many UAVs and obstacles, one substep (kinematic mode): the prefilter's bound comes
+    from the flying UAVs' moves, so a grounded UAV jumping far changes nothing."""
+    rng = np.random.default_rng(7)
+    b, n, m = 64, 6, 7
+    uav_path = rng.uniform(-4, 4, (1, b, n, 3)) + np.concatenate(
+        [np.zeros((1, b, n, 3)), rng.normal(0, 0.3, (1, b, n, 3))])
+    obstacle_path = rng.uniform(-4, 4, (1, b, m, 3)) + np.concatenate(
+        [np.zeros((1, b, m, 3)), rng.normal(0, 0.2, (1, b, m, 3))])
+    flying = rng.random((b, n)) < 0.7
+    uav_path[1][~flying] += 50.0
+    hits = obstacle_hits(uav_path, flying, obstacle_path, 0.6)
+    assert 0 < hits.hit.sum() < flying.sum()
+    assert not hits.hit[~flying].any()
+    np.testing.assert_array_equal(first_hit_substep(uav_path, flying, obstacle_path, 0.6),
+                                  hits.substep)
+    hit, substep, _, pairs, ambiguous = reference_obstacle_hits(uav_path, flying,
+                                                                obstacle_path, 0.6)
+    assert not ambiguous
+    np.testing.assert_array_equal(hits.pairs, pairs)
+    np.testing.assert_array_equal(hits.substep, substep)
 
 
 @pytest.mark.parametrize("steps", [1, 4])
@@ -153,6 +180,8 @@ def test_vectorised_hits_equal_plain_loops(steps):
     np.testing.assert_array_equal(hits.hit, hit)
     np.testing.assert_array_equal(hits.substep, substep)
     np.testing.assert_array_equal(hits.obstacle, obstacle)
+    np.testing.assert_array_equal(first_hit_substep(uav_path, flying, obstacle_path, threshold),
+                                  substep)
 
 
 # ---------------------------------------------------------------- draw
