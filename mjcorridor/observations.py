@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from .config import EnvConfig, ObservationConfig
 from .geometry import FloatArray, dot
+from .obstacles import squared_distances
 from .routes import Local, Measure
 
 SELF_FIELDS: tuple[tuple[str, int], ...] = (
@@ -195,28 +196,28 @@ def neighbor_tokens(positions: FloatArray, velocities: FloatArray, flying: NDArr
     """Tokens (B, N, K, token_dim) and mask (B, N, K) of what each flying UAV sees within the
     sensing radius, nearest first, in the observer's standard frame (`rotation`,
     (B, N, 3, 3)): the other flying UAVs and the `others` (obstacles), with type flags if
-    cfg.token_types."""
+    cfg.token_types.
+
+    The candidates of an observer are the other UAVs in index order, then the obstacles;
+    the K nearest visible ones are kept, ties to the earlier candidate. The UAV pairs are
+    selected first; only the observers that see an obstacle then merge the obstacles into
+    their selection (`_merge_obstacles`), which gives the same tokens as selecting from
+    all candidates at once."""
     b, n, _ = positions.shape
     tokens, full_mask = no_tokens(b, n, cfg)
-    visible = flying
-    if others is not None and others.positions.shape[1]:
-        positions = np.concatenate([positions, others.positions], axis=1)
-        velocities = np.concatenate([velocities, others.velocities], axis=1)
-        visible = np.concatenate([flying, np.ones(others.positions.shape[:2], bool)], axis=1)
-    e = positions.shape[1]
-    c = e - 1                                      # candidates per observer
-    observer, other = directed_pairs(n, e)
+    c = n - 1                                      # UAV candidates per observer
+    observer, other = directed_pairs(n)
     # scaled first, so that differences and distances come out in token units
     state = np.concatenate([positions * (1.0 / cfg.sensing_radius), velocities * (1.0 / v_max)],
-                           axis=-1).reshape(b * e, 6)
-    start = (np.arange(b) * e)[:, None]
+                           axis=-1).reshape(b * n, 6)
+    start = (np.arange(b) * n)[:, None]
     pairs = b * n * c
     rel = np.empty((pairs + 1, 6))                  # (B * N * c + 1, 6): j - i, then a zero row
     np.subtract(np.take(state, (start + other).reshape(-1), axis=0),
                 np.take(state, (start + observer).reshape(-1), axis=0), out=rel[:pairs])
     rel[pairs] = 0.0
     dist2 = dot(rel[:pairs, :3], rel[:pairs, :3]).reshape(b, n, c)         # / sensing_radius^2
-    seen = flying[:, :, None] & np.take(visible, other, axis=1).reshape(b, n, c) & (dist2 < 1.0)
+    seen = flying[:, :, None] & np.take(flying, other, axis=1).reshape(b, n, c) & (dist2 < 1.0)
     order = np.argsort(np.where(seen, dist2, np.inf), axis=-1, kind="stable")
     order = order[..., :cfg.max_neighbors]
     m = order.shape[-1]                                                      # min(c, K)
@@ -226,13 +227,91 @@ def neighbor_tokens(positions: FloatArray, velocities: FloatArray, flying: NDArr
     turned = np.matmul(picked.reshape(b, n, 2 * m, 3),
                        np.ascontiguousarray(np.swapaxes(rotation, -1, -2)))
     tokens[:, :, :m, _MOTION] = turned.reshape(b, n, m, 6)
-    tokens[:, :, :m, _DISTANCE] = np.sqrt(dot(picked[:, :3], picked[:, :3])).reshape(b, n, m)
+    picked_dist2 = dot(picked[:, :3], picked[:, :3]).reshape(b, n, m)
+    tokens[:, :, :m, _DISTANCE] = np.sqrt(picked_dist2)
     full_mask[:, :, :m] = mask.reshape(b, n, m)
     if cfg.token_types:
-        kind = np.zeros(e, dtype=np.int64)         # 0 UAV, then the obstacles' types
-        if e > n:
-            kind[n:] = others.types
-        picked_kind = kind[other.reshape(n, c)][np.arange(n)[None, :, None], order]
-        flags = np.eye(3, dtype=np.float32)[picked_kind] * full_mask[:, :, :m, None]
-        tokens[:, :, :m, _TYPE] = flags
+        tokens[:, :, :m, _TYPE.start] = full_mask[:, :, :m]                 # UAV flag
+    if others is not None and others.positions.shape[1]:
+        _merge_obstacles(tokens, full_mask, state.reshape(b, n, 6), flying, rotation,
+                         np.where(mask.reshape(b, n, m), picked_dist2, np.inf), others, cfg,
+                         v_max)
     return tokens, full_mask
+
+
+def _merge_obstacles(tokens: NDArray[np.float32], full_mask: NDArray[np.int8], state: FloatArray,
+                     flying: NDArray[np.bool_], rotation: FloatArray, uav_key: FloatArray,
+                     others: Others, cfg: ObservationConfig, v_max: float) -> None:
+    """Merge the obstacles within the sensing radius into the UAV tokens, in place.
+
+    tokens, full_mask: the UAV tokens, nearest first, m = uav_key.shape[-1] of them per
+    observer. state: (B, N, 6) the UAVs' scaled positions and velocities. uav_key: (B, N, m)
+    the squared distances of those tokens (inf for padding).
+
+    The result is what one stable sort of all of an observer's candidates by distance
+    gives (the other UAVs, then the obstacles, in index order): for each observer that sees
+    an obstacle, one stable sort of [its UAV tokens, already nearest first; its obstacles]
+    gives every candidate's slot; the UAV tokens move back to theirs, and tokens are made
+    only for the seen obstacles with a slot below K. The UAV-obstacle distances come from
+    (N, M, B) arrays, worlds last (obstacles.squared_distances).
+    """
+    b, n, m = uav_key.shape
+    mo = others.positions.shape[1]
+    k, width = tokens.shape[2:]
+    # squared distances from the relative positions as the UAV pairs' (scaled first, then
+    # j - i), by coordinate
+    other_state = np.empty((b, mo, 6))                # scaled as `state`: (B, M, 6)
+    np.multiply(others.positions, 1.0 / cfg.sensing_radius, out=other_state[..., :3])
+    np.multiply(others.velocities, 1.0 / v_max, out=other_state[..., 3:])
+    dist2 = squared_distances(other_state[..., :3], state[..., :3])        # (N, M, B)
+    seen = dist2 < 1.0
+    seen &= flying.T[:, None]
+    pair = np.flatnonzero(seen)                       # (P,) flat (observer, obstacle, world)
+    if not len(pair):
+        return
+    i, rest = np.divmod(pair, mo * b)
+    j, w = np.divmod(rest, b)
+    row = w * n + i                                   # the observer's row of B * N
+    d2 = dist2.reshape(-1)[pair]
+    flat_tokens = tokens.reshape(b * n * k, width)
+    flat_mask = full_mask.reshape(b * n * k)
+    # per observer that sees an obstacle, one stable sort of [its UAV tokens, obstacles]
+    ri, rw = np.nonzero(seen.any(axis=1))                                   # (R,) each
+    rows = rw * n + ri                                                      # rows of B * N
+    index = np.empty(n * b, dtype=np.int64)           # (observer, world) -> its row of R
+    index[ri * b + rw] = np.arange(len(rows))
+    pair_row = index[i * b + w]
+    key = np.full((len(rows), m + mo), np.inf)
+    key[:, :m] = uav_key.reshape(b * n, m)[rows]
+    key[pair_row, m + j] = d2
+    order = np.argsort(key, axis=1, kind="stable")
+    slot_of = np.empty_like(order)                    # the merged slot of each candidate
+    slot_of[np.arange(len(rows))[:, None], order] = np.arange(m + mo)
+    # UAV tokens move back by the number of obstacles before them
+    uav_slot = slot_of[:, :m]
+    move = (uav_slot != np.arange(m)) & (uav_slot < k) & (key[:, :m] < np.inf)
+    mr, ms = np.nonzero(move)
+    start = rows[mr] * k
+    dest = start + uav_slot[mr, ms]
+    flat_tokens[dest] = flat_tokens[start + ms]
+    flat_mask[dest] = 1
+    # the obstacles' slots
+    slot = slot_of[pair_row, m + j]
+    keep = slot < k
+    if not keep.all():
+        pair, row, j, w, d2, slot = pair[keep], row[keep], j[keep], w[keep], d2[keep], slot[keep]
+    # the obstacle tokens, made as the UAV pair tokens are
+    vec = np.subtract(np.take(other_state.reshape(-1, 6), w * mo + j, axis=0),
+                      np.take(state.reshape(b * n, 6), row, axis=0)).reshape(-1, 2, 3)
+    rot = np.take(rotation.reshape(b * n, 9), row, axis=0)                 # (P, 9)
+    token = np.zeros((len(pair), width), dtype=np.float32)
+    for a in range(3):                                # rotated = rotation @ relative
+        token[:, _MOTION][:, [a, a + 3]] = (vec[:, :, 0] * rot[:, 3 * a, None]
+                                            + vec[:, :, 1] * rot[:, 3 * a + 1, None]
+                                            + vec[:, :, 2] * rot[:, 3 * a + 2, None])
+    token[:, _DISTANCE] = np.sqrt(d2)
+    if cfg.token_types:
+        token[np.arange(len(pair)), _TYPE.start + others.types[j]] = 1.0
+    at = row * k + slot
+    flat_tokens[at] = token
+    flat_mask[at] = 1

@@ -3,9 +3,12 @@
 import dataclasses
 
 import numpy as np
+import pytest
 
 import mjcorridor as mjc
 from mjcorridor.batch import ARRIVED, BREACHED
+from mjcorridor.config import ObservationConfig
+from mjcorridor.observations import TOKEN_SLICES, Others, neighbor_tokens, token_dim
 from tests.test_events import batch_with, lane
 
 
@@ -103,3 +106,68 @@ def test_no_constant_observation_element_over_random_episodes():
     # the tube radius r is the same for every corridor (Table I); everything else varies
     # (the next corridor's r too: it is zero on the last corridor)
     assert varying.tolist() == [True] * 8 + [False] + [True] * 11
+
+
+def plain_tokens(positions, velocities, flying, rotation, cfg, v_max, others):
+    """neighbor_tokens with plain loops: per flying observer, every other flying UAV (in
+    index order) and every obstacle within the sensing radius, sorted by distance (ties to
+    the earlier candidate), the first K, turned into the observer's frame."""
+    b, n = flying.shape
+    k, r = cfg.max_neighbors, cfg.sensing_radius
+    tokens = np.zeros((b, n, k, token_dim(cfg)), dtype=np.float32)
+    mask = np.zeros((b, n, k), dtype=np.int8)
+    for w in range(b):
+        for i in range(n):
+            if not flying[w, i]:
+                continue
+            candidates = [(positions[w, j], velocities[w, j], 0)
+                          for j in range(n) if j != i and flying[w, j]]
+            candidates += [(others.positions[w, o], others.velocities[w, o], others.types[o])
+                           for o in range(others.positions.shape[1])]
+            seen = []
+            for index, (p, v, kind) in enumerate(candidates):
+                d = np.linalg.norm(p - positions[w, i])
+                if d < r:
+                    seen.append((d, index, p, v, kind))
+            seen.sort(key=lambda c: c[:2])
+            for slot, (d, _, p, v, kind) in enumerate(seen[:k]):
+                token = tokens[w, i, slot]
+                token[TOKEN_SLICES["rel_position"]] = rotation[w, i] @ (p - positions[w, i]) / r
+                token[TOKEN_SLICES["rel_velocity"]] = (rotation[w, i] @ (v - velocities[w, i])
+                                                       / v_max)
+                token[TOKEN_SLICES["distance"]] = d / r
+                if cfg.token_types:
+                    token[TOKEN_SLICES["type"].start + kind] = 1.0
+                mask[w, i, slot] = 1
+    return tokens, mask
+
+
+@pytest.mark.parametrize("n, m, k, types", [(5, 7, 10, True), (6, 4, 3, True), (3, 5, 6, False),
+                                            (1, 3, 2, True), (4, 1, 12, False)])
+def test_tokens_with_obstacles_equal_a_plain_loop(n, m, k, types):
+    """The UAV tokens merged with the obstacles per observer equal one selection from all
+    candidates: random states with UAVs and obstacles inside and beyond the sensing radius,
+    budgets below and above the candidate count, exact ties (an obstacle on a UAV, two on
+    one point) resolved to the earlier candidate."""
+    cfg = ObservationConfig(max_neighbors=k, token_types=types)
+    rng = np.random.default_rng(n * 100 + m * 10 + k)
+    b, v_max = 40, 2.0
+    spread = np.where(np.arange(b) % 2, 2.5, 8.0)[:, None, None]     # dense and sparse worlds
+    positions = spread * rng.uniform(-1, 1, (b, n, 3))
+    velocities = rng.normal(0, 1, (b, n, 3))
+    obstacle_positions = spread * rng.uniform(-1, 1, (b, m, 3))
+    obstacle_positions[:5, 0] = positions[:5, -1]                  # on a UAV: UAV first
+    if m > 1:
+        obstacle_positions[5:10, 1] = obstacle_positions[5:10, 0]  # two on one point
+    others = Others(obstacle_positions, rng.normal(0, 1, (b, m, 3)),
+                    rng.integers(1, 3, m))
+    flying = rng.random((b, n)) < 0.8
+    rotation = np.linalg.qr(rng.normal(size=(b, n, 3, 3)))[0]
+    tokens, mask = neighbor_tokens(positions, velocities, flying, rotation, cfg, v_max, others)
+    want_tokens, want_mask = plain_tokens(positions, velocities, flying, rotation, cfg, v_max,
+                                          others)
+    np.testing.assert_array_equal(mask, want_mask)
+    np.testing.assert_allclose(tokens, want_tokens, rtol=0, atol=2e-6)
+    assert (want_mask.sum(axis=-1) == k).any() or k >= n - 1 + m    # the budget binds
+    if types:                                           # obstacles are among the tokens
+        assert tokens[..., TOKEN_SLICES["type"].start + 1:].sum() > 0
