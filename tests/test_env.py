@@ -86,8 +86,8 @@ def test_bad_construction_arguments():
         mjc.parallel_env(num_uavs=80)
     with pytest.raises(ValueError, match="mode must be one of"):
         mjc.parallel_env(mode="quantum")
-    with pytest.raises(ValueError, match="render_mode"):
-        mjc.parallel_env(render_mode="human")
+    with pytest.raises(ValueError, match="render_mode must be None or one of"):
+        mjc.parallel_env(render_mode="video")
 
 
 @pytest.mark.parametrize("n", [1, 10, 16])
