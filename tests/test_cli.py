@@ -93,9 +93,16 @@ def test_bench_runs_both_modes():
     out = result.stdout.splitlines()
     kinematic = out.index(next(line for line in out if line.startswith("kinematic mode")))
     physics = out.index(next(line for line in out if line.startswith("physics mode")))
-    rows = [line.split() for line in out if line.split()[:1] and line.split()[0].isdigit()]
-    assert [r[:2] for r in rows] == [["1", "5"], ["1", "10"], ["64", "5"], ["64", "10"],
-                                     ["256", "5"], ["256", "10"],
-                                     ["1", "5"], ["1", "10"], ["64", "5"], ["64", "10"]]
+    def rows(lines: list[str]) -> list[list[str]]:
+        """The table rows of lines: those ending in B, N and a rate."""
+        return [line.split()[-3:] for line in lines
+                if len(line.split()) >= 3 and all(t.replace(",", "").isdigit()
+                                                  for t in line.split()[-3:])]
+    kinematic_rows, physics_rows = rows(out[kinematic:physics]), rows(out[physics:])
+    assert [r[:2] for r in kinematic_rows[:6]] == [["1", "5"], ["1", "10"], ["64", "5"],
+                                                   ["64", "10"], ["256", "5"], ["256", "10"]]
+    assert ["256", "5"] in [r[:2] for r in kinematic_rows[6:]]        # with obstacles
+    assert [r[:2] for r in physics_rows[:4]] == [["1", "5"], ["1", "10"], ["64", "5"],
+                                                 ["64", "10"]]
     assert kinematic < physics
-    assert all(float(r[2].replace(",", "")) > 0 for r in rows)
+    assert all(float(r[2].replace(",", "")) > 0 for r in kinematic_rows + physics_rows)
