@@ -211,13 +211,26 @@ class CorridorBatch:
                   else self.config.corridors.radius)
         check_capacity(self.num_uavs, radius, self.config.spawn)
 
-    def reset(self, seed: int | None = None) -> tuple[dict[str, np.ndarray], dict]:
-        """Start a new episode in every world. Returns (observation dict, info)."""
+    def reset(self, seed: int | None = None, worlds: np.ndarray | None = None
+              ) -> tuple[dict[str, np.ndarray], dict]:
+        """Start a new episode in every world, or only in `worlds` (distinct indices; the
+        others go on, and the draws from the RNG are those of an auto-reset of the same
+        worlds). seed: reseed the RNG first (routes are then drawn anew). Returns the
+        observation dict of all worlds and info."""
+        rows = np.arange(self.num_worlds) if worlds is None else np.asarray(worlds)
+        if worlds is not None and self._obs is None:
+            raise RuntimeError("call reset() for every world before resetting some")
+        if (rows.ndim != 1 or not np.issubdtype(rows.dtype, np.integer)
+                or (len(rows) and (rows.min() < 0 or rows.max() >= self.num_worlds))
+                or len(np.unique(rows)) != len(rows)):
+            raise ValueError(f"worlds must be distinct world indices in [0, "
+                             f"{self.num_worlds}), got {np.asarray(worlds).tolist()!r}")
         if seed is not None:
             self.rng = np.random.default_rng(seed)
             self._pool = None
-        self._reset_worlds(np.arange(self.num_worlds))
-        self._obs = self._observation()
+        if len(rows):
+            self._reset_worlds(rows)
+            self._obs = self._observation()
         return self._obs.as_dict(), {"status": self.status}
 
     def _reset_worlds(self, worlds: np.ndarray) -> None:

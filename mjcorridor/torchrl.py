@@ -67,13 +67,6 @@ def flat_observation(obs: dict[str, np.ndarray]) -> np.ndarray:
     return np.concatenate([own, tokens.reshape(*tokens.shape[:-2], -1), mask], axis=-1)
 
 
-def _reset_worlds(batch: CorridorBatch, worlds: np.ndarray) -> None:
-    """Start new episodes in `worlds` only, as CorridorBatch's auto_reset does at the end of
-    a step (same draws from the batch's RNG), and refresh its observation."""
-    batch._reset_worlds(worlds)
-    batch._obs = batch._observation()
-
-
 class CorridorTorchRLEnv(EnvBase):
     """B worlds of N UAVs (a CorridorBatch) as a TorchRL env with ``batch_size=[B]``.
 
@@ -156,11 +149,8 @@ class CorridorTorchRLEnv(EnvBase):
             self.batch.reset(seed)
             self._pending_seed = None
         elif len(worlds):
-            if seed is not None:
-                self.batch.rng = np.random.default_rng(seed)
-                self.batch._pool = None        # routes are drawn anew from the new RNG
-                self._pending_seed = None
-            _reset_worlds(self.batch, worlds)
+            self.batch.reset(seed, worlds=worlds)
+            self._pending_seed = None
         return self._output(self.batch.observation())
 
     def _worlds_to_reset(self, tensordict: TensorDictBase | None) -> np.ndarray | None:

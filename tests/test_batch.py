@@ -203,3 +203,18 @@ def test_routes_after_a_difficulty_change_are_drawn_at_the_new_difficulty():
     assert batch.packed_routes.length[:, 0].max() > 5.0 + 15.0 * 0.5
     with pytest.raises(ValueError, match="difficulty must be in"):
         batch.difficulty = 0.0
+
+
+def test_reset_of_some_worlds_keeps_the_others_and_refuses_bad_indices():
+    batch = mjc.CorridorBatch(num_worlds=4, num_uavs=3, route=2, seed=0)
+    batch.reset()
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        batch.step(rng.random((4, 3, 3)) * [0.3, 0.1, 1.0])
+    before = batch.positions.copy()
+    batch.reset(worlds=np.array([1, 3]))
+    np.testing.assert_array_equal(batch.positions[[0, 2]], before[[0, 2]])
+    assert (batch.steps[[1, 3]] == 0).all() and (batch.steps[[0, 2]] == 3).all()
+    for bad in ([4], [1, 1], [-1]):
+        with pytest.raises(ValueError, match="worlds must be distinct world indices"):
+            batch.reset(worlds=np.array(bad))
