@@ -51,9 +51,9 @@ level with every motor filter at the hover thrust, and parked quadrotors hover. 
 still commands an acceleration; ``control.FlightController`` turns it into rotor thrusts
 at every substep, so ``advance`` runs the S substeps as S rollout calls of one MuJoCo step
 each, the controller in NumPy between them (``_fly``; one chunk of worlds per thread). At
-B = 64, N = 5 the MuJoCo steps take about 85% of it and the controller most of the rest.
-RK4 with 25 substeps of 0.04 (the preset): 2.2 times the wall time of the point body's 20
-RK4 substeps per env step.
+B = 64, N = 5 with the preset (RK4, 25 substeps of 0.04) an env step costs 42 ms of CPU in
+the rollout threads and 16 ms in the calling thread (controller, events, observations;
+measured): about 8.7k UAV-steps/s on two idle cores, a third of the point body's rate.
 """
 
 from __future__ import annotations

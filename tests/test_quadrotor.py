@@ -391,3 +391,32 @@ def test_long_random_episodes_stay_finite_and_within_limits():
     be = batch._backend
     assert np.isfinite(be.qpos).all() and np.isfinite(be.qvel).all()
     assert np.isfinite(batch.positions).all() and np.isfinite(batch.velocities).all()
+
+
+# ------------------------------------------------------------------ scenes
+
+
+def test_scene_draws_quadrotors_with_arms_and_rotors():
+    from mjcorridor.routes import make_route
+    from mjcorridor.scene import build
+    from mjcorridor.scene.mjcf import quadrotor_scale
+
+    route = make_route("ct", rng=np.random.default_rng(0), test=True)
+    m = build(route, 3, CONFIG).compile()
+    d = mujoco.MjData(m)
+    scale = quadrotor_scale(CONFIG)
+    assert scale == pytest.approx(LIMITS.d_safe / (2 * (airframe(QUAD).arm + 0.0231)))
+    for i in range(3):
+        core = m.geom(names.uav(i))                         # the one a renderer recolours
+        assert core.type == mujoco.mjtGeom.mjGEOM_BOX and core.bodyid == m.body(names.uav(i)).id
+        parts = [m.geom(f"{names.uav(i)}_{p}_{k}") for p in ("arm", "rotor") for k in range(4)]
+        assert all(p.bodyid == core.bodyid and p.contype == p.conaffinity == 0 for p in parts)
+    # a tilted body tilts its rotors: the attitude is the free joint's quaternion
+    adr = m.joint(names.uav(0)).qposadr[0]
+    d.qpos[adr + 3:adr + 7] = (math.cos(0.2), math.sin(0.2), 0.0, 0.0)
+    mujoco.mj_forward(m, d)
+    rotors = np.array([d.geom_xpos[m.geom(f"{names.uav(0)}_rotor_{k}").id] for k in range(4)])
+    heights = rotors[:, 2] - d.xpos[m.body(names.uav(0)).id][2]
+    assert np.ptp(heights) > 0.1 * LIMITS.d_safe
+    plain = build(route, 3).compile()
+    assert plain.geom(names.uav(0)).type == mujoco.mjtGeom.mjGEOM_SPHERE
