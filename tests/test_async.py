@@ -24,6 +24,7 @@ import torch
 
 from mjcorridor.config import EnvConfig
 from mjcorridor.transrl import load_checkpoint
+from mjcorridor.transrl.checkpoint import save_checkpoint
 from mjcorridor.transrl.model import TransRLNet, evaluate_actions
 from train.actor import ActorDied, Transitions, transitions
 from train.options import Args
@@ -153,12 +154,22 @@ def test_async_resume_continues_exactly(tmp_path):
     assert_no_actor_left()
 
 
-def test_resume_switches_between_sync_and_async(tmp_path):
-    first = main(tiny(tmp_path / "a", sync=True, total_steps=4 * 16 * 2))
+def test_a_sync_run_resumes_sync_and_an_older_checkpoint_with_the_actor(tmp_path, capsys):
+    """--sync is one of the run's settings (kept on resume); a checkpoint written before the
+    actor existed (no "sync" in its args, no "behaviour") resumes with it."""
+    first = main(tiny(tmp_path / "a", sync=True, total_steps=4 * 16 * 2, checkpoint_every=1))
     ckpt = load_checkpoint(first["checkpoint"])
-    assert "behaviour" not in ckpt["env"]
-    again = main(tiny(tmp_path / "b", total_steps=4 * 16 * 4, resume=first["checkpoint"]))
-    assert again["global_step"] == 4 * 16 * 4 and again["updates"] == 4
+    assert "behaviour" not in ckpt["env"] and ckpt["args"]["sync"]
+    capsys.readouterr()
+    again = main(tiny(tmp_path / "b", total_steps=4 * 16 * 3, resume=first["checkpoint"]))
+    assert again["updates"] == 3 and "synchronous" in capsys.readouterr().out
+    del ckpt["args"]["sync"]
+    older = tmp_path / "older.pt"
+    save_checkpoint(older, ckpt)
+    later = main(tiny(tmp_path / "c", total_steps=4 * 16 * 4, resume=str(older)))
+    assert later["updates"] == 4 and "actor process" in capsys.readouterr().out
+    assert "behaviour" in load_checkpoint(later["checkpoint"])["env"]
+    assert_no_actor_left()
 
 
 def kill_actor_after(update: int, monkeypatch) -> list[int]:
