@@ -23,7 +23,7 @@ from ..geometry import Corridor, Cylinder, PartialTorus
 from ..routes import Route
 from .mjcf import build, corridor_fields, params_hash, tube_mesh
 from .obstacles import PARAMS_COMMENT as OBSTACLES_COMMENT
-from .obstacles import SceneObstacles, param_elements
+from .obstacles import SceneObstacles, param_elements, parse_numbers
 from .obstacles import read as read_obstacle_params
 
 HASH_TAG = "# mjcorridor-params "
@@ -102,19 +102,6 @@ def _parse(path: Path) -> ET.Element:
         raise ValueError(f"{path}: not a valid XML file ({err})") from None
 
 
-def _numbers(name: str, field: str, text: str | None, size: int) -> np.ndarray:
-    tokens = (text or "").split()
-    if len(tokens) != size:
-        raise ValueError(f"{name}: field '{field}' needs {size} number(s), got {len(tokens)}")
-    try:
-        values = np.array([float(t) for t in tokens])
-    except ValueError:
-        raise ValueError(f"{name}: field '{field}' is not numeric: {text.strip()!r}") from None
-    if not np.all(np.isfinite(values)):
-        raise ValueError(f"{name}: field '{field}' must be finite, got {text.strip()!r}")
-    return values
-
-
 def _corridor(k: int, kind: str, values: dict[str, np.ndarray], uav_radius: float) -> Corridor:
     name = names.corridor(k)
     radius = float(values["radius"][0])
@@ -167,7 +154,7 @@ def _corridors(root: ET.Element, uav_radius: float) -> list[Corridor]:
             if text is None:
                 raise ValueError(f"{name}: field '{field}' is missing "
                                  f"(custom numeric {names.corridor_field(k, field)})")
-            values[field] = _numbers(name, field, text, size)
+            values[field] = parse_numbers(name, field, text, size)
         corridors.append(_corridor(k, kind, values, uav_radius))
     return corridors
 

@@ -123,7 +123,8 @@ PARAMS_COMMENT = """
   """
 
 
-def _number(name: str, field: str, text: str, size: int) -> np.ndarray:
+def parse_numbers(name: str, field: str, text: str | None, size: int) -> np.ndarray:
+    """`size` finite numbers from an MJCF text field; ValueError naming the element and field."""
     tokens = (text or "").split()
     if len(tokens) != size:
         raise ValueError(f"{name}: field '{field}' needs {size} number(s), got {len(tokens)}")
@@ -149,7 +150,7 @@ def _config(numerics: dict[str, str], static: int) -> ObstacleConfig:
         text = numerics.get(names.obstacles_field(field))
         if text is None:
             continue
-        value = float(_number(name, field, text, 1)[0])
+        value = float(parse_numbers(name, field, text, 1)[0])
         if field == "mobile":
             if value < 0 or value != math.floor(value):
                 raise ValueError(f"{name}: field 'mobile' must be a non-negative integer "
@@ -195,7 +196,7 @@ def read(numerics: dict[str, str], route: Route) -> SceneObstacles | None:
             raise ValueError(f"{name}: field '{names.OBSTACLE_HOME}' is missing (custom "
                              f"numeric {names.obstacle_field(j, names.OBSTACLE_HOME)}; "
                              "static obstacles are numbered from 0 without gaps)")
-        home = _number(name, names.OBSTACLE_HOME, entry[names.OBSTACLE_HOME], 3)
+        home = parse_numbers(name, names.OBSTACLE_HOME, entry[names.OBSTACLE_HOME], 3)
         inside = [k for k, c in enumerate(route.corridors) if bool(c.contains(home))]
         if not inside:
             raise ValueError(f"{name}: field '{names.OBSTACLE_HOME}' = "
