@@ -8,6 +8,20 @@ from mjcorridor.batch import ARRIVED, BREACHED, COLLIDED, FLYING
 from mjcorridor.geometry import TORUS
 
 
+def assert_same_episodes(first, *others):
+    """Recorded episodes (lists of per-step tuples of arrays or dicts of arrays) are equal
+    step by step, bit for bit, and equally long."""
+    assert all(len(other) == len(first) for other in others)
+    for steps in zip(first, *others, strict=True):
+        for items in zip(*steps, strict=True):
+            for item in items[1:]:
+                if isinstance(items[0], dict):
+                    for key in items[0]:
+                        np.testing.assert_array_equal(items[0][key], item[key])
+                else:
+                    np.testing.assert_array_equal(items[0], item)
+
+
 def swept_min_distance(p0i, p1i, p0j, p1j, samples=20001):
     t = np.linspace(0.0, 1.0, samples)[:, None]
     return np.min(np.linalg.norm((p0i + t * (p1i - p0i)) - (p0j + t * (p1j - p0j)), axis=1))

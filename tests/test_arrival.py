@@ -7,6 +7,18 @@ import pytest
 from eval import arrival
 
 
+def cells_run(monkeypatch) -> list:
+    """The list of the cells that eval.arrival computes from now on (it still runs them)."""
+    ran, real = [], arrival.run_local
+
+    def spy(todo, models, out, workers):
+        ran.extend(todo)
+        real(todo, models, out, workers)
+
+    monkeypatch.setattr(arrival, "run_local", spy)
+    return ran
+
+
 def run(tmp_path, *extra):
     return arrival.main(["--figures", "5", "6", "--episodes", "3", "--models", "scripted",
                          "--workers", "1", "--out", str(tmp_path), *extra])
@@ -27,14 +39,7 @@ def test_tiny_sweep_writes_tables_and_plots_and_resumes(tmp_path, monkeypatch):
     assert len(cells) == 4 + 9
     missing = cells[3]
     missing.unlink()
-    ran = []
-    real = arrival.run_local
-
-    def spy(todo, models, out, workers):
-        ran.extend(todo)
-        real(todo, models, out, workers)
-
-    monkeypatch.setattr(arrival, "run_local", spy)
+    ran = cells_run(monkeypatch)
     run(tmp_path)
     assert [c.key + ".json" for c in ran] == [missing.name]
     assert missing.exists()
@@ -85,14 +90,7 @@ def test_htransrl_figure_is_reproducible_and_resumes(tmp_path, monkeypatch, caps
     cells = sorted((tmp_path / "a" / "cells").glob("*.json"))
     assert len(cells) == 2
     cells[1].unlink()
-    ran = []
-    real = arrival.run_local
-
-    def spy(todo, models, out, workers):
-        ran.extend(todo)
-        real(todo, models, out, workers)
-
-    monkeypatch.setattr(arrival, "run_local", spy)
+    ran = cells_run(monkeypatch)
     run_htransrl(tmp_path / "a", "--models", "scripted")
     assert [c.key + ".json" for c in ran] == [cells[1].name]
     assert (tmp_path / "a" / "htransrl.csv").read_text() == first

@@ -22,6 +22,7 @@ from mjcorridor.physics import PARK_DEPTH, PhysicsBackend, parking_spots, uav_mo
 from mjcorridor.policies import ScriptedPolicy
 from mjcorridor.routes import PackedRoutes, Route, measure
 from mjcorridor.scenarios import scenario
+from tests.reference import assert_same_episodes
 
 D_SAFE = EnvConfig().limits.d_safe
 WORLD = np.array([0])
@@ -236,15 +237,7 @@ def test_physics_episodes_are_deterministic_across_batches_and_resets():
     a, b = episode(first), episode(first)
     c = episode(mjc.CorridorBatch(2, 4, "ctc", mode="physics", config=cfg))
     assert len(a) == len(b) == len(c) > 10
-    for x, y, z in zip(a, b, c, strict=True):
-        for u, w, q in zip(x, y, z, strict=True):
-            if isinstance(u, dict):
-                for key in u:
-                    np.testing.assert_array_equal(u[key], w[key])
-                    np.testing.assert_array_equal(u[key], q[key])
-            else:
-                np.testing.assert_array_equal(u, w)
-                np.testing.assert_array_equal(u, q)
+    assert_same_episodes(a, b, c)
 
 
 @pytest.mark.slow

@@ -25,6 +25,7 @@ from mjcorridor.control import (
 )
 from mjcorridor.physics import PhysicsBackend, airframe, check_timing, rotor_name, uav_model
 from mjcorridor.policies import ScriptedPolicy
+from tests.reference import assert_same_episodes
 
 QUAD = PhysicsConfig.quadrotor()
 CONFIG = EnvConfig(physics=QUAD)
@@ -356,15 +357,7 @@ def test_quadrotor_episodes_are_deterministic_across_batches_and_resets():
                                   config=EnvConfig(physics=dataclasses.replace(QUAD,
                                                                                threads=1))))
     assert len(a) == len(b) == len(c) > 10
-    for x, y, z in zip(a, b, c, strict=True):
-        for u, w, q in zip(x, y, z, strict=True):
-            if isinstance(u, dict):
-                for key in u:
-                    np.testing.assert_array_equal(u[key], w[key])
-                    np.testing.assert_array_equal(u[key], q[key])
-            else:
-                np.testing.assert_array_equal(u, w)
-                np.testing.assert_array_equal(u, q)
+    assert_same_episodes(a, b, c)
 
 
 def test_scripted_policy_flies_quadrotors_as_it_flies_points():
