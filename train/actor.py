@@ -37,13 +37,14 @@ import torch
 from mjcorridor.batch import ARRIVED, FLYING, STATUS_NAMES, CorridorBatch
 from mjcorridor.config import EnvConfig
 from mjcorridor.rewards import TERMS
+from mjcorridor.scenarios import scenario
 from mjcorridor.transrl.model import (
     ModelConfig,
     TransRLNet,
     obs_to_tensors,
     sample_actions,
 )
-from train.options import Args
+from train.options import Args, uav_counts
 from train.ppo import Curriculum, compute_gae
 
 
@@ -143,21 +144,123 @@ def transitions(buf: Rollout, gamma: float, lam: float, compact: bool = False,
     return data
 
 
+PADDING = -1
+"""The status of a slot past its world's UAV count in a MixedBatch (never flies)."""
+
+
+def training_route(args: Args) -> tuple[str | int, bool | None]:
+    """The route spec and test flag the trainer draws episodes from: the scenario's, or
+    random routes of --corridors corridors (training mode)."""
+    if args.scenario is None:
+        return args.corridors, None
+    preset = scenario(args.scenario)
+    return preset.route, preset.test
+
+
+class MixedBatch:
+    """Worlds of different UAV counts as one auto-resetting batch of num_worlds x
+    max(counts) slots, with CorridorBatch's interface as the Collector uses it: one
+    CorridorBatch per run of equal counts (group g seeded seed + g), side by side. A world's
+    slots past its count are padding: status PADDING, never active, zero observation rows
+    (mask 0), rewards and terminations."""
+
+    def __init__(self, counts: list[int], seed: int, **kwargs):
+        starts = [0] + [w for w in range(1, len(counts)) if counts[w] != counts[w - 1]]
+        sizes = np.diff([*starts, len(counts)])
+        self.batches = [CorridorBatch(num_worlds=int(size), num_uavs=counts[start],
+                                      seed=seed + g, auto_reset=True, **kwargs)
+                        for g, (start, size) in enumerate(zip(starts, sizes, strict=True))]
+        self.num_worlds, self.num_uavs = len(counts), max(counts)
+        self.config = self.batches[0].config
+
+    def _merge(self, parts: list[np.ndarray], fill=0) -> np.ndarray:
+        """Per-group arrays (W_g, N_g, ...) -> (sum W_g, max N, ...), padded with fill."""
+        out = []
+        for x in parts:
+            wide = np.full((x.shape[0], self.num_uavs, *x.shape[2:]), fill, x.dtype)
+            wide[:, :x.shape[1]] = x
+            out.append(wide)
+        return np.concatenate(out)
+
+    def _merge_obs(self, parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+        return {k: self._merge([p[k] for p in parts]) for k in parts[0]}
+
+    @property
+    def status(self) -> np.ndarray:
+        return self._merge([b.status for b in self.batches], PADDING)
+
+    @property
+    def difficulty(self) -> float:
+        return self.batches[0].difficulty
+
+    @difficulty.setter
+    def difficulty(self, value: float) -> None:
+        for b in self.batches:
+            b.difficulty = value
+
+    def reset(self, seed: int | None = None) -> tuple[dict[str, np.ndarray], dict]:
+        """Reset every world (seed: group g reseeded with seed + g)."""
+        obs = [b.reset(seed=None if seed is None else seed + g)[0]
+               for g, b in enumerate(self.batches)]
+        return self._merge_obs(obs), {"status": self.status}
+
+    def observation(self) -> dict[str, np.ndarray]:
+        return self._merge_obs([b.observation() for b in self.batches])
+
+    def step(self, actions: np.ndarray):
+        """CorridorBatch.step over all groups; "final_*" rows in world order."""
+        results, start = [], 0
+        for b in self.batches:
+            results.append(b.step(actions[start:start + b.num_worlds, :b.num_uavs]))
+            start += b.num_worlds
+        obs, rewards, term, trunc, infos = zip(*results, strict=True)
+        info = {"reward_terms": {k: self._merge([i["reward_terms"][k] for i in infos])
+                                 for k in infos[0]["reward_terms"]},
+                "status": self._merge([i["status"] for i in infos], PADDING),
+                "active": self._merge([i["active"] for i in infos], False),
+                "done_worlds": np.concatenate([i["done_worlds"] for i in infos])}
+        done = [i for i in infos if "final_status" in i]
+        if done:
+            info["final_observation"] = self._merge_obs([i["final_observation"] for i in done])
+            info["final_status"] = self._merge([i["final_status"] for i in done], PADDING)
+            info["final_flight_steps"] = self._merge([i["final_flight_steps"] for i in done])
+        return (self._merge_obs(obs), self._merge(rewards), self._merge(term, False),
+                self._merge(trunc, False), info)
+
+    def state_dict(self) -> dict:
+        return {"groups": [b.state_dict() for b in self.batches]}
+
+    def load_state_dict(self, state: dict) -> None:
+        if len(state.get("groups", ())) != len(self.batches):
+            raise ValueError(f"saved mixed batch has {len(state.get('groups', ()))} groups, "
+                             f"this one {len(self.batches)} (a different --uav-mix?)")
+        for b, s in zip(self.batches, state["groups"], strict=True):
+            b.load_state_dict(s)
+
+
 class Collector:
     """The batch of worlds, each UAV's episode so far and the curriculum; ``collect`` flies
-    one rollout with ``net`` (sampling with torch's global RNG)."""
+    one rollout with ``net`` (sampling with torch's global RNG). With --uav-mix the worlds
+    have different UAV counts (a MixedBatch: padded slots never fly, so they give no
+    transitions and no GAE terms)."""
 
     def __init__(self, args: Args, env_config: EnvConfig, net: TransRLNet,
                  device: torch.device):
         self.args, self.net, self.device = args, net, device
         self.curriculum = Curriculum(args.zeta_start, args.zeta_step, args.promote_rate,
                                      args.promote_window)
-        self.batch = CorridorBatch(num_worlds=args.num_worlds, num_uavs=args.num_uavs,
-                                   route=args.corridors, mode=args.mode, seed=args.seed,
-                                   config=env_config, difficulty=self.curriculum.zeta,
-                                   auto_reset=True)
+        counts = uav_counts(args)
+        self.uavs = np.array(counts)  # each world's UAV count
+        route, test = training_route(args)
+        common = {"route": route, "mode": args.mode, "config": env_config, "test": test,
+                  "difficulty": self.curriculum.zeta}
+        if len(set(counts)) == 1:
+            self.batch = CorridorBatch(num_worlds=args.num_worlds, num_uavs=counts[0],
+                                       seed=args.seed, auto_reset=True, **common)
+        else:
+            self.batch = MixedBatch(counts, args.seed, **common)
         self.obs, _ = self.batch.reset()
-        shape = (args.num_worlds, args.num_uavs)
+        shape = (args.num_worlds, self.batch.num_uavs)
         self.ep_return, self.ep_discount = np.zeros(shape), np.ones(shape)
         self.ep_terms = np.zeros((*shape, len(TERMS)))
         self.world_zeta = np.full(args.num_worlds, self.curriculum.zeta)
@@ -183,14 +286,14 @@ class Collector:
         return self.net(own, tokens, mask)[0].cpu().numpy().reshape(lead)
 
     def collect(self) -> Rollout:
-        a, t = self.args, self.args.rollout_steps
+        a, t, n = self.args, self.args.rollout_steps, self.batch.num_uavs
         buf = Rollout(obs={k: np.zeros((t, *v.shape), v.dtype) for k, v in self.obs.items()},
-                      **{name: np.zeros((t, a.num_worlds, a.num_uavs), dtype)
+                      **{name: np.zeros((t, a.num_worlds, n), dtype)
                          for name, dtype in (("logp", np.float32), ("values", np.float32),
                                              ("rewards", np.float32), ("active", bool),
                                              ("terminated", bool), ("truncated", bool),
                                              ("final_values", np.float32))},
-                      actions=np.zeros((t, a.num_worlds, a.num_uavs, 3)))
+                      actions=np.zeros((t, a.num_worlds, n, 3)))
         for step in range(t):
             for k, v in self.obs.items():
                 buf.obs[k][step] = v
@@ -208,7 +311,8 @@ class Collector:
         return buf
 
     def _track(self, rewards: np.ndarray, info: dict, episodes: list[dict]) -> None:
-        """Per-UAV discounted returns and reward terms; finished worlds feed the curriculum."""
+        """Per-UAV discounted returns and reward terms; finished worlds feed the curriculum
+        (a world's statistics are over its own UAVs, not its padding slots)."""
         active = info["active"]
         self.ep_return += self.ep_discount * rewards * active
         self.ep_discount = np.where(active, self.ep_discount * self.args.gamma, self.ep_discount)
@@ -217,13 +321,16 @@ class Collector:
         if not len(done):
             return
         status = info["final_status"]                     # (D, N), the rows of `done`
+        arrival = np.array([np.mean(status[j, :self.uavs[w]] == ARRIVED)
+                            for j, w in enumerate(done)])
         for j, w in enumerate(done):
-            episodes.append({"zeta": self.world_zeta[w], "return": self.ep_return[w].mean(),
-                             "arrival": float(np.mean(status[j] == ARRIVED)),
-                             "status": np.bincount(status[j], minlength=len(STATUS_NAMES)),
-                             "terms": self.ep_terms[w].mean(axis=0)})
+            n = self.uavs[w]
+            episodes.append({"zeta": self.world_zeta[w], "return": self.ep_return[w, :n].mean(),
+                             "arrival": float(arrival[j]),
+                             "status": np.bincount(status[j, :n], minlength=len(STATUS_NAMES)),
+                             "terms": self.ep_terms[w, :n].mean(axis=0)})
         current = self.world_zeta[done] == self.curriculum.zeta
-        self.curriculum.record(np.mean(status[current] == ARRIVED, axis=1))
+        self.curriculum.record(arrival[current])
         self.ep_return[done], self.ep_discount[done], self.ep_terms[done] = 0.0, 1.0, 0.0
         self.world_zeta[done] = self.batch.difficulty
         self.batch.difficulty = self.curriculum.zeta

@@ -143,7 +143,7 @@ def summary(trainer, final: Path, start: tuple[int, int]) -> dict:
     how = "synchronous" if a.sync else "actor process"
     print(f"benchmark: {result['env_steps_per_s']:.0f} env steps/s "
           f"({result['transitions_per_s']:.0f} UAV transitions/s) over {spent:.0f} s "
-          f"({a.num_worlds} worlds x {a.num_uavs} UAVs, {a.mode}, {a.device}, {how}); "
+          f"({a.num_worlds} worlds x {a.uav_mix or a.num_uavs} UAVs, {a.mode}, {a.device}, {how}); "
           f"collection {100 * result['collect_fraction']:.0f}% / update "
           f"{100 * result['update_fraction']:.0f}% / waiting "
           f"{100 * result['wait_fraction']:.0f}%"

@@ -11,15 +11,17 @@ import argparse
 import dataclasses
 from dataclasses import dataclass, field
 
+import numpy as np
 import torch
 
 from mjcorridor import cli
-from mjcorridor.config import MODES
+from mjcorridor.config import MODES, PHYSICS_PRESETS
+from mjcorridor.scenarios import scenario
 
 
-def option(default, help: str):
-    """A field of Args: its default and the help text of its flag."""
-    return field(default=default, metadata={"help": help})
+def option(default, help: str, choices: tuple[str, ...] | None = None):
+    """A field of Args: its default, the help text of its flag and its allowed values."""
+    return field(default=default, metadata={"help": help, "choices": choices})
 
 
 @dataclass(frozen=True)
@@ -29,6 +31,12 @@ class Args:
     # what to train on
     corridors: int = option(4, "n of TransRL-n: every episode draws a random route of n corridors")
     mode: str = option("kinematic", "simulator backend: kinematic or physics")
+    physics: str = option(
+        "default",
+        "physics mode's PhysicsConfig preset: default (point bodies pushed by forces, 20 x "
+        "0.05 RK4), ideal (equals kinematic mode), realistic (actuator lag, drag) or "
+        "quadrotor (Crazyflie class quadrotors on four rotors, flown by the flight "
+        "controller); only with --mode physics", choices=PHYSICS_PRESETS)
     seed: int = option(0, "seeds the routes, spawns, action sampling and minibatch order")
     device: str = option(
         "cpu",
@@ -50,6 +58,16 @@ class Args:
         "checkpoint and Fig. 3 are written either way")
     num_worlds: int = option(64, "worlds simulated at once")
     num_uavs: int = option(5, "UAVs per world, taking off together from the first entry disc")
+    uav_mix: str = option(
+        "",
+        "UAV counts of a mix, comma-separated (e.g. 6,12,24,36): the worlds are split evenly "
+        "among them, each world keeps its count (the others' slots are padding that never "
+        "flies) and validation flies the largest; empty = --num-uavs in every world")
+    scenario: str | None = option(
+        None,
+        "train on a named scenario (mjcorridor.scenarios, e.g. htransrl-train): its env "
+        "config (obstacles, token types, token budget) and routes replace --corridors; "
+        "--lookahead still applies")
 
     # PPO
     rollout_steps: int = option(64, "env steps per world between two PPO updates")
@@ -100,6 +118,13 @@ class Args:
     checkpoint_every: int = option(
         50,
         "write checkpoints/update_XXXXXX.pt every this many updates (0 = only the last)")
+    init_policy: str | None = option(
+        None,
+        "start from the weights of this policy or run checkpoint (e.g. "
+        "assets/policies/transrl-4.pt: fine-tuning); its network shape and observation "
+        "settings replace --d-model, --heads, --layers, --ff, --hidden and --lookahead; the "
+        "optimiser, curriculum (from --zeta-start) and counters start afresh; not with "
+        "--resume")
     resume: str | None = option(
         None,
         "checkpoint to continue from: its hyperparameters, weights, optimiser, curriculum and "
@@ -127,9 +152,21 @@ def check_args(args: Args) -> None:
     """Raise ValueError naming the first bad option."""
     if args.mode not in MODES:
         raise ValueError(f"--mode must be one of {', '.join(MODES)}, got {args.mode!r}")
+    if args.physics not in PHYSICS_PRESETS:
+        raise ValueError(f"--physics must be one of {', '.join(PHYSICS_PRESETS)}, got "
+                         f"{args.physics!r}")
+    if args.physics != "default" and args.mode != "physics":
+        raise ValueError(f"--physics {args.physics} needs --mode physics (got --mode "
+                         f"{args.mode})")
+    if args.init_policy is not None and args.resume is not None:
+        raise ValueError("--init-policy and --resume exclude each other (a resumed run "
+                         "keeps its own weights)")
     for name in _AT_LEAST_1:
         if getattr(args, name) < 1:
             raise ValueError(f"{flag(name)} must be >= 1, got {getattr(args, name)}")
+    uav_counts(args)  # a bad --uav-mix raises here
+    if args.scenario is not None:
+        scenario(args.scenario)  # an unknown name raises, listing the known ones
     if args.d_model % args.heads:
         raise ValueError(f"--d-model ({args.d_model}) must be a multiple of --heads "
                          f"({args.heads})")
@@ -151,6 +188,25 @@ def check_args(args: Args) -> None:
             raise ValueError(f"{flag(name)} must be >= 0, got {getattr(args, name)}")
 
 
+def uav_counts(args: Args) -> list[int]:
+    """Each world's UAV count (--uav-mix split evenly over the worlds, in blocks, or
+    --num-uavs everywhere); ValueError for a bad --uav-mix."""
+    if not args.uav_mix:
+        return [args.num_uavs] * args.num_worlds
+    try:
+        mix = [int(x) for x in args.uav_mix.split(",")]
+    except ValueError:
+        raise ValueError(f"--uav-mix must be comma-separated integers, got "
+                         f"{args.uav_mix!r}") from None
+    if min(mix) < 1:
+        raise ValueError(f"--uav-mix counts must be >= 1, got {args.uav_mix!r}")
+    if len(mix) > args.num_worlds:
+        raise ValueError(f"--uav-mix has {len(mix)} counts for {args.num_worlds} worlds "
+                         "(--num-worlds): every count needs a world")
+    sizes = [len(part) for part in np.array_split(np.arange(args.num_worlds), len(mix))]
+    return [n for n, size in zip(mix, sizes, strict=True) for _ in range(size)]
+
+
 def add_arguments(parser: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -> None:
     """One flag per field of Args (except `skip`), with the field's default and help."""
     for f in dataclasses.fields(Args):
@@ -162,7 +218,8 @@ def add_arguments(parser: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -
                                 default=f.default, help=helptext)
         else:
             kind = str if f.default is None else type(f.default)
-            parser.add_argument(flag(f.name), type=kind, default=f.default, help=helptext)
+            parser.add_argument(flag(f.name), type=kind, default=f.default, help=helptext,
+                                choices=f.metadata["choices"])
 
 
 def parse_args(argv: list[str] | None = None, description: str | None = None) -> Args:

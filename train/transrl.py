@@ -1,6 +1,7 @@
 """Train TransRL-n: PPO-GAE with shared parameters over UAVs and the paper's curriculum.
 
     python -m train.transrl --corridors 4 --out runs/transrl-4
+    python -m train.transrl --scenario htransrl-train --uav-mix 6,12,24,36 --out runs/obst
 
 Reads top to bottom: the Trainer (rollouts -> PPO update -> validation -> checkpoints), the
 training loop, main. The options are ``train/options.py`` (``--help`` lists them), rollout
@@ -28,22 +29,33 @@ import torch
 from tqdm import tqdm
 
 from mjcorridor import cli
-from mjcorridor.config import EnvConfig, ObservationConfig
+from mjcorridor.config import EnvConfig, PhysicsConfig
 from mjcorridor.evaluate import evaluate
-from mjcorridor.observations import layout
+from mjcorridor.observations import layout, token_dim
+from mjcorridor.scenarios import scenario
 from mjcorridor.transrl.checkpoint import (
     arrays_to_tensors,
     env_config_from_dict,
     env_config_to_dict,
+    initial_state,
     load_checkpoint,
     make_checkpoint,
     save_checkpoint,
     tensors_to_arrays,
 )
 from mjcorridor.transrl.model import ModelConfig, TransRLNet, TransRLPolicy, evaluate_actions
-from train.actor import Actor, ActorDied, Collector, Rollout, Transitions, cpu_weights, transitions
+from train.actor import (
+    Actor,
+    ActorDied,
+    Collector,
+    Rollout,
+    Transitions,
+    cpu_weights,
+    training_route,
+    transitions,
+)
 from train.logs import STATS, Logger, plot_fig3, summary
-from train.options import RESUME_OVERRIDES, Args, check_args, parse_args
+from train.options import RESUME_OVERRIDES, Args, check_args, parse_args, uav_counts
 from train.ppo import behaviour_weights
 
 
@@ -54,7 +66,8 @@ class Trainer:
     def __init__(self, args: Args, env_config: EnvConfig):
         self.args, self.env_config = args, env_config
         self.device = torch.device(args.device)
-        self.model_config = ModelConfig(d_model=args.d_model, heads=args.heads,
+        self.model_config = ModelConfig(token_dim=token_dim(env_config.observation),
+                                        d_model=args.d_model, heads=args.heads,
                                         layers=args.layers, ff=args.ff, hidden=args.hidden)
         torch.manual_seed(args.seed)
         self.net = TransRLNet(self.model_config).to(self.device)
@@ -193,10 +206,11 @@ class Trainer:
                                 ((ratio - 1).abs() > a.clip).float().mean()))
 
     def validate(self) -> float:
-        """Per-UAV arrival rate of the deterministic policy on test-mode routes."""
+        """Per-UAV arrival rate of the deterministic policy on test-mode routes (of the
+        scenario's route spec, with the largest UAV count of the mix)."""
         a = self.args
         policy = TransRLPolicy(self.net, self.device)
-        return evaluate(policy, route=a.corridors, num_uavs=a.num_uavs,
+        return evaluate(policy, route=training_route(a)[0], num_uavs=max(uav_counts(a)),
                         episodes=a.validate_episodes, mode=a.mode, seed=a.seed, test=True,
                         config=self.env_config,
                         num_worlds=min(a.validate_episodes, 250)).arrival_rate
@@ -297,26 +311,57 @@ def train(trainer: Trainer, out: Path) -> dict:
         logger.close()
     final = save_checkpoint(out / "checkpoints" / "final.pt", trainer.checkpoint())
     if logger.path.exists():
-        plot_fig3(logger.path, out / "fig3.png", f"TransRL-{args.corridors}")
+        plot_fig3(logger.path, out / "fig3.png", f"TransRL-{args.corridors}"
+                  if args.scenario is None else f"TransRL, {args.scenario}")
     return summary(trainer, final, start)
 
 
 # ---------------------------------------------------------------------- main
+def training_env_config(args: Args) -> EnvConfig:
+    """The env config of a new run: the scenario's (or the defaults), with --lookahead and
+    the --physics preset."""
+    config = EnvConfig() if args.scenario is None else scenario(args.scenario).config
+    return dataclasses.replace(
+        config, physics=PhysicsConfig.preset(args.physics),
+        observation=dataclasses.replace(config.observation, lookahead=args.lookahead))
+
+
+NETWORK_OPTIONS = ("d_model", "heads", "layers", "ff", "hidden")
+"""The options that an --init-policy checkpoint's model_config sets."""
+
+
+def initial_policy(args: Args) -> tuple[Args, dict | None]:
+    """(args, checkpoint) of --init-policy: the args with the checkpoint's network shape and
+    lookahead, or (args, None) without it."""
+    if args.init_policy is None:
+        return args, None
+    init = load_checkpoint(args.init_policy)
+    observation = env_config_from_dict(init["env_config"]).observation
+    return dataclasses.replace(args, lookahead=observation.lookahead,
+                               **{k: init["model_config"][k] for k in NETWORK_OPTIONS}), init
+
+
 def main(args: Args) -> dict:
     """Train; returns the final checkpoint path, curriculum state and throughput."""
+    check_args(args)
     ckpt = load_checkpoint(args.resume, kind="training") if args.resume else None
+    init = None
     if ckpt is not None:
         args = Args(**{**ckpt["args"], **{k: getattr(args, k) for k in RESUME_OVERRIDES}})
         env_config = env_config_from_dict(ckpt["env_config"])
     else:
-        env_config = EnvConfig(observation=ObservationConfig(lookahead=args.lookahead))
+        args, init = initial_policy(args)
+        env_config = training_env_config(args)
     check_args(args)
+    state = initial_state(init, env_config) if init is not None else None
     torch.set_num_threads(args.threads)
     out = Path(args.out)
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     trainer = Trainer(args, env_config)
     if ckpt is not None:
         trainer.restore(ckpt)
+    elif state is not None:
+        trainer.net.load_state_dict(state)
     return train(trainer, out)
 
 

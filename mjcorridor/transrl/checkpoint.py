@@ -29,7 +29,7 @@ import numpy as np
 import torch
 
 from ..config import EnvConfig
-from ..observations import check_layout
+from ..observations import check_layout, layout, token_dim
 from .model import ModelConfig, TransRLNet, TransRLPolicy
 
 FORMAT = "mjcorridor-checkpoint"
@@ -180,6 +180,30 @@ def load_checkpoint(path: str | Path, kind: str | None = None) -> dict:
         raise ValueError(f"{path} is a policy checkpoint: it holds no training state to "
                          "resume from (train a new run, or resume from a run's checkpoints/)")
     return ckpt
+
+
+WIDENED = "h2.0.weight"
+"""The one weight whose shape depends on the token width: H2's first linear layer."""
+
+
+def initial_state(ckpt: dict, env_config: EnvConfig) -> dict[str, torch.Tensor]:
+    """The model state of a checkpoint, for a run on env_config whose observation may
+    extend the checkpoint's: token fields appended after the checkpoint's (the obstacle type
+    flags) enter with zero weights, so the network computes what it did until it learns to
+    use them; a different max_neighbors is allowed (the encoder works on sets). ValueError
+    naming the first other difference (check_layout's message)."""
+    trained, wanted = ckpt["layout"], layout(env_config.observation)
+    old, new = trained["token_fields"], wanted["token_fields"]
+    if new[:len(old)] != old:
+        raise ValueError(f"checkpoint was trained with token_fields={old!r}, the env has "
+                         f"{new!r} (only fields appended at the end can be added)")
+    check_layout({**trained, "token_fields": new, "max_neighbors": wanted["max_neighbors"]},
+                 env_config)
+    state = dict(ckpt["model"])
+    weight = state[WIDENED]
+    extra = token_dim(env_config.observation) - weight.shape[1]
+    state[WIDENED] = torch.cat([weight, weight.new_zeros(weight.shape[0], extra)], dim=1)
+    return state
 
 
 def load_policy(path: str | Path, env_config: EnvConfig | None = None,
