@@ -203,18 +203,23 @@ class PackedRoutes:
         self.entry_frame[worlds] = frames_from_axes(np.asarray(route.corridors[0].entry_normal,
                                                                dtype=float)[None])
         for k, c in enumerate(route.corridors):
-            torus = c.kind == TORUS
-            self.kind[worlds, k] = c.kind
-            self.anchor[worlds, k] = c.anchor
-            self.rotation[worlds, k] = c.rotation
-            self.radius[worlds, k] = c.radius
-            self.length[worlds, k] = 0.0 if torus else c.length
-            self.major[worlds, k] = c.major if torus else 0.0
-            self.mu[worlds, k] = c.mu if torus else 0.0
-            self.entry_center[worlds, k] = c.entry_center
-            self.entry_normal[worlds, k] = c.entry_normal
-            self.exit_center[worlds, k] = c.exit_center
-            self.exit_normal[worlds, k] = c.exit_normal
+            self.set_corridor(worlds, k, c)
+
+    def set_corridor(self, worlds: NDArray[np.int64], k: int, c: Corridor) -> None:
+        """Write corridor object `c` as corridor k of every world in `worlds` (the entry
+        frame is the caller's: it belongs to the route, not to one corridor)."""
+        torus = c.kind == TORUS
+        self.kind[worlds, k] = c.kind
+        self.anchor[worlds, k] = c.anchor
+        self.rotation[worlds, k] = c.rotation
+        self.radius[worlds, k] = c.radius
+        self.length[worlds, k] = 0.0 if torus else c.length
+        self.major[worlds, k] = c.major if torus else 0.0
+        self.mu[worlds, k] = c.mu if torus else 0.0
+        self.entry_center[worlds, k] = c.entry_center
+        self.entry_normal[worlds, k] = c.entry_normal
+        self.exit_center[worlds, k] = c.exit_center
+        self.exit_normal[worlds, k] = c.exit_normal
 
     def draw(self, worlds: NDArray[np.int64], spec: str | int, *, rng: np.random.Generator,
              difficulty: float, test: bool, sampling: CorridorSampling) -> None:
