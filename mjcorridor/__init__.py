@@ -23,6 +23,7 @@ from .config import (
 from .env import CorridorParallelEnv, parallel_env
 from .evaluate import EvalResult, evaluate
 from .geometry import Cylinder, PartialTorus
+from .networks import LAYOUTS, Network, PackedNetworks, assign_paths, make_network, network
 from .policies import Policy, ScriptedPolicy, load_policy
 from .routes import Route, make_route
 from .scenarios import SCENARIOS, Scenario, scenario
@@ -33,4 +34,5 @@ __all__ = [
     "EnvConfig", "EvalResult", "Limits", "ObservationConfig", "ObstacleConfig", "PartialTorus",
     "PhysicsConfig", "Policy", "Rewards", "Route", "Scenario", "ScriptedPolicy", "SpawnConfig",
     "evaluate", "load_policy", "make_route", "parallel_env", "scenario",
+    "LAYOUTS", "Network", "PackedNetworks", "assign_paths", "make_network", "network",
 ]
