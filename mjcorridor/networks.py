@@ -119,7 +119,9 @@ class Network:
                 raise ValueError(f"origin disc_{disc} has no path to a destination")
         for i, disc in enumerate(destinations):
             if all(p.destination != i for p in paths):
-                raise ValueError(f"destination disc_{disc} is unreachable from every origin")
+                raise ValueError(f"destination disc_{disc} is " + (
+                    "reached by none of the paths" if self.paths
+                    else "unreachable from every origin"))
         set_(self, "paths", paths)
 
     @classmethod
