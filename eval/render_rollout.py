@@ -4,16 +4,20 @@
     python eval/render_rollout.py --policy assets/policies/transrl-4.pt \\
         --route assets/scenes/cttc.xml --mode physics --camera tracking --size 1280x720
     python eval/render_rollout.py --scenario htransrl-l20 --uavs 9 --out l20.mp4
+    python eval/render_rollout.py --physics quadrotor --camera tracking --out quad.mp4
 
 The episode is simulated first and recorded (UAVs and obstacles), then rendered from the
 recording (mjcorridor.render), so the video shows exactly the simulated trajectories.
 Prints where the files are and each UAV's outcome. --scenario (instead of --route) takes
-the route, EnvConfig (obstacles included) and test mode of a named scenario.
+the route, EnvConfig (obstacles included) and test mode of a named scenario. --physics
+PRESET (physics mode) picks the PhysicsConfig; with ``quadrotor`` the UAVs are drawn as
+quadrotors (arms, rotor discs, red at the front) turned to their simulated attitudes.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +28,7 @@ from tqdm import tqdm
 
 import mjcorridor as mjc
 from mjcorridor import cli, names
-from mjcorridor.config import MODES
+from mjcorridor.config import MODES, PHYSICS_PRESETS
 from mjcorridor.policies import env_config_for
 from mjcorridor.render import (
     FrameRenderer,
@@ -95,7 +99,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                        help="a named scenario: its route, config (obstacles) and test mode")
     p.add_argument("--uavs", type=cli.positive_int, default=None,
                    help="number of UAVs (default 5, or the scenario's)")
-    p.add_argument("--mode", choices=MODES, default="kinematic")
+    p.add_argument("--mode", choices=MODES, default=None,
+                   help="simulator backend (default kinematic, or physics with --physics)")
+    p.add_argument("--physics", choices=PHYSICS_PRESETS, default=None,
+                   help="PhysicsConfig preset of physics mode (implies --mode physics): "
+                        "default (point bodies), ideal, realistic, or quadrotor (Crazyflie "
+                        "class quadrotors, drawn with arms and rotors at their attitude); "
+                        "default: the policy's own")
     p.add_argument("--camera", choices=names.CAMERAS, default=names.OVERVIEW_CAMERA)
     p.add_argument("--size", type=parse_size, default="640x480",
                    help="WIDTHxHEIGHT, even, at most 1280x720")
@@ -114,6 +124,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                    help="PNG of the middle frame (default: the MP4 path with .png)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     args = p.parse_args(argv)
+    if args.physics is not None and args.mode == "kinematic":
+        p.error(f"argument --physics: not allowed with --mode kinematic (--physics "
+                f"{args.physics} runs physics mode)")
+    args.mode = args.mode or ("physics" if args.physics is not None else "kinematic")
     if args.scenario is not None:
         if args.test is not None:
             p.error("argument --test/--no-test: not allowed with argument --scenario (it "
@@ -137,10 +151,18 @@ def make_policy(name: str, config: mjc.EnvConfig | None = None):
 
 def make_batch(args: argparse.Namespace, config: mjc.EnvConfig) -> mjc.CorridorBatch:
     """A one-world batch on the requested route or scene file with `config` (a scene with
-    obstacles sets config.obstacles), or on a scenario (its own config)."""
-    if args.scenario is not None:
+    obstacles sets config.obstacles), or on a scenario (its own config); --physics replaces
+    the config's PhysicsConfig."""
+    if args.scenario is not None and args.physics is None:
         return mjc.CorridorBatch(num_worlds=1, num_uavs=args.uavs, mode=args.mode,
                                  seed=args.seed, scenario=args.scenario)
+    if args.scenario is not None:    # the scenario's route, config and test mode, spelled out
+        preset = scenario(args.scenario)
+        config = dataclasses.replace(preset.config, physics=mjc.PhysicsConfig.preset(args.physics))
+        return mjc.CorridorBatch(num_worlds=1, num_uavs=args.uavs, route=preset.route,
+                                 mode=args.mode, seed=args.seed, test=preset.test, config=config)
+    if args.physics is not None:
+        config = dataclasses.replace(config, physics=mjc.PhysicsConfig.preset(args.physics))
     scene = args.route if args.route.endswith(".xml") else None
     route = int(args.route) if args.route.isdigit() else args.route
     return mjc.CorridorBatch(num_worlds=1, num_uavs=args.uavs, route=None if scene else route,
@@ -181,7 +203,8 @@ def main(argv: Sequence[str] | None = None) -> RenderedRollout:
     print(f"wrote {args.out} ({count} frames, {width}x{height}, {args.fps:g} fps, "
           f"{args.camera} camera) and {still_path} (step {still_index})")
     obstacles = batch.config.obstacles
-    print(f"route '{recording.route.spec}', {args.mode} mode, {recording.steps} steps"
+    body = f" ({batch.config.physics.body} bodies)" if args.mode == "physics" else ""
+    print(f"route '{recording.route.spec}', {args.mode} mode{body}, {recording.steps} steps"
           + (f", {obstacles.static} static + {obstacles.mobile} mobile obstacles"
              if obstacles.count else "")
           + (f" (scenario {args.scenario})" if args.scenario else ""))

@@ -151,6 +151,17 @@ class CorridorBatch:
         return _read_only(self._vel)
 
     @property
+    def attitudes(self) -> np.ndarray:
+        """(B, N, 4) orientations of the UAVs as unit quaternions (w, x, y, z), body to
+        world: a quadrotor's attitude in physics mode (level at spawn and once ended);
+        the identity for point bodies, which never turn, and in kinematic mode."""
+        if self.mode == "physics":
+            return _read_only(self._backend.quaternions)
+        level = np.zeros((self.num_worlds, self.num_uavs, 4))
+        level[..., 0] = 1.0
+        return _read_only(level)
+
+    @property
     def status(self) -> np.ndarray:
         """(B, N) int8: FLYING, ARRIVED, COLLIDED, BREACHED or TIMEOUT."""
         return _read_only(self._status)

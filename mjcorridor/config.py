@@ -218,6 +218,19 @@ class PhysicsConfig:
         """Crazyflie 2 class quadrotors (QUADROTOR_DEFAULTS) in still air without drag."""
         return cls(body="quadrotor")
 
+    @classmethod
+    def preset(cls, name: str) -> PhysicsConfig:
+        """The PhysicsConfig of a PHYSICS_PRESETS name: "default" (PhysicsConfig()),
+        "ideal", "realistic" or "quadrotor" (the classmethods of those names)."""
+        if name not in PHYSICS_PRESETS:
+            raise ValueError(f"physics preset must be one of {', '.join(PHYSICS_PRESETS)}, "
+                             f"got {name!r}")
+        return cls() if name == "default" else getattr(cls, name)()
+
+
+PHYSICS_PRESETS = ("default", "ideal", "realistic", "quadrotor")
+"""Names of ``PhysicsConfig.preset`` (the command-line tools' ``--physics``)."""
+
 
 @dataclass(frozen=True)
 class ObstacleConfig:

@@ -159,7 +159,7 @@ class CorridorParallelEnv(ParallelEnv):
         trail = np.stack([p for p, _ in past]) if past else None
         obstacles = self.batch.obstacle_positions[0]
         return dict(positions=self.batch.positions[0], status=self.batch.status[0],
-                    trail=trail, route=self.batch.routes[0],
+                    attitudes=self.batch.attitudes[0], trail=trail, route=self.batch.routes[0],
                     obstacles=obstacles if obstacles.shape[0] else None,
                     obstacle_trail=(np.stack([o for _, o in past])
                                     if past and obstacles.shape[0] else None))

@@ -168,8 +168,8 @@ QUADROTOR_PARTS = {"core": (0.016, 0.016, 0.006), "arm": 0.0035, "rotor": 0.002,
 """Drawn shape of a quadrotor (m): core box half-sizes, arm half-width and half-height,
 rotor disc half-thickness and its height above the arms; the arms reach the rotor axes
 (``control.CF2_ARM``) and the discs have the propeller radius (``CF2_PROP_RADIUS``)."""
-ROTOR_RGBA = ((0.85, 0.15, 0.15, 1.0), (0.3, 0.3, 0.32, 1.0))
-"""Front rotors red, back rotors dark: the heading reads in a picture."""
+ROTOR_RGBA = ((0.85, 0.15, 0.15, 1.0), (0.85, 0.85, 0.88, 1.0))
+"""Front rotors red, back rotors light grey: heading and tilt read in a picture."""
 ARM_RGBA = (0.15, 0.15, 0.15, 1.0)
 FRAME_MESH = "quadrotor"
 """Mesh asset of the airframe in the physics model (one visual geom ``uav_i_frame`` per UAV)."""

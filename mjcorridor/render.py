@@ -1,10 +1,13 @@
 """Rendering corridor rollouts: headless frames with ``mujoco.Renderer`` and a live window
 with MuJoCo's viewer (mujoco imported lazily).
 
-Rollouts are recorded first (``rollout`` / ``Recorder``: UAV positions and status, and the
-obstacle positions, per step) and rendered afterwards (``replay``) by writing the UAV
-positions into the qpos of the visual scene of ``mjcorridor.scene`` (the obstacles into
-its mocap bodies) and calling ``mj_forward``, so rendering never touches the simulation.
+Rollouts are recorded first (``rollout`` / ``Recorder``: UAV positions, attitudes and
+status, and the obstacle positions, per step) and rendered afterwards (``replay``) by
+writing the UAV positions and attitude quaternions into the qpos of the visual scene of
+``mjcorridor.scene`` (the obstacles into its mocap bodies) and calling ``mj_forward``, so
+rendering never touches the simulation. With ``PhysicsConfig(body="quadrotor")`` in the
+config the scene draws each UAV as a quadrotor (core, arms, rotor discs, red at the front)
+turned to its attitude; spheres otherwise.
 ``FrameRenderer`` draws one frame from positions and statuses; the env's
 ``render_mode="rgb_array"`` uses it directly. Obstacles are drawn static grey and mobile
 red, with a trail like the UAVs' in a replay. ``LiveViewer`` shows the same scene (colours,
@@ -53,6 +56,9 @@ timeout grey, hit an obstacle magenta. Obstacles: scene.obstacles.OBSTACLE_RGBA 
 grey, mobile red)."""
 TRAIL_STEPS = 15
 TRAIL_WIDTH = 0.06
+QUADROTOR_TRAIL_WIDTH = 0.012
+"""Trail width behind quadrotors: about an arm's width, so that a trail ending at a
+quadrotor does not hide its arms and rotors."""
 HALO_SCALE, HALO_ALPHA = 4.0, 0.3
 """In the overview, each UAV also gets a translucent halo HALO_SCALE times its radius, so
 that UAVs a few pixels wide stay visible."""
@@ -114,6 +120,28 @@ def gl_backend() -> str:
     return chosen
 
 
+def level_attitudes(num_uavs: int) -> np.ndarray:
+    """(N, 4) identity quaternions: UAVs level, heading along world x."""
+    quats = np.zeros((num_uavs, 4))
+    quats[:, 0] = 1.0
+    return quats
+
+
+def unit_quaternions(attitudes: np.ndarray, num_uavs: int) -> np.ndarray:
+    """(N, 4) attitudes (w, x, y, z) as unit quaternions; ValueError on a wrong shape, a
+    non-finite or a zero quaternion."""
+    quats = np.asarray(attitudes, dtype=np.float64)
+    if quats.shape != (num_uavs, 4):
+        raise ValueError(f"attitudes must be ({num_uavs}, 4) quaternions (w, x, y, z), got "
+                         f"{quats.shape}")
+    norms = np.linalg.norm(quats, axis=1)
+    if not (np.isfinite(norms).all() and (norms > 1e-9).all()):
+        bad = int(np.flatnonzero(~(np.isfinite(norms) & (norms > 1e-9)))[0])
+        raise ValueError(f"attitudes: the quaternion of {names.uav(bad)} is zero or not "
+                         f"finite ({quats[bad].tolist()})")
+    return quats / norms[:, None]
+
+
 class _UAVScene:
     """The visual scene of N UAVs on a route (model and data of ``scene.build`` plus the
     obstacle bodies) and how a state is drawn in it: positions and status colours written
@@ -152,16 +180,20 @@ class _UAVScene:
     def num_obstacles(self) -> int:
         return len(self.obstacle_kinds)
 
-    def _pose(self, positions: np.ndarray, status: np.ndarray,
-              obstacles: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    def _pose(self, positions: np.ndarray, status: np.ndarray, obstacles: np.ndarray | None,
+              attitudes: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Write a state into model and data (validated) and run mj_forward; returns the
-        positions, the UAV colours (N, 4) and the obstacle positions as float arrays."""
+        positions, the UAV colours (N, 4) and the obstacle positions as float arrays.
+        attitudes: (N, 4) quaternions (w, x, y, z), normalised here; None: level."""
         import mujoco
         positions = np.asarray(positions, dtype=np.float64)
         status = np.asarray(status)
         if positions.shape != (self.num_uavs, 3) or status.shape != (self.num_uavs,):
             raise ValueError(f"positions must be ({self.num_uavs}, 3) and status "
                              f"({self.num_uavs},), got {positions.shape} and {status.shape}")
+        quats = level_attitudes(self.num_uavs) if attitudes is None else unit_quaternions(
+            attitudes, self.num_uavs)
         m = self.num_obstacles
         if obstacles is not None:
             obstacles = np.asarray(obstacles, dtype=np.float64)
@@ -169,7 +201,7 @@ class _UAVScene:
                 raise ValueError(f"obstacles must be ({m}, 3) (config.obstacles.count), got "
                                  f"{obstacles.shape}")
         self.data.qpos[self._qpos[:, None] + np.arange(3)] = positions
-        self.data.qpos[self._qpos[:, None] + np.arange(3, 7)] = (1.0, 0.0, 0.0, 0.0)
+        self.data.qpos[self._qpos[:, None] + np.arange(3, 7)] = quats
         rgba = np.array([STATUS_RGBA[int(s)] for s in status])
         self.model.geom_rgba[self._geoms] = rgba
         if m:
@@ -196,11 +228,14 @@ class _UAVScene:
                 size = max(self.model.geom_size[self._obstacle_geoms[0], 0], radius)
                 _add_halos(scene, obstacles, self._obstacle_rgba, size)
         if trail is not None and len(trail):
+            width = (QUADROTOR_TRAIL_WIDTH if self.config.physics.body == "quadrotor"
+                     else TRAIL_WIDTH)
             _add_trail(scene, np.concatenate([np.asarray(trail, dtype=np.float64),
-                                              positions[None]]), rgba)
+                                              positions[None]]), rgba, width)
         if obstacles is not None and obstacle_trail is not None and len(obstacle_trail):
             _add_trail(scene, np.concatenate([np.asarray(obstacle_trail, dtype=np.float64),
-                                              obstacles[None]]), self._obstacle_rgba)
+                                              obstacles[None]]), self._obstacle_rgba,
+                       TRAIL_WIDTH)
 
 
 def _add_halos(scene, positions: np.ndarray, rgba: np.ndarray, radius: float) -> None:
@@ -213,9 +248,9 @@ def _add_halos(scene, positions: np.ndarray, rgba: np.ndarray, radius: float) ->
         scene.ngeom += 1
 
 
-def _add_trail(scene, path: np.ndarray, rgba: np.ndarray) -> None:
-    """Capsules between consecutive points of path (L+1, P, 3), fading towards the past;
-    rgba (P, 4)."""
+def _add_trail(scene, path: np.ndarray, rgba: np.ndarray, width: float) -> None:
+    """Capsules of radius `width` between consecutive points of path (L+1, P, 3), fading
+    towards the past; rgba (P, 4)."""
     import mujoco
     steps = len(path) - 1
     for t in range(steps):
@@ -228,7 +263,7 @@ def _add_trail(scene, path: np.ndarray, rgba: np.ndarray) -> None:
             geom = scene.geoms[scene.ngeom]
             mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3),
                                 np.zeros(3), np.eye(3).ravel(), color.astype(np.float32))
-            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, TRAIL_WIDTH, a, b)
+            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, width, a, b)
             scene.ngeom += 1
 
 
@@ -266,7 +301,8 @@ class FrameRenderer(_UAVScene):
 
     def frame(self, positions: np.ndarray, status: np.ndarray, trail: np.ndarray | None = None,
               route: Route | None = None, obstacles: np.ndarray | None = None,
-              obstacle_trail: np.ndarray | None = None) -> np.ndarray:
+              obstacle_trail: np.ndarray | None = None,
+              attitudes: np.ndarray | None = None) -> np.ndarray:
         """An RGB image (height, width, 3) uint8.
 
         positions: (N, 3) world positions; status: (N,) codes of STATUS_NAMES (colours);
@@ -275,13 +311,15 @@ class FrameRenderer(_UAVScene):
         episode); the scene is rebuilt only if it is a different Route object.
         obstacles: (M, 3) obstacle positions (M = config.obstacles.count); None hides them.
         obstacle_trail: optional (L, M, 3) earlier obstacle positions, as trail.
+        attitudes: optional (N, 4) quaternions (w, x, y, z), body to world, as
+        ``CorridorBatch.attitudes`` (a quadrotor's tilt and heading); None: level.
         """
         if self._renderer is None:
             raise RuntimeError("FrameRenderer is closed")
         if route is not None and route is not self.route:
             self.close()
             self._load(route)
-        positions, rgba, obstacles = self._pose(positions, status, obstacles)
+        positions, rgba, obstacles = self._pose(positions, status, obstacles, attitudes)
         self._renderer.update_scene(self.data, self.camera)
         self._decorate(self._renderer.scene, positions, rgba, trail, obstacles, obstacle_trail)
         return self._renderer.render()
@@ -477,7 +515,8 @@ class LiveViewer(_UAVScene):
 
     def show(self, positions: np.ndarray, status: np.ndarray, trail: np.ndarray | None = None,
              route: Route | None = None, obstacles: np.ndarray | None = None,
-             obstacle_trail: np.ndarray | None = None) -> bool:
+             obstacle_trail: np.ndarray | None = None,
+             attitudes: np.ndarray | None = None) -> bool:
         """Draw a state in the window (arguments as FrameRenderer.frame); False if closed."""
         if not self.window.is_running():
             return False
@@ -485,7 +524,7 @@ class LiveViewer(_UAVScene):
             self._build(route)
             self.window.load(self.model, self.data)
         with self.window.lock():
-            positions, rgba, obstacles = self._pose(positions, status, obstacles)
+            positions, rgba, obstacles = self._pose(positions, status, obstacles, attitudes)
             scene = self.window.user_scn
             scene.ngeom = 0
             self._decorate(scene, positions, rgba, trail, obstacles, obstacle_trail)
@@ -531,6 +570,8 @@ class Recording:
     positions: (T+1, N, 3) world positions; status: (T+1, N) int8; flight_steps: (N,)
     steps each UAV flew (its travel time in steps once it arrived). obstacle_positions:
     (T+1, M, 3) (None: no obstacles, M = 0); obstacle_kinds: (M,) STATIC or MOBILE.
+    attitudes: (T+1, N, 4) UAV quaternions (w, x, y, z) of ``CorridorBatch.attitudes``
+    (None: level throughout).
     """
 
     route: Route
@@ -539,6 +580,7 @@ class Recording:
     flight_steps: np.ndarray
     obstacle_positions: np.ndarray | None = None
     obstacle_kinds: np.ndarray | None = None
+    attitudes: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -553,9 +595,11 @@ class Recorder:
         self._positions: list[np.ndarray] = []
         self._status: list[np.ndarray] = []
         self._obstacles: list[np.ndarray] = []
+        self._attitudes: list[np.ndarray] = []
 
     def record(self) -> None:
         self._positions.append(self.batch.positions[self.world].copy())
+        self._attitudes.append(self.batch.attitudes[self.world].copy())
         self._status.append(self.batch.status[self.world].copy())
         self._obstacles.append(self.batch.obstacle_positions[self.world].copy())
 
@@ -564,7 +608,7 @@ class Recorder:
         return Recording(self.batch.routes[self.world], np.stack(self._positions),
                          np.stack(self._status), self.batch.flight_steps[self.world].copy(),
                          np.stack(self._obstacles) if len(kinds) else None,
-                         np.array(kinds) if len(kinds) else None)
+                         np.array(kinds) if len(kinds) else None, np.stack(self._attitudes))
 
 
 def rollout(batch: CorridorBatch, policy: Policy, seed: int | None = None,
@@ -594,8 +638,8 @@ def rollout(batch: CorridorBatch, policy: Policy, seed: int | None = None,
 
 def recorded_frame(recording: Recording, renderer: FrameRenderer, t: int,
                    trail: int = TRAIL_STEPS) -> np.ndarray:
-    """The frame (H, W, 3) uint8 of recorded state t, with the last `trail` steps as trails
-    (obstacles' too)."""
+    """The frame (H, W, 3) uint8 of recorded state t (UAVs turned to their recorded
+    attitudes), with the last `trail` steps as trails (obstacles' too)."""
     past = slice(max(0, t - trail), t)
     obstacles = recording.obstacle_positions
     if obstacles is not None and renderer.num_obstacles != obstacles.shape[1]:
@@ -607,7 +651,8 @@ def recorded_frame(recording: Recording, renderer: FrameRenderer, t: int,
     return renderer.frame(recording.positions[t], recording.status[t],
                           recording.positions[past], recording.route,
                           None if obstacles is None else obstacles[t],
-                          None if obstacles is None else obstacles[past])
+                          None if obstacles is None else obstacles[past],
+                          None if recording.attitudes is None else recording.attitudes[t])
 
 
 def replay(recording: Recording, renderer: FrameRenderer,

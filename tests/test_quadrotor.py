@@ -386,6 +386,49 @@ def test_long_random_episodes_stay_finite_and_within_limits():
     assert np.isfinite(batch.positions).all() and np.isfinite(batch.velocities).all()
 
 
+# ------------------------------------------------------------------ attitudes
+
+
+def test_batch_attitudes_are_the_quadrotors_tilted_towards_their_acceleration():
+    """CorridorBatch.attitudes: read-only (B, N, 4) unit quaternions, the MuJoCo state's;
+    accelerating along the first lane (world x) tilts body z towards +x by
+    atan(a / g) (level again once a UAV has ended); point bodies and kinematic mode: level."""
+    level = np.tile([1.0, 0.0, 0.0, 0.0], (2, 3, 1))
+    for mode, config in (("kinematic", CONFIG), ("physics", EnvConfig())):
+        batch = mjc.CorridorBatch(2, 3, "cttc", mode=mode, seed=0, test=True, config=config)
+        batch.reset(seed=0)
+        batch.step(np.tile([1.0, 0.0, 0.5], (2, 3, 1)))
+        np.testing.assert_allclose(batch.attitudes, level, atol=1e-12)
+    batch = mjc.CorridorBatch(2, 3, "cttc", mode="physics", seed=0, test=True, config=CONFIG)
+    batch.reset(seed=0)
+    np.testing.assert_array_equal(batch.attitudes, level)
+    for _ in range(2):
+        batch.step(np.tile([1.0, 0.0, 0.5], (2, 3, 1)))      # full thrust along the lane
+    q = batch.attitudes
+    assert q.shape == (2, 3, 4) and not q.flags.writeable
+    np.testing.assert_array_equal(q, batch._backend.quaternions)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-12)
+    body_z = quat_to_matrix(q)[..., 2]
+    assert (batch.status == FLYING).all()
+    np.testing.assert_allclose(np.arctan2(body_z[..., 0], body_z[..., 2]),
+                               math.atan2(LIMITS.a_max, GRAVITY), rtol=0.02)
+    np.testing.assert_allclose(body_z[..., 1], 0.0, atol=1e-6)
+
+
+def test_recording_holds_the_attitudes_of_every_step():
+    from mjcorridor.render import rollout
+
+    batch = mjc.CorridorBatch(1, 3, "cttc", mode="physics", seed=2, test=True, config=CONFIG)
+    recording = rollout(batch, ScriptedPolicy(CONFIG), seed=2, max_steps=12)
+    assert recording.attitudes.shape == (13, 3, 4)
+    np.testing.assert_array_equal(recording.attitudes[0], np.tile([1.0, 0, 0, 0], (3, 1)))
+    np.testing.assert_array_equal(recording.attitudes[-1], batch.attitudes[0])
+    assert np.degrees(tilt(recording.attitudes[1:])).max() > 0.5      # they tilt to fly
+    kinematic = rollout(mjc.CorridorBatch(1, 3, "cttc", seed=2, test=True),
+                        ScriptedPolicy(), seed=2, max_steps=3)
+    np.testing.assert_array_equal(kinematic.attitudes, np.tile([1.0, 0, 0, 0], (4, 3, 1)))
+
+
 # ------------------------------------------------------------------ scenes
 
 
@@ -413,3 +456,42 @@ def test_scene_draws_quadrotors_with_arms_and_rotors():
     assert np.ptp(heights) > 0.1 * LIMITS.d_safe
     plain = build(route, 3).compile()
     assert plain.geom(names.uav(0)).type == mujoco.mjtGeom.mjGEOM_SPHERE
+
+
+# ------------------------------------------------------------------ training
+
+
+def test_tiny_quadrotor_training_run_from_the_shipped_policy_writes_a_checkpoint(tmp_path):
+    """train.transrl --mode physics --physics quadrotor --init-policy transrl-4.pt: the run
+    flies quadrotors from the shipped weights (a learning rate of 1e-9 leaves them as they
+    were) and its checkpoint says so."""
+    from pathlib import Path
+
+    import torch
+
+    from mjcorridor.transrl import load_checkpoint, load_policy
+    from train.options import Args
+    from train.transrl import main
+
+    shipped = Path(__file__).resolve().parents[1] / "assets" / "policies" / "transrl-4.pt"
+    args = Args(corridors=1, mode="physics", physics="quadrotor", init_policy=str(shipped),
+                num_worlds=2, num_uavs=2, rollout_steps=8, epochs=1, minibatch_size=64,
+                total_steps=2 * 8, lr=1e-9, d_model=16, heads=1, out=str(tmp_path / "run"),
+                checkpoint_every=0, validate_every=0, progress=False, tensorboard=False)
+    result = main(args)
+    ckpt = load_checkpoint(result["checkpoint"])
+    assert ckpt["kind"] == "training" and ckpt["counters"]["global_step"] == 16
+    assert ckpt["args"]["physics"] == "quadrotor" and ckpt["args"]["mode"] == "physics"
+    assert ckpt["env_config"]["physics"]["body"] == "quadrotor"
+    start = load_checkpoint(shipped)
+    assert ckpt["model_config"] == start["model_config"]      # its shape, not --d-model 16
+    for name, tensor in start["model"].items():
+        assert torch.allclose(ckpt["model"][name], tensor, atol=1e-6), name
+    policy = load_policy(result["checkpoint"])
+    assert policy.env_config.physics == PhysicsConfig.quadrotor()
+    for bad, message in ((dict(mode="kinematic"), "--physics quadrotor needs --mode physics"),
+                         (dict(physics="hexa"), "--physics must be one of"),
+                         (dict(resume=result["checkpoint"]), "exclude each other")):
+        with pytest.raises(ValueError, match=message) as err:
+            main(dataclasses.replace(args, **bad))
+        assert "\n" not in str(err.value)

@@ -246,3 +246,114 @@ def test_env_render_works_with_obstacles():
     env.step({a: np.full(3, 0.5) for a in env.agents})
     assert frame.shape == (120, 160, 3) and env.render().shape == (120, 160, 3)
     env.close()
+
+
+# ------------------------------------------------------------------ quadrotors
+
+QUAD = mjc.EnvConfig(physics=mjc.PhysicsConfig.quadrotor())
+
+
+def _turn(axis, degrees) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of a turn by `degrees` about `axis`."""
+    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    half = np.radians(degrees) / 2
+    return np.r_[np.cos(half), np.sin(half) * axis]
+
+
+def _pixel(renderer, point) -> np.ndarray:
+    """(column, row) where the renderer's camera sees a world point (pinhole projection)."""
+    m, d = renderer.model, renderer.data
+    cam = m.camera(renderer.camera).id
+    local = d.cam_xmat[cam].reshape(3, 3).T @ (np.asarray(point) - d.cam_xpos[cam])
+    focal = 0.5 * renderer.height / np.tan(np.radians(m.cam_fovy[cam]) / 2)
+    return np.array([0.5 * renderer.width + focal * local[0] / -local[2],
+                     0.5 * renderer.height - focal * local[1] / -local[2]])
+
+
+def test_quadrotor_parts_are_drawn_turned_to_the_attitude():
+    """Every part's world pose is the body's: position p + R(q) r, orientation R(q) R_part;
+    in the image the red front rotors sit where the camera projects them, so a turned
+    quadrotor shows its turn (yaw 180 puts them behind, nose up lifts them)."""
+    from mjcorridor.control import quat_to_matrix
+    from mjcorridor.physics import airframe, quadrotor_parts
+    from mjcorridor.scene.mjcf import quadrotor_scale
+
+    batch = CorridorBatch(num_worlds=1, num_uavs=1, route="cttc", seed=3, test=True,
+                          config=QUAD)
+    batch.reset(seed=0)
+    route = batch.routes[0]
+    above = route.corridors[0].centerline(np.array([0.5]))[0] + [0.0, 0.0, 5.0]
+    parts = quadrotor_parts(airframe(QUAD.physics), quadrotor_scale(QUAD))
+    front = [p for p in parts if p.name.startswith("rotor") and p.pos[0] > 0]
+    assert len(front) == 2
+    seen = {}
+    with FrameRenderer(route, 1, QUAD, 1280, 720, "tracking") as renderer:
+        m, d = renderer.model, renderer.data
+        for name, quat in {"level": _turn([0, 0, 1], 0), "yaw 180": _turn([0, 0, 1], 180),
+                           "nose up 60": _turn([0, 1, 0], -60),
+                           "rolled 45": _turn([1, 1, 0], 45)}.items():
+            image = renderer.frame(above[None], np.array([FLYING]), attitudes=quat[None] * 3.0)
+            turn = quat_to_matrix(quat)
+            for part in parts:
+                geom = m.geom(names.uav(0) if part.name == "core"
+                              else f"{names.uav(0)}_{part.name}").id
+                np.testing.assert_allclose(d.geom_xpos[geom], above + turn @ part.pos,
+                                           atol=1e-9)
+                np.testing.assert_allclose(d.geom_xmat[geom].reshape(3, 3),
+                                           turn @ quat_to_matrix(np.asarray(part.quat)),
+                                           atol=1e-9)
+            expected = np.mean([_pixel(renderer, above + turn @ p.pos) for p in front], axis=0)
+            red = (image[..., 0] > 140) & (image[..., 1] < 90) & (image[..., 2] < 90)
+            rows, cols = np.nonzero(red)
+            assert red.sum() > 30, name
+            seen[name] = np.array([cols.mean(), rows.mean()])
+            assert np.linalg.norm(seen[name] - expected) < 1.5, (name, seen[name], expected)
+    for name in ("yaw 180", "nose up 60"):
+        assert np.linalg.norm(seen[name] - seen["level"]) > 2.0, name
+
+
+def test_bad_attitudes_are_refused():
+    batch = _batch(uavs=2)
+    batch.reset(seed=0)
+    with FrameRenderer(batch.routes[0], 2, QUAD, 64, 48) as renderer:
+        for bad, named in ((np.ones((2, 3)), "(2, 4)"), (np.zeros((2, 4)), "uav_0"),
+                           (np.array([[1.0, 0, 0, 0], [np.nan, 0, 0, 0]]), "uav_1")):
+            with pytest.raises(ValueError) as err:
+                renderer.frame(batch.positions[0], batch.status[0], attitudes=bad)
+            assert named in str(err.value) and "\n" not in str(err.value)
+
+
+def test_render_rollout_draws_quadrotors_at_their_simulated_attitudes(tmp_path, capsys):
+    out = tmp_path / "quad.mp4"
+    result = render_rollout(["--physics", "quadrotor", "--uavs", "2", "--size", "160x120",
+                             "--max-steps", "6", "--camera", "tracking", "--out", str(out),
+                             "--quiet"])
+    recording = result.recording
+    assert result.frames == 7 and recording.attitudes.shape == (7, 2, 4)
+    np.testing.assert_allclose(np.linalg.norm(recording.attitudes, axis=-1), 1.0, atol=1e-9)
+    np.testing.assert_array_equal(recording.attitudes[0], np.tile([1.0, 0, 0, 0], (2, 1)))
+    assert np.abs(recording.attitudes[1:, :, 1:]).max() > 1e-4      # they tilt to accelerate
+    assert "physics mode (quadrotor bodies)" in capsys.readouterr().out
+    with FrameRenderer(recording.route, 2, QUAD, 160, 120, "tracking") as renderer:
+        frame = renderer.frame(recording.positions[-1], recording.status[-1],
+                               attitudes=recording.attitudes[-1])
+        assert renderer.model.geom(f"{names.uav(0)}_rotor_0") is not None
+    assert frame.shape == (120, 160, 3)
+    with pytest.raises(SystemExit) as err:
+        render_rollout(["--physics", "quadrotor", "--mode", "kinematic", "--out", str(out)])
+    assert err.value.code == 2
+    assert "--physics" in capsys.readouterr().err
+
+
+def test_env_render_draws_the_quadrotor_attitudes():
+    env = mjc.parallel_env(route="cttc", num_uavs=2, mode="physics", render_mode="rgb_array",
+                           render_size=(160, 120), config=QUAD, seed=0)
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step({a: np.array([1.0, 0.0, 0.5]) for a in env.agents})   # along the lane
+    env.render()
+    m, d = env._renderer.model, env._renderer.data
+    adr = m.joint(names.uav(0)).qposadr[0]
+    np.testing.assert_allclose(d.qpos[adr + 3:adr + 7], env.batch.attitudes[0, 0], atol=1e-12)
+    assert abs(d.qpos[adr + 4:adr + 7]).max() > 1e-4
+    env.close()

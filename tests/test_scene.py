@@ -370,3 +370,77 @@ def test_cli_build_refuses_a_scenario_with_a_route_or_test(tmp_path, capsys):
 def test_committed_scenario_scene_loads():
     route, obstacles = scene.load_scene(ASSETS / "htransrl-l20.xml")
     assert route.spec == "cttcttc" and obstacles.config == scenario("htransrl-l20").config.obstacles
+
+
+# ------------------------------------------------------------------ quadrotor scenes
+
+
+def _is_quadrotor_scene(path: Path) -> bool:
+    """The compiled file draws UAV 0 as a quadrotor: a box core on its free body with four
+    arms and four rotor discs that collide with nothing."""
+    m = mujoco.MjModel.from_xml_path(str(path))
+    core = m.geom(names.uav(0))
+    if core.type[0] != mujoco.mjtGeom.mjGEOM_BOX:
+        assert core.type[0] == mujoco.mjtGeom.mjGEOM_SPHERE
+        return False
+    parts = [m.geom(f"{names.uav(0)}_{p}_{k}") for p in ("arm", "rotor") for k in range(4)]
+    assert all(p.bodyid == core.bodyid and p.contype == p.conaffinity == 0 for p in parts)
+    assert all(p.type[0] == mujoco.mjtGeom.mjGEOM_CYLINDER for p in parts[4:])
+    return True
+
+
+def test_cli_build_body_quadrotor_writes_quadrotors_that_regen_keeps(tmp_path, capsys):
+    out = tmp_path / "quad.xml"
+    assert scene_cli(["build", "--route", "c", "--test", "--uavs", "3", "--body", "quadrotor",
+                      "--out", str(out)]) == 0
+    assert "3 quadrotor UAVs" in capsys.readouterr().out
+    assert scene.read_body(out) == "quadrotor" and _is_quadrotor_scene(out)
+    assert scene_cli(["check", str(out)]) == 0
+    assert "3 quadrotor UAVs, meshes up to date" in capsys.readouterr().out
+    _set_field(out, 0, "length", "26.0")        # an edit, then regen: still quadrotors
+    assert scene_cli(["regen", str(out)]) == 0
+    assert "quadrotor UAVs" in capsys.readouterr().out
+    assert scene.read_body(out) == "quadrotor" and _is_quadrotor_scene(out)
+    assert scene.load_route(out).corridors[0].length == 26.0
+    scene.regen(out, mjc.EnvConfig())            # the file's body wins over the config's
+    assert _is_quadrotor_scene(out)
+    plain = tmp_path / "plain.xml"
+    assert scene_cli(["build", "--route", "ct", "--out", str(plain)]) == 0
+    assert scene.read_body(plain) == "point" and not _is_quadrotor_scene(plain)
+
+
+def test_editing_the_body_and_regen_switches_it(cttc_file):
+    assert scene.read_body(cttc_file) == "point"
+    text = cttc_file.read_text()
+    cttc_file.write_text(text.replace('name="uavs_body" data="point"',
+                                      'name="uavs_body" data="quadrotor"'))
+    scene.regen(cttc_file)
+    assert _is_quadrotor_scene(cttc_file) and scene.scene_uavs(cttc_file) == 3
+    assert scene.load_route(cttc_file).spec == "cttc"
+
+
+def test_scene_without_a_body_element_draws_points(cttc_file):
+    cttc_file.write_text(re.sub(r'\s*<text name="uavs_body" data="point" />', "",
+                                cttc_file.read_text()))
+    assert 'name="uavs_body"' not in cttc_file.read_text()
+    assert scene.read_body(cttc_file) == "point"
+    scene.regen(cttc_file)
+    assert scene.read_body(cttc_file) == "point" and not _is_quadrotor_scene(cttc_file)
+
+
+def test_unknown_body_is_one_line_error(tmp_path, cttc_file, capsys):
+    with pytest.raises(SystemExit) as err:
+        scene_cli(["build", "--body", "hexacopter", "--out", str(tmp_path / "x.xml")])
+    assert err.value.code == 2
+    message = capsys.readouterr().err.strip()
+    assert "\n" not in message and "--body" in message and "'hexacopter'" in message
+    assert not (tmp_path / "x.xml").exists()
+    cttc_file.write_text(cttc_file.read_text().replace('data="point"', 'data="hexacopter"'))
+    before = cttc_file.read_text()
+    for call in (scene.read_body, scene.regen):
+        with pytest.raises(ValueError) as err:
+            call(cttc_file)
+        message = str(err.value)
+        assert "\n" not in message and "uavs_body" in message and "'hexacopter'" in message
+        assert str(cttc_file) in message
+    assert cttc_file.read_text() == before           # nothing written

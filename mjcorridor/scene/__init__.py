@@ -3,7 +3,8 @@
 ``build`` makes the scene of a route as an ``mujoco.MjSpec`` (meshes in memory);
 ``save`` writes it as XML plus mesh files; ``load_route`` reads an (edited) file back into
 a ``Route``, refusing bad parameters and stale meshes with a one-line ``ValueError``;
-``load_scene`` also returns its obstacles (``scene.obstacles``: fixed static obstacles and
+``read_body`` says whether it draws its UAVs as spheres or quadrotors; ``load_scene`` also
+returns its obstacles (``scene.obstacles``: fixed static obstacles and
 the settings of the mobile ones, or None). The corridor and obstacle parameters in the
 XML's ``<custom>`` section are the source of truth.
 
@@ -13,6 +14,7 @@ Command line: ``python -m mjcorridor.scene {build,check,regen} ...`` (see ``--he
 from .files import (
     load_route,
     load_scene,
+    read_body,
     read_obstacles,
     read_route,
     regen,
@@ -24,5 +26,5 @@ from .mjcf import add_obstacle_bodies, build, corridor_fields, params_hash, rout
 from .obstacles import SceneObstacles
 
 __all__ = ["SceneObstacles", "add_obstacle_bodies", "build", "corridor_fields", "load_route",
-           "load_scene", "params_hash", "read_obstacles", "read_route", "regen", "route_bounds",
-           "save", "scene_uavs", "stale_meshes", "tube_mesh"]
+           "load_scene", "params_hash", "read_body", "read_obstacles", "read_route", "regen",
+           "route_bounds", "save", "scene_uavs", "stale_meshes", "tube_mesh"]

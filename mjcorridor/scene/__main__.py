@@ -3,22 +3,33 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections.abc import Sequence
 
 import numpy as np
 
 from .. import cli, names
+from ..config import BODIES, EnvConfig, PhysicsConfig
 from ..obstacles import ObstacleState, draw
 from ..routes import PackedRoutes, Route, make_route, parse_spec
 from ..scenarios import SCENARIOS, scenario
-from .files import read_obstacles, read_route, regen, save, stale_meshes
+from .files import (
+    read_body,
+    read_obstacles,
+    read_route,
+    regen,
+    save,
+    scene_uavs,
+    stale_meshes,
+)
 from .mjcf import corridor_fields
 from .obstacles import SceneObstacles, from_state
 from .obstacles import describe as describe_obstacles
 
 EPILOG = """examples:
   python -m mjcorridor.scene build --route cttc --seed 0 --test --out assets/scenes/cttc.xml
+  python -m mjcorridor.scene build --route cttc --test --body quadrotor --out cttc-quad.xml
   python -m mjcorridor.scene build --scenario htransrl-l20 --seed 0 \
       --out assets/scenes/htransrl-l20.xml
   python -m mjcorridor.scene check assets/scenes/cttc.xml
@@ -38,6 +49,11 @@ def describe(route: Route) -> list[str]:
                  if kind == names.TORUS_TYPE else "")
         lines.append(f"{names.corridor(k):<12} {kind:<8} {params}{extra}")
     return lines
+
+
+def _uavs(count: int, body: str) -> str:
+    """'5 UAVs' (spheres) or '5 quadrotor UAVs'."""
+    return f"{count} {'quadrotor ' if body == 'quadrotor' else ''}UAVs"
 
 
 def _count(obstacles: SceneObstacles) -> str:
@@ -89,6 +105,10 @@ def parser() -> argparse.ArgumentParser:
                    help="seed of the route draw (and of the scenario's static obstacles)")
     b.add_argument("--uavs", type=cli.positive_int, default=None,
                    help="number of UAV bodies in the scene (default 5, or the scenario's)")
+    b.add_argument("--body", choices=BODIES, default="point",
+                   help="how the UAVs are drawn: point (spheres of radius d_safe/2) or "
+                        "quadrotor (core, four arms and rotor discs, red at the front, "
+                        "spanning d_safe); kept by regen")
     b.add_argument("--test", action="store_true",
                    help="test-mode route: quarter tori and the longest cylinders "
                         "(a scenario sets its own)")
@@ -113,17 +133,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = parser()
     args = p.parse_args(argv)
     if args.command == "build":
-        obstacles, uavs = None, 5
+        obstacles, uavs, config = None, 5, EnvConfig()
         if args.scenario is not None:
             if args.test:
                 p.error("--test: a scenario sets its own test mode")
             route, obstacles, uavs = scenario_scene(args.scenario, args.seed)
+            config = scenario(args.scenario).config
         else:
             route = make_route(args.route or "cttc", rng=np.random.default_rng(args.seed),
                                test=args.test)
         uavs = args.uavs or uavs
-        path = save(route, uavs, args.out, obstacles=obstacles)
-        print(f"wrote {path} ({len(route)} corridors, route '{route.spec}', {uavs} UAVs"
+        config = dataclasses.replace(config, physics=PhysicsConfig(body=args.body))
+        path = save(route, uavs, args.out, config, obstacles=obstacles)
+        print(f"wrote {path} ({len(route)} corridors, route '{route.spec}', "
+              f"{_uavs(uavs, args.body)}"
               + (f", {_count(obstacles)})" if obstacles is not None else ")"))
     elif args.command == "view":
         from ..render import NoDisplayError
@@ -135,13 +158,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     elif args.command == "regen":
         route = regen(args.file)
         obstacles = read_obstacles(args.file, route)
-        print(f"regenerated {args.file} (route '{route.spec}'"
+        print(f"regenerated {args.file} (route '{route.spec}', {read_body(args.file)} UAVs"
               + (f", {_count(obstacles)})" if obstacles is not None else ")"))
     else:
         route = read_route(args.file)
         obstacles = read_obstacles(args.file, route)
+        body = read_body(args.file)
         problems = stale_meshes(args.file, route)
         print(f"{args.file}: route '{route.spec}', {len(route)} corridors, "
+              f"{_uavs(scene_uavs(args.file), body)}, "
               + (f"{_count(obstacles)}, " if obstacles is not None else "")
               + ("meshes STALE" if problems else "meshes up to date"))
         print("\n".join(describe(route)))

@@ -1,6 +1,7 @@
 """Scene files: the XML with the corridor parameters, the mesh files, and reading them back.
 
-The parameters are the ``<custom>`` elements ``corridor_k_type`` (text) and
+The parameters are the ``<custom>`` elements ``uavs_body`` (text: the UAVs drawn as
+``point`` spheres or as ``quadrotor`` s), ``corridor_k_type`` (text) and
 ``corridor_k_<field>`` (numerics, ``names.CORRIDOR_FIELDS``), written with full precision,
 and, in a scene with obstacles, the numerics ``obstacle_j_home`` and ``obstacles_<field>``
 (``scene.obstacles``: fixed static obstacles, settings of the mobile ones).
@@ -12,16 +13,17 @@ from __future__ import annotations
 
 import re
 import xml.etree.ElementTree as ET
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 from trimesh.exchange.obj import export_obj
 
 from .. import names
-from ..config import EnvConfig
+from ..config import BODIES, EnvConfig, PhysicsConfig
 from ..geometry import Corridor, Cylinder, PartialTorus
 from ..routes import Route
-from .mjcf import build, corridor_fields, params_hash, tube_mesh
+from .mjcf import BODY_TEXT, build, corridor_fields, params_hash, tube_mesh
 from .obstacles import PARAMS_COMMENT as OBSTACLES_COMMENT
 from .obstacles import SceneObstacles, param_elements, parse_numbers
 from .obstacles import read as read_obstacle_params
@@ -37,18 +39,21 @@ PARAMS_COMMENT = """
       right-hand rule), begin / end = centres of the entry / exit discs
       (|begin - anchor| = |end - anchor| = R > radius), radius = tube radius.
     Consecutive corridors must share their disc exactly (corridor k's exit = k+1's entry).
+    uavs_body: how the UAVs are drawn, point (spheres) or quadrotor (arms and rotors);
+      regen keeps it (edit it and regen to switch).
   """
 
 def _mesh_dir(path: Path) -> Path:
     return path.with_name(f"{path.stem}_meshes")
 
 
-def _write_params(custom: ET.Element, route: Route,
+def _write_params(custom: ET.Element, route: Route, body: str,
                   obstacles: SceneObstacles | None = None) -> None:
     """The custom section in reading order, numbers in full precision (repr round-trips)."""
     for child in list(custom):
         custom.remove(child)
     custom.append(ET.Comment(PARAMS_COMMENT))
+    ET.SubElement(custom, "text", name=BODY_TEXT, data=body)
     for k, corridor in enumerate(route.corridors):
         kind, fields = corridor_fields(corridor)
         ET.SubElement(custom, "text", name=names.corridor_field(k, "type"), data=kind)
@@ -65,8 +70,10 @@ def _write_params(custom: ET.Element, route: Route,
 def save(route: Route, num_uavs: int, path: str | Path, config: EnvConfig | None = None,
          obstacles: SceneObstacles | None = None) -> Path:
     """Write the scene XML at `path` and its tube meshes to ``<stem>_meshes/`` beside it;
-    with `obstacles` (scene.obstacles.SceneObstacles), their parameters and bodies too."""
+    with `obstacles` (scene.obstacles.SceneObstacles), their parameters and bodies too.
+    The UAVs are drawn as ``config.physics.body`` says (spheres or quadrotors)."""
     path = Path(path)
+    config = config or EnvConfig()
     spec = build(route, num_uavs, config, obstacles)
     mesh_dir = _mesh_dir(path)
     mesh_dir.mkdir(parents=True, exist_ok=True)
@@ -84,7 +91,7 @@ def save(route: Route, num_uavs: int, path: str | Path, config: EnvConfig | None
         for attribute in ("pos", "quat"):  # the mesh is in world coordinates
             geom.attrib.pop(attribute, None)
     root.find("compiler").set("meshdir", mesh_dir.name)
-    _write_params(root.find("custom"), route, obstacles)
+    _write_params(root.find("custom"), route, config.physics.body, obstacles)
     ET.indent(root, space="  ")
     path.write_text(ET.tostring(root, encoding="unicode") + "\n")
     return path
@@ -246,6 +253,19 @@ def load_scene(path: str | Path, config: EnvConfig | None = None
     return route, read_obstacles(path, route)
 
 
+def read_body(path: str | Path) -> str:
+    """How a scene file draws its UAVs: its custom text uavs_body, a PhysicsConfig body
+    ("point" if the file has none: scenes written before it existed); ValueError (one
+    line) for an unknown one."""
+    path = Path(path)
+    texts = {e.get("name"): e.get("data") for e in _parse(path).iterfind("custom/text")}
+    body = (texts.get(BODY_TEXT) or "point").strip()
+    if body not in BODIES:
+        raise ValueError(f"{path}: {BODY_TEXT} is {body!r}, which is unknown (use "
+                         f"{' or '.join(map(repr, BODIES))})")
+    return body
+
+
 def scene_uavs(path: str | Path) -> int:
     """How many UAV bodies (``uav_i``) a scene file has."""
     pattern = re.compile(rf"{names.UAV_PREFIX}\d+")
@@ -253,9 +273,14 @@ def scene_uavs(path: str | Path) -> int:
 
 
 def regen(path: str | Path, config: EnvConfig | None = None) -> Route:
-    """Rebuild a scene (XML and meshes) from its (edited) corridor and obstacle parameters;
+    """Rebuild a scene (XML and meshes) from its (edited) corridor and obstacle parameters
+    and its UAV body (``read_body``: the file's, whatever config.physics says);
     everything is read and validated before anything is written."""
     route = read_route(path, config)
     obstacles = read_obstacles(path, route)
+    body = read_body(path)
+    config = config or EnvConfig()
+    if config.physics.body != body:
+        config = replace(config, physics=PhysicsConfig(body=body))
     save(route, max(1, scene_uavs(path)), path, config, obstacles)
     return route

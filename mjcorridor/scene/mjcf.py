@@ -23,6 +23,9 @@ from ..routes import Route
 from ..spawn import spawn_positions
 from .obstacles import OBSTACLE_RGBA, POINT_RADIUS, SceneObstacles, param_elements
 
+BODY_TEXT = "uavs_body"
+"""Custom text of a scene: how its UAVs are drawn, a PhysicsConfig body ("point": spheres,
+"quadrotor": quadrotors); kept by regen."""
 TUBE_SEGMENTS = 40
 TUBE_PITCH = 1.0
 MAX_ROWS = 96
@@ -248,6 +251,7 @@ def build(route: Route, num_uavs: int, config: EnvConfig | None = None,
     "quadrotor"``: ``add_quadrotor_geoms``); the physics backend builds its own model.
     obstacles: the scene's obstacles (scene.obstacles), stored in the custom numerics and
     shown as bodies (static ones at their homes, mobile ones at an example start).
+    The body is stored as the custom text BODY_TEXT.
     """
     if not isinstance(num_uavs, int | np.integer) or num_uavs < 1:
         raise ValueError(f"num_uavs must be a positive integer, got {num_uavs!r}")
@@ -267,6 +271,7 @@ def build(route: Route, num_uavs: int, config: EnvConfig | None = None,
     if obstacles is not None and obstacles.config.count:
         add_obstacle_bodies(spec, obstacles.kinds(), obstacles.example_positions(route),
                             obstacles.config.radius)
+    spec.add_text(name=BODY_TEXT, data=config.physics.body)
     for k, corridor in enumerate(route.corridors):
         kind, fields = corridor_fields(corridor)
         spec.add_text(name=names.corridor_field(k, "type"), data=kind)
