@@ -108,3 +108,39 @@ def test_real_rollout_matches_the_loop_and_keeps_trajectories_contiguous(tmp_pat
             buf.final_values, buf.next_values)
     adv, _ = compute_gae(*data, GAMMA, LAM)
     np.testing.assert_allclose(adv, reference_gae(*data), rtol=1e-5, atol=1e-6)
+
+
+def test_worlds_of_different_n_keep_each_uavs_own_trajectory_for_gae(tmp_path):
+    """--uav-mix: worlds of 2, 3 and 5 UAVs in one rollout (padded to 5 slots). The
+    transitions' advantages are GAE over each real UAV's own trajectories, computed world by
+    world on its own UAVs only; padding slots never fly and give no transitions."""
+    from mjcorridor.config import EnvConfig, Limits
+    from train.actor import transitions
+    from train.transrl import Args, Trainer
+
+    short = EnvConfig(limits=Limits(t_max=12))  # some UAVs are still flying at T_max
+    trainer = Trainer(Args(corridors=1, num_worlds=6, uav_mix="2,3,5", rollout_steps=60,
+                           out=str(tmp_path), progress=False, tensorboard=False), short)
+    counts = [2, 2, 3, 3, 5, 5]
+    assert trainer.collector.uavs.tolist() == counts
+    buf = trainer.collect()
+    assert buf.active.shape == (60, 6, 5)
+    for w, n in enumerate(counts):
+        assert not buf.active[:, w, n:].any() and not buf.rewards[:, w, n:].any()
+        assert buf.active[:, w, :n].sum(0).min() > 12   # every real UAV flew more than one episode
+    assert buf.terminated.any() and buf.truncated.any()
+    data = transitions(buf, GAMMA, LAM)
+    expected = np.zeros_like(buf.rewards)
+    for w, n in enumerate(counts):
+        own = (slice(None), slice(w, w + 1), slice(0, n))
+        expected[own] = reference_gae(buf.rewards[own], buf.values[own], buf.active[own],
+                                      buf.terminated[own], buf.truncated[own],
+                                      buf.final_values[own], buf.next_values[w:w + 1, :n])
+    rows = np.flatnonzero(buf.active.reshape(-1))
+    assert len(data) == len(rows) == sum(buf.active[:, w, :n].sum() for w, n in enumerate(counts))
+    np.testing.assert_allclose(data.adv, expected.reshape(-1)[rows], rtol=1e-5, atol=1e-6)
+    # finished episodes are reported over their own UAVs: arrival is a multiple of 1/n
+    for episode in buf.episodes:
+        n = int(episode["status"].sum())
+        arrived = episode["arrival"] * n
+        assert n in (2, 3, 5) and arrived == pytest.approx(round(arrived))

@@ -205,3 +205,131 @@ def test_tensorboard_logs_every_reward_term_by_name(tmp_path):
     events.Reload()
     tags = set(events.Tags()["scalars"])
     assert {f"reward/{t}" for t in TERMS} | {"charts/zeta", "losses/approx_kl"} <= tags
+
+
+# ---------------------------------------------------------------------- obstacle scenarios
+def test_a_tiny_htransrl_train_run_flies_level_20_and_refuses_an_env_without_obstacle_tokens(
+        tmp_path):
+    import mjcorridor as mjc
+    from mjcorridor.observations import token_dim
+
+    result = main(tiny_args(tmp_path, scenario="htransrl-train", uav_mix="2,3",
+                            validate_every=1, validate_episodes=2))
+    ckpt = load_checkpoint(result["checkpoint"])
+    level20 = mjc.scenario("htransrl-l20").config
+    assert ckpt["layout"] == layout(level20.observation)      # what the scenario observes
+    assert ckpt["model_config"]["token_dim"] == token_dim(level20.observation) == TOKEN_DIM + 3
+    trained = ckpt["env_config"]["obstacles"]
+    assert (trained["static"], trained["mobile"]) == (4, 3)
+    with (tmp_path / "run" / "progress.csv").open() as f:
+        assert all(r["validation_arrival"] != "nan" for r in csv.DictReader(f))
+    policy = load_policy(result["checkpoint"], env_config=level20)
+    outcome = mjc.evaluate(policy, scenario="htransrl-l20", num_uavs=3, episodes=2,
+                           num_worlds=2)
+    rates = (outcome.arrival_rate, outcome.obstacle_rate, outcome.collision_rate,
+             outcome.breach_rate, outcome.timeout_rate)
+    assert outcome.episodes == 2 and sum(rates) == pytest.approx(1.0)
+    batch = CorridorBatch(num_worlds=2, num_uavs=3, scenario="htransrl-l20", seed=0)
+    obs, _ = batch.reset()
+    start = batch.positions.copy()
+    for _ in range(5):
+        obs, *_ = batch.step(policy.act(obs))
+    assert (np.linalg.norm(batch.positions - start, axis=-1) > 0).all()
+    # an env without obstacle tokens (even with the same token budget) is refused, by name
+    untyped = EnvConfig(observation=ObservationConfig(max_neighbors=10))
+    with pytest.raises(ValueError, match="trained with token_fields=.*'type'"):
+        load_policy(result["checkpoint"], env_config=untyped)
+    with pytest.raises(ValueError, match="token_fields"):
+        mjc.evaluate(policy, route="cttc", num_uavs=3, episodes=1, config=untyped)
+    with pytest.raises(ValueError, match="trained with max_neighbors=10, the env has 6"):
+        load_policy(result["checkpoint"], env_config=EnvConfig())
+
+
+def test_a_mixed_batch_steps_each_group_as_its_own_corridor_batch():
+    """MixedBatch (--uav-mix) against plain CorridorBatches of each count (group g seeded
+    seed + g), stepped with the same actions: equal observations, rewards and ends, and the
+    padding slots stay empty."""
+    from mjcorridor.scenarios import scenario
+    from train.actor import PADDING, MixedBatch
+
+    config = scenario("htransrl-train").config
+    common = {"route": 2, "mode": "kinematic", "config": config, "test": False,
+              "difficulty": 0.5}
+    counts = [2, 2, 4]
+    mixed = MixedBatch(counts, seed=3, **common)
+    plain = [CorridorBatch(num_worlds=2, num_uavs=2, seed=3, auto_reset=True, **common),
+             CorridorBatch(num_worlds=1, num_uavs=4, seed=4, auto_reset=True, **common)]
+    mixed.reset()
+    for b in plain:
+        b.reset()
+    rng = np.random.default_rng(0)
+    finished = 0
+    for _ in range(60):
+        actions = rng.random((3, 4, 3))
+        got = mixed.step(actions)
+        want = [plain[0].step(actions[:2, :2]), plain[1].step(actions[2:, :4])]
+        for g, (worlds, n) in enumerate(((slice(0, 2), 2), (slice(2, 3), 4))):
+            for k in ("self", "neighbors", "mask"):
+                np.testing.assert_array_equal(got[0][k][worlds, :n], want[g][0][k])
+            for i in (1, 2, 3):
+                np.testing.assert_array_equal(got[i][worlds, :n], want[g][i])
+            np.testing.assert_array_equal(got[4]["done_worlds"][worlds],
+                                          want[g][4]["done_worlds"])
+        assert not got[0]["mask"][:2, 2:].any() and not got[4]["active"][:2, 2:].any()
+        assert (mixed.status[:2, 2:] == PADDING).all()
+        if got[4]["done_worlds"].any():
+            finished += 1
+            expected = [list(row) for w in want if "final_status" in w[4]
+                        for row in w[4]["final_status"]]
+            assert [list(r[r != PADDING]) for r in got[4]["final_status"]] == expected
+    assert finished  # worlds ended and restarted during the comparison
+    state = mixed.state_dict()
+    again = MixedBatch(counts, seed=99, **common)
+    again.reset()
+    again.load_state_dict(state)
+    np.testing.assert_array_equal(again.observation()["self"], mixed.observation()["self"])
+    with pytest.raises(ValueError, match="--uav-mix"):
+        MixedBatch([2, 3, 4], seed=0, **common).load_state_dict(state)
+
+
+def test_uav_mix_splits_the_worlds_evenly_and_bad_mixes_are_named():
+    from train.options import check_args, uav_counts
+
+    assert uav_counts(Args(num_worlds=7, uav_mix="6,36")) == [6] * 4 + [36] * 3
+    assert uav_counts(Args(num_worlds=3, num_uavs=4)) == [4, 4, 4]
+    for mix, message in (("6,x", "comma-separated integers"), ("0,3", ">= 1"),
+                         ("1,2,3,4,5", "5 counts for 4 worlds")):
+        with pytest.raises(ValueError, match=message):
+            check_args(Args(num_worlds=4, uav_mix=mix))
+    with pytest.raises(ValueError, match="unknown scenario 'nowhere'"):
+        check_args(Args(scenario="nowhere"))
+
+
+def test_a_policy_without_type_flags_starts_an_obstacle_run_computing_what_it_did():
+    """initial_state (--init-policy into a scenario with token types): the new type columns
+    enter with zero weights, so on any token the widened network equals the original on the
+    token without its flags; other layout differences are refused."""
+    from mjcorridor.observations import token_dim
+    from mjcorridor.scenarios import scenario
+    from mjcorridor.transrl.checkpoint import initial_state
+    from mjcorridor.transrl.model import ModelConfig
+
+    config = scenario("htransrl-train").config
+    ckpt = load_checkpoint("assets/policies/transrl-4.pt")
+    original = TransRLNet(ModelConfig(**ckpt["model_config"]))
+    original.load_state_dict(ckpt["model"])
+    widened = TransRLNet(ModelConfig(**{**ckpt["model_config"],
+                                        "token_dim": token_dim(config.observation)}))
+    widened.load_state_dict(initial_state(ckpt, config))
+    own, tokens, mask = random_inputs(k=10)
+    flags = torch.nn.functional.one_hot(torch.randint(0, 3, mask.shape), 3).float()
+    for a, b in zip(widened(own, torch.cat([tokens, flags], -1), mask),
+                    original(own, tokens, mask), strict=True):
+        torch.testing.assert_close(a, b)
+    no_lookahead = dataclasses.replace(config, observation=dataclasses.replace(
+        config.observation, lookahead=False))
+    with pytest.raises(ValueError, match="lookahead=True, the env has False"):
+        initial_state(ckpt, no_lookahead)
+    typed = {**ckpt, "layout": layout(config.observation)}
+    with pytest.raises(ValueError, match="only fields appended at the end"):
+        initial_state(typed, EnvConfig())
