@@ -236,6 +236,7 @@ def main(argv: list[str] | None = None) -> Path:
     figures = [int(f) if f.isdigit() else f for f in args.figures]
     models = available_models(args.policies, args.models)
     cells = plan([f for f in figures if f != HTRANSRL], models, args.episodes, args.seed)
+    notes: list[str] = []
     if HTRANSRL in figures:
         fit, notes = fitting_models(models, list(HTRANSRL_LEVELS.values()))
         for note in notes:
@@ -252,7 +253,7 @@ def main(argv: list[str] | None = None) -> Path:
         run_local(todo, models, args.out, args.workers)
     elif todo:
         error = run_ray(todo, models, args.out, args.workers, args.ray)
-    write_figures(load_cells(args.out), figures, args.out)
+    write_figures(load_cells(args.out), figures, args.out, tuple(notes))
     print(f"tables and plots in {args.out}/")
     if error:
         raise SystemExit(error)

@@ -97,13 +97,15 @@ def plot(table: dict[str, dict[int, float]], figure: int, path: Path) -> None:
     plt.close(fig)
 
 
-def write_figures(rows: list[dict], figures: list[int | str], out: Path) -> None:
+def write_figures(rows: list[dict], figures: list[int | str], out: Path,
+                  notes: tuple[str, ...] = ()) -> None:
     """Write OUT/fig{k}.csv (every cell, long form), .md (pivot) and .png for each figure
-    (and OUT/htransrl.csv, .md, .png for "htransrl", see write_htransrl)."""
+    (and OUT/htransrl.csv, .md, .png for "htransrl", see write_htransrl; notes: the models
+    its sweep skipped, and why)."""
     out.mkdir(parents=True, exist_ok=True)
     for figure in figures:
         if figure == HTRANSRL:
-            write_htransrl(rows, out)
+            write_htransrl(rows, out, notes)
             continue
         mine = sorted((r for r in rows if r["figure"] == figure),
                       key=lambda r: (r["model"], str(r["route"]), int(r["num_uavs"])))
@@ -152,22 +154,32 @@ def _rate(value: object, digits: int = 3) -> str:
     return "" if value == "" or value is None else f"{float(value):.{digits}f}"
 
 
-def htransrl_markdown(table: list[dict]) -> str:
-    """The arrival pivot (model x N) of each level, then every cell's rates."""
+HTRANSRL_PIVOTS = (("arrival_rate", "Arrival rate", 3),
+                   ("mean_travel_time", "Mean travel time (steps, UAVs that arrived)", 1))
+"""The model x N tables of each level in htransrl.md: column, title, digits."""
+
+
+def htransrl_markdown(table: list[dict], notes: tuple[str, ...] = ()) -> str:
+    """The arrival and travel-time pivots (model x N) of each level, then every cell's
+    rates; notes (models not run, and why) under the title."""
     lines = [f"{HTRANSRL_TITLE}, per-UAV rates, deterministic policies. Reference rows: "
              "HTransRL's published numbers (Yu, Li, Ansari, Sun, IEEE Trans. Mobile "
              "Computing 2025; eval/htransrl_reference.csv).", ""]
-    for level, name in HTRANSRL_LEVELS.items():
-        cells = [r for r in table if r["level"] == level]
-        xs = sorted({int(r["num_uavs"]) for r in cells})
-        route = cells[0]["route"] if cells else ""
-        lines += [f"## Arrival rate, level {level} ({name}, {route})", "",
-                  "| model \\ N | " + " | ".join(map(str, xs)) + " |",
-                  "|---|" + "---|" * len(xs)]
-        for label in dict.fromkeys(r["model"] for r in cells):
-            row = {int(r["num_uavs"]): r["arrival_rate"] for r in cells if r["model"] == label}
-            lines.append(f"| {label} | " + " | ".join(_rate(row.get(x)) for x in xs) + " |")
-        lines.append("")
+    if notes:
+        lines += [f"- {note}" for note in notes] + [""]
+    for column, title, digits in HTRANSRL_PIVOTS:
+        for level, name in HTRANSRL_LEVELS.items():
+            cells = [r for r in table if r["level"] == level]
+            xs = sorted({int(r["num_uavs"]) for r in cells})
+            route = cells[0]["route"] if cells else ""
+            lines += [f"## {title}, level {level} ({name}, {route})", "",
+                      "| model \\ N | " + " | ".join(map(str, xs)) + " |",
+                      "|---|" + "---|" * len(xs)]
+            for label in dict.fromkeys(r["model"] for r in cells):
+                row = {int(r["num_uavs"]): r[column] for r in cells if r["model"] == label}
+                lines.append(f"| {label} | "
+                             + " | ".join(_rate(row.get(x), digits) for x in xs) + " |")
+            lines.append("")
     lines += ["## Every cell", "",
               "| model | level | N | episodes | arrival | obstacle | collision | breach | "
               "timeout | travel time |", "|---|---|---|---|---|---|---|---|---|---|"]
@@ -208,12 +220,13 @@ def htransrl_plot(table: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def write_htransrl(rows: list[dict], out: Path) -> None:
-    """OUT/htransrl.csv (our cells, then the reference rows), .md and .png."""
+def write_htransrl(rows: list[dict], out: Path, notes: tuple[str, ...] = ()) -> None:
+    """OUT/htransrl.csv (our cells, then the reference rows), .md (with the notes) and
+    .png."""
     table = htransrl_rows(rows) + htransrl_reference()
     with (out / f"{HTRANSRL}.csv").open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=HTRANSRL_COLUMNS, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(table)
-    (out / f"{HTRANSRL}.md").write_text(htransrl_markdown(table))
+    (out / f"{HTRANSRL}.md").write_text(htransrl_markdown(table, notes))
     htransrl_plot(table, out / f"{HTRANSRL}.png")

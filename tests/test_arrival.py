@@ -85,6 +85,9 @@ def test_htransrl_figure_is_reproducible_and_resumes(tmp_path, monkeypatch, caps
                                                "DS-F (reference)"}
     md = (tmp_path / "a" / "htransrl.md").read_text()
     assert "| HTransRL-T (reference) | 0.971 | 0.969 |" in md and "| scripted |" in md
+    assert "- TransRL-1: skipped for the htransrl figure" in md     # the note says why
+    travel = md.split("## Mean travel time")[1]
+    assert "| HTransRL-T (reference) | 65.7 | 65.2 |" in travel
     assert (tmp_path / "a" / "htransrl.png").stat().st_size > 1000
     # an interrupted sweep: one cell missing; the rerun computes exactly that one, same CSV
     cells = sorted((tmp_path / "a" / "cells").glob("*.json"))
