@@ -24,14 +24,12 @@ cells.
 
 from __future__ import annotations
 
-import json
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
-from tqdm.auto import tqdm
-
+from eval import cells
+from eval.cells import load_cells
 from eval.tables import HTRANSRL, HTRANSRL_LEVELS, write_figures
 from mjcorridor import cli
 
@@ -168,23 +166,13 @@ def run_cell(cell: Cell, source: str) -> dict:
 
 
 def write_cell(out: Path, cell: Cell, row: dict) -> None:
-    path = out / "cells" / f"{cell.key}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(row, indent=1))
-    os.replace(tmp, path)
-
-
-def load_cells(out: Path) -> list[dict]:
-    return [json.loads(p.read_text()) for p in sorted((out / "cells").glob("*.json"))]
+    cells.write_cell(out, cell.key, row)
 
 
 def run_local(todo: list[Cell], models: dict[str, str], out: Path, workers: int) -> None:
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(run_cell, c, models[c.model]): c for c in todo}
-        for future in tqdm(as_completed(futures), total=len(futures), desc="cells",
-                           unit="cell"):
-            write_cell(out, futures[future], future.result())
+    by_key = {c.key: c for c in todo}
+    cells.run_local(run_cell, {c.key: (c, models[c.model]) for c in todo},
+                    lambda key, row: write_cell(out, by_key[key], row), workers)
 
 
 def evaluate_task(fields: dict, source: str) -> dict:
@@ -197,13 +185,9 @@ def run_ray(todo: list[Cell], models: dict[str, str], out: Path, workers: int,
     """Evaluate the cells as Ray tasks on the cluster at address (LOCAL: a new one with
     `workers` CPUs); the driver writes each cell as it arrives, as run_local does. Returns
     None, or a one-line error naming the cells that failed (all the others are written)."""
-    from eval.ray_backend import cluster, failure_message, run_tasks
-
     by_key = {c.key: c for c in todo}
-    with cluster(address, workers):
-        failed = run_tasks(evaluate_task, {c.key: (asdict(c), models[c.model]) for c in todo},
-                           lambda key, row: write_cell(out, by_key[key], row), "cells", "cell")
-    return failure_message(failed, len(todo), "cells") if failed else None
+    return cells.run_ray(evaluate_task, {c.key: (asdict(c), models[c.model]) for c in todo},
+                         lambda key, row: write_cell(out, by_key[key], row), workers, address)
 
 
 def main(argv: list[str] | None = None) -> Path:

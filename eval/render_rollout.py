@@ -5,6 +5,7 @@
         --route assets/scenes/cttc.xml --mode physics --camera tracking --size 1280x720
     python eval/render_rollout.py --scenario htransrl-l20 --uavs 9 --out l20.mp4
     python eval/render_rollout.py --physics quadrotor --camera tracking --out quad.mp4
+    python eval/render_rollout.py --traffic poisson --rate 0.5 --max-steps 300 --out flow.mp4
 
 The episode is simulated first and recorded (UAVs and obstacles), then rendered from the
 recording (mjcorridor.render), so the video shows exactly the simulated trajectories.
@@ -12,6 +13,9 @@ Prints where the files are and each UAV's outcome. --scenario (instead of --rout
 the route, EnvConfig (obstacles included) and test mode of a named scenario. --physics
 PRESET (physics mode) picks the PhysicsConfig; with ``quadrotor`` the UAVs are drawn as
 quadrotors (arms, rotor discs, red at the front) turned to their simulated attitudes.
+--traffic waves or poisson renders a stream instead of one episode: continuous flow
+(docs/design.md section 14) on --uavs slots for --max-steps steps; UAVs waiting to depart
+are not drawn, and the flights are summed up instead of the UAVs.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from tqdm import tqdm
 
 import mjcorridor as mjc
 from mjcorridor import cli, names
-from mjcorridor.config import MODES, PHYSICS_PRESETS
+from mjcorridor.config import MODES, PHYSICS_PRESETS, SCHEDULES
 from mjcorridor.policies import env_config_for
 from mjcorridor.render import (
     FrameRenderer,
@@ -98,7 +102,18 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     where.add_argument("--scenario", choices=sorted(SCENARIOS), default=None,
                        help="a named scenario: its route, config (obstacles) and test mode")
     p.add_argument("--uavs", type=cli.positive_int, default=None,
-                   help="number of UAVs (default 5, or the scenario's)")
+                   help="number of UAVs (default 5, or the scenario's; slots of a stream: "
+                        f"{STREAM_SLOTS})")
+    p.add_argument("--traffic", choices=SCHEDULES, default="together",
+                   help="together: one episode, all UAVs leave at step 0; waves or poisson: "
+                        "a continuous stream for --max-steps steps (default "
+                        f"{STREAM_STEPS}), slots departing again as their flights end")
+    p.add_argument("--rate", type=cli.positive_float, default=0.3,
+                   help="--traffic poisson: mean departures per step")
+    p.add_argument("--wave-size", type=cli.positive_int, default=3,
+                   help="--traffic waves: UAVs per wave")
+    p.add_argument("--wave-interval", type=cli.positive_int, default=10,
+                   help="--traffic waves: steps between waves")
     p.add_argument("--mode", choices=MODES, default=None,
                    help="simulator backend (default kinematic, or physics with --physics)")
     p.add_argument("--physics", choices=PHYSICS_PRESETS, default=None,
@@ -136,8 +151,26 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     else:
         args.route = args.route or "cttc"
         args.test = True if args.test is None else args.test
+    if args.traffic != "together":
+        args.max_steps = args.max_steps or STREAM_STEPS
+        args.uavs = args.uavs or STREAM_SLOTS
     args.uavs = args.uavs or 5
     return args
+
+
+STREAM_SLOTS, STREAM_STEPS = 40, 300
+"""Default slots and length of a rendered stream (--traffic waves or poisson)."""
+
+
+def adjusted(config: mjc.EnvConfig, args: argparse.Namespace) -> mjc.EnvConfig:
+    """`config` with the --physics preset and the --traffic stream, where given."""
+    if args.physics is not None:
+        config = dataclasses.replace(config, physics=mjc.PhysicsConfig.preset(args.physics))
+    if args.traffic != "together":
+        config = dataclasses.replace(config, traffic=mjc.TrafficConfig(
+            schedule=args.traffic, size=args.wave_size, interval=args.wave_interval,
+            rate=args.rate, continuous=True, horizon=args.max_steps))
+    return config
 
 
 def make_policy(name: str, config: mjc.EnvConfig | None = None):
@@ -151,18 +184,17 @@ def make_policy(name: str, config: mjc.EnvConfig | None = None):
 
 def make_batch(args: argparse.Namespace, config: mjc.EnvConfig) -> mjc.CorridorBatch:
     """A one-world batch on the requested route or scene file with `config` (a scene with
-    obstacles sets config.obstacles), or on a scenario (its own config); --physics replaces
-    the config's PhysicsConfig."""
-    if args.scenario is not None and args.physics is None:
+    obstacles sets config.obstacles), or on a scenario (its own config); --physics and
+    --traffic replace the config's PhysicsConfig and TrafficConfig."""
+    if args.scenario is not None and args.physics is None and args.traffic == "together":
         return mjc.CorridorBatch(num_worlds=1, num_uavs=args.uavs, mode=args.mode,
                                  seed=args.seed, scenario=args.scenario)
     if args.scenario is not None:    # the scenario's route, config and test mode, spelled out
         preset = scenario(args.scenario)
-        config = dataclasses.replace(preset.config, physics=mjc.PhysicsConfig.preset(args.physics))
         return mjc.CorridorBatch(num_worlds=1, num_uavs=args.uavs, route=preset.route,
-                                 mode=args.mode, seed=args.seed, test=preset.test, config=config)
-    if args.physics is not None:
-        config = dataclasses.replace(config, physics=mjc.PhysicsConfig.preset(args.physics))
+                                 mode=args.mode, seed=args.seed, test=preset.test,
+                                 config=adjusted(preset.config, args))
+    config = adjusted(config, args)
     scene = args.route if args.route.endswith(".xml") else None
     route = int(args.route) if args.route.isdigit() else args.route
     return mjc.CorridorBatch(num_worlds=1, num_uavs=args.uavs, route=None if scene else route,
@@ -178,6 +210,19 @@ def outcome_table(recording: Recording, dt: float) -> str:
         travel = f"{recording.flight_steps[i] * dt:g}" if status == mjc.ARRIVED else "-"
         lines.append(f"{names.uav(i):<8}{name:<10}{travel}")
     return "\n".join(lines)
+
+
+def flight_summary(flights) -> str:
+    """One line on the flights of a stream: how many departed, how they ended, delays."""
+    counts = np.bincount(flights.outcome, minlength=len(mjc.STATUS_NAMES))
+    ended = ", ".join(f"{counts[code]} {mjc.STATUS_NAMES[code]}"
+                      for code in (mjc.ARRIVED, mjc.COLLIDED, mjc.BREACHED, mjc.OBSTACLE)
+                      if counts[code])
+    flying = int(np.sum(flights.censored & flights.departed))
+    delay = flights.delay[flights.departed]
+    return (f"{int(flights.departed.sum())} flights departed: {ended or 'none ended'}, "
+            f"{flying} still flying at the end; mean delay "
+            f"{delay.mean() if len(delay) else float('nan'):.1f} steps")
 
 
 def main(argv: Sequence[str] | None = None) -> RenderedRollout:
@@ -208,7 +253,8 @@ def main(argv: Sequence[str] | None = None) -> RenderedRollout:
           + (f", {obstacles.static} static + {obstacles.mobile} mobile obstacles"
              if obstacles.count else "")
           + (f" (scenario {args.scenario})" if args.scenario else ""))
-    print(outcome_table(recording, batch.config.limits.dt))
+    print(flight_summary(recording.flights) if batch.config.traffic.continuous
+          else outcome_table(recording, batch.config.limits.dt))
     return RenderedRollout(args.out, still_path, count, recording)
 
 

@@ -8,6 +8,7 @@ from .batch import (
     OBSTACLE,
     STATUS_NAMES,
     TIMEOUT,
+    WAITING,
     CorridorBatch,
 )
 from .config import (
@@ -19,6 +20,7 @@ from .config import (
     PhysicsConfig,
     Rewards,
     SpawnConfig,
+    TrafficConfig,
 )
 from .env import CorridorParallelEnv, parallel_env
 from .evaluate import EvalResult, evaluate
@@ -33,6 +35,6 @@ __all__ = [
     "TIMEOUT", "CorridorBatch", "CorridorParallelEnv", "CorridorSampling", "Cylinder",
     "EnvConfig", "EvalResult", "Limits", "ObservationConfig", "ObstacleConfig", "PartialTorus",
     "PhysicsConfig", "Policy", "Rewards", "Route", "Scenario", "ScriptedPolicy", "SpawnConfig",
-    "evaluate", "load_policy", "make_route", "parallel_env", "scenario",
+    "TrafficConfig", "WAITING", "evaluate", "load_policy", "make_route", "parallel_env", "scenario",
     "LAYOUTS", "Network", "PackedNetworks", "assign_paths", "make_network", "network",
 ]

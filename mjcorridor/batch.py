@@ -14,6 +14,16 @@ import numpy as np
 from .config import MODES, EnvConfig
 from .events import detect
 from .kinematics import KinematicBackend, action_to_acceleration
+from .names import (  # noqa: F401  (the status codes are part of the batch's API)
+    ARRIVED,
+    BREACHED,
+    COLLIDED,
+    FLYING,
+    OBSTACLE,
+    STATUS_NAMES,
+    TIMEOUT,
+    WAITING,
+)
 from .observations import (
     Observation,
     Others,
@@ -27,11 +37,10 @@ from .obstacles import draw as draw_obstacles
 from .rewards import TERMS, reward_terms
 from .routes import Local, Measure, PackedRoutes, Route, measure, parse_spec
 from .spawn import check_capacity, spawn_positions
+from .traffic import FlightRecords, Traffic
 
-FLYING, ARRIVED, COLLIDED, BREACHED, TIMEOUT, OBSTACLE = range(6)
 ROUTE_POOL = 256
 """Routes are drawn this many at a time (one vectorised draw) and handed out on resets."""
-STATUS_NAMES = ("flying", "arrived", "collided", "breached", "timeout", "obstacle")
 
 
 def resolve(route: str | int | Route | None, config: EnvConfig | None, test: bool | None,
@@ -76,6 +85,9 @@ class CorridorBatch:
     difficulty: curriculum zeta in (0, 1] for newly drawn routes (settable between episodes).
     auto_reset: worlds whose UAVs have all ended are reset inside ``step``; their last
       observation is kept in ``info["final_observation"]``.
+    config.traffic (TrafficConfig): when the UAVs depart; waves, poisson or continuous flow
+      make slots WAITING until their flight departs (docs/design.md section 14), and every
+      step's ``info["flights"]`` then holds the records of the flights that ended in it.
     """
 
     def __init__(self, num_worlds: int = 1, num_uavs: int = 5,
@@ -118,6 +130,9 @@ class CorridorBatch:
             self._backend = KinematicBackend(self.config.limits)
         self._obstacles = (ObstacleState.empty(b, self.config.obstacles)
                            if self.config.obstacles.count else None)
+        self._traffic = (Traffic(self.config.traffic, b, n, self.config.limits,
+                                 self.config.spawn, self._spawn_radius())
+                         if self.config.traffic.staggered else None)
         self._pinned = None  # a scene's static obstacles, fixed in every episode
         if scene is not None and self._obstacles is not None:
             from .scene import read_obstacles
@@ -163,8 +178,24 @@ class CorridorBatch:
 
     @property
     def status(self) -> np.ndarray:
-        """(B, N) int8: FLYING, ARRIVED, COLLIDED, BREACHED or TIMEOUT."""
+        """(B, N) int8 codes of STATUS_NAMES: FLYING, ARRIVED, COLLIDED, BREACHED, TIMEOUT,
+        OBSTACLE or WAITING."""
         return _read_only(self._status)
+
+    @property
+    def due_steps(self) -> np.ndarray:
+        """(B, N) step at which each slot's current flight is scheduled to depart (all 0 for
+        the paper's traffic: together, not continuous)."""
+        if self._traffic is None:
+            return _read_only(np.zeros_like(self._steps, shape=self._status.shape))
+        return _read_only(self._traffic.due)
+
+    @property
+    def departure_steps(self) -> np.ndarray:
+        """(B, N) step at which each slot's current flight departed, -1 while it waits."""
+        if self._traffic is None:
+            return _read_only(np.zeros_like(self._steps, shape=self._status.shape))
+        return _read_only(self._traffic.departure)
 
     @property
     def corridor_index(self) -> np.ndarray:
@@ -217,10 +248,15 @@ class CorridorBatch:
         return self._packed
 
     # ------------------------------------------------------------------ reset
+    def _spawn_radius(self) -> float:
+        return (self._fixed_route.corridors[0].radius if self._fixed_route is not None
+                else self.config.corridors.radius)
+
     def _check_capacity(self) -> None:
-        radius = (self._fixed_route.corridors[0].radius if self._fixed_route is not None
-                  else self.config.corridors.radius)
-        check_capacity(self.num_uavs, radius, self.config.spawn)
+        """All N spawn at once only in the paper's traffic; staggered departures wait for a
+        clear point of the first layer, so any N fits."""
+        if not self.config.traffic.staggered:
+            check_capacity(self.num_uavs, self._spawn_radius(), self.config.spawn)
 
     def reset(self, seed: int | None = None, worlds: np.ndarray | None = None
               ) -> tuple[dict[str, np.ndarray], dict]:
@@ -251,11 +287,20 @@ class CorridorBatch:
             self._draw_routes(worlds)
         for b in worlds:
             self._routes[b] = self._fixed_route
-        self._pos[worlds] = spawn_positions(
-            self._packed.entry_center[worlds, 0], self._packed.entry_frame[worlds],
-            float(self._packed.radius[worlds[0], 0]), self.num_uavs, self.config.spawn, self.rng)
+        if self._traffic is None:
+            self._pos[worlds] = spawn_positions(
+                self._packed.entry_center[worlds, 0], self._packed.entry_frame[worlds],
+                float(self._packed.radius[worlds[0], 0]), self.num_uavs, self.config.spawn,
+                self.rng)
+            self._status[worlds] = FLYING
+        else:               # every slot waits on its spawn point until its flight departs
+            self._traffic.reset(worlds, self.rng)
+            w, i = np.repeat(worlds, self.num_uavs), np.tile(np.arange(self.num_uavs),
+                                                              len(worlds))
+            self._pos[w, i] = self._traffic.spawn_points(w, i, self._packed.entry_center[:, 0],
+                                                         self._packed.entry_frame)
+            self._status[worlds] = WAITING
         self._vel[worlds] = 0.0
-        self._status[worlds] = FLYING
         self._index[worlds] = 0
         self._steps[worlds] = 0
         self._flight[worlds] = 0
@@ -267,6 +312,26 @@ class CorridorBatch:
         self._features[worlds] = shape_features(self._packed.shape_table(worlds),
                                                 self.config.observation)
         self._track((worlds,))
+        if self._traffic is not None:
+            waiting = np.zeros(self._status.shape, dtype=bool)
+            waiting[worlds] = True
+            self._backend.park(waiting)
+            self._depart(worlds)
+
+    def _depart(self, worlds: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Start the flights that are due and clear (traffic.Traffic.departing), in `worlds`
+        (default all): flying at rest from their spawn points from the next step on. Returns
+        their (worlds, slots)."""
+        w, i = self._traffic.departing(self._status, self._pos, self._steps, worlds)
+        if len(w):
+            self._status[w, i] = FLYING
+            self._vel[w, i] = 0.0
+            self._index[w, i] = 0
+            self._flight[w, i] = 0
+            self._traffic.depart(w, i, self._steps)
+            self._backend.launch(w, i, self._pos[w, i])
+            self._track((w, i))
+        return w, i
 
     def _draw_routes(self, worlds: np.ndarray) -> None:
         """New routes for `worlds`, taken from a pool drawn ROUTE_POOL at a time, with their
@@ -367,6 +432,13 @@ class CorridorBatch:
                 raise ValueError(f"{name} must hold {what}: uav_{i} in world {int(rows[r])} "
                                  f"has {int(array[r, i])}")
             new[name] = array
+        if "status" in new:
+            was, now = self._status[rows] == WAITING, new["status"] == WAITING
+            if (was != now).any():
+                r, i = map(int, np.argwhere(was != now)[0])
+                raise ValueError(f"status WAITING is the traffic schedule's: uav_{i} in world "
+                                 f"{int(rows[r])} {'waits' if was[r, i] else 'does not wait'}"
+                                 f" and must keep doing so")
         if "positions" in new:
             self._pos[rows] = new["positions"]
         if "velocities" in new:
@@ -413,6 +485,10 @@ class CorridorBatch:
         "done_worlds" (B,); with auto_reset and some world done, "final_observation",
         "final_status" and "final_flight_steps" hold the last state of the done worlds
         (rows in the order of np.flatnonzero(done_worlds)), which were then reset.
+        With traffic (config.traffic other than together without continuous flow),
+        "flights" holds the traffic.FlightRecords of the flights that ended in this step,
+        and "status" the slots after the step's queueing and departures (docs/design.md
+        section 14); terminations and truncations are per flight.
         """
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
@@ -440,7 +516,9 @@ class CorridorBatch:
         self._index = events.corridor_index
         self._where = events.where
         self._track(np.nonzero(events.exits))
-        live_world = flying.any(axis=1)
+        traffic = self._traffic
+        live_world = (flying.any(axis=1) if traffic is None
+                      else traffic.running(self._status, self._steps))
         self._steps += live_world
         self._flight += flying
         self._status[events.collided] = COLLIDED
@@ -448,15 +526,26 @@ class CorridorBatch:
         self._status[events.arrived] = ARRIVED
         self._status[events.obstacle] = OBSTACLE
         terminated = events.collided | events.breached | events.arrived | events.obstacle
-        truncated = (self._status == FLYING) & (self._steps >= cfg.limits.t_max)[:, None]
+        if traffic is None:
+            truncated = (self._status == FLYING) & (self._steps >= cfg.limits.t_max)[:, None]
+        else:
+            truncated, censored = traffic.truncated(self._status, self._steps, self._flight)
+            never = truncated & (self._status == WAITING)
         self._status[truncated] = TIMEOUT
         terms = reward_terms(events, flying, cfg.rewards)
         rewards = sum(terms[name] for name in TERMS)
         self._backend.park(self._status != FLYING)
         own = self._own_state()
-        done = live_world & ~(self._status == FLYING).any(axis=1)
+        if traffic is None:
+            done = live_world & ~(self._status == FLYING).any(axis=1)
+        else:
+            done = live_world & traffic.finished(self._status, self._steps)
+            own[never] = 0.0
+            flights = self._traffic_step(terminated | truncated, censored, done, own)
         info = {"reward_terms": terms, "status": self.status.copy(), "active": flying,
                 "done_worlds": done}
+        if traffic is not None:
+            info["flights"] = flights
         if self.auto_reset and done.any():
             worlds = np.flatnonzero(done)
             # no UAV of a done world flies, so all its tokens are padding
@@ -468,6 +557,35 @@ class CorridorBatch:
             own[worlds] = self._own_state(worlds)
         self._obs = Observation(own, *self._tokens())
         return self._obs.as_dict(), rewards, terminated, truncated, info
+
+    def _traffic_step(self, ended: np.ndarray, censored: np.ndarray, done: np.ndarray,
+                      own: np.ndarray) -> FlightRecords:
+        """Close the flights that `ended` this step (their records), queue the next flight of
+        each of their slots (continuous flow, worlds not `done`) and start the flights that
+        can depart; the own-state rows of the slots that changed are rewritten in `own`."""
+        traffic = self._traffic
+        w, i = np.nonzero(ended)
+        if traffic.cfg.continuous:  # a flight not yet due at the horizon was never a flight
+            real = traffic.due[w, i] < self._steps[w]
+            flights = traffic.records(w[real], i[real], self._status[w[real], i[real]],
+                                      self._steps, censored[w[real], i[real]])
+        else:
+            flights = traffic.records(w, i, self._status[w, i], self._steps, censored[w, i])
+        if traffic.cfg.continuous:
+            again = ~done[w]
+            w, i = w[again], i[again]
+            traffic.queue(w, i, self._steps[w], self.rng)
+            self._status[w, i] = WAITING
+            self._pos[w, i] = traffic.spawn_points(w, i, self._packed.entry_center[:, 0],
+                                                   self._packed.entry_frame)
+            self._vel[w, i] = 0.0
+            self._index[w, i] = 0
+            self._track((w, i))
+            own[w, i] = 0.0
+        w, i = self._depart()
+        if len(w):
+            own[w, i] = self._own_rows(w, i)
+        return flights
 
     def _rebuild(self) -> None:
         """Derive the shape features and the kept corridors from the routes and state."""
@@ -489,10 +607,24 @@ class CorridorBatch:
             cache[rows] = new
 
     def _own_state(self, worlds: np.ndarray | None = None) -> np.ndarray:
+        """Own-state rows of all worlds or of `worlds`; waiting slots see zeros (their
+        corridor kind flags are both 0, which no UAV in a corridor has)."""
         sel = slice(None) if worlds is None else worlds
-        return own_state(self._vel[sel], self._index[sel], Local(*(a[sel] for a in self._local)),
-                         Measure(*(a[sel] for a in self._where)), self._features[sel],
-                         self.config.observation, self.config.limits.v_max)
+        own = own_state(self._vel[sel], self._index[sel], Local(*(a[sel] for a in self._local)),
+                        Measure(*(a[sel] for a in self._where)), self._features[sel],
+                        self.config.observation, self.config.limits.v_max)
+        if self._traffic is not None:
+            own[self._status[sel] == WAITING] = 0.0
+        return own
+
+    def _own_rows(self, worlds: np.ndarray, slots: np.ndarray) -> np.ndarray:
+        """(C, SELF_DIM) own-state rows of the slots (worlds, slots)."""
+        rows = (worlds, slots)
+        return own_state(self._vel[rows][:, None], self._index[rows][:, None],
+                         Local(*(a[rows][:, None] for a in self._local)),
+                         Measure(*(a[rows][:, None] for a in self._where)),
+                         self._features[worlds], self.config.observation,
+                         self.config.limits.v_max)[:, 0]
 
     def _tokens(self) -> tuple[np.ndarray, np.ndarray]:
         cfg = self.config
@@ -537,7 +669,8 @@ class CorridorBatch:
                     name: getattr(self._obstacles, name).copy() for name in OBSTACLE_ARRAYS},
                 "pool_obstacles": None if self._pool_obstacles is None else {
                     name: getattr(self._pool_obstacles, name).copy()
-                    for name in OBSTACLE_ARRAYS}}
+                    for name in OBSTACLE_ARRAYS},
+                "traffic": None if self._traffic is None else self._traffic.arrays()}
 
     def load_state_dict(self, state: dict) -> None:
         """Continue the episodes saved by ``state_dict`` (same mode, sizes and route length:
@@ -569,6 +702,12 @@ class CorridorBatch:
                 raise ValueError(f"saved obstacle array {name!r} has shape "
                                  f"{np.shape(saved[name])}, expected "
                                  f"{getattr(self._obstacles, name).shape}")
+        traffic = state.get("traffic")  # (absent from states saved before traffic existed)
+        if (traffic is None) != (self._traffic is None):
+            raise ValueError("saved batch and this batch differ in having traffic "
+                             "(EnvConfig.traffic)")
+        if traffic is not None:  # the last check: it writes only once its shapes are right
+            self._traffic.load(traffic)
         pool_obstacles = None
         if saved is not None and state.get("pool_obstacles") is not None:
             saved_pool = state["pool_obstacles"]

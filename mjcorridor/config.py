@@ -284,6 +284,63 @@ class ObstacleConfig:
         return self.static + self.mobile
 
 
+SCHEDULES = ("together", "waves", "poisson")
+
+
+@dataclass(frozen=True)
+class TrafficConfig:
+    """When UAVs depart (docs/design.md section 14). Steps are env steps.
+
+    schedule: "together" (all N at step 0: the paper's episodes, the default), "waves"
+      (`size` UAVs every `interval` steps) or "poisson" (departures at a mean `rate` per
+      step, exponential gaps, seeded). A due UAV departs only when its spawn point is clear;
+      until then it is WAITING, and the wait is its delay.
+    size, interval: a wave's UAV count and the steps between waves (schedule "waves").
+    rate: mean departures per step (schedule "poisson").
+    continuous: a world runs `horizon` steps and a slot whose flight has ended queues the
+      next departure of the schedule, so N slots carry a stream (CorridorBatch, the trainer
+      and the evaluator; the PettingZoo env keeps one flight per agent). Without it an
+      episode is the N slots' one flight each, ended at Limits.t_max as before.
+    horizon: steps of a continuous world.
+    """
+
+    schedule: str = "together"
+    size: int = 1
+    interval: int = 10
+    rate: float = 0.1
+    continuous: bool = False
+    horizon: int = 1000
+
+    def __post_init__(self) -> None:
+        if self.schedule not in SCHEDULES:
+            raise ValueError(f"TrafficConfig.schedule must be one of {', '.join(SCHEDULES)}, "
+                             f"got {self.schedule!r}")
+        for name in ("size", "interval", "horizon"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"TrafficConfig.{name} must be an integer >= 1, got {value!r}")
+        if not (isinstance(self.rate, int | float) and not isinstance(self.rate, bool)
+                and math.isfinite(self.rate) and self.rate > 0):
+            raise ValueError(f"TrafficConfig.rate must be a positive number (departures per "
+                             f"step), got {self.rate!r}")
+        if not isinstance(self.continuous, bool):
+            raise ValueError(f"TrafficConfig.continuous must be True or False, got "
+                             f"{self.continuous!r}")
+
+    @property
+    def staggered(self) -> bool:
+        """False for the paper's episodes (together, not continuous): no traffic state."""
+        return self.continuous or self.schedule != "together"
+
+    @property
+    def inflow(self) -> float | None:
+        """Departures per step the schedule asks for (waves: size / interval, poisson: rate;
+        together: None, it refills freed slots at once)."""
+        if self.schedule == "waves":
+            return self.size / self.interval
+        return self.rate if self.schedule == "poisson" else None
+
+
 MODES = ("kinematic", "physics")
 
 
@@ -298,6 +355,7 @@ class EnvConfig:
     spawn: SpawnConfig = field(default_factory=SpawnConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
+    traffic: TrafficConfig = field(default_factory=TrafficConfig)
 
     def __post_init__(self) -> None:
         if self.spawn.spacing <= self.limits.d_safe:

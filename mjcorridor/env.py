@@ -28,6 +28,15 @@ class CorridorParallelEnv(ParallelEnv):
     Action per agent: Box [0, 1]^3 -> (rho, theta, phi) as docs/design.md section 4.
     ``env.batch`` is the underlying CorridorBatch (B = 1) with its read-only state.
 
+    Traffic (``config.traffic``, docs/design.md section 14): with waves or poisson
+    departures every agent is in ``agents`` from the reset on; one that waits to depart has
+    ``infos[agent]["status"] == "waiting"``, an all-zero observation (no corridor kind
+    flag, no tokens), reward 0 and its action is ignored (it must still be given, as for
+    every live agent); it leaves ``agents`` when its flight ends, or, never having departed,
+    when the episode reaches T_max. Each agent flies once: continuous flow (slots
+    recycled into new flights) is a feature of CorridorBatch, the trainer and the evaluator,
+    and is refused here.
+
     Rendering draws what the MP4s of eval/render_rollout.py show (status colours, the last
     render.TRAIL_STEPS steps as trails, camera "overview" or "tracking"):
     ``render_mode="rgb_array"``: ``env.render()`` returns a frame of ``render_size``;
@@ -51,6 +60,9 @@ class CorridorParallelEnv(ParallelEnv):
                              f"got {render_mode!r}")
         self.batch = CorridorBatch(1, num_uavs, route, mode, seed, config, test, difficulty,
                                    auto_reset=False, scene=scene, scenario=scenario)
+        if self.batch.config.traffic.continuous:
+            raise ValueError("the PettingZoo env flies each agent once: TrafficConfig("
+                             "continuous=True) is for CorridorBatch, the trainer and evaluate")
         self.render_mode = render_mode
         self.render_size, self.camera = render_size, camera
         self._renderer = None          # FrameRenderer (rgb_array) or LiveViewer (human)
@@ -98,7 +110,8 @@ class CorridorParallelEnv(ParallelEnv):
         """
         obs, _ = self.batch.reset(seed)
         self.agents = list(self.possible_agents)
-        infos = {a: {"status": "flying"} for a in self.agents}
+        status = self.batch.status[0]
+        infos = {a: {"status": STATUS_NAMES[status[self._index[a]]]} for a in self.agents}
         if self.render_mode is not None:
             self._history.clear()
             self._remember()

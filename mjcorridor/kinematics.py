@@ -69,6 +69,9 @@ class KinematicBackend:
     def park(self, ended: np.ndarray) -> None:
         """Nothing to do: ended UAVs are simply not moved or checked."""
 
+    def launch(self, worlds: np.ndarray, uavs: np.ndarray, positions: FloatArray) -> None:
+        """Nothing to do: a departing UAV's state is CorridorBatch's arrays."""
+
     def advance(self, positions: FloatArray, velocities: FloatArray, accel: FloatArray,
                 flying: np.ndarray) -> tuple[FloatArray, FloatArray, None]:
         """Move flying UAVs one env step. Returns (path (S+1, B, N, 3), v', contacts=None)."""

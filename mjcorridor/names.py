@@ -8,9 +8,18 @@ the route's final exit. Obstacle j is the mocap body ``obstacle_j`` with a spher
 the same name (the static ones first, as in ``obstacles.ObstacleState``); a scene stores a
 static obstacle's home point as the numeric ``obstacle_j_home`` and the obstacle settings
 (``ObstacleConfig``) as the numerics ``obstacles_<field>`` (``OBSTACLES_FIELDS``).
+
+The status codes of a UAV slot live here too, with their names (``STATUS_NAMES[code]``),
+so that every module and file format spells them the same way.
 """
 
 from __future__ import annotations
+
+FLYING, ARRIVED, COLLIDED, BREACHED, TIMEOUT, OBSTACLE, WAITING = range(7)
+STATUS_NAMES = ("flying", "arrived", "collided", "breached", "timeout", "obstacle", "waiting")
+"""Name of each status code (CorridorBatch.status): flying; ended by arrival, collision,
+breach, the step limit or an obstacle hit; waiting to depart (TrafficConfig: due or not yet
+due, parked out of reach, never observed, no reward). New codes are appended."""
 
 OVERVIEW_CAMERA = "overview"
 TRACKING_CAMERA = "tracking"

@@ -454,6 +454,13 @@ class PhysicsBackend:
         cols = self._uav_cols[i]
         self._state[w[:, None], cols] = self._rest[cols]
 
+    def launch(self, worlds: np.ndarray, uavs: np.ndarray, positions: FloatArray) -> None:
+        """Put UAVs (worlds[k], uavs[k]) at rest at positions (K, 3), actuators idle (the
+        departing UAVs of a traffic schedule; the others keep their state)."""
+        cols = self._uav_cols[uavs]
+        self._state[worlds[:, None], cols] = self._rest[cols]
+        self._state[worlds[:, None], self._pos_cols[uavs]] = positions
+
     def advance(self, positions: FloatArray, velocities: FloatArray, accel: FloatArray,
                 flying: np.ndarray, obstacle_path: FloatArray | None = None
                 ) -> tuple[FloatArray, FloatArray, np.ndarray]:

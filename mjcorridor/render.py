@@ -40,20 +40,34 @@ from pathlib import Path
 import numpy as np
 
 from . import names
-from .batch import ARRIVED, BREACHED, COLLIDED, FLYING, OBSTACLE, TIMEOUT, CorridorBatch
+from .batch import (
+    ARRIVED,
+    BREACHED,
+    COLLIDED,
+    FLYING,
+    OBSTACLE,
+    TIMEOUT,
+    WAITING,
+    CorridorBatch,
+)
 from .config import EnvConfig
 from .obstacles import MOBILE, STATIC
 from .policies import Policy
 from .routes import Route
+from .traffic import FlightRecords
 
 GL_BACKENDS = ("egl", "osmesa")
 GL_PACKAGES = {"egl": "libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0", "osmesa": "libosmesa6"}
 STATUS_RGBA = {FLYING: (1.0, 0.85, 0.1, 1.0), ARRIVED: (0.2, 0.85, 0.3, 1.0),
                COLLIDED: (0.95, 0.15, 0.1, 1.0), BREACHED: (1.0, 0.45, 0.0, 1.0),
-               TIMEOUT: (0.55, 0.55, 0.55, 1.0), OBSTACLE: (0.95, 0.1, 0.75, 1.0)}
+               TIMEOUT: (0.55, 0.55, 0.55, 1.0), OBSTACLE: (0.95, 0.1, 0.75, 1.0),
+               WAITING: (0.3, 0.5, 1.0, 0.0)}
 """UAV colour (rgba) by status: flying yellow, arrived green, collided red, breached orange,
-timeout grey, hit an obstacle magenta. Obstacles: scene.obstacles.OBSTACLE_RGBA (static
-grey, mobile red)."""
+timeout grey, hit an obstacle magenta; waiting to depart: not drawn (alpha 0, moved out of
+view, no halo, no trail). Obstacles: scene.obstacles.OBSTACLE_RGBA (static grey, mobile
+red)."""
+HIDDEN_DEPTH = 1.0e4
+"""Waiting UAVs are drawn this far below the scene (out of every camera's view)."""
 TRAIL_STEPS = 15
 TRAIL_WIDTH = 0.06
 QUADROTOR_TRAIL_WIDTH = 0.012
@@ -200,7 +214,9 @@ class _UAVScene:
             if obstacles.shape != (m, 3):
                 raise ValueError(f"obstacles must be ({m}, 3) (config.obstacles.count), got "
                                  f"{obstacles.shape}")
-        self.data.qpos[self._qpos[:, None] + np.arange(3)] = positions
+        hidden = status == WAITING
+        self.data.qpos[self._qpos[:, None] + np.arange(3)] = np.where(
+            hidden[:, None], (0.0, 0.0, -HIDDEN_DEPTH), positions)
         self.data.qpos[self._qpos[:, None] + np.arange(3, 7)] = quats
         rgba = np.array([STATUS_RGBA[int(s)] for s in status])
         self.model.geom_rgba[self._geoms] = rgba
@@ -239,9 +255,10 @@ class _UAVScene:
 
 
 def _add_halos(scene, positions: np.ndarray, rgba: np.ndarray, radius: float) -> None:
-    """A translucent sphere of `radius` around each of positions (P, 3), in rgba (P, 4)."""
+    """A translucent sphere of `radius` around each of positions (P, 3), in rgba (P, 4)
+    (none for an invisible one, alpha 0)."""
     import mujoco
-    for i in range(min(len(positions), scene.maxgeom - scene.ngeom)):
+    for i in np.flatnonzero(rgba[:, 3] > 0)[:scene.maxgeom - scene.ngeom]:
         color = np.array([*rgba[i, :3], HALO_ALPHA], dtype=np.float32)
         mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
                             np.full(3, radius), positions[i], np.eye(3).ravel(), color)
@@ -250,11 +267,11 @@ def _add_halos(scene, positions: np.ndarray, rgba: np.ndarray, radius: float) ->
 
 def _add_trail(scene, path: np.ndarray, rgba: np.ndarray, width: float) -> None:
     """Capsules of radius `width` between consecutive points of path (L+1, P, 3), fading
-    towards the past; rgba (P, 4)."""
+    towards the past; rgba (P, 4) (none behind an invisible point, alpha 0)."""
     import mujoco
     steps = len(path) - 1
     for t in range(steps):
-        for i in range(path.shape[1]):
+        for i in np.flatnonzero(rgba[:, 3] > 0):
             a, b = path[t, i], path[t + 1, i]
             if scene.ngeom >= scene.maxgeom or np.linalg.norm(b - a) < 1e-9:
                 continue
@@ -571,7 +588,8 @@ class Recording:
     steps each UAV flew (its travel time in steps once it arrived). obstacle_positions:
     (T+1, M, 3) (None: no obstacles, M = 0); obstacle_kinds: (M,) STATIC or MOBILE.
     attitudes: (T+1, N, 4) UAV quaternions (w, x, y, z) of ``CorridorBatch.attitudes``
-    (None: level throughout).
+    (None: level throughout). flights: the traffic.FlightRecords of the flights that ended
+    (a batch with traffic; None without).
     """
 
     route: Route
@@ -581,6 +599,7 @@ class Recording:
     obstacle_positions: np.ndarray | None = None
     obstacle_kinds: np.ndarray | None = None
     attitudes: np.ndarray | None = None
+    flights: FlightRecords | None = None
 
     @property
     def steps(self) -> int:
@@ -603,12 +622,13 @@ class Recorder:
         self._status.append(self.batch.status[self.world].copy())
         self._obstacles.append(self.batch.obstacle_positions[self.world].copy())
 
-    def recording(self) -> Recording:
+    def recording(self, flights: FlightRecords | None = None) -> Recording:
         kinds = self.batch.obstacle_kinds
         return Recording(self.batch.routes[self.world], np.stack(self._positions),
                          np.stack(self._status), self.batch.flight_steps[self.world].copy(),
                          np.stack(self._obstacles) if len(kinds) else None,
-                         np.array(kinds) if len(kinds) else None, np.stack(self._attitudes))
+                         np.array(kinds) if len(kinds) else None, np.stack(self._attitudes),
+                         flights)
 
 
 def rollout(batch: CorridorBatch, policy: Policy, seed: int | None = None,
@@ -616,8 +636,9 @@ def rollout(batch: CorridorBatch, policy: Policy, seed: int | None = None,
             progress: bool = False) -> Recording:
     """Run one episode of `batch` (auto_reset off) with `policy` and record world 0.
 
-    policy: has ``act(obs, deterministic) -> actions (B, N, 3)``. Stops when every UAV of
-    world 0 has ended or after `max_steps` steps (default Limits.t_max).
+    policy: has ``act(obs, deterministic) -> actions (B, N, 3)``. Stops when no UAV of
+    world 0 flies or waits to depart (continuous traffic: at its horizon) or after
+    `max_steps` steps (default Limits.t_max).
     """
     if batch.auto_reset:
         raise ValueError("rollout needs a CorridorBatch with auto_reset=False")
@@ -626,14 +647,18 @@ def rollout(batch: CorridorBatch, policy: Policy, seed: int | None = None,
     obs, _ = batch.reset(seed)
     recorder = Recorder(batch)
     recorder.record()
+    flights = []
     with tqdm(total=max_steps, desc="rollout", unit="step", disable=not progress) as bar:
         for _ in range(max_steps):
-            if not (batch.status[0] == FLYING).any():
+            if not ((batch.status[0] == FLYING) | (batch.status[0] == WAITING)).any():
                 break
-            obs, *_ = batch.step(policy.act(obs, deterministic))
+            obs, *_, info = batch.step(policy.act(obs, deterministic))
             recorder.record()
+            if "flights" in info:
+                flights.append(info["flights"])
             bar.update()
-    return recorder.recording()
+    return recorder.recording(FlightRecords.concatenate(flights)
+                              if batch.config.traffic.staggered else None)
 
 
 def recorded_frame(recording: Recording, renderer: FrameRenderer, t: int,
@@ -649,10 +674,25 @@ def recorded_frame(recording: Recording, renderer: FrameRenderer, t: int,
                                                     renderer.obstacle_kinds):
         raise ValueError("the recording's obstacle kinds differ from the renderer's")
     return renderer.frame(recording.positions[t], recording.status[t],
-                          recording.positions[past], recording.route,
+                          flight_trail(recording.positions[past], recording.status[past]),
+                          recording.route,
                           None if obstacles is None else obstacles[t],
                           None if obstacles is None else obstacles[past],
                           None if recording.attitudes is None else recording.attitudes[t])
+
+
+def flight_trail(positions: np.ndarray, status: np.ndarray) -> np.ndarray:
+    """The trail (L, N, 3) of recorded positions with each UAV's points before its last
+    wait in it replaced by the point of that wait (its spawn point), so that a slot's trail
+    starts where its current flight departed, not on its previous flight."""
+    waited = status == WAITING                                           # (L, N)
+    if not waited.any():
+        return positions
+    last = len(waited) - 1 - np.argmax(waited[::-1], axis=0)              # (N,)
+    last = np.where(waited.any(axis=0), last, -1)
+    before = np.arange(len(waited))[:, None] < last[None, :]
+    start = positions[np.maximum(last, 0), np.arange(positions.shape[1])]   # (N, 3)
+    return np.where(before[..., None], start[None], positions)
 
 
 def replay(recording: Recording, renderer: FrameRenderer,

@@ -313,6 +313,9 @@ class Collector:
     def _track(self, rewards: np.ndarray, info: dict, episodes: list[dict]) -> None:
         """Per-UAV discounted returns and reward terms; finished worlds feed the curriculum
         (a world's statistics are over its own UAVs, not its padding slots)."""
+        if self.batch.config.traffic.continuous:
+            self._track_flights(rewards, info, episodes)
+            return
         active = info["active"]
         self.ep_return += self.ep_discount * rewards * active
         self.ep_discount = np.where(active, self.ep_discount * self.args.gamma, self.ep_discount)
@@ -332,6 +335,29 @@ class Collector:
         current = self.world_zeta[done] == self.curriculum.zeta
         self.curriculum.record(arrival[current])
         self.ep_return[done], self.ep_discount[done], self.ep_terms[done] = 0.0, 1.0, 0.0
+        self.world_zeta[done] = self.batch.difficulty
+        self.batch.difficulty = self.curriculum.zeta
+
+    def _track_flights(self, rewards: np.ndarray, info: dict, episodes: list[dict]) -> None:
+        """Continuous flow: every flight that flew is an episode of the statistics and of the
+        curriculum (its slot's discounted return and reward terms since it departed); a
+        slot's sums restart with each flight. Worlds reset at their horizon take the current
+        zeta."""
+        active = info["active"]
+        self.ep_return += self.ep_discount * rewards * active
+        self.ep_discount = np.where(active, self.ep_discount * self.args.gamma, self.ep_discount)
+        self.ep_terms += np.stack([info["reward_terms"][k] for k in TERMS], axis=-1)
+        flights = info["flights"]
+        flew = flights.departed
+        w, i, outcome = flights.world[flew], flights.slot[flew], flights.outcome[flew]
+        arrival, zeta = (outcome == ARRIVED).astype(float), self.world_zeta[w]
+        status = np.eye(len(STATUS_NAMES), dtype=np.int64)[outcome]
+        episodes.extend({"zeta": z, "return": r, "arrival": x, "status": c, "terms": t}
+                        for z, r, x, c, t in zip(zeta, self.ep_return[w, i], arrival, status,
+                                                 self.ep_terms[w, i], strict=True))
+        self.curriculum.record(arrival[zeta == self.curriculum.zeta])
+        self.ep_return[w, i], self.ep_discount[w, i], self.ep_terms[w, i] = 0.0, 1.0, 0.0
+        done = np.flatnonzero(info["done_worlds"])
         self.world_zeta[done] = self.batch.difficulty
         self.batch.difficulty = self.curriculum.zeta
 

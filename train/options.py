@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from mjcorridor import cli
-from mjcorridor.config import MODES, PHYSICS_PRESETS
+from mjcorridor.config import MODES, PHYSICS_PRESETS, SCHEDULES, Limits, TrafficConfig
 from mjcorridor.scenarios import scenario
 
 
@@ -68,6 +68,20 @@ class Args:
         "train on a named scenario (mjcorridor.scenarios, e.g. htransrl-train): its env "
         "config (obstacles, token types, token budget) and routes replace --corridors; "
         "--lookahead still applies")
+    traffic: str = option(
+        "together",
+        "departures: together (every UAV of an episode takes off at step 0, the paper's "
+        "episodes) or waves / poisson: continuous flow, each world a stream of flights "
+        "for --horizon steps, a slot whose flight ended departing again under the schedule "
+        "(--num-uavs slots per world; returns, GAE, statistics and the curriculum per "
+        "flight)", choices=SCHEDULES)
+    rate: float = option(0.1, "--traffic poisson: mean departures per step in each world")
+    wave_size: int = option(1, "--traffic waves: UAVs per wave")
+    wave_interval: int = option(10, "--traffic waves: steps between two waves")
+    horizon: int = option(
+        500,
+        "--traffic waves / poisson: steps a world runs before it is reset, at most T_max "
+        "(1000), so that only the horizon cuts a flight inside a world")
 
     # PPO
     rollout_steps: int = option(64, "env steps per world between two PPO updates")
@@ -141,7 +155,7 @@ RESUME_OVERRIDES = ("total_steps", "max_minutes", "out", "checkpoint_every", "de
 
 _AT_LEAST_1 = ("corridors", "total_steps", "num_worlds", "num_uavs", "rollout_steps", "epochs",
                "minibatch_size", "threads", "promote_window", "validate_episodes", "d_model",
-               "heads", "layers", "ff", "hidden")
+               "heads", "layers", "ff", "hidden", "wave_size", "wave_interval", "horizon")
 
 
 def flag(name: str) -> str:
@@ -165,6 +179,11 @@ def check_args(args: Args) -> None:
         if getattr(args, name) < 1:
             raise ValueError(f"{flag(name)} must be >= 1, got {getattr(args, name)}")
     uav_counts(args)  # a bad --uav-mix raises here
+    traffic_config(args)  # a bad schedule or rate raises here
+    if args.traffic != "together" and args.uav_mix:
+        raise ValueError("--uav-mix works with --traffic together only")
+    if args.horizon > Limits().t_max:
+        raise ValueError(f"--horizon must be <= T_max = {Limits().t_max}, got {args.horizon}")
     if args.scenario is not None:
         scenario(args.scenario)  # an unknown name raises, listing the known ones
     if args.d_model % args.heads:
@@ -186,6 +205,18 @@ def check_args(args: Args) -> None:
     for name in ("max_minutes", "checkpoint_every", "validate_every", "ent_coef", "vf_coef"):
         if getattr(args, name) < 0:
             raise ValueError(f"{flag(name)} must be >= 0, got {getattr(args, name)}")
+
+
+def traffic_config(args: Args) -> TrafficConfig:
+    """The TrafficConfig of --traffic: the paper's episodes, or continuous flow under waves
+    or poisson departures; ValueError naming a bad --rate."""
+    if args.traffic == "together":
+        return TrafficConfig()
+    if not args.rate > 0:
+        raise ValueError(f"--rate must be > 0 (departures per step), got {args.rate}")
+    return TrafficConfig(schedule=args.traffic, size=args.wave_size,
+                         interval=args.wave_interval, rate=args.rate, continuous=True,
+                         horizon=args.horizon)
 
 
 def uav_counts(args: Args) -> list[int]:

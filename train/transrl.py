@@ -55,7 +55,14 @@ from train.actor import (
     transitions,
 )
 from train.logs import STATS, Logger, plot_fig3, summary
-from train.options import RESUME_OVERRIDES, Args, check_args, parse_args, uav_counts
+from train.options import (
+    RESUME_OVERRIDES,
+    Args,
+    check_args,
+    parse_args,
+    traffic_config,
+    uav_counts,
+)
 from train.ppo import behaviour_weights
 
 
@@ -318,12 +325,13 @@ def train(trainer: Trainer, out: Path) -> dict:
 
 # ---------------------------------------------------------------------- main
 def training_env_config(args: Args) -> EnvConfig:
-    """The env config of a new run: the scenario's (or the defaults), with --lookahead and
-    the --physics preset."""
+    """The env config of a new run: the scenario's (or the defaults), with --lookahead, the
+    --physics preset and the --traffic schedule."""
     config = EnvConfig() if args.scenario is None else scenario(args.scenario).config
     return dataclasses.replace(
         config, physics=PhysicsConfig.preset(args.physics),
-        observation=dataclasses.replace(config.observation, lookahead=args.lookahead))
+        observation=dataclasses.replace(config.observation, lookahead=args.lookahead),
+        traffic=traffic_config(args))
 
 
 NETWORK_OPTIONS = ("d_model", "heads", "layers", "ff", "hidden")

@@ -1,0 +1,266 @@
+"""Departure schedules and continuous flow (docs/design.md section 14), as arrays.
+
+A *slot* is one of a world's N UAV rows; a *flight* is one trip of a slot from the first
+entry disc to its end. Every slot goes through WAITING -> FLYING -> ended, and with
+``TrafficConfig.continuous`` back to WAITING for its next flight. ``Traffic`` holds, per
+world and slot, the current flight's number, its scheduled step, its spawn point and its
+departure step, and decides who departs: ``CorridorBatch`` asks it at every reset and at the
+end of every step. Everything is vectorised over worlds and slots; no Python loop runs per
+UAV or per world.
+
+Schedules (step s = the world's step count; a flight "departs at s" when it flies in step s):
+- together: every flight is due the moment it is queued (the first N at step 0);
+- waves: flight k of a world is due at (k // size) * interval;
+- poisson: flight times are a Poisson process of `rate` per step (exponential gaps, drawn
+  from the batch's RNG as flights are queued); flight k is due at floor(T_k).
+Flights are numbered in the order their slots are queued (slot order within a step), and a
+freed slot takes the next flight of the schedule, so its due step may already be past (it
+then departs as soon as it can: a queue).
+
+Spawn points: the first layer of the spawn grid (``spawn.spawn_offsets``), M points; each
+world draws a random order of them at reset and flight k uses point order[k mod M], so
+consecutive flights use different points. A due flight departs when its point is *clear*:
+no flying UAV is closer than ``clearance`` = d_safe + a_max dt^2 / 2 (how far a UAV at rest
+gets in its first step) to it, and no flight numbered lower that departs in the same step
+either. Until then it waits (at rest on its point, out of everyone's reach) and its delay
+grows.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .config import Limits, SpawnConfig, TrafficConfig
+from .names import FLYING, WAITING
+from .spawn import spawn_offsets
+
+IntArray = NDArray[np.int64]
+
+
+class FlightRecords(NamedTuple):
+    """One row per flight, (F,) arrays. Steps count from the world's reset.
+
+    world, slot: where it flew (world index in its batch, UAV row). flight: its number in
+    its world's episode (0, 1, ...). scheduled: the step the schedule asked for.
+    queued: the step count when its slot took it (after the slot's previous flight ended;
+    later than `scheduled` means it waited for a free slot). departure: the step it started
+    flying (-1: it never departed). end: the step count when
+    it ended (its own event, its flight limit, or the end of the episode). outcome: a status
+    code: ARRIVED, COLLIDED, BREACHED, OBSTACLE, TIMEOUT (its flight limit, or still flying
+    when the episode ended) or WAITING (never departed). censored: ended by the end of the
+    episode (t_max of a world, or the horizon of a continuous one) while flying or waiting,
+    not by an event or its own flight limit.
+    """
+
+    world: IntArray
+    slot: IntArray
+    flight: IntArray
+    scheduled: IntArray
+    queued: IntArray
+    departure: IntArray
+    end: IntArray
+    outcome: NDArray[np.int8]
+    censored: NDArray[np.bool_]
+
+    @property
+    def departed(self) -> NDArray[np.bool_]:
+        return self.departure >= 0
+
+    @property
+    def delay(self) -> IntArray:
+        """Steps each flight waited past its scheduled step (to the end for one that never
+        departed)."""
+        return np.where(self.departed, self.departure, self.end) - self.scheduled
+
+    @property
+    def slot_wait(self) -> IntArray:
+        """Steps of each flight's delay spent waiting for a free slot (the rest waited for
+        its spawn point): more slots (N) would have removed them."""
+        return np.clip(self.queued - self.scheduled, 0, None)
+
+    @property
+    def travel(self) -> IntArray:
+        """Steps each flight flew (0 for one that never departed)."""
+        return np.where(self.departed, self.end - self.departure, 0)
+
+    @property
+    def count(self) -> int:
+        """The number of flights (rows; ``len`` of a NamedTuple counts its fields)."""
+        return len(self.world)
+
+    @classmethod
+    def concatenate(cls, parts: list[FlightRecords]) -> FlightRecords:
+        """All rows of `parts` in order (no rows: an empty record)."""
+        if not parts:
+            return cls.empty()
+        return cls(*(np.concatenate(column) for column in zip(*parts, strict=True)))
+
+    @classmethod
+    def empty(cls) -> FlightRecords:
+        i = np.zeros(0, dtype=np.int64)
+        return cls(i, i, i, i, i, i, i, np.zeros(0, dtype=np.int8), np.zeros(0, dtype=bool))
+
+
+TRAFFIC_ARRAYS = ("due", "queued", "departure", "flight", "point", "issued", "clock", "order")
+"""The arrays of a Traffic state (what CorridorBatch.state_dict saves)."""
+
+
+def groups(worlds: IntArray) -> tuple[IntArray, IntArray]:
+    """For sorted world indices (C,): each entry's rank within its world and the index of
+    its world's first entry."""
+    first = np.searchsorted(worlds, worlds)
+    return np.arange(len(worlds)) - first, first
+
+
+class Traffic:
+    """Schedule and departure state of B worlds x N slots (see the module docstring).
+
+    Arrays (B, N) int64: due (scheduled step of the slot's current flight), queued (the step
+    the slot took it), departure (-1 while waiting), flight (its number), point (its spawn
+    point); (B,): issued (flights
+    queued so far), clock (poisson: time of the last one queued); (B, M): order (the
+    world's spawn point order).
+    """
+
+    def __init__(self, cfg: TrafficConfig, num_worlds: int, num_uavs: int, limits: Limits,
+                 spawn: SpawnConfig, radius: float):
+        self.cfg = cfg
+        self.offsets = spawn_offsets(radius, spawn)                   # (M, 2)
+        self.depth = spawn.depth
+        self.clearance = limits.d_safe + 0.5 * limits.a_max * limits.dt ** 2
+        self.flight_limit = limits.t_max
+        self.episode_limit = cfg.horizon if cfg.continuous else limits.t_max
+        b, n, m = num_worlds, num_uavs, len(self.offsets)
+        self.due = np.zeros((b, n), dtype=np.int64)
+        self.queued = np.zeros((b, n), dtype=np.int64)
+        self.departure = np.full((b, n), -1, dtype=np.int64)
+        self.flight = np.zeros((b, n), dtype=np.int64)
+        self.point = np.zeros((b, n), dtype=np.int64)
+        self.issued = np.zeros(b, dtype=np.int64)
+        self.clock = np.zeros(b)
+        self.order = np.tile(np.arange(m), (b, 1))
+
+    # ------------------------------------------------------------------ queueing
+    def reset(self, worlds: IntArray, rng: np.random.Generator) -> None:
+        """New episodes in `worlds`: a new spawn point order, every slot queued."""
+        worlds = np.sort(worlds)
+        self.issued[worlds] = 0
+        self.clock[worlds] = 0.0
+        self.order[worlds] = np.argsort(rng.random((len(worlds), self.order.shape[1])), axis=1)
+        n = self.due.shape[1]
+        self.queue(np.repeat(worlds, n), np.tile(np.arange(n), len(worlds)), 0, rng)
+
+    def queue(self, worlds: IntArray, slots: IntArray, now: int | IntArray,
+              rng: np.random.Generator) -> None:
+        """Give the slots (worlds, slots) (sorted by world, then slot) the next flights of
+        their worlds' schedule, `now` being the step count of their worlds (scalar or per
+        entry). Poisson draws one exponential gap per flight from `rng`."""
+        if not len(worlds):
+            return
+        rank, first = groups(worlds)
+        k = self.issued[worlds] + rank                                 # flight numbers
+        cfg = self.cfg
+        if cfg.schedule == "waves":
+            due = (k // cfg.size) * cfg.interval
+        elif cfg.schedule == "poisson":
+            total = np.cumsum(rng.exponential(1.0 / cfg.rate, len(worlds)))
+            before = np.where(first > 0, total[first - 1], 0.0)        # sums of earlier worlds
+            times = self.clock[worlds] + (total - before)
+            due = np.floor(times).astype(np.int64)
+            last = np.r_[worlds[1:] != worlds[:-1], True]
+            self.clock[worlds[last]] = times[last]
+        else:
+            due = np.broadcast_to(np.asarray(now, dtype=np.int64), k.shape)
+        last = np.r_[worlds[1:] != worlds[:-1], True]
+        self.issued[worlds[last]] = k[last] + 1
+        self.due[worlds, slots] = due
+        self.queued[worlds, slots] = now
+        self.flight[worlds, slots] = k
+        self.departure[worlds, slots] = -1
+        self.point[worlds, slots] = self.order[worlds, k % self.order.shape[1]]
+
+    def spawn_points(self, worlds: IntArray, slots: IntArray, entry_center: np.ndarray,
+                     entry_frame: np.ndarray) -> np.ndarray:
+        """(C, 3) world positions of the spawn points of the slots' current flights, from each
+        world's first entry disc: centre (B, 3) and frame (B, 3, 3) rows (e_x, e_y, normal)."""
+        xy = self.offsets[self.point[worlds, slots]]                   # (C, 2)
+        frame = entry_frame[worlds]
+        return (entry_center[worlds] + self.depth * frame[:, 2]
+                + xy[:, :1] * frame[:, 0] + xy[:, 1:] * frame[:, 1])
+
+    # ------------------------------------------------------------------ departing
+    def departing(self, status: np.ndarray, positions: np.ndarray, steps: IntArray,
+                  worlds: IntArray | None = None) -> tuple[IntArray, IntArray]:
+        """The slots (worlds, slots) whose flight departs now, in `worlds` (default all):
+        waiting, due (due <= the world's step count) and clear (see the module docstring).
+        positions: (B, N, 3); a waiting slot's row is its spawn point."""
+        due = (status == WAITING) & (self.due <= steps[:, None])
+        if worlds is not None:
+            due &= np.isin(np.arange(len(steps)), worlds)[:, None]
+        if not due.any():
+            return np.nonzero(due)
+        w, i = np.nonzero(due)
+        here = positions[w, i]                                          # (C, 3)
+        d2 = np.sum((positions[w] - here[:, None]) ** 2, axis=-1)       # (C, N)
+        close = d2 < self.clearance ** 2
+        flying = status[w] == FLYING
+        earlier = due[w] & (self.flight[w] < self.flight[w, i][:, None])
+        blocked = np.any(close & (flying | earlier), axis=1)
+        return w[~blocked], i[~blocked]
+
+    def depart(self, worlds: IntArray, slots: IntArray, steps: IntArray) -> None:
+        self.departure[worlds, slots] = steps[worlds]
+
+    # ------------------------------------------------------------------ ending
+    def running(self, status: np.ndarray, steps: IntArray) -> NDArray[np.bool_]:
+        """(B,) worlds whose episode goes on: continuous, before the horizon; else while a
+        slot flies or waits."""
+        live = ((status == FLYING) | (status == WAITING)).any(axis=1)
+        return live & (steps < self.cfg.horizon) if self.cfg.continuous else live
+
+    def finished(self, status: np.ndarray, steps: IntArray) -> NDArray[np.bool_]:
+        """(B,) worlds whose episode is over after a step: continuous, at the horizon;
+        else when no slot flies or waits."""
+        if self.cfg.continuous:
+            return steps >= self.cfg.horizon
+        return ~((status == FLYING) | (status == WAITING)).any(axis=1)
+
+    def truncated(self, status: np.ndarray, steps: IntArray,
+                  flight_steps: IntArray) -> tuple[np.ndarray, np.ndarray]:
+        """After a step's events: (cut, censored) (B, N). cut: the slots that end now by a
+        limit (TIMEOUT): the world's episode limit (t_max, or the horizon when continuous)
+        for every slot flying or waiting, and when continuous, a flight's own limit (t_max
+        flight steps). censored: those cut by the episode limit."""
+        live = (status == FLYING) | (status == WAITING)
+        censored = live & (steps >= self.episode_limit)[:, None]
+        if not self.cfg.continuous:
+            return censored, censored
+        return censored | ((status == FLYING) & (flight_steps >= self.flight_limit)), censored
+
+    def records(self, worlds: IntArray, slots: IntArray, outcome: np.ndarray,
+                steps: IntArray, censored: np.ndarray) -> FlightRecords:
+        """The records of the flights of (worlds, slots) ending now with `outcome` (their
+        status; WAITING for one that never departed)."""
+        rows = (worlds, slots)                       # (fancy indexing copies)
+        departure = self.departure[rows]
+        return FlightRecords(worlds, slots, self.flight[rows], self.due[rows], self.queued[rows],
+                             departure, steps[worlds],
+                             np.where(departure >= 0, outcome, WAITING).astype(np.int8),
+                             np.asarray(censored, dtype=bool))
+
+    # ------------------------------------------------------------------ saving
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {name: getattr(self, name).copy() for name in TRAFFIC_ARRAYS}
+
+    def load(self, arrays: dict[str, np.ndarray]) -> None:
+        """Set the arrays saved by ``arrays`` (ValueError naming one of another shape)."""
+        for name in TRAFFIC_ARRAYS:
+            ours = getattr(self, name)
+            if np.shape(arrays[name]) != ours.shape:
+                raise ValueError(f"saved traffic array {name!r} has shape "
+                                 f"{np.shape(arrays[name])}, expected {ours.shape}")
+        for name in TRAFFIC_ARRAYS:
+            getattr(self, name)[...] = arrays[name]

@@ -1,0 +1,139 @@
+"""eval/capacity.py: the bisection finds a known threshold, the sweep walks its grid, writes
+its files and resumes, bad options are one error line."""
+
+import csv
+import math
+
+import pytest
+
+from eval import capacity
+from eval.capacity import Settings, bisection, capacities, grid_bracket, grid_walk
+
+SETTINGS = Settings(worlds=2, horizon=100, warmup=10, cooldown=30, uavs=None, seed=0,
+                    target=0.99, max_delay=10.0, resolution=0.01, beyond=2)
+
+
+def synthetic_row(rate: float, threshold: float, route="cttc", policy="scripted") -> dict:
+    """A cell whose loss is 0.4% below the threshold inflow and rises by 5% per unit past
+    it (crossing 1% just above it), with a small delay."""
+    loss = 0.004 + (0.006 + 0.05 * (rate - threshold) if rate > threshold else 0.0)
+    cell = SETTINGS.cell(policy, policy, route, rate)
+    return {**cell.__dict__, "arrival_rate": 1.0 - loss, "mean_delay": 0.5,
+            "loss_rate": loss}
+
+
+@pytest.mark.parametrize("threshold", [0.0137, 0.737, 1.2345])
+def test_bisection_on_a_synthetic_loss_curve_finds_the_threshold(threshold):
+    grid = capacity.RATES
+    rows, cells_run = [], 0
+    while True:
+        found, todo = capacities(rows, [("scripted", "cttc")], SETTINGS, grid)
+        if not todo:
+            break
+        assert len(todo) == 1                            # one pair: one cell per round
+        rows.append(synthetic_row(todo[0].rate, threshold))
+        cells_run += 1
+    lo, hi, converged = found[("scripted", "cttc")]
+    assert converged and lo <= threshold < hi and hi - lo <= SETTINGS.resolution
+    grid_run = sum(r["rate"] in grid for r in rows)
+    assert grid_run == sum(rate <= threshold for rate in grid) + 2     # beyond = 2 failures
+    assert cells_run - grid_run <= math.ceil(math.log2(0.7 / SETTINGS.resolution)) + 1
+
+
+def test_grid_walk_and_bracket_edge_cases():
+    grid = (0.1, 0.2, 0.4)
+    assert grid_walk(grid, {}, 2) == 0.1
+    assert grid_walk(grid, {0.1: True}, 2) == 0.2
+    assert grid_walk(grid, {0.1: False, 0.2: False}, 2) is None         # stopped early
+    assert grid_walk(grid, {0.1: False, 0.2: True}, 2) == 0.4
+    assert grid_bracket({0.1: True, 0.2: True, 0.4: True}) == (0.4, None)  # passes all
+    assert grid_bracket({0.1: False, 0.2: False}) == (0.0, 0.1)             # fails all
+    assert grid_bracket({0.1: True, 0.2: False, 0.4: True}) == (0.1, 0.2)   # first failure
+    assert bisection(0.1, 0.2, 0.05, {}) == (0.1, 0.2, 0.15)
+    assert bisection(0.1, 0.2, 0.05, {0.15: True}) == (0.15, 0.2, None)
+
+
+def test_a_cell_passes_on_arrival_and_a_bounded_queue():
+    row = {"arrival_rate": 0.995, "mean_delay": 3.0}
+    assert SETTINGS.passes(row)
+    assert not SETTINGS.passes({**row, "arrival_rate": 0.989})
+    assert not SETTINGS.passes({**row, "mean_delay": 10.5})
+    assert not SETTINGS.passes({**row, "mean_delay": float("nan")})
+
+
+def test_auto_slots_grow_with_inflow_and_route_length():
+    assert capacity.auto_slots(0.5, "cttc") == math.ceil(1.5 * 0.5 * 16 * 4) + 8
+    assert capacity.auto_slots(0.5, "htransrl-l21") == math.ceil(1.5 * 0.5 * 16 * 10) + 8
+
+
+def sweep(out, *extra):
+    return capacity.main(["--routes", "cttc", "--policies", "scripted", "--rates", "0.2", "0.4",
+                          "--worlds", "2", "--horizon", "160", "--warmup", "10",
+                          "--cooldown", "80", "--resolution", "0.1", "--workers", "1",
+                          "--out", str(out), *extra])
+
+
+def test_tiny_sweep_writes_tables_and_plot_and_resumes(tmp_path, monkeypatch):
+    found = sweep(tmp_path)
+    lo, hi, converged = found[("scripted", "cttc")]
+    assert converged
+    for name in ("capacity.csv", "capacities.csv", "capacity.md"):
+        assert (tmp_path / name).stat().st_size > 100
+    assert (tmp_path / "capacity.png").stat().st_size > 5000
+    rows = list(csv.DictReader((tmp_path / "capacity.csv").open()))
+    assert {float(r["rate"]) for r in rows} >= {0.2, 0.4}
+    for r in rows:
+        rates = [float(r[k]) for k in ("arrival_rate", "collision_rate", "breach_rate",
+                                       "obstacle_rate", "timeout_rate", "unfinished_rate")]
+        assert sum(rates) == pytest.approx(1.0)
+    summary = list(csv.DictReader((tmp_path / "capacities.csv").open()))
+    assert [(s["route"], s["policy"]) for s in summary] == [("cttc", "scripted")]
+    assert "| cttc | scripted |" in (tmp_path / "capacity.md").read_text()
+    # a rerun computes nothing; with one cell lost it computes exactly that one again
+    ran = []
+    real = capacity.run_todo
+    monkeypatch.setattr(capacity, "run_todo", lambda todo, *a: ran.extend(todo) or real(
+        todo, *a))
+    assert sweep(tmp_path) == found and not ran
+    lost = sorted((tmp_path / "cells").glob("*.json"))[0]
+    lost.unlink()
+    assert sweep(tmp_path) == found
+    assert [c.key for c in ran] == [lost.stem]
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--target", "1.5"], "--target must be in (0, 1]"),
+    (["--warmup", "100", "--cooldown", "60"], "must leave part of --horizon"),
+    (["--rates", "-1"], "must be > 0"),
+    (["--policies", "nothere.pt"], "policy file nothere.pt does not exist"),
+    (["--routes", "cxtc"], "--routes cxtc"),
+])
+def test_bad_options_are_one_error_line(tmp_path, capsys, extra, message):
+    with pytest.raises(SystemExit) as exit_info:
+        sweep(tmp_path, *extra)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and message in err[0]
+
+
+def test_a_policy_whose_layout_does_not_fit_a_scenario_is_skipped_with_a_note():
+    fit, notes = capacity.fitting([("assets/policies/transrl-4.pt", "htransrl-l21"),
+                                   ("scripted", "htransrl-l21")])
+    assert fit == [("scripted", "htransrl-l21")]
+    assert len(notes) == 1 and "transrl-4 on htransrl-l21: skipped" in notes[0]
+
+
+@pytest.mark.ray
+def test_ray_sweep_gives_the_same_cells_as_local_processes(tmp_path):
+    pytest.importorskip("ray", reason="needs the [distributed] extra")
+    from eval.ray_backend import LOCAL, cluster
+    sweep(tmp_path / "local")
+    with cluster(LOCAL, 2):
+        sweep(tmp_path / "ray", "--ray")
+    local = sorted((tmp_path / "local" / "cells").glob("*.json"))
+    remote = sorted((tmp_path / "ray" / "cells").glob("*.json"))
+    assert [p.name for p in local] == [p.name for p in remote] and local
+    for a, b in zip(local, remote, strict=True):
+        assert a.read_bytes() == b.read_bytes(), a.name
+    assert ((tmp_path / "local" / "capacity.csv").read_bytes()
+            == (tmp_path / "ray" / "capacity.csv").read_bytes())
