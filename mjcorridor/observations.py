@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from .config import EnvConfig, ObservationConfig
 from .geometry import FloatArray, dot
-from .obstacles import squared_distances
+from .obstacles import squared_distances, worlds_last
 from .routes import Local, Measure
 
 SELF_FIELDS: tuple[tuple[str, int], ...] = (
@@ -81,6 +81,8 @@ _WALL, _REMAINING = _S["wall_distance"].start, _S["remaining"].start
 _MOTION = _span(TOKEN_SLICES, "rel_position", "rel_velocity")
 _DISTANCE = TOKEN_SLICES["distance"].start
 _TYPE = TOKEN_SLICES["type"]
+_TYPE_FLAGS = np.eye(TYPE_FIELDS[0][1], dtype=np.float32)
+"""Row t: the type flags of a token of type t (0 UAV, 1 static, 2 mobile obstacle)."""
 
 
 def layout(cfg: ObservationConfig) -> dict:
@@ -249,69 +251,75 @@ def _merge_obstacles(tokens: NDArray[np.float32], full_mask: NDArray[np.int8], s
     the squared distances of those tokens (inf for padding).
 
     The result is what one stable sort of all of an observer's candidates by distance
-    gives (the other UAVs, then the obstacles, in index order): for each observer that sees
-    an obstacle, one stable sort of [its UAV tokens, already nearest first; its obstacles]
-    gives every candidate's slot; the UAV tokens move back to theirs, and tokens are made
-    only for the seen obstacles with a slot below K. The UAV-obstacle distances come from
-    (N, M, B) arrays, worlds last (obstacles.squared_distances).
+    gives (the other UAVs, then the obstacles, in index order). A seen obstacle's merged
+    slot is the number of its observer's UAV tokens no farther than it plus its rank among
+    the observer's seen obstacles (by distance, then index); a UAV token moves back by the
+    number of obstacles before it (those with at most its slot of UAV tokens before them).
+    Tokens are made only for the seen obstacles with a slot below K. The UAV-obstacle
+    distances come from (N, M, B) arrays, worlds last (obstacles.squared_distances); the
+    rest works on flat arrays (numpy's per-call cost dominates at these sizes).
     """
     b, n, m = uav_key.shape
     mo = others.positions.shape[1]
     k, width = tokens.shape[2:]
+    rows = b * n
     # squared distances from the relative positions as the UAV pairs' (scaled first, then
     # j - i), by coordinate
-    other_state = np.empty((b, mo, 6))                # scaled as `state`: (B, M, 6)
-    np.multiply(others.positions, 1.0 / cfg.sensing_radius, out=other_state[..., :3])
-    np.multiply(others.velocities, 1.0 / v_max, out=other_state[..., 3:])
-    dist2 = squared_distances(other_state[..., :3], state[..., :3])        # (N, M, B)
+    obstacle_positions = worlds_last(others.positions, 1.0 / cfg.sensing_radius)  # (3, M, B)
+    dist2 = squared_distances(obstacle_positions, worlds_last(state[..., :3]))  # (N, M, B)
     seen = dist2 < 1.0
     seen &= flying.T[:, None]
-    pair = np.flatnonzero(seen)                       # (P,) flat (observer, obstacle, world)
+    pair = np.flatnonzero(seen)                       # flat (observer, obstacle, world)
     if not len(pair):
         return
-    i, rest = np.divmod(pair, mo * b)
-    j, w = np.divmod(rest, b)
+    d2 = np.take(dist2, pair)
+    i, column = np.divmod(pair, mo * b)
+    j, w = np.divmod(column, b)
     row = w * n + i                                   # the observer's row of B * N
-    d2 = dist2.reshape(-1)[pair]
-    flat_tokens = tokens.reshape(b * n * k, width)
-    flat_mask = full_mask.reshape(b * n * k)
-    # per observer that sees an obstacle, one stable sort of [its UAV tokens, obstacles]
-    ri, rw = np.nonzero(seen.any(axis=1))                                   # (R,) each
-    rows = rw * n + ri                                                      # rows of B * N
-    index = np.empty(n * b, dtype=np.int64)           # (observer, world) -> its row of R
-    index[ri * b + rw] = np.arange(len(rows))
-    pair_row = index[i * b + w]
-    key = np.full((len(rows), m + mo), np.inf)
-    key[:, :m] = uav_key.reshape(b * n, m)[rows]
-    key[pair_row, m + j] = d2
-    order = np.argsort(key, axis=1, kind="stable")
-    slot_of = np.empty_like(order)                    # the merged slot of each candidate
-    slot_of[np.arange(len(rows))[:, None], order] = np.arange(m + mo)
-    # UAV tokens move back by the number of obstacles before them
-    uav_slot = slot_of[:, :m]
-    move = (uav_slot != np.arange(m)) & (uav_slot < k) & (key[:, :m] < np.inf)
-    mr, ms = np.nonzero(move)
-    start = rows[mr] * k
-    dest = start + uav_slot[mr, ms]
-    flat_tokens[dest] = flat_tokens[start + ms]
-    flat_mask[dest] = 1
-    # the obstacles' slots
-    slot = slot_of[pair_row, m + j]
+    # UAV tokens no farther than each obstacle: those before it in the merged order
+    uav_key_t = np.ascontiguousarray(uav_key.reshape(rows, m).T)          # (m, B * N)
+    before = (np.take(uav_key_t, row, axis=1) <= d2).sum(axis=0)
+    # and the observer's seen obstacles before it: nearer, or as near with a lower index
+    # (the observer flies, and those it does not see are not nearer: dist2 >= 1 > d2)
+    key = np.take(dist2, (pair - j * b) + (np.arange(mo) * b)[:, None])   # (M, P)
+    slot = before + (key < d2).sum(axis=0)
+    tie = key == d2                                   # itself, and exact ties
+    if np.count_nonzero(tie) > len(pair):
+        slot += (tie & (np.arange(mo)[:, None] < j)).sum(axis=0)
+    # UAV token s moves back by its observer's obstacles with before <= s
+    shift = np.bincount(before * rows + row, minlength=(m + 1) * rows)[:m * rows]
+    shift = shift.reshape(m, rows)
+    for s in range(1, m):                             # (m, B * N): a cumulative sum over s
+        shift[s] += shift[s - 1]
+    dest = shift + np.arange(m)[:, None]
+    moves = np.flatnonzero((shift > 0) & (dest < k) & (uav_key_t < np.inf))
+    s, r = np.divmod(moves, rows)
+    flat_tokens = tokens.reshape(rows * k, width)
+    flat_mask = full_mask.reshape(rows * k)
+    at = r * k + np.take(dest, moves)
+    flat_tokens[at] = np.take(flat_tokens, r * k + s, axis=0)
+    flat_mask[at] = 1
     keep = slot < k
     if not keep.all():
-        pair, row, j, w, d2, slot = pair[keep], row[keep], j[keep], w[keep], d2[keep], slot[keep]
-    # the obstacle tokens, made as the UAV pair tokens are
-    vec = np.subtract(np.take(other_state.reshape(-1, 6), w * mo + j, axis=0),
-                      np.take(state.reshape(b * n, 6), row, axis=0)).reshape(-1, 2, 3)
-    rot = np.take(rotation.reshape(b * n, 9), row, axis=0)                 # (P, 9)
-    token = np.zeros((len(pair), width), dtype=np.float32)
+        row, column, j, w, d2, slot = (row[keep], column[keep], j[keep], w[keep], d2[keep],
+                                       slot[keep])
+    # the obstacle tokens, made as the UAV pair tokens are, (width, P) first
+    count = len(row)
+    rel = np.empty((6, count))                        # scaled, minus the observer's state
+    np.take(obstacle_positions.reshape(3, -1), column, axis=1, out=rel[:3])
+    np.multiply(np.take(others.velocities.reshape(-1, 3), w * mo + j, axis=0).T, 1.0 / v_max,
+                out=rel[3:])
+    rel -= np.take(state.reshape(rows, 6), row, axis=0).T
+    rel = rel.reshape(2, 3, count)                    # [position, velocity], axis, pair
+    rot = np.take(rotation.reshape(rows, 9), row, axis=0).T                 # (9, P)
+    token = np.zeros((width, count), dtype=np.float32)
     for a in range(3):                                # rotated = rotation @ relative
-        token[:, _MOTION][:, [a, a + 3]] = (vec[:, :, 0] * rot[:, 3 * a, None]
-                                            + vec[:, :, 1] * rot[:, 3 * a + 1, None]
-                                            + vec[:, :, 2] * rot[:, 3 * a + 2, None])
-    token[:, _DISTANCE] = np.sqrt(d2)
+        token[_MOTION][a::3] = (rel[:, 0] * rot[3 * a] + rel[:, 1] * rot[3 * a + 1]
+                                + rel[:, 2] * rot[3 * a + 2])
+    token[_DISTANCE] = np.sqrt(d2)
     if cfg.token_types:
-        token[np.arange(len(pair)), _TYPE.start + others.types[j]] = 1.0
+        token[_TYPE] = np.take(_TYPE_FLAGS, np.take(others.types, j), axis=0).T
     at = row * k + slot
-    flat_tokens[at] = token
+    flat_tokens[at] = token.T
     flat_mask[at] = 1
+

@@ -352,20 +352,46 @@ def swept_within(start: FloatArray, end: FloatArray, threshold: float) -> BoolAr
     return dot(closest, closest) < threshold * threshold
 
 
+def worlds_last(points: FloatArray, scale: float = 1.0) -> FloatArray:
+    """(3, X, B) contiguous copy of (B, X, 3) points times `scale`: the layout of
+    `squared_distances`."""
+    out = np.empty(points.shape[::-1])
+    return np.multiply(points.transpose(2, 1, 0), scale, out=out)
+
+
 def squared_distances(others: FloatArray, own: FloatArray) -> FloatArray:
-    """(N, M, B) squared distances |others[b, j] - own[b, i]|^2 of (B, M, 3) and (B, N, 3)
-    points, summed over the coordinates in order as geometry.dot does. Worlds come last so
-    that numpy's loops run along B, not along the few UAVs or obstacles."""
-    o = np.ascontiguousarray(np.transpose(others, (2, 1, 0)))[:, None]      # (3, 1, M, B)
-    u = np.ascontiguousarray(np.transpose(own, (2, 1, 0)))[:, :, None]      # (3, N, 1, B)
-    dist2 = np.subtract(o[0], u[0])
+    """(N, M, B) squared distances |others[:, j, b] - own[:, i, b]|^2 of (3, M, B) and
+    (3, N, B) points (coordinates first, worlds last: `worlds_last`), summed over the
+    coordinates in order as geometry.dot does. Worlds come last so that numpy's loops run
+    along B, not along the few UAVs or obstacles."""
+    dist2 = np.subtract(others[0], own[0, :, None])                          # (N, M, B)
     np.multiply(dist2, dist2, out=dist2)
     term = np.empty_like(dist2)
     for a in (1, 2):
-        np.subtract(o[a], u[a], out=term)
+        np.subtract(others[a], own[a, :, None], out=term)
         np.multiply(term, term, out=term)
         dist2 += term
     return dist2
+
+
+def _reach(path: FloatArray, where: BoolArray | None = None) -> float:
+    """sqrt(3) / 2 times the sum over the substeps of the largest move along an axis of the
+    points of `path` (S+1, B, X, 3) (those of the (B, X) mask `where`): a bound on the
+    distance of every such point from the midpoint of its first and last position."""
+    moves = np.subtract(path[1:], path[:-1]).reshape(len(path) - 1, -1)
+    np.abs(moves, out=moves)
+    if where is None:
+        largest = moves.max(axis=1)
+    else:
+        largest = moves.max(axis=1, where=np.repeat(where.reshape(-1), 3), initial=0.0)
+    return 0.5 * np.sqrt(3.0) * float(largest.sum())
+
+
+def _ends_sum(path: FloatArray) -> FloatArray:
+    """(3, X, B) sums of the first and last positions of `path` (S+1, B, X, 3): twice the
+    midpoints."""
+    ends = np.empty(path.shape[:0:-1])
+    return np.add(path[0].transpose(2, 1, 0), path[-1].transpose(2, 1, 0), out=ends)
 
 
 def _near_pairs(uav_path: FloatArray, uav_flying: BoolArray, obstacle_path: FloatArray,
@@ -375,21 +401,19 @@ def _near_pairs(uav_path: FloatArray, uav_flying: BoolArray, obstacle_path: Floa
 
     The prefilter: every UAV and obstacle stays within a ball about the midpoint of its
     first and last position whose radius is at most half its path length, so at most
-    sqrt(3) / 2 times the sum over the substeps of the largest move along an axis of any
-    flying UAV (of any obstacle) of the batch; pairs whose midpoints are farther apart than
-    the two bounds plus the threshold (and BOUND_MARGIN) cannot come within it. The
-    distances are computed worlds last (`squared_distances`)."""
-    def reach(path: FloatArray) -> float:
-        moves = np.abs(path[1:] - path[:-1]).reshape(len(path) - 1, -1).max(axis=1)  # (S,)
-        return 0.5 * np.sqrt(3.0) * float(moves.sum())
-    bound = reach(uav_path[:, uav_flying]) + reach(obstacle_path) + (threshold + BOUND_MARGIN)
-    near = squared_distances(0.5 * (obstacle_path[0] + obstacle_path[-1]),
-                             0.5 * (uav_path[0] + uav_path[-1])) < bound * bound  # (N, M, B)
-    i, rest = np.divmod(np.flatnonzero(near), near.shape[1] * near.shape[2])
-    j, w = np.divmod(rest, near.shape[2])
-    flying = uav_flying[w, i]
-    w, i, j = w[flying], i[flying], j[flying]
-    rel = uav_path[:, w, i] - obstacle_path[:, w, j]                         # (S+1, P, 3)
+    `_reach` of the flying UAVs (of the obstacles) of the batch; pairs whose midpoints are
+    farther apart than the two bounds plus the threshold (and BOUND_MARGIN) cannot come
+    within it. The distances are computed worlds last (`squared_distances`) between twice
+    the midpoints (exact halves apart), those of the UAVs that do not fly at infinity."""
+    bound = _reach(uav_path, uav_flying) + _reach(obstacle_path) + (threshold + BOUND_MARGIN)
+    own = _ends_sum(uav_path)
+    np.copyto(own, np.inf, where=~uav_flying.T)
+    near = squared_distances(_ends_sum(obstacle_path), own) < 4.0 * bound * bound  # (N, M, B)
+    (s1, b, n), m = uav_path.shape[:3], obstacle_path.shape[2]
+    i, rest = np.divmod(np.flatnonzero(near), m * b)
+    j, w = np.divmod(rest, b)
+    rel = np.take(uav_path.reshape(s1, b * n, 3), w * n + i, axis=1)        # (S+1, P, 3)
+    rel -= np.take(obstacle_path.reshape(s1, b * m, 3), w * m + j, axis=1)
     return w, i, j, swept_within(rel[:-1], rel[1:], threshold)
 
 
@@ -436,7 +460,9 @@ def first_hit_substep(uav_path: FloatArray, uav_flying: BoolArray, obstacle_path
     if m and n and uav_flying.any():
         w, i, _, pair_close = _near_pairs(uav_path, uav_flying, obstacle_path, threshold)
         hit = pair_close.any(axis=0)
-        if hit.any():
+        if steps == 1:
+            substep[w[hit], i[hit]] = 0
+        elif hit.any():
             # the earliest substep over each UAV's pairs
             np.minimum.at(substep, (w[hit], i[hit]), pair_close[:, hit].argmax(axis=0))
     return substep
