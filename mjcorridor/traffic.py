@@ -47,12 +47,12 @@ class FlightRecords(NamedTuple):
     its world's episode (0, 1, ...). scheduled: the step the schedule asked for.
     queued: the step count when its slot took it (after the slot's previous flight ended;
     later than `scheduled` means it waited for a free slot). departure: the step it started
-    flying (-1: it never departed). end: the step count when
-    it ended (its own event, its flight limit, or the end of the episode). outcome: a status
-    code: ARRIVED, COLLIDED, BREACHED, OBSTACLE, TIMEOUT (its flight limit, or still flying
-    when the episode ended) or WAITING (never departed). censored: ended by the end of the
-    episode (t_max of a world, or the horizon of a continuous one) while flying or waiting,
-    not by an event or its own flight limit.
+    flying (-1: it never departed). end: the step count when it ended (its own event, its
+    flight limit, or the end of the episode). outcome: a status code: ARRIVED, COLLIDED,
+    BREACHED, OBSTACLE, TIMEOUT (its flight limit, or still flying when the episode ended)
+    or WAITING (never departed). censored: ended by the end of the episode (t_max of a
+    world, or the horizon of a continuous one) while flying or waiting, not by an event or
+    its own flight limit.
     """
 
     world: IntArray
@@ -120,9 +120,8 @@ class Traffic:
 
     Arrays (B, N) int64: due (scheduled step of the slot's current flight), queued (the step
     the slot took it), departure (-1 while waiting), flight (its number), point (its spawn
-    point); (B,): issued (flights
-    queued so far), clock (poisson: time of the last one queued); (B, M): order (the
-    world's spawn point order).
+    point); (B,): issued (flights queued so far), clock (poisson: time of the last one
+    queued); (B, M): order (the world's spawn point order).
     """
 
     def __init__(self, cfg: TrafficConfig, num_worlds: int, num_uavs: int, limits: Limits,
@@ -162,6 +161,7 @@ class Traffic:
             return
         rank, first = groups(worlds)
         k = self.issued[worlds] + rank                                 # flight numbers
+        last = np.r_[worlds[1:] != worlds[:-1], True]                  # each world's last
         cfg = self.cfg
         if cfg.schedule == "waves":
             due = (k // cfg.size) * cfg.interval
@@ -170,11 +170,9 @@ class Traffic:
             before = np.where(first > 0, total[first - 1], 0.0)        # sums of earlier worlds
             times = self.clock[worlds] + (total - before)
             due = np.floor(times).astype(np.int64)
-            last = np.r_[worlds[1:] != worlds[:-1], True]
             self.clock[worlds[last]] = times[last]
         else:
             due = np.broadcast_to(np.asarray(now, dtype=np.int64), k.shape)
-        last = np.r_[worlds[1:] != worlds[:-1], True]
         self.issued[worlds[last]] = k[last] + 1
         self.due[worlds, slots] = due
         self.queued[worlds, slots] = now

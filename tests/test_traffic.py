@@ -196,6 +196,35 @@ def test_departures_equal_a_loop_over_worlds_and_slots():
     assert got == want and 0 < len(want) < b * n
 
 
+@pytest.mark.parametrize("schedule", ["waves", "poisson", "together"])
+def test_queueing_equals_a_loop_over_worlds_and_slots(schedule):
+    """Traffic.queue against a plain loop: the freed slots of each world take its next
+    flight numbers in slot order; waves and poisson due steps follow from the number (the
+    poisson gaps are the same draws, one per flight, in (world, slot) order)."""
+    cfg = mjc.TrafficConfig(schedule=schedule, size=2, interval=3, rate=0.6)
+    b, n = 5, 6
+    traffic = Traffic(cfg, b, n, Limits(), SpawnConfig(), 2.0)
+    rng = np.random.default_rng(9)
+    traffic.reset(np.arange(b), rng)
+    issued, clock = traffic.issued.copy(), traffic.clock.copy()
+    for now in (4, 9, 15):
+        w, i = np.nonzero(rng.random((b, n)) < 0.4)
+        gaps = np.random.default_rng(now).exponential(1.0 / cfg.rate, len(w))
+        traffic.queue(w, i, now, np.random.default_rng(now))
+        for j, (world, slot) in enumerate(zip(w, i, strict=True)):
+            k = issued[world]
+            issued[world] += 1
+            if schedule == "poisson":
+                clock[world] += gaps[j]
+                due = int(np.floor(clock[world]))
+            else:
+                due = (k // 2) * 3 if schedule == "waves" else now
+            assert traffic.flight[world, slot] == k and traffic.due[world, slot] == due
+            assert traffic.queued[world, slot] == now and traffic.departure[world, slot] == -1
+            assert traffic.point[world, slot] == traffic.order[world, k % 19]
+        np.testing.assert_array_equal(traffic.issued, issued)
+
+
 # ---------------------------------------------------------------------- waiting slots
 def test_a_waiting_uav_is_not_observed_collides_with_nobody_gets_no_reward():
     batch, spot = blocked_batch()

@@ -26,8 +26,8 @@ def test_training_with_continuous_flow_logs_flights_as_episodes(tmp_path):
     rows = list(csv.DictReader((tmp_path / "progress.csv").open()))
     assert len(rows) == 3 and result["updates"] == 3
     episodes = sum(int(r["episodes"]) for r in rows)
-    # 4 worlds x 48 steps at 0.4 departures per step, every one a flight of the statistics
-    assert 40 < episodes < 120
+    # 4 worlds x 48 steps at 0.4 departures per step: the flights that ended on their own
+    assert 25 < episodes < 120
     for r in rows:
         shares = [float(r[f"rate_{name}"]) for name in mjc.STATUS_NAMES[1:]]
         assert sum(shares) == pytest.approx(1.0) and float(r["rate_waiting"]) == 0.0

@@ -339,10 +339,11 @@ class Collector:
         self.batch.difficulty = self.curriculum.zeta
 
     def _track_flights(self, rewards: np.ndarray, info: dict, episodes: list[dict]) -> None:
-        """Continuous flow: every flight that flew is an episode of the statistics and of the
-        curriculum (its slot's discounted return and reward terms since it departed); a
-        slot's sums restart with each flight. Worlds reset at their horizon take the current
-        zeta."""
+        """Continuous flow: every flight that flew and ended before its world's horizon is an
+        episode of the statistics and of the curriculum (its slot's discounted return and
+        reward terms since it departed; a flight cut by the horizon is in neither, its end
+        is not its own); a slot's sums restart with each flight. Worlds reset at their
+        horizon take the current zeta."""
         active = info["active"]
         self.ep_return += self.ep_discount * rewards * active
         self.ep_discount = np.where(active, self.ep_discount * self.args.gamma, self.ep_discount)
@@ -350,12 +351,14 @@ class Collector:
         flights = info["flights"]
         flew = flights.departed
         w, i, outcome = flights.world[flew], flights.slot[flew], flights.outcome[flew]
+        own = ~flights.censored[flew]
         arrival, zeta = (outcome == ARRIVED).astype(float), self.world_zeta[w]
         status = np.eye(len(STATUS_NAMES), dtype=np.int64)[outcome]
         episodes.extend({"zeta": z, "return": r, "arrival": x, "status": c, "terms": t}
-                        for z, r, x, c, t in zip(zeta, self.ep_return[w, i], arrival, status,
-                                                 self.ep_terms[w, i], strict=True))
-        self.curriculum.record(arrival[zeta == self.curriculum.zeta])
+                        for z, r, x, c, t in zip(zeta[own], self.ep_return[w, i][own],
+                                                 arrival[own], status[own],
+                                                 self.ep_terms[w, i][own], strict=True))
+        self.curriculum.record(arrival[own & (zeta == self.curriculum.zeta)])
         self.ep_return[w, i], self.ep_discount[w, i], self.ep_terms[w, i] = 0.0, 1.0, 0.0
         done = np.flatnonzero(info["done_worlds"])
         self.world_zeta[done] = self.batch.difficulty
