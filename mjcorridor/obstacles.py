@@ -254,8 +254,22 @@ def _draw_mobile(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
 def _heading(position: FloatArray, waypoint: FloatArray, speed: FloatArray) -> FloatArray:
     """Velocity of `speed` from position towards waypoint (zero where they coincide)."""
     to = waypoint - position
-    dist = np.sqrt(dot(to, to))
-    return to * (speed / np.where(dist > 0, dist, 1.0))[..., None]
+    dist = _length(to)
+    return _times(to, speed / np.where(dist > 0, dist, 1.0))
+
+
+def _length(vectors: FloatArray) -> FloatArray:
+    """Lengths of (..., 3) vectors, summed as geometry.dot does, in fewer numpy calls."""
+    square = vectors * vectors
+    length = square[..., 0] + square[..., 1]
+    length += square[..., 2]
+    return np.sqrt(length, out=length)
+
+
+def _times(vectors: FloatArray, factor: FloatArray) -> FloatArray:
+    """(..., 3) vectors times a factor (...) each: vectors * factor[..., None], with the
+    factor repeated first (numpy's broadcast loops over 3 elements are slow)."""
+    return vectors * np.repeat(factor, 3).reshape(vectors.shape)
 
 
 def draw(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
@@ -321,22 +335,22 @@ def advance(state: ObstacleState, rng: np.random.Generator, dt: float, substeps:
             path[1:, :, s_] = start
     if cfg.mobile:
         mob = slice(cfg.static, m)
-        p = state.positions[:, mob].copy()
+        p = state.positions[:, mob]
         waypoint, speed = state.waypoint[:, mob], state.speed[:, mob]
         low, high = state.box_low[:, None], state.box_high[:, None]
         for s in range(steps):
             to = waypoint - p
-            dist = np.sqrt(dot(to, to))
+            dist = _length(to)
             reach = speed * h
             reached = dist <= reach
-            p = np.where(reached[..., None], waypoint,
-                         p + to * (reach / np.where(reached, 1.0, dist))[..., None])
-            path[s + 1, :, mob] = p
+            p = p + _times(to, reach / np.where(reached, 1.0, dist))
             if reached.any():
                 w, j = np.nonzero(reached)
+                p[w, j] = waypoint[w, j]
                 waypoint[w, j] = _in_box(low[w, 0], high[w, 0], rng.random((len(w), 3)))
                 speed[w, j] = cfg.speed_min + (cfg.speed_max - cfg.speed_min) * rng.random(
                     len(w))
+            path[s + 1, :, mob] = p
         state.velocities[:, mob] = _heading(p, waypoint, speed)
     state.positions[...] = path[-1]
     return path
@@ -347,8 +361,9 @@ def swept_within(start: FloatArray, end: FloatArray, threshold: float) -> BoolAr
     closer than `threshold` to zero: the closest-approach test of events.swept_close_pairs."""
     dd = end - start
     dd2 = dot(dd, dd)
-    t = np.clip(dot(start, dd) / np.where(dd2 > 0, -dd2, -1.0), 0.0, 1.0)
-    closest = start + t[..., None] * dd
+    t = dot(start, dd) / np.where(dd2 > 0, -dd2, -1.0)
+    np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)                    # clipped to [0, 1]
+    closest = start + _times(dd, t)
     return dot(closest, closest) < threshold * threshold
 
 
@@ -380,11 +395,9 @@ def _reach(path: FloatArray, where: BoolArray | None = None) -> float:
     distance of every such point from the midpoint of its first and last position."""
     moves = np.subtract(path[1:], path[:-1]).reshape(len(path) - 1, -1)
     np.abs(moves, out=moves)
-    if where is None:
-        largest = moves.max(axis=1)
-    else:
-        largest = moves.max(axis=1, where=np.repeat(where.reshape(-1), 3), initial=0.0)
-    return 0.5 * np.sqrt(3.0) * float(largest.sum())
+    if where is not None:
+        moves = np.where(np.repeat(where.reshape(-1), 3), moves, 0.0)
+    return 0.5 * np.sqrt(3.0) * float(moves.max(axis=1).sum())
 
 
 def _ends_sum(path: FloatArray) -> FloatArray:
