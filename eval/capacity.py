@@ -271,7 +271,8 @@ def write_outputs(rows: list[dict], found: dict, settings: Settings, out: Path,
     summary = []
     for (policy, route), (lo, hi, converged) in sorted(found.items(), key=lambda x: x[0][::-1]):
         base = found.get(("scripted", route))
-        ratio = (lo / base[0] if base and base[0] > 0 and base[1] is not None and hi is not None
+        measured = lo > 0 and hi is not None      # a capacity, not a bound
+        ratio = (lo / base[0] if measured and base and base[0] > 0 and base[1] is not None
                  else float("nan"))
         summary.append({"route": route, "policy": policy, "capacity": lo,
                         "first_failing": hi if hi is not None else float("nan"),
@@ -287,6 +288,8 @@ def write_outputs(rows: list[dict], found: dict, settings: Settings, out: Path,
 
 
 def capacity_text(s: dict) -> str:
+    """The capacity as read: a value, ">= x" (the grid's top passes) or "< x" (none
+    passes down to the resolution)."""
     if math.isnan(s["first_failing"]):
         return f">= {s['capacity']:.3g} (every rate of the grid passes)"
     if s["capacity"] == 0.0:
@@ -473,8 +476,8 @@ def main(argv: list[str] | None = None) -> dict:
         error = run_todo(todo, args.out, args.workers, args.ray)
     write_outputs(rows, found, settings, args.out, notes)
     for (policy, route), (lo, hi, _) in sorted(found.items()):
-        print(f"{route:<14} {policy:<14} capacity {lo:.3g} per step"
-              + (f" (fails at {hi:.3g})" if hi is not None else " (passes the whole grid)"))
+        print(f"{route:<14} {policy:<14} capacity " + capacity_text(
+            {"capacity": lo, "first_failing": float("nan") if hi is None else hi}))
     print(f"tables and plot in {args.out}/")
     if error:
         raise SystemExit(error)

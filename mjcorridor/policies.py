@@ -6,13 +6,13 @@ leading dims) to actions in [0, 1]^3: ``policy.act(obs, deterministic=True) -> (
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .config import EnvConfig
+from .config import EnvConfig, TrafficConfig
 from .kinematics import acceleration_to_action, limit_speed
 from .observations import SELF_SLICES, TOKEN_DIM, TOKEN_SLICES, check_layout
 
@@ -277,9 +277,12 @@ def _offset(q: np.ndarray, torus: np.ndarray, major: np.ndarray) -> np.ndarray:
 
 def env_config_for(policy: Policy, config: EnvConfig | None = None) -> EnvConfig:
     """The EnvConfig to fly `policy` in: `config` if given, else the config the policy was
-    trained with (a loaded checkpoint knows it), else the defaults. A trained policy whose
-    observation layout differs from the config's is refused (ValueError naming the field)."""
-    config = config or getattr(policy, "env_config", None) or EnvConfig()
+    trained with (a loaded checkpoint knows it) with the default traffic (a policy trained
+    on a stream flies the paper's episodes unless `config` asks for traffic), else the
+    defaults. A trained policy whose observation layout differs from the config's is
+    refused (ValueError naming the field)."""
+    trained = getattr(policy, "env_config", None)
+    config = config or (replace(trained, traffic=TrafficConfig()) if trained else EnvConfig())
     trained = getattr(policy, "layout", None)
     if trained is not None:
         check_layout(trained, config)

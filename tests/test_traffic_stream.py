@@ -8,6 +8,7 @@ import pytest
 
 import mjcorridor as mjc
 from mjcorridor.batch import FLYING, WAITING
+from mjcorridor.policies import env_config_for
 from mjcorridor.render import flight_trail
 from train.options import Args, check_args, traffic_config
 from train.transrl import main as train_main
@@ -31,9 +32,12 @@ def test_training_with_continuous_flow_logs_flights_as_episodes(tmp_path):
     for r in rows:
         shares = [float(r[f"rate_{name}"]) for name in mjc.STATUS_NAMES[1:]]
         assert sum(shares) == pytest.approx(1.0) and float(r["rate_waiting"]) == 0.0
-    ckpt = mjc.load_policy(result["checkpoint"])
-    assert ckpt.env_config.traffic == mjc.TrafficConfig(schedule="poisson", rate=0.4,
-                                                         continuous=True, horizon=20)
+    policy = mjc.load_policy(result["checkpoint"])
+    assert policy.env_config.traffic == mjc.TrafficConfig(schedule="poisson", rate=0.4,
+                                                           continuous=True, horizon=20)
+    # it flies the paper's episodes unless a config asks for traffic
+    assert env_config_for(policy).traffic == mjc.TrafficConfig()
+    assert isinstance(mjc.evaluate(policy, num_uavs=2, episodes=2), mjc.EvalResult)
 
 
 def test_the_actor_process_trains_on_continuous_flow_too(tmp_path):
