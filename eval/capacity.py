@@ -429,7 +429,7 @@ def main(argv: list[str] | None = None) -> dict:
                         help="flights scheduled before this step are not measured")
     parser.add_argument("--cooldown", type=cli.non_negative_int, default=300,
                         help="nor those scheduled in the last this many steps")
-    parser.add_argument("--uavs", type=uavs_arg, default=None, metavar="N|auto",
+    parser.add_argument("--uavs", type=uavs_arg, default="auto", metavar="N|auto",
                         help="slots per world, or auto: sized to each inflow")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed of every cell")
     parser.add_argument("--workers", type=cli.positive_int, default=os.cpu_count() or 1,
