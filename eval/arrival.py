@@ -24,12 +24,11 @@ cells.
 
 from __future__ import annotations
 
-import os
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from eval import cells
-from eval.cells import load_cells
+from eval.cells import add_parallel_options, load_cells
 from eval.tables import HTRANSRL, HTRANSRL_LEVELS, write_figures
 from mjcorridor import cli
 
@@ -204,13 +203,7 @@ def main(argv: list[str] | None = None) -> Path:
                              "default: all found")
     parser.add_argument("--policies", type=Path, default=POLICY_DIR,
                         help="folder holding transrl-{1,2,3,4}.pt")
-    parser.add_argument("--workers", type=cli.positive_int, default=os.cpu_count() or 1,
-                        help="parallel worker processes (with --ray alone: CPUs of the local "
-                             "Ray cluster)")
-    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
-                        help="run the cells as Ray tasks: alone, on a new local cluster; with "
-                             "an address (auto, or the head node's host:port), on that cluster "
-                             "(needs the [distributed] extra)")
+    add_parallel_options(parser)
     parser.add_argument("--out", type=Path, default=ROOT / "results", help="output folder")
     args = parser.parse_args(argv)
     if not args.policies.is_dir():

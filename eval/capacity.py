@@ -44,7 +44,6 @@ from __future__ import annotations
 import argparse
 import csv
 import math
-import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -432,13 +431,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--uavs", type=uavs_arg, default="auto", metavar="N|auto",
                         help="slots per world, or auto: sized to each inflow")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed of every cell")
-    parser.add_argument("--workers", type=cli.positive_int, default=os.cpu_count() or 1,
-                        help="parallel worker processes (with --ray alone: CPUs of the local "
-                             "Ray cluster)")
-    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
-                        help="run the cells as Ray tasks: alone, on a new local cluster; with "
-                             "an address (auto, or the head node's host:port), on that "
-                             "cluster (needs the [distributed] extra)")
+    cells.add_parallel_options(parser)
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "capacity",
                         help="output folder")
     args = parser.parse_args(argv)

@@ -9,6 +9,7 @@ eval/ray_backend.py); only this process writes files.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 from collections.abc import Callable, Hashable, Mapping
@@ -16,6 +17,19 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from tqdm.auto import tqdm
+
+from mjcorridor import cli
+
+
+def add_parallel_options(parser: argparse.ArgumentParser) -> None:
+    """The --workers and --ray options of every cell sweep."""
+    parser.add_argument("--workers", type=cli.positive_int, default=os.cpu_count() or 1,
+                        help="parallel worker processes (with --ray alone: CPUs of the local "
+                             "Ray cluster)")
+    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                        help="run the cells as Ray tasks: alone, on a new local cluster; with "
+                             "an address (auto, or the head node's host:port), on that cluster "
+                             "(needs the [distributed] extra)")
 
 
 def write_cell(out: Path, key: str, row: dict) -> None:
