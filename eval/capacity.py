@@ -28,7 +28,9 @@ for a free slot) says whether that was enough (0: the slots did not limit the fl
 
 A route is corridor letters (cttc, cttcttcttc), a corridor count or a scenario name
 (htransrl-l21: its route, obstacles and observation; a trained policy whose observation
-layout does not fit a scenario is skipped with a note). A policy is 'scripted' or a
+layout does not fit a scenario is skipped with a note). Letters and counts are the route
+alone, without obstacles, flown with each policy's own observation settings (a policy
+trained with obstacles keeps its token types and budget there). A policy is 'scripted' or a
 checkpoint path, labelled by its file name.
 
 Each evaluation is a cell, written as OUT/cells/KEY.json the moment it is done; a rerun
@@ -131,8 +133,9 @@ def label(source: str) -> str:
 
 
 def flow_setup(source: str, route: str, rate: float, horizon: int):
-    """(policy, route spec, EnvConfig, test mode) of a cell: the scenario's or the policy's
-    env config (the defaults for the scripted baseline), with poisson continuous flow."""
+    """(policy, route spec, EnvConfig, test mode) of a cell, with poisson continuous flow:
+    a scenario's env config, or for route letters and counts the route alone (no
+    obstacles: the defaults, with a trained policy's own observation settings)."""
     import mjcorridor as mjc
     from mjcorridor.policies import env_config_for
     from mjcorridor.scenarios import SCENARIOS
@@ -142,8 +145,11 @@ def flow_setup(source: str, route: str, rate: float, horizon: int):
         preset = SCENARIOS[route]
         spec, config, test = preset.route, preset.config, preset.test
     else:
-        spec, config, test = (int(route) if route.isdigit() else route), None, True
-    config = env_config_for(policy, config) if policy is not None else (config or mjc.EnvConfig())
+        spec, test = (int(route) if route.isdigit() else route), True
+        trained = getattr(policy, "env_config", None)
+        config = (mjc.EnvConfig() if trained is None
+                  else replace(mjc.EnvConfig(), observation=trained.observation))
+    config = env_config_for(policy, config) if policy is not None else config
     config = replace(config, traffic=mjc.TrafficConfig(schedule="poisson", rate=rate,
                                                        continuous=True, horizon=horizon))
     return policy or mjc.ScriptedPolicy(config), spec, config, test

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import MODES, EnvConfig
-from .events import detect
+from .events import OwnPaths, detect
 from .kinematics import KinematicBackend, action_to_acceleration
 from .names import (  # noqa: F401  (the status codes are part of the batch's API)
     ARRIVED,
@@ -24,9 +24,12 @@ from .names import (  # noqa: F401  (the status codes are part of the batch's AP
     TIMEOUT,
     WAITING,
 )
+from .networks import LAYOUTS, Network, PackedNetworks, assign_paths
+from .networks import network as layout_network
 from .observations import (
     Observation,
     Others,
+    PathPosition,
     neighbor_tokens,
     no_tokens,
     own_state,
@@ -78,7 +81,11 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 class CorridorBatch:
     """B independent worlds with N UAVs each.
 
-    route: letters (``"cttc"``), a corridor count (random types per episode) or a Route.
+    route: letters (``"cttc"``), a corridor count (random types per episode), a Route, or a
+      corridor network (a ``networks.Network`` or a layout name, ``"net-merge"``,
+      ``"net-split"``, ``"net-diamond"``): every UAV then gets an origin, a destination and
+      a path at reset (``networks.assign_paths``) and flies its own path (docs/design.md
+      section 13).
     scene: an MJCF scene file written by ``mjcorridor.scene``; its route is used in every world,
       and its obstacles, if it has any (EnvConfig.obstacles; static ones where it puts them).
     mode: "kinematic" or "physics". test: the paper's test-mode routes.
@@ -102,10 +109,18 @@ class CorridorBatch:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         route, config, test = resolve(route, config, test, scene, scenario)
+        if isinstance(route, str) and route in LAYOUTS:
+            route = layout_network(route)
         self.config, self.scenario = config, scenario
         self.route_spec = route
         self._fixed_route = route if isinstance(route, Route) else None
+        self.network: Network | None = route if isinstance(route, Network) else None
+        """The corridor network every world flies (None: a route per world)."""
+        if self.network is not None and config.traffic.staggered:
+            raise ValueError("departure schedules (EnvConfig.traffic) do not work on corridor "
+                             "networks yet: use the default TrafficConfig() there")
         self.num_corridors = (len(route) if self._fixed_route is not None
+                              else len(route.corridors) if self.network is not None
                               else len(parse_spec(route, np.random.default_rng(0))))
         self._pool: PackedRoutes | None = None
         self._pool_next = 0
@@ -116,6 +131,21 @@ class CorridorBatch:
         self._check_capacity()
         b, n = self.num_worlds, self.num_uavs
         self._packed = PackedRoutes(b, self.num_corridors)
+        self._nets: PackedNetworks | None = None
+        self._own_paths: OwnPaths | None = None     # each UAV's path, on a network
+        if self.network is not None:
+            net = self.network
+            self._nets = PackedNetworks(b, self.num_corridors, len(net.paths),
+                                        max(len(q.corridors) for q in net.paths),
+                                        len(net.origins))
+            self._nets.set_network(np.arange(b), net)
+            self._packed = self._nets.corridors
+            self._own_paths = OwnPaths(  # path 0 for all until the first reset assigns
+                np.repeat(self._nets.paths[:, :1], n, axis=1),
+                np.repeat(self._nets.path_length[:, :1], n, axis=1))
+        self._path_index = np.zeros((b, n), dtype=np.int64)
+        self._origin = np.zeros((b, n), dtype=np.int64)
+        self._destination = np.zeros((b, n), dtype=np.int64)
         self._routes: list[Route] = [None] * b  # type: ignore[list-item]
         self._pos = np.zeros((b, n, 3))
         self._vel = np.zeros((b, n, 3))
@@ -199,8 +229,39 @@ class CorridorBatch:
 
     @property
     def corridor_index(self) -> np.ndarray:
-        """(B, N) index of each UAV's current corridor in its world's route."""
+        """(B, N) index of each UAV's current corridor in its world's route; on a network,
+        its position on its own path (``current_corridor`` is the corridor's number)."""
         return _read_only(self._index)
+
+    @property
+    def current_corridor(self) -> np.ndarray:
+        """(B, N) number of each UAV's current corridor in its world's corridor table (the
+        corridor index on a route; on a network, the corridor of its own path it is in)."""
+        return _read_only(self._current(self._index))
+
+    @property
+    def path_index(self) -> np.ndarray:
+        """(B, N) each UAV's path, an index into ``network.paths`` (all 0 on a route)."""
+        return _read_only(self._path_index)
+
+    @property
+    def origins(self) -> np.ndarray:
+        """(B, N) each UAV's origin, an index into ``network.origins`` (all 0 on a route)."""
+        return _read_only(self._origin)
+
+    @property
+    def destinations(self) -> np.ndarray:
+        """(B, N) each UAV's destination, an index into ``network.destinations`` (all 0 on a
+        route)."""
+        return _read_only(self._destination)
+
+    @property
+    def own_paths(self) -> OwnPaths | None:
+        """On a network, each UAV's corridor numbers (B, N, P), padded with the corridor
+        count, and its path length (B, N); None on a route."""
+        if self._own_paths is None:
+            return None
+        return OwnPaths(*(_read_only(a) for a in self._own_paths))
 
     @property
     def steps(self) -> np.ndarray:
@@ -237,7 +298,11 @@ class CorridorBatch:
 
     @property
     def routes(self) -> tuple[Route, ...]:
-        """One Route (corridor objects) per world, rebuilt from the packed arrays on demand."""
+        """One Route (corridor objects) per world, rebuilt from the packed arrays on demand;
+        a batch on a network has none (ValueError: its corridors are ``network``'s)."""
+        if self.network is not None:
+            raise ValueError("a batch on a corridor network has no route per world: its "
+                             "corridors are batch.network.corridors")
         for b, route in enumerate(self._routes):
             if route is None:
                 self._routes[b] = self._packed.route(b)
@@ -249,14 +314,19 @@ class CorridorBatch:
 
     # ------------------------------------------------------------------ reset
     def _spawn_radius(self) -> float:
+        if self.network is not None:
+            return min(self.network.disc_radius[d] for d in self.network.origins)
         return (self._fixed_route.corridors[0].radius if self._fixed_route is not None
                 else self.config.corridors.radius)
 
     def _check_capacity(self) -> None:
         """All N spawn at once only in the paper's traffic; staggered departures wait for a
-        clear point of the first layer, so any N fits."""
+        clear point of the first layer, so any N fits. On a network the UAVs are shared out
+        over its origins (the first take one more)."""
         if not self.config.traffic.staggered:
-            check_capacity(self.num_uavs, self._spawn_radius(), self.config.spawn)
+            origins = 1 if self.network is None else len(self.network.origins)
+            check_capacity(-(-self.num_uavs // origins), self._spawn_radius(),
+                           self.config.spawn)
 
     def reset(self, seed: int | None = None, worlds: np.ndarray | None = None
               ) -> tuple[dict[str, np.ndarray], dict]:
@@ -281,13 +351,18 @@ class CorridorBatch:
         return self._obs.as_dict(), {"status": self.status}
 
     def _reset_worlds(self, worlds: np.ndarray) -> None:
-        if self._fixed_route is not None:
+        if self.network is not None:
+            self._assign_paths(worlds)
+        elif self._fixed_route is not None:
             self._packed.set_route(worlds, self._fixed_route)
         else:
             self._draw_routes(worlds)
         for b in worlds:
             self._routes[b] = self._fixed_route
-        if self._traffic is None:
+        if self.network is not None:
+            self._pos[worlds] = self._network_spawn(worlds)
+            self._status[worlds] = FLYING
+        elif self._traffic is None:
             self._pos[worlds] = spawn_positions(
                 self._packed.entry_center[worlds, 0], self._packed.entry_frame[worlds],
                 float(self._packed.radius[worlds[0], 0]), self.num_uavs, self.config.spawn,
@@ -305,8 +380,9 @@ class CorridorBatch:
         self._steps[worlds] = 0
         self._flight[worlds] = 0
         self._backend.reset_worlds(worlds, self._pos[worlds], self._vel[worlds])
-        if self._obstacles is not None and self._fixed_route is not None:
-            draw_obstacles(self._obstacles, worlds, self._packed, self.rng)  # else pooled
+        if self._obstacles is not None and (self._fixed_route is not None
+                                            or self.network is not None):  # else pooled
+            draw_obstacles(self._obstacles, worlds, self._packed, self.rng)
             if self._pinned is not None:
                 self._pinned.pin(self._obstacles, worlds)
         self._features[worlds] = shape_features(self._packed.shape_table(worlds),
@@ -317,6 +393,55 @@ class CorridorBatch:
             waiting[worlds] = True
             self._backend.park(waiting)
             self._depart(worlds)
+
+    def _assign_paths(self, worlds: np.ndarray) -> None:
+        """Each UAV of `worlds` an origin, destination and path of the network
+        (networks.assign_paths, one draw per world) and its path's corridors."""
+        for b in worlds:        # at reset only: a permutation of the UAVs per world
+            assignment = assign_paths(self.network, self.num_uavs, self.rng)
+            self._path_index[b] = assignment.path
+            self._origin[b] = assignment.origin
+            self._destination[b] = assignment.destination
+        rows, index = worlds[:, None], self._path_index[worlds]
+        self._own_paths.corridors[worlds] = self._nets.paths[rows, index]
+        self._own_paths.length[worlds] = self._nets.path_length[rows, index]
+
+    def _network_spawn(self, worlds: np.ndarray) -> np.ndarray:
+        """(W, N, 3) start positions: the UAVs of origin o on the spawn grid of its disc
+        (section 4), in UAV order; every world has the same count per origin."""
+        positions = np.empty((len(worlds), self.num_uavs, 3))
+        origin = self._origin[worlds]
+        for o, disc in enumerate(self.network.origins):
+            w, i = np.nonzero(origin == o)
+            if len(w):
+                positions[w, i] = spawn_positions(
+                    self._nets.origin_center[worlds, o], self._nets.origin_frame[worlds, o],
+                    self.network.disc_radius[disc], len(w) // len(worlds), self.config.spawn,
+                    self.rng).reshape(-1, 3)
+        return positions
+
+    def _current(self, index: np.ndarray, rows: tuple | None = None) -> np.ndarray:
+        """The corridor numbers of path positions `index` of the UAVs at `rows` (None: all,
+        (worlds,) whole worlds, (worlds, uavs) single UAVs); on a route, `index` itself."""
+        if self._own_paths is None:
+            return index
+        corridors = self._own_paths.corridors
+        if rows is not None and len(rows) == 2:
+            return corridors[rows[0], rows[1], index]
+        if rows is not None:
+            corridors = corridors[rows[0]]
+        return np.take_along_axis(corridors, index[..., None], axis=-1)[..., 0]
+
+    def _path_position(self, sel) -> PathPosition | None:
+        """The own-path positions of the worlds `sel` selects (None on a route)."""
+        if self._own_paths is None:
+            return None
+        index, corridors = self._index[sel], self._own_paths.corridors[sel]
+        last = index == self._own_paths.length[sel] - 1
+        following = np.take_along_axis(
+            corridors, np.minimum(index + 1, corridors.shape[-1] - 1)[..., None], axis=-1)[..., 0]
+        return PathPosition(np.take_along_axis(corridors, index[..., None], axis=-1)[..., 0],
+                            np.where(last, self.num_corridors, following), index == 0, last)
 
     def _depart(self, worlds: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Start the flights that are due and clear (traffic.Traffic.departing), in `worlds`
@@ -365,7 +490,8 @@ class CorridorBatch:
 
         worlds: distinct indices of the worlds to set (default: all B); each given array then
         has W = len(worlds) rows, in that order. positions, velocities: (W, N, 3) world frame,
-        finite. corridor_index: (W, N) integers in [0, K) (K corridors per route). status:
+        finite. corridor_index: (W, N) integers in [0, K) (K corridors per route; on a
+        network, positions on each UAV's own path, below its length). status:
         (W, N) integers, codes of STATUS_NAMES. obstacle_positions: (W, M, 3) world frame,
         finite, for a batch with obstacles (a static obstacle's new home point; a mobile one
         heads from there to its waypoint). An argument left None
@@ -432,6 +558,15 @@ class CorridorBatch:
                 raise ValueError(f"{name} must hold {what}: uav_{i} in world {int(rows[r])} "
                                  f"has {int(array[r, i])}")
             new[name] = array
+        if "corridor_index" in new and self._own_paths is not None:
+            length = self._own_paths.length[rows]
+            bad = new["corridor_index"] >= length
+            if bad.any():
+                r, i = map(int, np.argwhere(bad)[0])
+                raise ValueError(f"corridor_index must be a position on the UAV's own path: "
+                                 f"uav_{i} in world {int(rows[r])} has "
+                                 f"{int(new['corridor_index'][r, i])}, its path has "
+                                 f"{int(length[r, i])} corridors")
         if "status" in new:
             was, now = self._status[rows] == WAITING, new["status"] == WAITING
             if (was != now).any():
@@ -510,7 +645,7 @@ class CorridorBatch:
             if extra:        # MuJoCo's UAV-obstacle contacts count too, as UAV-UAV ones do
                 hit = np.minimum(hit, self._backend.obstacle_hit_substeps())
         events = detect(path, self._index, flying, self._packed, cfg.limits.d_safe, contacts,
-                        local, hit)
+                        local, hit, self._own_paths)
         self._pos = np.where(flying[..., None], path[-1], self._pos)
         self._vel = np.where(flying[..., None], vel, self._vel)
         self._index = events.corridor_index
@@ -590,7 +725,7 @@ class CorridorBatch:
     def _rebuild(self) -> None:
         """Derive the shape features and the kept corridors from the routes and state."""
         self._features = shape_features(self._packed.shape_table(), self.config.observation)
-        self._local = self._packed.local(self._index)
+        self._local = self._packed.local(self._current(self._index))
         self._where = measure(self._local, self._pos)
 
     def _track(self, rows: tuple[np.ndarray] | tuple[np.ndarray, np.ndarray]) -> None:
@@ -599,7 +734,7 @@ class CorridorBatch:
         next step and observation read."""
         if not len(rows[0]):
             return
-        index = self._index[rows]
+        index = self._current(self._index[rows], rows)
         local = (self._packed.local(index, rows[0]) if len(rows) == 1
                  else self._packed.local_at(rows[0], index))
         where = measure(local, self._pos[rows])
@@ -612,7 +747,8 @@ class CorridorBatch:
         sel = slice(None) if worlds is None else worlds
         own = own_state(self._vel[sel], self._index[sel], Local(*(a[sel] for a in self._local)),
                         Measure(*(a[sel] for a in self._where)), self._features[sel],
-                        self.config.observation, self.config.limits.v_max)
+                        self.config.observation, self.config.limits.v_max,
+                        self._path_position(sel))
         if self._traffic is not None:
             own[self._status[sel] == WAITING] = 0.0
         return own
@@ -670,7 +806,12 @@ class CorridorBatch:
                 "pool_obstacles": None if self._pool_obstacles is None else {
                     name: getattr(self._pool_obstacles, name).copy()
                     for name in OBSTACLE_ARRAYS},
-                "traffic": None if self._traffic is None else self._traffic.arrays()}
+                "traffic": None if self._traffic is None else self._traffic.arrays(),
+                "paths": None if self._own_paths is None else {
+                    "path_index": self._path_index.copy(), "origin": self._origin.copy(),
+                    "destination": self._destination.copy(),
+                    "corridors": self._own_paths.corridors.copy(),
+                    "length": self._own_paths.length.copy()}}
 
     def load_state_dict(self, state: dict) -> None:
         """Continue the episodes saved by ``state_dict`` (same mode, sizes and route length:
@@ -702,6 +843,12 @@ class CorridorBatch:
                 raise ValueError(f"saved obstacle array {name!r} has shape "
                                  f"{np.shape(saved[name])}, expected "
                                  f"{getattr(self._obstacles, name).shape}")
+        paths = state.get("paths")      # (absent from states saved before networks existed)
+        if (paths is None) != (self._own_paths is None):
+            raise ValueError("saved batch and this batch differ in flying a corridor network")
+        if paths is not None and np.shape(paths["corridors"]) != self._own_paths.corridors.shape:
+            raise ValueError(f"saved batch paths have shape {np.shape(paths['corridors'])}, "
+                             f"expected {self._own_paths.corridors.shape}")
         traffic = state.get("traffic")  # (absent from states saved before traffic existed)
         if (traffic is None) != (self._traffic is None):
             raise ValueError("saved batch and this batch differ in having traffic "
@@ -719,6 +866,11 @@ class CorridorBatch:
         self._difficulty, self.rng = float(state["difficulty"]), rng
         for attr, value in arrays.items():
             setattr(self, attr, value)
+        if paths is not None:
+            self._path_index[...], self._origin[...] = paths["path_index"], paths["origin"]
+            self._destination[...] = paths["destination"]
+            self._own_paths.corridors[...] = paths["corridors"]
+            self._own_paths.length[...] = paths["length"]
         for name in OBSTACLE_ARRAYS if saved is not None else ():
             getattr(self._obstacles, name)[...] = saved[name]
         self._routes = [self._fixed_route] * self.num_worlds

@@ -158,10 +158,22 @@ def first_own_events(path: FloatArray, local: Local, inside: BoolArray,
     return who, when, crossed[(when,) + who]
 
 
+class OwnPaths(NamedTuple):
+    """Each UAV's own path through a network: its corridor numbers (B, N, P), padded, and
+    its length (B, N). The corridor index of the events is then the position on it."""
+
+    corridors: IntArray
+    length: IntArray
+
+
 def own_timelines(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
-                  routes: PackedRoutes, local: Local) -> Timeline:
-    """Each flying UAV's exit crossings and breach or arrival along `path` (S+1, B, N, 3)."""
-    steps, last = path.shape[0] - 1, routes.num_corridors - 1
+                  routes: PackedRoutes, local: Local, paths: OwnPaths | None = None
+                  ) -> Timeline:
+    """Each flying UAV's exit crossings and breach or arrival along `path` (S+1, B, N, 3):
+    on its world's route (corridor k, then k + 1) or, with `paths`, on its own path."""
+    steps = path.shape[0] - 1
+    last = (np.full(flying.shape, routes.num_corridors - 1) if paths is None
+            else paths.length - 1)
     end = np.where(flying, steps, -1)
     arrives = np.zeros(flying.shape, dtype=bool)
     crossings = []
@@ -169,7 +181,7 @@ def own_timelines(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
     (w, i), at, through = first_own_events(path, local, where.inside, flying)
     index = corridor_index[w, i]
     while len(w):
-        on = through & (index < last)           # crossed an intermediate exit
+        on = through & (index < last[w, i])     # crossed an intermediate exit
         end[w, i] = np.where(on, steps, at)
         arrives[w, i] = through & ~on
         if not on.any():
@@ -180,7 +192,7 @@ def own_timelines(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
         if not more.any():
             break
         w, i, at, index = w[more], i[more], at[more], index[more]
-        nxt = routes.local_at(w, index)
+        nxt = routes.local_at(w, index if paths is None else paths.corridors[w, i, index])
         (m,), at, through = first_own_events(path[:, w, i], nxt,
                                              measure(nxt, path[1:, w, i]).inside, after=at)
         w, i, index = w[m], i[m], index[m]
@@ -221,13 +233,16 @@ def settle_collisions(close: BoolArray, end: IntArray, first: IntArray, second: 
 
 def detect(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
            routes: PackedRoutes, d_safe: float, contacts: BoolArray | None = None,
-           local: Local | None = None, obstacle_hit: IntArray | None = None) -> StepEvents:
+           local: Local | None = None, obstacle_hit: IntArray | None = None,
+           paths: OwnPaths | None = None) -> StepEvents:
     """Events of the UAVs in `flying` along `path` (S+1, B, N, 3).
 
     contacts: optional (S, B, N, N) pair contacts reported by a physics engine per substep;
     they count as collisions in addition to the swept check.
     local: routes.local(corridor_index), if the caller has it already.
     obstacle_hit: optional (B, N) substep of each UAV's first obstacle hit (S where none).
+    paths: on a network, each UAV's own path (corridor_index is the position on it, and
+    `local` must be given: the corridors it points to).
     A UAV ends at its first event; on the same substep a collision comes before an obstacle
     hit, which comes before a breach or an arrival (docs/design.md section 4).
     """
@@ -237,7 +252,7 @@ def detect(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
     if contacts is not None:
         close |= contacts[:, :, first, second]
     own = own_timelines(path, corridor_index, flying, routes,
-                        routes.local(corridor_index) if local is None else local)
+                        routes.local(corridor_index) if local is None else local, paths)
     end = own.end
     if obstacle_hit is not None:    # a hit no later than the UAV's own end ends it there
         hits = flying & (obstacle_hit < steps) & (obstacle_hit <= own.end)

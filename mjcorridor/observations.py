@@ -138,26 +138,43 @@ def shape_features(shape_table: FloatArray, cfg: ObservationConfig) -> FloatArra
     return shape_table @ shape_weights(cfg)
 
 
+class PathPosition(NamedTuple):
+    """Where each UAV is on its own path through a network, (B, N) each: its current and
+    next corridor as numbers into the world's corridor table (next: the table's zero row
+    K after the path's last corridor), and whether the current one is the path's first or
+    last."""
+
+    corridor: NDArray[np.int64]
+    following: NDArray[np.int64]
+    first: NDArray[np.bool_]
+    last: NDArray[np.bool_]
+
+
 def own_state(velocities: FloatArray, corridor_index: NDArray[np.int64], local: Local,
               where: Measure, features: FloatArray, cfg: ObservationConfig,
-              v_max: float) -> NDArray[np.float32]:
+              v_max: float, path: PathPosition | None = None) -> NDArray[np.float32]:
     """(B, N, SELF_DIM) own-state vectors.
 
     velocities: (B, N, 3) world frame. corridor_index: (B, N). local/where: the current
     corridors and the measure of the positions in them. features: shape_features (B, K+1, 5)
-    of these worlds.
+    of these worlds. path: on a network, each UAV's place on its own path (then the
+    corridor index is the position along that path); None on a route, whose corridor k is
+    followed by k + 1.
     """
     b, n = corridor_index.shape
     num_corridors = features.shape[1] - 1
-    last = corridor_index == num_corridors - 1
+    if path is None:
+        path = PathPosition(corridor_index, corridor_index + 1, corridor_index == 0,
+                            corridor_index == num_corridors - 1)
+    last = path.last
     rows = np.arange(b)[:, None]
-    nxt = np.where(last | (not cfg.lookahead), num_corridors, corridor_index + 1)
+    nxt = np.where(last | (not cfg.lookahead), num_corridors, path.following)
     own = np.empty((b, n, SELF_DIM), dtype=np.float32)
     own[..., _S["position"]] = where.q * (1.0 / cfg.position_scale)
     own[..., _S["velocity"]] = (np.einsum("...ij,...j->...i", local.rotation, velocities)
                                 * (1.0 / v_max))
-    own[..., _KIND_SHAPE] = features[rows, corridor_index]
-    own[..., _FIRST] = corridor_index == 0
+    own[..., _KIND_SHAPE] = features[rows, path.corridor]
+    own[..., _FIRST] = path.first
     own[..., _LAST] = last
     own[..., _WALL] = where.wall / local.radius
     own[..., _REMAINING] = 1.0 - where.progress

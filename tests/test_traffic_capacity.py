@@ -123,6 +123,21 @@ def test_a_policy_whose_layout_does_not_fit_a_scenario_is_skipped_with_a_note():
     assert len(notes) == 1 and "transrl-4 on htransrl-l21: skipped" in notes[0]
 
 
+def test_route_letters_are_the_route_alone_with_the_policys_own_observation():
+    policy, spec, config, test = capacity.flow_setup("assets/policies/transrl-obstacles.pt",
+                                                     "cttc", 0.3, 200)
+    assert (spec, test, config.obstacles.count) == ("cttc", True, 0)
+    assert config.observation == policy.env_config.observation
+    assert policy.env_config.obstacles.count == 7   # trained with them, flown without
+    assert (config.traffic.rate, config.traffic.horizon, config.traffic.continuous) == (
+        0.3, 200, True)
+    _, spec, config, _ = capacity.flow_setup("assets/policies/transrl-obstacles.pt",
+                                             "htransrl-l21", 0.3, 200)
+    assert (spec, config.obstacles.count) == ("cttcttcttc", 7)
+    _, _, config, _ = capacity.flow_setup("scripted", "cttc", 0.3, 200)
+    assert config.obstacles.count == 0 and not config.observation.token_types
+
+
 @pytest.mark.ray
 def test_ray_sweep_gives_the_same_cells_as_local_processes(tmp_path):
     pytest.importorskip("ray", reason="needs the [distributed] extra")
