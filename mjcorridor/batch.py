@@ -109,8 +109,8 @@ class CorridorBatch:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         route, config, test = resolve(route, config, test, scene, scenario)
-        if isinstance(route, str) and route in LAYOUTS:
-            route = layout_network(route)
+        if isinstance(route, str) and (route in LAYOUTS or route.startswith("net-")):
+            route = layout_network(route)   # an unknown layout name raises, listing them
         self.config, self.scenario = config, scenario
         self.route_spec = route
         self._fixed_route = route if isinstance(route, Route) else None
