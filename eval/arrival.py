@@ -2,6 +2,7 @@
 
     python -m eval.arrival --figures 4 5 6 --episodes 2000 --out results
     python -m eval.arrival --figures htransrl --out results
+    python -m eval.arrival --figures networks --out results
 
 Fig. 4: each TransRL-n on random test routes of n corridors, N = 2..10 UAVs.
 Fig. 5: N = 5 on random test routes of 1..4 corridors, every model.
@@ -12,6 +13,15 @@ per-UAV arrival, obstacle-hit, collision and breach rates and mean travel time, 
 published HTransRL-T, HD-F and DS-F rows (eval/htransrl_reference.csv). Only models whose
 observation layout fits the scenario run (the scripted baseline; a trained policy such as
 assets/policies/transrl-obstacles.pt if present); the others are skipped with a note.
+networks: the corridor networks (docs/design.md section 13), scenarios net-merge, net-split,
+net-diamond (no obstacles) and net-diamond-obstacles (HTransRL's 4 static + 3 mobile) x
+N = 6, 12, 24, 36, 300 episodes per cell by default; the scripted baseline, TransRL-4
+zero-shot, TransRL-obstacles and, where assets/policies/transrl-networks.pt exists,
+TransRL-networks (or the --models given). Without obstacles a trained policy flies in its
+own observation settings; a policy whose observation layout does not fit a scenario is
+refused there with a note. Per-UAV arrival, collision, breach, obstacle and timeout rates,
+mean travel time, conflicts at the merge and split discs, and arrival per
+origin-destination pair (OUT/networks.csv, .md, .png).
 The scripted baseline is a row everywhere. Per-UAV arrival rate, deterministic policies.
 
 Each cell (figure, model, route, N) is written on its own as JSON under OUT/cells/ (temp
@@ -29,36 +39,43 @@ from pathlib import Path
 
 from eval import cells
 from eval.cells import add_parallel_options, load_cells
-from eval.tables import HTRANSRL, HTRANSRL_LEVELS, write_figures
+from eval.tables import HTRANSRL, HTRANSRL_LEVELS, NETWORK_SCENARIOS, NETWORKS, write_figures
 from mjcorridor import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICY_DIR = ROOT / "assets" / "policies"
 UAV_COUNTS = tuple(range(2, 11))
 CORRIDOR_COUNTS = (1, 2, 3, 4)
-FIGURES = ("4", "5", "6", HTRANSRL)
-EPISODES = {HTRANSRL: 300}
+FIGURES = ("4", "5", "6", HTRANSRL, NETWORKS)
+EPISODES = {HTRANSRL: 300, NETWORKS: 300}
 """Default episodes per cell of a figure (others: DEFAULT_EPISODES)."""
 DEFAULT_EPISODES = 2000
 HTRANSRL_UAV_COUNTS = (6, 9, 12, 18, 24, 36)
 OBSTACLE_MODEL = "TransRL-obstacles"
 """Label of assets/policies/transrl-obstacles.pt, a policy trained with obstacles (htransrl
-figure only: it was trained in another observation layout than the paper's figures)."""
+and networks figures only: it was trained in another observation layout than the paper's
+figures)."""
+NETWORK_MODEL = "TransRL-networks"
+"""Label of assets/policies/transrl-networks.pt, a policy trained on corridor networks
+(networks and, where its layout fits, htransrl figures), if the file exists."""
+NETWORK_UAV_COUNTS = (6, 12, 24, 36)
+NETWORK_MODELS = ("scripted", "TransRL-4", OBSTACLE_MODEL, NETWORK_MODEL)
+"""The networks figure's models when --models is not given (those found)."""
 
 
 @dataclass(frozen=True)
 class Cell:
-    figure: int | str   # 4, 5, 6 or "htransrl"
+    figure: int | str   # 4, 5, 6, "htransrl" or "networks"
     model: str
     route: str          # letters, or a corridor count for random routes
     num_uavs: int
     episodes: int
     seed: int
-    scenario: str = ""  # a named scenario (htransrl figure), which sets route, config, test
+    scenario: str = ""  # a named scenario (htransrl, networks), which sets route, config, test
 
     @property
     def key(self) -> str:
-        name = f"fig{self.figure}" if self.figure != HTRANSRL else HTRANSRL
+        name = f"fig{self.figure}" if isinstance(self.figure, int) else self.figure
         where = self.scenario or self.route
         return f"{name}_{self.model}_{where}_n{self.num_uavs}_e{self.episodes}_s{self.seed}"
 
@@ -70,8 +87,10 @@ def available_models(policy_dir: Path, wanted: list[str] | None) -> dict[str, st
         path = policy_dir / f"transrl-{n}.pt"
         if path.exists():
             models[f"TransRL-{n}"] = str(path)
-    if (policy_dir / "transrl-obstacles.pt").exists():
-        models[OBSTACLE_MODEL] = str(policy_dir / "transrl-obstacles.pt")
+    for label, name in ((OBSTACLE_MODEL, "transrl-obstacles.pt"),
+                        (NETWORK_MODEL, "transrl-networks.pt")):
+        if (policy_dir / name).exists():
+            models[label] = str(policy_dir / name)
     if wanted:
         unknown = [m for m in wanted if m not in models]
         if unknown:
@@ -119,7 +138,7 @@ def plan(figures: list, models: dict[str, str], episodes: int | None, seed: int
                 route = str(scenario_route(name))
                 cells += [Cell(HTRANSRL, model, route, u, count, seed, name)
                           for u in HTRANSRL_UAV_COUNTS]
-        if model == OBSTACLE_MODEL:
+        if model in (OBSTACLE_MODEL, NETWORK_MODEL):
             continue
         episodes_paper = episodes or DEFAULT_EPISODES
         trained_on = int(model.split("-")[1]) if model.startswith("TransRL-") else None
@@ -131,6 +150,66 @@ def plan(figures: list, models: dict[str, str], episodes: int | None, seed: int
         if 6 in figures:
             cells += [Cell(6, model, "cttc", u, episodes_paper, seed) for u in UAV_COUNTS]
     return cells
+
+
+def network_setup(policy, name: str):
+    """(route spec, EnvConfig, test mode) that `policy` (None: the scripted baseline) flies
+    scenario `name` of the networks figure in: the scenario's own, except that on a
+    scenario without obstacles a trained policy keeps its own observation settings (as
+    eval.capacity does for route letters). ValueError where the policy's observation layout
+    does not fit."""
+    from dataclasses import replace
+
+    from mjcorridor.policies import env_config_for
+    from mjcorridor.scenarios import scenario
+
+    preset = scenario(name)
+    config = preset.config
+    trained = getattr(policy, "env_config", None)
+    if trained is not None and not config.obstacles.count:
+        config = replace(config, observation=trained.observation)
+    if policy is not None:
+        config = env_config_for(policy, config)
+    return preset.route, config, preset.test
+
+
+def network_plan(models: dict[str, str], episodes: int | None, seed: int
+                 ) -> tuple[list[Cell], list[str]]:
+    """The cells of the networks figure: every scenario of NETWORK_SCENARIOS x
+    NETWORK_UAV_COUNTS for each model whose observation layout fits it, and a note for each
+    (model, scenario) refused, saying why."""
+    import mjcorridor as mjc
+
+    count = episodes or EPISODES[NETWORKS]
+    cells, notes = [], []
+    for label, source in models.items():
+        policy = None if source == "scripted" else mjc.load_policy(source)
+        for name in NETWORK_SCENARIOS:
+            try:
+                spec, _, _ = network_setup(policy, name)
+            except ValueError as err:
+                notes.append(f"{label}: refused on {name} in the {NETWORKS} figure, its "
+                             f"observation layout does not fit ({err})")
+                continue
+            cells += [Cell(NETWORKS, label, str(spec), u, count, seed, name)
+                      for u in NETWORK_UAV_COUNTS]
+    return cells, notes
+
+
+def network_fields(result) -> dict:
+    """The networks figure's extra fields of a cell's row: junction conflicts (UAVs that
+    collided near a merge / split disc; per UAV: conflict_rate), each junction's count and
+    every origin-destination pair's rates."""
+    pair_fields = ("uavs", "arrival_rate", "collision_rate", "breach_rate", "obstacle_rate",
+                   "timeout_rate", "mean_travel_time")
+    return {"merge_conflicts": result.conflicts("merge"),
+            "split_conflicts": result.conflicts("split"),
+            "conflict_rate": result.conflicts() / (result.num_uavs * result.episodes),
+            "junctions": [{"disc": j.disc, "kind": j.kind, "conflicts": j.conflicts}
+                          for j in result.junctions],
+            "pairs": [{"label": p.label, "origin_disc": p.origin_disc,
+                       "destination_disc": p.destination_disc,
+                       **{k: getattr(p, k) for k in pair_fields}} for p in result.pairs]}
 
 
 def scenario_route(name: str) -> str | int:
@@ -153,6 +232,14 @@ def run_cell(cell: Cell, source: str) -> dict:
         config = mjc.scenario(cell.scenario).config if cell.scenario else None
         _POLICIES[key] = (mjc.ScriptedPolicy(config) if source == "scripted"
                           else mjc.load_policy(source))
+    if cell.figure == NETWORKS:
+        policy = _POLICIES[key]
+        spec, config, test = network_setup(None if source == "scripted" else policy,
+                                           cell.scenario)
+        result = mjc.evaluate(policy, route=spec, num_uavs=cell.num_uavs, config=config,
+                              test=test, episodes=cell.episodes, seed=cell.seed)
+        return {**asdict(cell), **{k: v for k, v in result.as_dict().items() if k.endswith(
+            ("rate", "time"))}, **network_fields(result)}
     if cell.scenario:
         result = mjc.evaluate(_POLICIES[key], scenario=cell.scenario, num_uavs=cell.num_uavs,
                               episodes=cell.episodes, seed=cell.seed)
@@ -192,17 +279,20 @@ def run_ray(todo: list[Cell], models: dict[str, str], out: Path, workers: int,
 def main(argv: list[str] | None = None) -> Path:
     parser = cli.ArgumentParser(prog="python -m eval.arrival", description=__doc__)
     parser.add_argument("--figures", nargs="+", choices=FIGURES, default=["4", "5", "6"],
-                        help="which figures to compute: the paper's 4, 5, 6, or htransrl "
-                             "(HTransRL's obstacle protocol)")
+                        help="which figures to compute: the paper's 4, 5, 6, htransrl "
+                             "(HTransRL's obstacle protocol) or networks (corridor networks)")
     parser.add_argument("--episodes", type=cli.positive_int, default=None,
                         help=f"episodes per cell (default {DEFAULT_EPISODES}, htransrl "
-                             f"{EPISODES[HTRANSRL]})")
+                             f"{EPISODES[HTRANSRL]}, networks {EPISODES[NETWORKS]})")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed of every cell")
     parser.add_argument("--models", nargs="+", default=None,
-                        help="subset of models (scripted, TransRL-1..4, TransRL-obstacles); "
-                             "default: all found")
+                        help="subset of models (scripted, TransRL-1..4, TransRL-obstacles, "
+                             "TransRL-networks); default: all found (networks figure: "
+                             "scripted, TransRL-4, TransRL-obstacles, TransRL-networks, "
+                             "those found)")
     parser.add_argument("--policies", type=Path, default=POLICY_DIR,
-                        help="folder holding transrl-{1,2,3,4}.pt")
+                        help="folder holding transrl-{1,2,3,4}.pt, transrl-obstacles.pt, "
+                             "transrl-networks.pt")
     add_parallel_options(parser)
     parser.add_argument("--out", type=Path, default=ROOT / "results", help="output folder")
     args = parser.parse_args(argv)
@@ -212,13 +302,18 @@ def main(argv: list[str] | None = None) -> Path:
         from eval import ray_backend  # noqa: F401  (no Ray: one error line, before any work)
     figures = [int(f) if f.isdigit() else f for f in args.figures]
     models = available_models(args.policies, args.models)
-    cells = plan([f for f in figures if f != HTRANSRL], models, args.episodes, args.seed)
-    notes: list[str] = []
+    cells = plan([f for f in figures if f not in (HTRANSRL, NETWORKS)], models, args.episodes,
+                 args.seed)
+    notes: dict[str, list[str]] = {}
     if HTRANSRL in figures:
-        fit, notes = fitting_models(models, list(HTRANSRL_LEVELS.values()))
-        for note in notes:
-            print(note)
+        fit, notes[HTRANSRL] = fitting_models(models, list(HTRANSRL_LEVELS.values()))
         cells += plan([HTRANSRL], fit, args.episodes, args.seed)
+    if NETWORKS in figures:
+        chosen = models if args.models else {m: models[m] for m in NETWORK_MODELS if m in models}
+        more, notes[NETWORKS] = network_plan(chosen, args.episodes, args.seed)
+        cells += more
+    for note in (n for figure_notes in notes.values() for n in figure_notes):
+        print(note)
     done = {row_key(r) for r in load_cells(args.out)} if (args.out / "cells").exists() else set()
     todo = [c for c in cells if c.key not in done]
     where = {None: f"{args.workers} workers", "local": f"a local Ray cluster of {args.workers} "
@@ -230,7 +325,8 @@ def main(argv: list[str] | None = None) -> Path:
         run_local(todo, models, args.out, args.workers)
     elif todo:
         error = run_ray(todo, models, args.out, args.workers, args.ray)
-    write_figures(load_cells(args.out), figures, args.out, tuple(notes))
+    write_figures(load_cells(args.out), figures, args.out,
+                  {figure: tuple(n) for figure, n in notes.items()})
     print(f"tables and plots in {args.out}/")
     if error:
         raise SystemExit(error)

@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import csv
+from collections.abc import Mapping
 from pathlib import Path
 
 import matplotlib
+
+from mjcorridor.evaluate import JUNCTION_REACH
+from mjcorridor.networks import RADIUS
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -37,6 +41,18 @@ HTRANSRL_COLUMNS = ("model", "source", "level", "scenario", "route", "num_uavs",
                     "timeout_rate", "mean_travel_time")
 HTRANSRL_TITLE = ("HTransRL protocol: levels 20 (cttcttc) and 21 (cttcttcttc), 4 static + 3 "
                   "mobile obstacles, test mode")
+
+NETWORKS = "networks"
+NETWORK_SCENARIOS = ("net-merge", "net-split", "net-diamond", "net-diamond-obstacles")
+"""The scenarios (mjcorridor.scenarios) of the networks figure, in table order."""
+NETWORK_COLUMNS = ("model", "scenario", "layout", "num_uavs", "episodes", "seed", "pair",
+                   "uavs", "arrival_rate", "collision_rate", "breach_rate", "obstacle_rate",
+                   "timeout_rate", "mean_travel_time", "merge_conflicts", "split_conflicts",
+                   "conflict_rate")
+"""networks.csv: per cell one row of pair "all" (every UAV; the junction conflicts), then
+one row per origin-destination pair ("disc_<o> -> disc_<d>"; conflicts left blank)."""
+NETWORK_TITLE = ("Corridor networks: net-merge, net-split, net-diamond (no obstacles) and "
+                 "net-diamond-obstacles (4 static + 3 mobile)")
 
 
 def series(rows: list[dict], figure: int) -> dict[str, dict[int, float]]:
@@ -98,14 +114,19 @@ def plot(table: dict[str, dict[int, float]], figure: int, path: Path) -> None:
 
 
 def write_figures(rows: list[dict], figures: list[int | str], out: Path,
-                  notes: tuple[str, ...] = ()) -> None:
+                  notes: Mapping[str, tuple[str, ...]] | None = None) -> None:
     """Write OUT/fig{k}.csv (every cell, long form), .md (pivot) and .png for each figure
-    (and OUT/htransrl.csv, .md, .png for "htransrl", see write_htransrl; notes: the models
-    its sweep skipped, and why)."""
+    (and OUT/htransrl.csv, .md, .png for "htransrl", see write_htransrl, and
+    OUT/networks.* for "networks", see write_networks; notes: per figure name, the models
+    its sweep skipped or refused, and why)."""
     out.mkdir(parents=True, exist_ok=True)
+    notes = notes or {}
     for figure in figures:
         if figure == HTRANSRL:
-            write_htransrl(rows, out, notes)
+            write_htransrl(rows, out, notes.get(HTRANSRL, ()))
+            continue
+        if figure == NETWORKS:
+            write_networks(rows, out, notes.get(NETWORKS, ()))
             continue
         mine = sorted((r for r in rows if r["figure"] == figure),
                       key=lambda r: (r["model"], str(r["route"]), int(r["num_uavs"])))
@@ -230,3 +251,104 @@ def write_htransrl(rows: list[dict], out: Path, notes: tuple[str, ...] = ()) -> 
         writer.writerows(table)
     (out / f"{HTRANSRL}.md").write_text(htransrl_markdown(table, notes))
     htransrl_plot(table, out / f"{HTRANSRL}.png")
+
+
+def _model_order(model: str) -> tuple[bool, str]:
+    """The scripted baseline first, then the policies by name."""
+    return model != "scripted", model
+
+
+def network_rows(rows: list[dict]) -> list[dict]:
+    """Our cells of the networks figure in NETWORK_COLUMNS form (see there), by model,
+    scenario (NETWORK_SCENARIOS order) and N."""
+    order = {name: i for i, name in enumerate(NETWORK_SCENARIOS)}
+    cells = sorted((r for r in rows if r["figure"] == NETWORKS),
+                   key=lambda r: (_model_order(r["model"]), order.get(r["scenario"], len(order)),
+                                  r["scenario"], int(r["num_uavs"])))
+    table = []
+    for r in cells:
+        head = {k: r[k] for k in ("model", "scenario", "num_uavs", "episodes", "seed")}
+        head["layout"] = r["route"]
+        table.append({**head, "pair": "all", "uavs": int(r["num_uavs"]) * int(r["episodes"]),
+                      **{k: r[k] for k in NETWORK_COLUMNS[8:]}})
+        table += [{**head, "pair": p["label"], **{k: p[k] for k in NETWORK_COLUMNS[7:14]},
+                   "merge_conflicts": "", "split_conflicts": "", "conflict_rate": ""}
+                  for p in r["pairs"]]
+    return table
+
+
+def network_markdown(table: list[dict], notes: tuple[str, ...] = ()) -> str:
+    """Arrival pivots (model x N) per scenario, then every cell's overall rates, travel
+    time, junction conflicts and per-pair arrival; notes (models refused, and why) under
+    the title."""
+    overall = [r for r in table if r["pair"] == "all"]
+    lines = [f"{NETWORK_TITLE}, per-UAV rates at the episode's end, deterministic policies. "
+             f"Junction conflicts: UAVs that collided within {JUNCTION_REACH:g} disc radii "
+             f"({JUNCTION_REACH * RADIUS:g} at r = {RADIUS:g}) of a merge or split disc centre "
+             "(mjcorridor.evaluate.JUNCTION_REACH).", ""]
+    if notes:
+        lines += [f"- {note}" for note in notes] + [""]
+    for name in dict.fromkeys(r["scenario"] for r in overall):
+        cells = [r for r in overall if r["scenario"] == name]
+        xs = sorted({int(r["num_uavs"]) for r in cells})
+        lines += [f"## Arrival rate, {name}", "",
+                  "| model \\ N | " + " | ".join(map(str, xs)) + " |",
+                  "|---|" + "---|" * len(xs)]
+        for label in dict.fromkeys(r["model"] for r in cells):
+            row = {int(r["num_uavs"]): r["arrival_rate"] for r in cells if r["model"] == label}
+            lines.append(f"| {label} | " + " | ".join(_rate(row.get(x)) for x in xs) + " |")
+        lines.append("")
+    lines += ["## Every cell", "",
+              "| model | scenario | N | episodes | arrival | collision | breach | obstacle | "
+              "timeout | travel time | merge conflicts | split conflicts | arrival per "
+              "origin -> destination |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in overall:
+        pairs = [p for p in table if p["pair"] != "all" and all(
+            p[k] == r[k] for k in ("model", "scenario", "num_uavs", "episodes", "seed"))]
+        lines.append(f"| {r['model']} | {r['scenario']} | {r['num_uavs']} | {r['episodes']} | "
+                     + " | ".join(_rate(r[k]) for k in ("arrival_rate", "collision_rate",
+                                                        "breach_rate", "obstacle_rate",
+                                                        "timeout_rate"))
+                     + f" | {_rate(r['mean_travel_time'], 1)} | {r['merge_conflicts']} | "
+                     f"{r['split_conflicts']} | "
+                     + "; ".join(f"{p['pair']}: {_rate(p['arrival_rate'])}" for p in pairs)
+                     + " |")
+    return "\n".join(lines) + "\n"
+
+
+def network_plot(table: list[dict], path: Path) -> None:
+    """Arrival vs N, one panel per scenario, one line per model."""
+    overall = [r for r in table if r["pair"] == "all"]
+    names = list(dict.fromkeys(r["scenario"] for r in overall)) or list(NETWORK_SCENARIOS)
+    labels = list(dict.fromkeys(r["model"] for r in overall))
+    fig, axes = plt.subplots(1, len(names), figsize=(3.6 * len(names) + 1, 4.2), sharey=True,
+                             squeeze=False)
+    for ax, name in zip(axes[0], names, strict=True):
+        for k, label in enumerate(labels):
+            cells = sorted((r for r in overall if r["scenario"] == name and r["model"] == label),
+                           key=lambda r: int(r["num_uavs"]))
+            if cells:
+                ax.plot([int(r["num_uavs"]) for r in cells],
+                        [float(r["arrival_rate"]) for r in cells], marker="o", label=label,
+                        color="k" if label == "scripted" else f"C{k}")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("number of UAVs N")
+        ax.set_ylim(0, 1.02)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("per-UAV arrival rate")
+    axes[0][0].legend(fontsize=7, loc="lower left")
+    fig.suptitle(NETWORK_TITLE, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_networks(rows: list[dict], out: Path, notes: tuple[str, ...] = ()) -> None:
+    """OUT/networks.csv (NETWORK_COLUMNS), .md (with the notes) and .png."""
+    table = network_rows(rows)
+    with (out / f"{NETWORKS}.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=NETWORK_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(table)
+    (out / f"{NETWORKS}.md").write_text(network_markdown(table, notes))
+    network_plot(table, out / f"{NETWORKS}.png")

@@ -6,6 +6,10 @@ test-mode routes. Episodes run as many worlds at once. With
 ``EnvConfig.traffic.continuous`` every episode is a world carrying a stream for its horizon
 and ``evaluate`` returns a FlowResult: per-flight rates, throughput, delays and the inflow
 achieved.
+
+On a corridor network (docs/design.md section 13) the EvalResult also holds the rates per
+origin-destination pair (``pairs``) and the collisions at each merge and split disc
+(``junctions``, within JUNCTION_REACH disc radii of its centre); on a route both are empty.
 """
 
 from __future__ import annotations
@@ -27,15 +31,84 @@ from .batch import (
     resolve,
 )
 from .config import EnvConfig
+from .networks import Network
 from .policies import Policy, env_config_for
 from .routes import Route
 from .traffic import FlightRecords
+
+JUNCTION_REACH = 3.0
+"""A collision is a conflict at a junction (a merge or split disc of a network) when the
+colliding UAV, at the end of the step in which it collided, is within JUNCTION_REACH times
+the disc's radius of the disc centre: 6.0 at r = 2. On the named layouts (quarter tori of
+R = 7.5 at the junctions) the two tubes that leave a split, or reach a merge, overlap until
+their centrelines are 2r apart, 5.5 from the disc centre; the end of the collision step is
+at most v_max * dt (1.5) past where the pair came closer than d_safe. A UAV within reach of
+several junctions counts at the nearest one only."""
+
+OUTCOMES = (("arrived", ARRIVED), ("collided", COLLIDED), ("breached", BREACHED),
+            ("obstacle", OBSTACLE), ("timeout", TIMEOUT))
+"""The per-UAV outcome counts of a PairResult and the status code each counts."""
+
+
+@dataclass(frozen=True)
+class PairResult:
+    """The UAVs of one origin-destination pair of a network over all episodes.
+
+    origin, destination: indices into ``network.origins`` / ``network.destinations`` (as
+    ``batch.origins`` / ``batch.destinations``); origin_disc, destination_disc: their disc
+    numbers. uavs: UAVs assigned the pair (N x episodes over all pairs); arrived, collided,
+    breached, obstacle, timeout: their outcomes at the episode's end (they sum to uavs);
+    the rates are those counts / uavs and mean_travel_time the mean flight steps of the
+    arrived ones (NaN where there are none)."""
+
+    origin: int
+    destination: int
+    origin_disc: int
+    destination_disc: int
+    uavs: int
+    arrived: int
+    collided: int
+    breached: int
+    obstacle: int
+    timeout: int
+    arrival_rate: float
+    collision_rate: float
+    breach_rate: float
+    obstacle_rate: float
+    timeout_rate: float
+    mean_travel_time: float
+
+    @property
+    def label(self) -> str:
+        """``disc_<origin> -> disc_<destination>``."""
+        return f"disc_{self.origin_disc} -> disc_{self.destination_disc}"
+
+
+@dataclass(frozen=True)
+class JunctionResult:
+    """Collisions at one merge or split disc of a network over all episodes.
+
+    disc: the disc number; kind: "merge", "split" or "merge+split" (a disc that is both);
+    center: its centre; reach: the distance counted, JUNCTION_REACH x its radius;
+    conflicts: UAVs that collided there (see JUNCTION_REACH; each colliding UAV of a pair
+    counts); conflict_rate: conflicts / (N x episodes), per UAV like collision_rate."""
+
+    disc: int
+    kind: str
+    center: tuple[float, float, float]
+    reach: float
+    conflicts: int
+    conflict_rate: float
 
 
 @dataclass(frozen=True)
 class EvalResult:
     """Outcome rates per UAV (each of N x episodes UAVs counts once) and mean travel time
-    (env steps) of the UAVs that arrived (NaN if none did)."""
+    (env steps) of the UAVs that arrived (NaN if none did).
+
+    On a corridor network: pairs, one PairResult per origin-destination pair that has a
+    path (in network.paths order), and junctions, one JunctionResult per merge or split disc
+    (by disc number); on a route both are empty tuples."""
 
     route: str
     num_uavs: int
@@ -47,9 +120,79 @@ class EvalResult:
     timeout_rate: float
     mean_travel_time: float
     obstacle_rate: float = 0.0
+    pairs: tuple[PairResult, ...] = ()
+    junctions: tuple[JunctionResult, ...] = ()
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+    def conflicts(self, kind: str | None = None) -> int:
+        """UAVs that collided at a junction: all of them, or at those whose kind includes
+        `kind` ("merge" or "split"; a disc that is both counts for each)."""
+        if kind not in (None, "merge", "split"):
+            raise ValueError(f"kind must be 'merge', 'split' or None, got {kind!r}")
+        return sum(j.conflicts for j in self.junctions if kind is None or kind in j.kind)
+
+
+def pair_results(network: Network, status: np.ndarray, flight: np.ndarray,
+                 origins: np.ndarray, destinations: np.ndarray) -> tuple[PairResult, ...]:
+    """One PairResult per origin-destination pair of `network` that has a path, from the
+    (E, N) final status, flight steps, origin and destination indices of E episodes."""
+    pairs = list(dict.fromkeys((p.origin, p.destination) for p in network.paths))
+    width = len(network.destinations)
+    code = (origins * width + destinations).ravel()
+    size = len(network.origins) * width
+
+    def count(mask: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+        return np.bincount(code[mask.ravel()], None if weights is None
+                           else weights.ravel()[mask.ravel()], minlength=size)
+
+    uavs = np.bincount(code, minlength=size)
+    counts = {name: count(status == value) for name, value in OUTCOMES}
+    travel = count(status == ARRIVED, flight.astype(np.float64))
+    nan = float("nan")
+    out = []
+    for o, d in pairs:
+        c = o * width + d
+        n = int(uavs[c])
+
+        def rate(name: str, c: int = c, n: int = n) -> float:
+            return float(counts[name][c] / n) if n else nan
+
+        out.append(PairResult(
+            origin=o, destination=d, origin_disc=network.origins[o],
+            destination_disc=network.destinations[d], uavs=n,
+            **{name: int(counts[name][c]) for name, _ in OUTCOMES},
+            arrival_rate=rate("arrived"), collision_rate=rate("collided"),
+            breach_rate=rate("breached"), obstacle_rate=rate("obstacle"),
+            timeout_rate=rate("timeout"),
+            mean_travel_time=(float(travel[c] / counts["arrived"][c]) if counts["arrived"][c]
+                              else nan)))
+    return tuple(out)
+
+
+def junction_results(network: Network, status: np.ndarray,
+                     positions: np.ndarray) -> tuple[JunctionResult, ...]:
+    """One JunctionResult per merge or split disc of `network`, from the (E, N) final
+    status and (E, N, 3) final positions of E episodes (a collided UAV's position is where
+    its collision step ended: ended UAVs are not moved)."""
+    merges, splits = set(network.merge_discs), set(network.split_discs)
+    discs = sorted(merges | splits)
+    if not discs:
+        return ()
+    center = network.disc_center[discs]
+    reach = JUNCTION_REACH * network.disc_radius[discs]
+    where = positions[status == COLLIDED]                                   # (M, 3)
+    gap = np.linalg.norm(where[:, None] - center[None], axis=-1)            # (M, J)
+    near = gap <= reach
+    nearest = np.argmin(np.where(near, gap, np.inf), axis=1)[near.any(axis=1)]
+    conflicts = np.bincount(nearest, minlength=len(discs))
+    total = status.size
+    return tuple(JunctionResult(
+        disc=d, kind="+".join(k for k, s in (("merge", merges), ("split", splits)) if d in s),
+        center=tuple(float(x) for x in center[j]), reach=float(reach[j]),
+        conflicts=int(conflicts[j]), conflict_rate=float(conflicts[j] / total))
+        for j, d in enumerate(discs))
 
 
 @dataclass(frozen=True)
@@ -201,7 +344,10 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
     FlowResult of `episodes` worlds each run for the horizon, measuring the flights
     scheduled in [warmup, horizon - cooldown) (see FlowResult).
 
-    route: default the paper's cttc; test: default True (test-mode routes).
+    route: default the paper's cttc; also a corridor network (a ``networks.Network`` or a
+    layout name such as ``"net-diamond"``), where the result adds per origin-destination
+    pair rates and junction conflicts (EvalResult.pairs, .junctions); test: default True
+    (test-mode routes).
     config: the env; by default the one a trained policy was trained with
     (see policies.env_config_for), else the defaults.
     scenario: a named scenario (mjcorridor.scenarios) instead of route, config and test;
@@ -221,19 +367,25 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
     test = True if test is None else test
     chunks = [min(num_worlds, episodes - start) for start in range(0, episodes, num_worlds)]
     seeds = np.random.SeedSequence(seed).generate_state(len(chunks))
-    statuses, flights, records = [], [], []
+    statuses, flights, records, ends = [], [], [], []
     batches: dict[int, CorridorBatch] = {}
     for size, chunk_seed in tqdm(list(zip(chunks, seeds, strict=True)), disable=not progress,
                                  desc=f"eval N={num_uavs}", unit="chunk"):
         if size not in batches:
             batches[size] = CorridorBatch(size, num_uavs, route, mode, config=config, test=test,
                                           scene=scene)
-        status, flight, record = run_episodes(policy, batches[size], int(chunk_seed))
+        batch = batches[size]
+        status, flight, record = run_episodes(policy, batch, int(chunk_seed))
         statuses.append(status)
         flights.append(flight)
         records.append(record)
+        if batch.network is not None:     # who flew where, and where the collided ones stopped
+            ends.append((batch.origins.copy(), batch.destinations.copy(),
+                         batch.positions.copy()))
+    network = batches[chunks[0]].network
     label = scenario or (str(scene) if scene is not None else (
-        route.spec if isinstance(route, Route) else str(route)))
+        route.spec if isinstance(route, Route) else "network" if isinstance(route, Network)
+        else str(route)))
     traffic = config.traffic
     if traffic.continuous:
         return FlowResult(route=label, num_uavs=num_uavs, worlds=episodes,
@@ -246,6 +398,12 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
     flight = np.concatenate(flights)
     total = status.size
     arrived = status == ARRIVED
+    pairs: tuple[PairResult, ...] = ()
+    junctions: tuple[JunctionResult, ...] = ()
+    if network is not None:
+        origins, destinations, positions = (np.concatenate(a) for a in zip(*ends, strict=True))
+        pairs = pair_results(network, status, flight, origins, destinations)
+        junctions = junction_results(network, status, positions)
     return EvalResult(
         route=label, num_uavs=num_uavs,
         episodes=episodes, mode=mode,
@@ -254,4 +412,5 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
         breach_rate=float((status == BREACHED).sum() / total),
         timeout_rate=float((status == TIMEOUT).sum() / total),
         mean_travel_time=float(flight[arrived].mean()) if arrived.any() else float("nan"),
-        obstacle_rate=float((status == OBSTACLE).sum() / total))
+        obstacle_rate=float((status == OBSTACLE).sum() / total), pairs=pairs,
+        junctions=junctions)

@@ -2,6 +2,7 @@
 
     mjc.scenario("htransrl-l21")          # -> Scenario(route="cttcttcttc", config=..., ...)
     mjc.CorridorBatch(num_worlds=64, num_uavs=36, scenario="htransrl-l21")
+    mjc.CorridorBatch(num_worlds=64, num_uavs=36, scenario="net-diamond-obstacles")
 
 The env, the batch, ``evaluate``, the trainer and the CLIs take ``scenario=``; nothing else
 knows the names. Each entry says where its values come from.
@@ -16,8 +17,10 @@ from .config import EnvConfig, ObservationConfig, ObstacleConfig
 
 @dataclass(frozen=True)
 class Scenario:
-    """route: letters or a corridor count (random routes). test: the paper's test-mode
-    routes (quarter tori, 20-long lanes). num_uavs: the count the source used (a default;
+    """route: letters, a corridor count (random routes) or a corridor network layout
+    (``networks.LAYOUTS``: ``"net-merge"``, ``"net-split"``, ``"net-diamond"``, fixed
+    geometry, so test changes nothing there). test: the paper's test-mode routes (quarter
+    tori, 20-long lanes). num_uavs: the count the source used (a default;
     any N that fits the entry disc works). source: where the values come from."""
 
     name: str
@@ -44,6 +47,10 @@ HTRANSRL_SOURCE = ("HTransRL (Yu, Li, Ansari, Sun, IEEE Trans. Mobile Computing 
                    "counts. Rewards, limits and spawn stay the paper's (TransRL Table I), "
                    "with -80 for an obstacle hit (HTransRL ends the UAV without a penalty).")
 
+NETWORK_SOURCE = ("this repository's named layouts (mjcorridor/networks.py, docs/design.md "
+                  "section 13): r = 2, lanes of 20, quarter tori of R = 7.5; TransRL Table I "
+                  "otherwise")
+
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     Scenario("paper", "cttc", EnvConfig(), True, 5,
              "the TransRL paper's Fig. 1 / Fig. 6 route, no obstacles",
@@ -57,6 +64,19 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     Scenario("htransrl-l21", "cttcttcttc", HTRANSRL, True, 12,
              "HTransRL level 21: cttcttcttc, 4 static + 3 mobile obstacles, test mode "
              "(tested with 6, 9, 12, 18, 24, 36 UAVs)", HTRANSRL_SOURCE),
+    Scenario("net-merge", "net-merge", EnvConfig(), True, 12,
+             "corridor network: two lanes merging onto one trunk (2 origins, 1 destination), "
+             "no obstacles", NETWORK_SOURCE),
+    Scenario("net-split", "net-split", EnvConfig(), True, 12,
+             "corridor network: one trunk splitting into two lanes (1 origin, 2 destinations), "
+             "no obstacles", NETWORK_SOURCE),
+    Scenario("net-diamond", "net-diamond", EnvConfig(), True, 12,
+             "corridor network: a trunk splitting into two branches that merge again "
+             "(1 origin, 1 destination, 2 paths), no obstacles", NETWORK_SOURCE),
+    Scenario("net-diamond-obstacles", "net-diamond", HTRANSRL, True, 36,
+             "net-diamond with HTransRL's obstacles: 4 static (in its corridors) + 3 mobile "
+             "(in the box of all of them), typed tokens, a token budget of 10; the networks "
+             "policy goal is 36 UAVs", f"{NETWORK_SOURCE}; obstacles: {HTRANSRL_SOURCE}"),
 )}
 
 
