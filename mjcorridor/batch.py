@@ -24,7 +24,16 @@ from .names import (  # noqa: F401  (the status codes are part of the batch's AP
     TIMEOUT,
     WAITING,
 )
-from .networks import LAYOUTS, Network, PackedNetworks, assign_paths
+from .networks import (
+    LAYOUTS,
+    Network,
+    PackedNetworks,
+    RandomNetworks,
+    assign_paths,
+    from_graph_arrays,
+    graph_arrays,
+    make_network,
+)
 from .networks import network as layout_network
 from .observations import (
     Observation,
@@ -83,9 +92,10 @@ class CorridorBatch:
 
     route: letters (``"cttc"``), a corridor count (random types per episode), a Route, or a
       corridor network (a ``networks.Network`` or a layout name, ``"net-merge"``,
-      ``"net-split"``, ``"net-diamond"``): every UAV then gets an origin, a destination and
-      a path at reset (``networks.assign_paths``) and flies its own path (docs/design.md
-      section 13).
+      ``"net-split"``, ``"net-diamond"``), or ``networks.RandomNetworks`` (a network drawn
+      per world and episode by ``make_network``, at the difficulty and test flag): every UAV
+      then gets an origin, a destination and a path at reset (``networks.assign_paths``)
+      and flies its own path (docs/design.md section 13).
     scene: an MJCF scene file written by ``mjcorridor.scene``; its route is used in every world,
       and its obstacles, if it has any (EnvConfig.obstacles; static ones where it puts them).
     mode: "kinematic" or "physics". test: the paper's test-mode routes.
@@ -115,12 +125,16 @@ class CorridorBatch:
         self.route_spec = route
         self._fixed_route = route if isinstance(route, Route) else None
         self.network: Network | None = route if isinstance(route, Network) else None
-        """The corridor network every world flies (None: a route per world)."""
-        if self.network is not None and config.traffic.staggered:
+        """The corridor network every world flies (None: a route per world, or random
+        networks: see ``networks``)."""
+        self._random_networks = route if isinstance(route, RandomNetworks) else None
+        on_network = self.network is not None or self._random_networks is not None
+        if on_network and config.traffic.staggered:
             raise ValueError("departure schedules (EnvConfig.traffic) do not work on corridor "
                              "networks yet: use the default TrafficConfig() there")
         self.num_corridors = (len(route) if self._fixed_route is not None
                               else len(route.corridors) if self.network is not None
+                              else route.corridors if self._random_networks is not None
                               else len(parse_spec(route, np.random.default_rng(0))))
         self._pool: PackedRoutes | None = None
         self._pool_next = 0
@@ -133,12 +147,22 @@ class CorridorBatch:
         self._packed = PackedRoutes(b, self.num_corridors)
         self._nets: PackedNetworks | None = None
         self._own_paths: OwnPaths | None = None     # each UAV's path, on a network
+        self._world_networks: list[Network] | None = None
         if self.network is not None:
             net = self.network
             self._nets = PackedNetworks(b, self.num_corridors, len(net.paths),
                                         max(len(q.corridors) for q in net.paths),
                                         len(net.origins))
             self._nets.set_network(np.arange(b), net)
+            self._world_networks = [net] * b
+        elif self._random_networks is not None:
+            spec = self._random_networks
+            self._nets = PackedNetworks(b, spec.corridors, spec.num_origins * (1 + spec.splits),
+                                        spec.corridors, spec.num_origins)
+            self._nets.path_length[:, 0] = 1          # corridor 0 until the first reset
+            self._nets.paths[:, 0, 0] = 0
+            self._world_networks = [None] * b  # type: ignore[list-item]
+        if self._nets is not None:
             self._packed = self._nets.corridors
             self._own_paths = OwnPaths(  # path 0 for all until the first reset assigns
                 np.repeat(self._nets.paths[:, :1], n, axis=1),
@@ -299,14 +323,24 @@ class CorridorBatch:
     @property
     def routes(self) -> tuple[Route, ...]:
         """One Route (corridor objects) per world, rebuilt from the packed arrays on demand;
-        a batch on a network has none (ValueError: its corridors are ``network``'s)."""
-        if self.network is not None:
+        a batch on a network has none (ValueError: see ``networks``)."""
+        if self._nets is not None:
             raise ValueError("a batch on a corridor network has no route per world: its "
-                             "corridors are batch.network.corridors")
+                             "corridors are those of batch.networks")
         for b, route in enumerate(self._routes):
             if route is None:
                 self._routes[b] = self._packed.route(b)
         return tuple(self._routes)
+
+    @property
+    def networks(self) -> tuple[Network, ...]:
+        """The network of each world (all the same one on a fixed network; random networks
+        are drawn anew at each reset); ValueError on a batch of routes."""
+        if self._world_networks is None:
+            raise ValueError("this batch flies routes, not corridor networks: see .routes")
+        if self._obs is None:
+            raise RuntimeError("call reset() first")
+        return tuple(self._world_networks)
 
     @property
     def packed_routes(self) -> PackedRoutes:
@@ -314,6 +348,8 @@ class CorridorBatch:
 
     # ------------------------------------------------------------------ reset
     def _spawn_radius(self) -> float:
+        if self._random_networks is not None:
+            return self.config.corridors.radius
         if self.network is not None:
             return min(self.network.disc_radius[d] for d in self.network.origins)
         return (self._fixed_route.corridors[0].radius if self._fixed_route is not None
@@ -324,7 +360,9 @@ class CorridorBatch:
         clear point of the first layer, so any N fits. On a network the UAVs are shared out
         over its origins (the first take one more)."""
         if not self.config.traffic.staggered:
-            origins = 1 if self.network is None else len(self.network.origins)
+            origins = (len(self.network.origins) if self.network is not None
+                       else self._random_networks.num_origins
+                       if self._random_networks is not None else 1)
             check_capacity(-(-self.num_uavs // origins), self._spawn_radius(),
                            self.config.spawn)
 
@@ -351,7 +389,7 @@ class CorridorBatch:
         return self._obs.as_dict(), {"status": self.status}
 
     def _reset_worlds(self, worlds: np.ndarray) -> None:
-        if self.network is not None:
+        if self._nets is not None:
             self._assign_paths(worlds)
         elif self._fixed_route is not None:
             self._packed.set_route(worlds, self._fixed_route)
@@ -359,7 +397,7 @@ class CorridorBatch:
             self._draw_routes(worlds)
         for b in worlds:
             self._routes[b] = self._fixed_route
-        if self.network is not None:
+        if self._nets is not None:
             self._pos[worlds] = self._network_spawn(worlds)
             self._status[worlds] = FLYING
         elif self._traffic is None:
@@ -381,7 +419,7 @@ class CorridorBatch:
         self._flight[worlds] = 0
         self._backend.reset_worlds(worlds, self._pos[worlds], self._vel[worlds])
         if self._obstacles is not None and (self._fixed_route is not None
-                                            or self.network is not None):  # else pooled
+                                            or self._nets is not None):  # else pooled
             draw_obstacles(self._obstacles, worlds, self._packed, self.rng)
             if self._pinned is not None:
                 self._pinned.pin(self._obstacles, worlds)
@@ -396,9 +434,17 @@ class CorridorBatch:
 
     def _assign_paths(self, worlds: np.ndarray) -> None:
         """Each UAV of `worlds` an origin, destination and path of the network
-        (networks.assign_paths, one draw per world) and its path's corridors."""
-        for b in worlds:        # at reset only: a permutation of the UAVs per world
-            assignment = assign_paths(self.network, self.num_uavs, self.rng)
+        (networks.assign_paths, one draw per world) and its path's corridors; with random
+        networks, each world's network is drawn first."""
+        spec = self._random_networks
+        for b in worlds:        # at reset only: a network and a permutation of UAVs per world
+            if spec is not None:
+                self._world_networks[b] = make_network(
+                    spec.corridors, spec.merges, spec.splits, rng=self.rng,
+                    difficulty=self.difficulty, test=bool(self.test),
+                    sampling=self.config.corridors)
+                self._nets.set_network(np.array([b]), self._world_networks[b])
+            assignment = assign_paths(self._world_networks[b], self.num_uavs, self.rng)
             self._path_index[b] = assignment.path
             self._origin[b] = assignment.origin
             self._destination[b] = assignment.destination
@@ -411,12 +457,13 @@ class CorridorBatch:
         (section 4), in UAV order; every world has the same count per origin."""
         positions = np.empty((len(worlds), self.num_uavs, 3))
         origin = self._origin[worlds]
-        for o, disc in enumerate(self.network.origins):
+        net = self._world_networks[worlds[0]]   # (origin radii are the same in all worlds)
+        for o, disc in enumerate(net.origins):
             w, i = np.nonzero(origin == o)
             if len(w):
                 positions[w, i] = spawn_positions(
                     self._nets.origin_center[worlds, o], self._nets.origin_frame[worlds, o],
-                    self.network.disc_radius[disc], len(w) // len(worlds), self.config.spawn,
+                    net.disc_radius[disc], len(w) // len(worlds), self.config.spawn,
                     self.rng).reshape(-1, 3)
         return positions
 
@@ -811,7 +858,9 @@ class CorridorBatch:
                     "path_index": self._path_index.copy(), "origin": self._origin.copy(),
                     "destination": self._destination.copy(),
                     "corridors": self._own_paths.corridors.copy(),
-                    "length": self._own_paths.length.copy()}}
+                    "length": self._own_paths.length.copy(),
+                    "graphs": None if self._random_networks is None else [
+                        graph_arrays(net) for net in self._world_networks]}}
 
     def load_state_dict(self, state: dict) -> None:
         """Continue the episodes saved by ``state_dict`` (same mode, sizes and route length:
@@ -861,6 +910,10 @@ class CorridorBatch:
             pool_obstacles = ObstacleState.empty(len(saved_pool["speed"]), self.config.obstacles)
             for name in OBSTACLE_ARRAYS:
                 getattr(pool_obstacles, name)[...] = saved_pool[name]
+        if self._nets is not None:   # the network table is the one later resets write to
+            self._nets.corridors.copy_rows(packed, np.arange(self.num_worlds),
+                                           np.arange(self.num_worlds))
+            packed = self._nets.corridors
         self._packed, self._pool, self._pool_next = packed, pool, int(state["pool_next"])
         self._pool_obstacles = pool_obstacles
         self._difficulty, self.rng = float(state["difficulty"]), rng
@@ -871,6 +924,9 @@ class CorridorBatch:
             self._destination[...] = paths["destination"]
             self._own_paths.corridors[...] = paths["corridors"]
             self._own_paths.length[...] = paths["length"]
+            if paths.get("graphs") is not None:
+                self._world_networks = [from_graph_arrays(packed, b, graph)
+                                        for b, graph in enumerate(paths["graphs"])]
         for name in OBSTACLE_ARRAYS if saved is not None else ():
             getattr(self._obstacles, name)[...] = saved[name]
         self._routes = [self._fixed_route] * self.num_worlds

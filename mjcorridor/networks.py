@@ -11,8 +11,9 @@ so each path, a corridor sequence from an origin disc to a destination disc, is 
 ``network(name)`` gives a named layout (``LAYOUTS``), ``make_network`` draws a random one for
 training, ``PackedNetworks`` holds the networks of B worlds as arrays (its corridor table is
 a ``PackedRoutes``, so a chain packs to exactly what its route packs to) and
-``assign_paths`` gives each UAV an origin, a destination and a path. Networks do not fly in
-``CorridorBatch`` yet; docs/design.md section 13 says how they will. numpy only.
+``assign_paths`` gives each UAV an origin, a destination and a path. ``CorridorBatch``
+flies a fixed network (a Network or a layout name) or ``RandomNetworks`` drawn per episode
+(docs/design.md section 13). numpy only.
 """
 
 from __future__ import annotations
@@ -406,6 +407,46 @@ def make_network(corridors: int, merges: int = 0, splits: int = 0, *,
             entry += [disc] + list(range(new, new + size - 1))
             exit_ += list(range(new, new + size))
     return Network(tuple(out), tuple(entry), tuple(exit_))
+
+
+@dataclass(frozen=True)
+class RandomNetworks:
+    """A batch's route spec for random networks: every episode each world draws
+    ``make_network(corridors, merges, splits)`` with the batch's difficulty and test flag
+    (so every world has `corridors` corridors and 1 + merges origins)."""
+
+    corridors: int
+    merges: int = 0
+    splits: int = 0
+
+    def __post_init__(self) -> None:
+        make_network(self.corridors, self.merges, self.splits,    # raises on bad counts
+                     rng=np.random.default_rng(0))
+
+    @property
+    def num_origins(self) -> int:
+        return 1 + self.merges
+
+
+def graph_arrays(net: Network) -> dict[str, NDArray[np.int64]]:
+    """The graph of `net` as int arrays (entry_disc, exit_disc, origins, destinations and
+    paths padded with -1): with its corridor table, what ``from_graph_arrays`` rebuilds it
+    from (a batch's saved state)."""
+    paths = np.full((len(net.paths), max(len(p.corridors) for p in net.paths)), -1)
+    for q, path in enumerate(net.paths):
+        paths[q, :len(path.corridors)] = path.corridors
+    return {"entry_disc": np.array(net.entry_disc), "exit_disc": np.array(net.exit_disc),
+            "origins": np.array(net.origins), "destinations": np.array(net.destinations),
+            "paths": paths}
+
+
+def from_graph_arrays(packed: PackedRoutes, b: int, graph: dict) -> Network:
+    """The network of world b of `packed` with the graph `graph_arrays` gave."""
+    corridors = tuple(packed.corridor(b, k) for k in range(len(graph["entry_disc"])))
+    return Network(corridors, tuple(graph["entry_disc"].tolist()),
+                   tuple(graph["exit_disc"].tolist()), tuple(graph["origins"].tolist()),
+                   tuple(graph["destinations"].tolist()),
+                   tuple(tuple(k for k in row if k >= 0) for row in graph["paths"].tolist()))
 
 
 def _side_chain(size: int, center: FloatArray, normal: FloatArray, beside: Corridor,

@@ -267,18 +267,18 @@ class PackedRoutes:
             self.exit_center[worlds, j] = center
             self.exit_normal[worlds, j] = normal
 
+    def corridor(self, b: int, k: int) -> Corridor:
+        """Corridor k of world b as an object."""
+        if self.kind[b, k] == TORUS:
+            return PartialTorus(self.anchor[b, k], self.rotation[b, k, 2],
+                                self.entry_center[b, k], self.exit_center[b, k],
+                                self.radius[b, k])
+        return Cylinder(self.anchor[b, k], self.rotation[b, k, 2], self.radius[b, k],
+                        self.length[b, k])
+
     def route(self, b: int) -> Route:
         """The corridor objects of world b."""
-        corridors: list[Corridor] = []
-        for k in range(self.num_corridors):
-            if self.kind[b, k] == TORUS:
-                corridors.append(PartialTorus(self.anchor[b, k], self.rotation[b, k, 2],
-                                              self.entry_center[b, k], self.exit_center[b, k],
-                                              self.radius[b, k]))
-            else:
-                corridors.append(Cylinder(self.anchor[b, k], self.rotation[b, k, 2],
-                                          self.radius[b, k], self.length[b, k]))
-        return Route(tuple(corridors))
+        return Route(tuple(self.corridor(b, k) for k in range(self.num_corridors)))
 
     def _select(self, worlds: NDArray[np.int64] | None) -> NDArray[np.int64]:
         return self._rows if worlds is None else np.asarray(worlds)[:, None]

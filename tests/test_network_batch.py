@@ -10,7 +10,7 @@ from pettingzoo.test import parallel_api_test
 
 import mjcorridor as mjc
 from mjcorridor.batch import BREACHED, COLLIDED, FLYING
-from mjcorridor.networks import Network, make_network, network
+from mjcorridor.networks import Network, RandomNetworks, make_network, network
 from mjcorridor.observations import SELF_SLICES
 from mjcorridor.routes import make_route
 from mjcorridor.scenarios import HTRANSRL
@@ -255,3 +255,43 @@ def test_bad_input_is_one_line_and_leaves_the_state_unchanged():
     with pytest.raises(ValueError, match="do not work on corridor networks"):
         mjc.CorridorBatch(1, 4, route="net-merge",
                           config=mjc.EnvConfig(traffic=mjc.TrafficConfig("waves", size=1)))
+
+
+def test_random_networks_are_drawn_per_world_and_episode_and_saved_with_the_state():
+    spec = RandomNetworks(7, merges=1, splits=1)
+    batch = mjc.CorridorBatch(4, 6, route=spec, seed=2, auto_reset=True)
+    batch.reset()
+    first = batch.networks
+    assert len({tuple(n.corridors[0].entry_center) for n in first}) > 1 or len(
+        {n.entry_disc for n in first}) > 1                        # not one network copied
+    for b, net in enumerate(first):
+        assert len(net.corridors) == 7 and len(net.origins) == 2
+        assert len(net.merge_discs) == 1 and len(net.split_discs) == 1
+        for i in range(6):
+            path = net.paths[batch.path_index[b, i]].corridors
+            assert tuple(batch.own_paths.corridors[b, i, :len(path)]) == path
+    policy = mjc.ScriptedPolicy(batch.config)
+    obs = batch.observation()
+    reset_worlds = []
+    for _ in range(400):
+        obs, *_, info = batch.step(policy.act(obs))
+        reset_worlds += np.flatnonzero(info["done_worlds"]).tolist()
+    assert reset_worlds
+    assert all(batch.networks[b] is not first[b] for b in set(reset_worlds))
+    state = batch.state_dict()
+    other = mjc.CorridorBatch(4, 6, route=spec, seed=7, auto_reset=True)
+    other.reset()
+    other.load_state_dict(state)
+    for a, b in zip(other.networks, batch.networks, strict=True):
+        assert (a.entry_disc, a.exit_disc, a.paths) == (b.entry_disc, b.exit_disc, b.paths)
+    actions = np.random.default_rng(3).random((60, 4, 6, 3))
+    assert same([other.step(x)[:4] for x in actions], [batch.step(x)[:4] for x in actions])
+    again = mjc.CorridorBatch(4, 6, route=spec, seed=2, auto_reset=True)
+    again.reset()
+    assert [n.paths for n in again.networks] == [n.paths for n in first]
+
+
+def test_random_networks_refuse_too_few_corridors_in_one_line():
+    with pytest.raises(ValueError, match="too few for 1 merges and 1 splits") as err:
+        RandomNetworks(4, merges=1, splits=1)
+    assert "\n" not in str(err.value)
