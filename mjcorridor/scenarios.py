@@ -13,18 +13,20 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from .config import EnvConfig, ObservationConfig, ObstacleConfig
+from .networks import RandomNetworks
 
 
 @dataclass(frozen=True)
 class Scenario:
     """route: letters, a corridor count (random routes) or a corridor network layout
     (``networks.LAYOUTS``: ``"net-merge"``, ``"net-split"``, ``"net-diamond"``, fixed
-    geometry, so test changes nothing there). test: the paper's test-mode routes (quarter
+    geometry, so test changes nothing there) or ``networks.RandomNetworks`` (a random
+    network per world and episode). test: the paper's test-mode routes (quarter
     tori, 20-long lanes). num_uavs: the count the source used (a default;
     any N that fits the entry disc works). source: where the values come from."""
 
     name: str
-    route: str | int
+    route: str | int | RandomNetworks
     config: EnvConfig
     test: bool
     num_uavs: int
@@ -77,6 +79,11 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
              "net-diamond with HTransRL's obstacles: 4 static (in its corridors) + 3 mobile "
              "(in the box of all of them), typed tokens, a token budget of 10; the networks "
              "policy goal is 36 UAVs", f"{NETWORK_SOURCE}; obstacles: {HTRANSRL_SOURCE}"),
+    Scenario("net-train", RandomNetworks(8, merges=1, splits=1), HTRANSRL, False, 12,
+             "random corridor networks for training: 8 corridors, one merge and one split "
+             "(2 origins, 2 destinations, up to 4 paths), drawn per world and episode with "
+             "the curriculum, HTransRL's obstacles and observation",
+             f"networks.make_network; obstacles: {HTRANSRL_SOURCE}"),
 )}
 
 

@@ -295,3 +295,21 @@ def test_random_networks_refuse_too_few_corridors_in_one_line():
     with pytest.raises(ValueError, match="too few for 1 merges and 1 splits") as err:
         RandomNetworks(4, merges=1, splits=1)
     assert "\n" not in str(err.value)
+
+
+def test_a_tiny_training_on_random_networks_writes_a_policy_that_flies_net_diamond(tmp_path):
+    from mjcorridor.transrl import load_checkpoint, load_policy
+    from train.options import Args
+    from train.transrl import main
+
+    result = main(Args(scenario="net-train", uav_mix="2,4", num_worlds=4, rollout_steps=16,
+                       minibatch_size=64, total_steps=4 * 16 * 2, validate_every=1,
+                       validate_episodes=2, checkpoint_every=0, progress=False,
+                       tensorboard=False, seed=3, out=str(tmp_path / "run")))
+    trained = load_checkpoint(result["checkpoint"])["env_config"]["obstacles"]
+    assert (trained["static"], trained["mobile"]) == (4, 3)
+    policy = load_policy(result["checkpoint"])
+    outcome = mjc.evaluate(policy, scenario="net-diamond-obstacles", num_uavs=4, episodes=2,
+                           num_worlds=2)
+    assert outcome.episodes == 2 and outcome.arrival_rate + outcome.collision_rate + (
+        outcome.breach_rate + outcome.obstacle_rate + outcome.timeout_rate) == pytest.approx(1.0)
