@@ -4,7 +4,10 @@ The parameters are the ``<custom>`` elements ``uavs_body`` (text: the UAVs drawn
 ``point`` spheres or as ``quadrotor`` s), ``corridor_k_type`` (text) and
 ``corridor_k_<field>`` (numerics, ``names.CORRIDOR_FIELDS``), written with full precision,
 and, in a scene with obstacles, the numerics ``obstacle_j_home`` and ``obstacles_<field>``
-(``scene.obstacles``: fixed static obstacles, settings of the mobile ones).
+(``scene.obstacles``: fixed static obstacles, settings of the mobile ones); a corridor
+network's scene also holds its graph (``scene.network``: ``corridor_k_entry_disc``,
+``corridor_k_exit_disc``, ``network_origins``, ``network_destinations``, ``network_path_q``)
+and reads back as a ``networks.Network`` (``read_layout``, ``load_scene``).
 Each mesh file's first line holds a hash of the parameters it was made from, so a mesh
 left stale by an edit is detected on load (obstacles have no meshes).
 """
@@ -22,7 +25,9 @@ from trimesh.exchange.obj import export_obj
 from .. import names
 from ..config import BODIES, EnvConfig, PhysicsConfig
 from ..geometry import Corridor, Cylinder, PartialTorus
+from ..networks import Network
 from ..routes import Route
+from . import network as graph
 from .mjcf import BODY_TEXT, build, corridor_fields, params_hash, tube_mesh
 from .obstacles import PARAMS_COMMENT as OBSTACLES_COMMENT
 from .obstacles import SceneObstacles, param_elements, parse_numbers
@@ -38,21 +43,30 @@ PARAMS_COMMENT = """
     torus: anchor = centre of the ring, axis = its normal (the flow turns about it by the
       right-hand rule), begin / end = centres of the entry / exit discs
       (|begin - anchor| = |end - anchor| = R > radius), radius = tube radius.
-    Consecutive corridors must share their disc exactly (corridor k's exit = k+1's entry).
+    {discs}
     uavs_body: how the UAVs are drawn, point (spheres) or quadrotor (arms and rotors);
       regen keeps it (edit it and regen to switch).
   """
+ROUTE_DISCS = ("Consecutive corridors must share their disc exactly (corridor k's exit = "
+               "k+1's entry).")
+NETWORK_DISCS = ("A corridor network: corridor_k_entry_disc / _exit_disc say which discs "
+                 "each joins (below).")
 
 def _mesh_dir(path: Path) -> Path:
     return path.with_name(f"{path.stem}_meshes")
 
 
-def _write_params(custom: ET.Element, route: Route, body: str,
+def _write_params(custom: ET.Element, route: Route | Network, body: str,
                   obstacles: SceneObstacles | None = None) -> None:
-    """The custom section in reading order, numbers in full precision (repr round-trips)."""
+    """The custom section in reading order, numbers in full precision (repr round-trips);
+    a network's graph as integers."""
+    network = route if isinstance(route, Network) else None
     for child in list(custom):
         custom.remove(child)
-    custom.append(ET.Comment(PARAMS_COMMENT))
+    custom.append(ET.Comment(PARAMS_COMMENT.format(
+        discs=ROUTE_DISCS if network is None else NETWORK_DISCS)))
+    if network is not None:
+        custom.append(ET.Comment(graph.PARAMS_COMMENT))
     ET.SubElement(custom, "text", name=BODY_TEXT, data=body)
     for k, corridor in enumerate(route.corridors):
         kind, fields = corridor_fields(corridor)
@@ -60,6 +74,10 @@ def _write_params(custom: ET.Element, route: Route, body: str,
         for field, values in fields.items():
             ET.SubElement(custom, "numeric", name=names.corridor_field(k, field),
                           data=" ".join(repr(float(x)) for x in values))
+        for name, values in graph.corridor_elements(network, k) if network is not None else ():
+            ET.SubElement(custom, "numeric", name=name, data=" ".join(map(str, values)))
+    for name, values in graph.graph_elements(network) if network is not None else ():
+        ET.SubElement(custom, "numeric", name=name, data=" ".join(map(str, values)))
     if obstacles is not None:
         custom.append(ET.Comment(OBSTACLES_COMMENT))
         for name, values in param_elements(obstacles):
@@ -67,10 +85,11 @@ def _write_params(custom: ET.Element, route: Route, body: str,
                 repr(x) if isinstance(x, int) else repr(float(x)) for x in values))
 
 
-def save(route: Route, num_uavs: int, path: str | Path, config: EnvConfig | None = None,
-         obstacles: SceneObstacles | None = None) -> Path:
-    """Write the scene XML at `path` and its tube meshes to ``<stem>_meshes/`` beside it;
-    with `obstacles` (scene.obstacles.SceneObstacles), their parameters and bodies too.
+def save(route: Route | Network, num_uavs: int, path: str | Path,
+         config: EnvConfig | None = None, obstacles: SceneObstacles | None = None) -> Path:
+    """Write the scene XML of a route or a corridor network at `path` and its tube meshes
+    to ``<stem>_meshes/`` beside it (a network: its graph too, ``scene.network``); with
+    `obstacles` (scene.obstacles.SceneObstacles), their parameters and bodies too.
     The UAVs are drawn as ``config.physics.body`` says (spheres or quadrotors)."""
     path = Path(path)
     config = config or EnvConfig()
@@ -151,10 +170,11 @@ def _corridors(root: ET.Element, uav_radius: float) -> list[Corridor]:
         fields = dict(names.CORRIDOR_FIELDS[kind])
         prefix = names.corridor_field(k, "")
         extra = sorted(n[len(prefix):] for n in numerics if n.startswith(prefix)
-                       and n[len(prefix):] not in fields)
+                       and n[len(prefix):] not in (*fields, *graph.GRAPH_FIELDS))
         if extra:
             raise ValueError(f"{name}: field '{extra[0]}' is unknown for a {kind} "
-                             f"(fields: {', '.join(fields)})")
+                             f"(fields: {', '.join(fields)}; in a network scene also "
+                             f"{', '.join(graph.GRAPH_FIELDS)})")
         values = {}
         for field, size in fields.items():
             text = numerics.get(names.corridor_field(k, field))
@@ -166,11 +186,6 @@ def _corridors(root: ET.Element, uav_radius: float) -> list[Corridor]:
     return corridors
 
 
-DISC_FIELDS = {names.CYLINDER_TYPE: ("'anchor', 'direction', 'length'",) * 2,
-               names.TORUS_TYPE: ("'begin', 'axis'", "'end', 'axis'")}
-"""Per type: the fields that place a corridor's (entry disc, exit disc)."""
-
-
 def _disc_hint(message: str, corridors: list[Corridor]) -> str:
     """Name the fields behind a disc mismatch reported by Route (``corridor_k: ...``)."""
     match = re.match(rf"{names.CORRIDOR_PREFIX}(\d+):", message)
@@ -180,27 +195,50 @@ def _disc_hint(message: str, corridors: list[Corridor]) -> str:
     if " radius " in message:
         return f"{message}; set field 'radius' of both to the same value"
     before, after = (corridor_fields(corridors[j])[0] for j in (k - 1, k))
-    return (f"{message}; that disc is set by fields {DISC_FIELDS[before][1]} of "
-            f"{names.corridor(k - 1)} and {DISC_FIELDS[after][0]} of {names.corridor(k)}")
+    return (f"{message}; that disc is set by fields {graph.DISC_FIELDS[before][1]} of "
+            f"{names.corridor(k - 1)} and {graph.DISC_FIELDS[after][0]} of "
+            f"{names.corridor(k)}")
 
 
-def read_route(path: str | Path, config: EnvConfig | None = None) -> Route:
-    """The route stored in a scene's custom parameters, validated; meshes are not checked."""
+def _in_file(path: Path, err: ValueError) -> ValueError:
+    message = str(err)
+    return ValueError(message if message.startswith(str(path)) else f"{path}: {message}")
+
+
+def read_layout(path: str | Path, config: EnvConfig | None = None) -> Route | Network:
+    """What a scene's custom parameters hold, validated: a ``Route``, or a ``Network``
+    where the scene has a graph (``scene.network``); meshes are not checked."""
     path = Path(path)
     uav_radius = (config or EnvConfig()).limits.d_safe / 2
+    root = _parse(path)
     try:
-        corridors = _corridors(_parse(path), uav_radius)
+        corridors = _corridors(root, uav_radius)
     except ValueError as err:
-        message = str(err)
-        raise ValueError(message if message.startswith(str(path)) else f"{path}: {message}") \
-            from None
+        raise _in_file(path, err) from None
+    numerics = {e.get("name"): e.get("data") for e in root.iterfind("custom/numeric")}
+    if graph.is_network(numerics):
+        try:
+            return graph.read(numerics, corridors)
+        except ValueError as err:
+            raise _in_file(path, err) from None
     try:
         return Route(tuple(corridors))
     except ValueError as err:
         raise ValueError(f"{path}: {_disc_hint(str(err), corridors)}") from None
 
 
-def stale_meshes(path: str | Path, route: Route) -> list[str]:
+def read_route(path: str | Path, config: EnvConfig | None = None) -> Route:
+    """The route stored in a scene's custom parameters, validated; meshes are not checked.
+    A network scene is refused (read it with read_layout or load_scene)."""
+    layout = read_layout(path, config)
+    if isinstance(layout, Network):
+        raise ValueError(f"{path}: a corridor network scene ({len(layout.corridors)} "
+                         f"corridors, {len(layout.paths)} paths), not a route: read it with "
+                         "scene.read_layout or scene.load_scene")
+    return layout
+
+
+def stale_meshes(path: str | Path, route: Route | Network) -> list[str]:
     """One message per corridor whose mesh file is missing or made from other parameters."""
     path = Path(path)
     root = _parse(path)
@@ -226,8 +264,17 @@ def stale_meshes(path: str | Path, route: Route) -> list[str]:
     return problems
 
 
+def _load_layout(path: str | Path, config: EnvConfig | None) -> Route | Network:
+    layout = read_layout(path, config)
+    problems = stale_meshes(path, layout)
+    if problems:
+        raise ValueError(problems[0])
+    return layout
+
+
 def load_route(path: str | Path, config: EnvConfig | None = None) -> Route:
-    """The route of a scene file; refuses invalid parameters and stale meshes (ValueError)."""
+    """The route of a scene file; refuses invalid parameters and stale meshes (ValueError),
+    and a network scene (use load_scene)."""
     route = read_route(path, config)
     problems = stale_meshes(path, route)
     if problems:
@@ -235,10 +282,14 @@ def load_route(path: str | Path, config: EnvConfig | None = None) -> Route:
     return route
 
 
-def read_obstacles(path: str | Path, route: Route) -> SceneObstacles | None:
+def read_obstacles(path: str | Path, route: Route | Network | None = None
+                   ) -> SceneObstacles | None:
     """The obstacles stored in a scene file (None if it has none), validated against its
-    `route`; a bad edit raises a one-line ValueError naming the file, obstacle and field."""
+    `route` or network (None: the file's own, read_layout); a bad edit raises a one-line
+    ValueError naming the file, obstacle and field."""
     path = Path(path)
+    if route is None:
+        route = read_layout(path)
     numerics = {e.get("name"): e.get("data") for e in _parse(path).iterfind("custom/numeric")}
     try:
         return read_obstacle_params(numerics, route)
@@ -247,10 +298,12 @@ def read_obstacles(path: str | Path, route: Route) -> SceneObstacles | None:
 
 
 def load_scene(path: str | Path, config: EnvConfig | None = None
-               ) -> tuple[Route, SceneObstacles | None]:
-    """The route (as load_route) and the obstacles (as read_obstacles) of a scene file."""
-    route = load_route(path, config)
-    return route, read_obstacles(path, route)
+               ) -> tuple[Route | Network, SceneObstacles | None]:
+    """What a scene file flies, a ``Route`` or, for a network scene, a ``Network`` (checked
+    as load_route checks a route: parameters, graph, meshes), and its obstacles (as
+    read_obstacles)."""
+    layout = _load_layout(path, config)
+    return layout, read_obstacles(path, layout)
 
 
 def read_body(path: str | Path) -> str:
@@ -272,11 +325,12 @@ def scene_uavs(path: str | Path) -> int:
     return sum(1 for b in _parse(Path(path)).iter("body") if pattern.fullmatch(b.get("name", "")))
 
 
-def regen(path: str | Path, config: EnvConfig | None = None) -> Route:
-    """Rebuild a scene (XML and meshes) from its (edited) corridor and obstacle parameters
-    and its UAV body (``read_body``: the file's, whatever config.physics says);
-    everything is read and validated before anything is written."""
-    route = read_route(path, config)
+def regen(path: str | Path, config: EnvConfig | None = None) -> Route | Network:
+    """Rebuild a scene (XML and meshes) from its (edited) corridor and obstacle parameters,
+    its network graph if it has one, and its UAV body (``read_body``: the file's, whatever
+    config.physics says); everything is read and validated before anything is written.
+    Returns the route or network."""
+    route = read_layout(path, config)
     obstacles = read_obstacles(path, route)
     body = read_body(path)
     config = config or EnvConfig()

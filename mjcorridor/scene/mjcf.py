@@ -1,5 +1,5 @@
-"""Building the MJCF scene of a route: tube meshes, discs, cameras, lights, UAV bodies and
-obstacle bodies (mocap, visual only).
+"""Building the MJCF scene of a route or a corridor network: tube meshes, discs, cameras,
+lights, UAV bodies and obstacle bodies (mocap, visual only).
 
 Tubes are visual only (contype = conaffinity = 0): breaches are measured analytically,
 never by mesh contact (MuJoCo would collide a tube mesh by its convex hull).
@@ -18,9 +18,11 @@ from .. import names
 from ..config import EnvConfig
 from ..control import CF2_PROP_RADIUS
 from ..geometry import Corridor, Cylinder, frame_from_axis
+from ..networks import Network
 from ..physics import airframe, quadrotor_parts
 from ..routes import Route
 from ..spawn import spawn_positions
+from .network import corridor_elements, graph_elements
 from .obstacles import OBSTACLE_RGBA, POINT_RADIUS, SceneObstacles, param_elements
 
 BODY_TEXT = "uavs_body"
@@ -120,8 +122,8 @@ def _view_direction() -> np.ndarray:
                      math.sin(VIEW_ELEVATION)])
 
 
-def route_bounds(route: Route) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high) corners of a box around every corridor's tube."""
+def route_bounds(route: Route | Network) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) corners of a box around every corridor's tube (of a route or network)."""
     pts = np.concatenate([c.centerline(np.linspace(0, 1, 33)) for c in route.corridors])
     r = max(c.radius for c in route.corridors)
     return pts.min(axis=0) - r, pts.max(axis=0) + r
@@ -141,7 +143,7 @@ def _add_assets(spec: mujoco.MjSpec) -> None:
     spec.add_material(name=names.UAV_MATERIAL, specular=0.1, shininess=0.2)
 
 
-def _add_world(spec: mujoco.MjSpec, route: Route) -> None:
+def _add_world(spec: mujoco.MjSpec, route: Route | Network) -> None:
     low, high = route_bounds(route)
     center = 0.5 * (low + high)
     world = spec.worldbody
@@ -166,7 +168,22 @@ def _add_world(spec: mujoco.MjSpec, route: Route) -> None:
                      quat=_look_at(offset, np.zeros(3)), fovy=FOVY)
 
 
-def _add_corridors(spec: mujoco.MjSpec, route: Route) -> None:
+def _discs(route: Route | Network) -> list[tuple[np.ndarray, np.ndarray, float, str]]:
+    """(centre, normal, radius, role) of each disc site: a route's entry, the discs between
+    its corridors and its exit; a network's discs by number (roles: "first" an origin,
+    "last" a destination, "middle" the rest)."""
+    if isinstance(route, Network):
+        return [(route.disc_center[d], route.disc_normal[d], float(route.disc_radius[d]),
+                 "first" if d in route.origins else "last" if d in route.destinations
+                 else "middle") for d in range(route.num_discs)]
+    discs = [(c.entry_center, c.entry_normal, c.radius) for c in route.corridors]
+    last = route.corridors[-1]
+    discs.append((last.exit_center, last.exit_normal, last.radius))
+    return [(*disc, "first" if j == 0 else "last" if j == len(discs) - 1 else "middle")
+            for j, disc in enumerate(discs)]
+
+
+def _add_corridors(spec: mujoco.MjSpec, route: Route | Network) -> None:
     for k, corridor in enumerate(route.corridors):
         kind, _ = corridor_fields(corridor)
         tube = tube_mesh(corridor)
@@ -178,22 +195,35 @@ def _add_corridors(spec: mujoco.MjSpec, route: Route) -> None:
         spec.worldbody.add_geom(name=names.corridor(k), type=mujoco.mjtGeom.mjGEOM_MESH,
                                 meshname=names.corridor(k), rgba=CORRIDOR_RGBA[kind],
                                 contype=0, conaffinity=0, group=1)
-    discs = [(c.entry_center, c.entry_normal, c.radius) for c in route.corridors]
-    last = route.corridors[-1]
-    discs.append((last.exit_center, last.exit_normal, last.radius))
-    for j, (center, normal, radius) in enumerate(discs):
-        role = "first" if j == 0 else "last" if j == len(discs) - 1 else "middle"
+    for j, (center, normal, radius, role) in enumerate(_discs(route)):
         spec.worldbody.add_site(name=names.disc(j), type=mujoco.mjtGeom.mjGEOM_CYLINDER,
                                 size=[radius, 0.02, 0.0], pos=center,
                                 quat=_quat(frame_from_axis(normal).T), rgba=DISC_RGBA[role])
 
 
-def _add_uavs(spec: mujoco.MjSpec, route: Route, num_uavs: int, config: EnvConfig) -> None:
-    first = route.corridors[0]
-    positions = spawn_positions(np.asarray(first.entry_center, dtype=float)[None],
-                                frame_from_axis(first.entry_normal)[None], first.radius,
-                                num_uavs, config.spawn)[0]
-    for i, pos in enumerate(positions):
+def uav_positions(route: Route | Network, num_uavs: int, config: EnvConfig) -> np.ndarray:
+    """(N, 3) where a scene puts its UAV bodies: on the spawn grid of the route's entry
+    disc; on a network, UAV i on origin i % O's disc (as the batch shares them out, in slot
+    order), each origin's UAVs on its own spawn grid."""
+    if isinstance(route, Network):
+        starts = [(route.disc_center[d], route.disc_normal[d], float(route.disc_radius[d]))
+                  for d in route.origins]
+    else:
+        first = route.corridors[0]
+        starts = [(first.entry_center, first.entry_normal, first.radius)]
+    positions = np.empty((num_uavs, 3))
+    for o, (center, normal, radius) in enumerate(starts):
+        slots = np.arange(o, num_uavs, len(starts))
+        if len(slots):
+            positions[slots] = spawn_positions(
+                np.asarray(center, dtype=float)[None], frame_from_axis(normal)[None], radius,
+                len(slots), config.spawn)[0]
+    return positions
+
+
+def _add_uavs(spec: mujoco.MjSpec, route: Route | Network, num_uavs: int,
+              config: EnvConfig) -> None:
+    for i, pos in enumerate(uav_positions(route, num_uavs, config)):
         body = spec.worldbody.add_body(name=names.uav(i), pos=pos)
         body.add_freejoint(name=names.uav(i))
         if config.physics.body == "quadrotor":
@@ -242,22 +272,27 @@ def add_obstacle_bodies(spec: mujoco.MjSpec, kinds: np.ndarray, positions: np.nd
                       material=names.UAV_MATERIAL, contype=0, conaffinity=0)
 
 
-def build(route: Route, num_uavs: int, config: EnvConfig | None = None,
+def build(route: Route | Network, num_uavs: int, config: EnvConfig | None = None,
           obstacles: SceneObstacles | None = None) -> mujoco.MjSpec:
-    """The MJCF scene of a route with `num_uavs` UAV bodies (meshes held in memory).
+    """The MJCF scene of a route, or of a corridor network (``networks.Network``), with
+    `num_uavs` UAV bodies (meshes held in memory).
 
     Visual only: the UAVs are free bodies with spheres of radius d_safe / 2 that collide
     with nothing (quadrotors drawn to span d_safe with ``config.physics.body ==
     "quadrotor"``: ``add_quadrotor_geoms``); the physics backend builds its own model.
     obstacles: the scene's obstacles (scene.obstacles), stored in the custom numerics and
     shown as bodies (static ones at their homes, mobile ones at an example start).
-    The body is stored as the custom text BODY_TEXT.
+    The body is stored as the custom text BODY_TEXT. A network's graph is stored next to
+    its corridors' fields (scene.network: corridor_k_entry_disc, corridor_k_exit_disc,
+    network_origins, network_destinations, network_path_q), its discs are the sites
+    ``disc_d`` by network disc number, and UAV i stands on origin i % O.
     """
     if not isinstance(num_uavs, int | np.integer) or num_uavs < 1:
         raise ValueError(f"num_uavs must be a positive integer, got {num_uavs!r}")
     config = config or EnvConfig()
     spec = mujoco.MjSpec()
-    spec.modelname = f"corridors_{route.spec}"
+    network = route if isinstance(route, Network) else None
+    spec.modelname = "corridors_network" if network is not None else f"corridors_{route.spec}"
     spec.compiler.degree = False
     spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 720
     # Lights add up to about 1 where they all shine, so that colours do not saturate.
@@ -277,6 +312,10 @@ def build(route: Route, num_uavs: int, config: EnvConfig | None = None,
         spec.add_text(name=names.corridor_field(k, "type"), data=kind)
         for field, values in fields.items():
             spec.add_numeric(name=names.corridor_field(k, field), data=list(values))
+        for name, values in corridor_elements(network, k) if network is not None else ():
+            spec.add_numeric(name=name, data=values)
+    for name, values in graph_elements(network) if network is not None else ():
+        spec.add_numeric(name=name, data=values)
     if obstacles is not None:
         for name, values in param_elements(obstacles):
             spec.add_numeric(name=name, data=values)

@@ -32,6 +32,7 @@ import numpy as np
 from .. import names
 from ..config import ObstacleConfig
 from ..geometry import FloatArray
+from ..networks import Network, PackedNetworks
 from ..obstacles import MOBILE, STATIC, ObstacleState, draw
 from ..routes import PackedRoutes, Route
 
@@ -76,19 +77,29 @@ class SceneObstacles:
         """(M,) STATIC or MOBILE of every obstacle, static ones first."""
         return np.repeat([STATIC, MOBILE], [self.config.static, self.config.mobile])
 
-    def example_positions(self, route: Route) -> FloatArray:
+    def example_positions(self, route: Route | Network) -> FloatArray:
         """(M, 3) what the scene file shows: the static homes, then a start of each mobile
-        obstacle drawn with EXAMPLE_SEED."""
+        obstacle drawn with EXAMPLE_SEED (in the box of all the corridors of a route or a
+        network)."""
         if not self.config.mobile:
             return self.homes.reshape(-1, 3).copy()
-        packed = PackedRoutes(1, len(route))
-        packed.set_route(np.array([0]), route)
+        packed = packed_corridors(route)
         # drawn without the static ones: their homes are fixed, and the example stays put
         # when a static obstacle is edited
         mobile_only = ObstacleConfig(**{**_settings(self.config), "mobile": self.config.mobile})
         state = ObstacleState.empty(1, mobile_only)
         draw(state, np.array([0]), packed, np.random.default_rng(EXAMPLE_SEED))
         return np.concatenate([self.homes.reshape(-1, 3), state.positions[0]])
+
+
+def packed_corridors(layout: Route | Network) -> PackedRoutes:
+    """One world's corridor table of a route or a network, as the batch packs it (what
+    obstacles.draw draws on)."""
+    if isinstance(layout, Network):
+        return PackedNetworks.of([layout]).corridors
+    table = PackedRoutes(1, len(layout))
+    table.set_route(np.array([0]), layout)
+    return table
 
 
 def _settings(config: ObstacleConfig) -> dict:
@@ -168,10 +179,12 @@ def _config(numerics: dict[str, str], static: int) -> ObstacleConfig:
                          ) from None
 
 
-def read(numerics: dict[str, str], route: Route) -> SceneObstacles | None:
+def read(numerics: dict[str, str], route: Route | Network) -> SceneObstacles | None:
     """The scene obstacles in a scene's custom numerics (name -> data), validated against
-    `route`; None when the scene has no obstacle numerics. Raises a one-line ValueError
-    naming the obstacle (``obstacle_j`` or ``obstacles``) and the field."""
+    `route` (or a network: a static obstacle in any of its corridors, clear of its
+    corridor_0's entry disc centre, as obstacles.draw places them); None when the scene has
+    no obstacle numerics. Raises a one-line ValueError naming the obstacle (``obstacle_j``
+    or ``obstacles``) and the field."""
     pattern = re.compile(rf"{names.OBSTACLE_PREFIX}(\d+)_(\w+)")
     found: dict[int, dict[str, str]] = {}
     for key, text in numerics.items():

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Protocol, TextIO
 
 from .. import names
-from .files import REGEN_HINT, read_obstacles, read_route, stale_meshes
+from .files import REGEN_HINT, read_layout, read_obstacles, stale_meshes
 
 HEADLESS_HINT = ("on a headless machine `python -m mjcorridor.scene check FILE` validates "
                  "it and `python eval/render_rollout.py --route FILE` renders it to an MP4 "
@@ -58,11 +58,12 @@ class Loaded:
 
 
 def load(path: str | Path) -> Loaded:
-    """Compile a scene file (validating its corridor and obstacle parameters first);
+    """Compile a scene file (validating its corridor, network and obstacle parameters
+    first);
     raises ValueError with one line on a bad file."""
     import mujoco
     path = Path(path)
-    route = read_route(path)
+    route = read_layout(path)
     read_obstacles(path, route)
     prefix = f"{path}: "
     stale = tuple(m.group(1) for message in stale_meshes(path, route)
