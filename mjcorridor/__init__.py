@@ -25,7 +25,15 @@ from .config import (
 from .env import CorridorParallelEnv, parallel_env
 from .evaluate import EvalResult, evaluate
 from .geometry import Cylinder, PartialTorus
-from .networks import LAYOUTS, Network, PackedNetworks, assign_paths, make_network, network
+from .networks import (
+    LAYOUTS,
+    Network,
+    PackedNetworks,
+    RandomNetworks,
+    assign_paths,
+    make_network,
+    network,
+)
 from .policies import Policy, ScriptedPolicy, load_policy
 from .routes import Route, make_route
 from .scenarios import SCENARIOS, Scenario, scenario
@@ -36,5 +44,6 @@ __all__ = [
     "EnvConfig", "EvalResult", "Limits", "ObservationConfig", "ObstacleConfig", "PartialTorus",
     "PhysicsConfig", "Policy", "Rewards", "Route", "Scenario", "ScriptedPolicy", "SpawnConfig",
     "TrafficConfig", "WAITING", "evaluate", "load_policy", "make_route", "parallel_env", "scenario",
-    "LAYOUTS", "Network", "PackedNetworks", "assign_paths", "make_network", "network",
+    "LAYOUTS", "Network", "PackedNetworks", "RandomNetworks", "assign_paths", "make_network",
+    "network",
 ]
