@@ -13,8 +13,9 @@ import pytest
 from mjcorridor import cli, names, scene
 from mjcorridor.batch import CorridorBatch
 from mjcorridor.config import ObstacleConfig, SpawnConfig
-from mjcorridor.networks import LAYOUTS, Network, network
+from mjcorridor.networks import LAYOUTS, Network, make_network, network
 from mjcorridor.obstacles import ObstacleState, draw
+from mjcorridor.scenarios import scenario
 from mjcorridor.scene.__main__ import main as scene_cli
 from mjcorridor.scene.obstacles import from_state, packed_corridors
 
@@ -106,6 +107,23 @@ def test_cli_builds_a_network_scene_by_scenario_or_route(tmp_path, capsys):
             f"path_{q}" for q in range(len(net.paths))]
     assert scene_cli(["regen", str(out)]) == 0
     assert "network, 5 corridors, 2 origin(s) -> 1 destination(s)" in capsys.readouterr().out
+
+
+def test_cli_draws_a_random_network_scenario_once_with_its_obstacles(tmp_path):
+    preset = scenario("net-train")
+    out = tmp_path / "train.xml"
+    assert scene_cli(["build", "--scenario", "net-train", "--seed", "3", "--out", str(out)]) == 0
+    net, obstacles = scene.load_scene(out)
+    spec = preset.route
+    assert_same_network(net, make_network(
+        spec.corridors, spec.merges, spec.splits, rng=np.random.default_rng(3),
+        test=preset.test, sampling=preset.config.corridors))
+    assert obstacles.config == preset.config.obstacles
+    batch = CorridorBatch(2, preset.num_uavs, scene=out, seed=0)
+    batch.reset(seed=0)
+    np.testing.assert_array_equal(batch.obstacle_positions[:, :obstacles.config.static],
+                                  np.broadcast_to(obstacles.homes, (2, 4, 3)))
+    assert set(batch.origins.ravel().tolist()) == {0, 1}
 
 
 def test_batch_flies_a_network_scene_as_the_layout():

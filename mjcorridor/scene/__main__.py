@@ -12,7 +12,7 @@ import numpy as np
 
 from .. import cli, names
 from ..config import BODIES, EnvConfig, PhysicsConfig
-from ..networks import LAYOUTS, Network, network
+from ..networks import LAYOUTS, Network, RandomNetworks, make_network, network
 from ..obstacles import ObstacleState, draw
 from ..routes import Route, make_route, parse_spec
 from ..scenarios import SCENARIOS, scenario
@@ -94,17 +94,23 @@ DEFAULT_UAVS = 5
 
 def scenario_scene(name: str, seed: int
                    ) -> tuple[Route | Network, SceneObstacles | None, int, EnvConfig]:
-    """A scenario's route (drawn with `seed`, in its test mode) or network, its static
-    obstacles drawn on it by obstacles.draw (then fixed in the scene), its UAV count and
-    config. A network layout's name (networks.LAYOUTS) that is no scenario is the layout
-    with EnvConfig() and DEFAULT_UAVS."""
+    """A scenario's route or network (a layout, or one drawn with `seed` in its test mode
+    and the full curriculum difficulty), its static obstacles drawn on it by obstacles.draw
+    (then fixed in the scene), its UAV count and config. A network layout's name
+    (networks.LAYOUTS) that is no scenario is the layout with EnvConfig() and
+    DEFAULT_UAVS."""
     if name not in SCENARIOS:
         return network(name), None, DEFAULT_UAVS, EnvConfig()
     preset = scenario(name)
     rng = np.random.default_rng(seed)
-    layout = (network(preset.route) if preset.route in LAYOUTS else
-              make_route(preset.route, rng=rng, test=preset.test,
-                         sampling=preset.config.corridors))
+    draw_args = {"rng": rng, "test": preset.test, "sampling": preset.config.corridors}
+    spec = preset.route
+    if isinstance(spec, RandomNetworks):
+        layout = make_network(spec.corridors, spec.merges, spec.splits, **draw_args)
+    elif isinstance(spec, str) and spec in LAYOUTS:
+        layout = network(spec)
+    else:
+        layout = make_route(spec, **draw_args)
     config = preset.config.obstacles
     if not config.count:
         return layout, None, preset.num_uavs, preset.config
