@@ -6,6 +6,7 @@
     python eval/render_rollout.py --scenario htransrl-l20 --uavs 9 --out l20.mp4
     python eval/render_rollout.py --physics quadrotor --camera tracking --out quad.mp4
     python eval/render_rollout.py --traffic poisson --rate 0.5 --max-steps 300 --out flow.mp4
+    python eval/render_rollout.py --route net-merge --uavs 12 --camera tracking --out merge.mp4
 
 The episode is simulated first and recorded (UAVs and obstacles), then rendered from the
 recording (mjcorridor.render), so the video shows exactly the simulated trajectories.
@@ -16,6 +17,11 @@ quadrotors (arms, rotor discs, red at the front) turned to their simulated attit
 --traffic waves or poisson renders a stream instead of one episode: continuous flow
 (docs/design.md section 14) on --uavs slots for --max-steps steps; UAVs waiting to depart
 are not drawn, and the flights are summed up instead of the UAVs.
+--route also takes a corridor network layout (net-merge, net-split, net-diamond): every
+corridor is drawn and each UAV is coloured by its destination (--color-by destination, the
+default on a network; the destination discs have their destination's colour and the
+colours are printed), by its path (--color-by path) or by its status (--color-by status,
+the default on a route); ended UAVs are greyed in the first two.
 """
 
 from __future__ import annotations
@@ -33,10 +39,14 @@ from tqdm import tqdm
 import mjcorridor as mjc
 from mjcorridor import cli, names
 from mjcorridor.config import MODES, PHYSICS_PRESETS, SCHEDULES
+from mjcorridor.networks import LAYOUTS, Network
 from mjcorridor.policies import env_config_for
 from mjcorridor.render import (
+    COLOR_BY,
     FrameRenderer,
     Recording,
+    legend,
+    path_legend,
     recorded_frame,
     replay,
     rollout,
@@ -69,7 +79,10 @@ def parse_size(text: str) -> tuple[int, int]:
 
 
 def route_arg(text: str) -> str:
-    """argparse type: corridor letters, a corridor count or an existing scene FILE.xml."""
+    """argparse type: corridor letters, a corridor count, a network layout name
+    (networks.LAYOUTS) or an existing scene FILE.xml."""
+    if text in LAYOUTS:
+        return text
     if text.endswith(".xml"):
         if not Path(text).is_file():
             raise argparse.ArgumentTypeError(f"scene file {text} does not exist")
@@ -77,7 +90,8 @@ def route_arg(text: str) -> str:
         try:
             parse_spec(int(text) if text.isdigit() else text, np.random.default_rng(0))
         except ValueError as err:
-            raise argparse.ArgumentTypeError(str(err)) from None
+            raise argparse.ArgumentTypeError(f"{err}; or a network layout: "
+                                             f"{', '.join(LAYOUTS)}") from None
     return text
 
 
@@ -97,8 +111,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                    help="'scripted' (the baseline controller) or a checkpoint PATH.pt")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--route", type=route_arg, default=None,
-                       help="corridor letters (default cttc), a corridor count, or a scene "
-                            "FILE.xml")
+                       help="corridor letters (default cttc), a corridor count, a corridor "
+                            f"network layout ({', '.join(LAYOUTS)}) or a scene FILE.xml")
     where.add_argument("--scenario", choices=sorted(SCENARIOS), default=None,
                        help="a named scenario: its route, config (obstacles) and test mode")
     p.add_argument("--uavs", type=cli.positive_int, default=None,
@@ -122,6 +136,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                         "class quadrotors, drawn with arms and rotors at their attitude); "
                         "default: the policy's own")
     p.add_argument("--camera", choices=names.CAMERAS, default=names.OVERVIEW_CAMERA)
+    p.add_argument("--color-by", choices=COLOR_BY, default=None,
+                   help="UAV colours: by destination (the default on a network), by path, or "
+                        "by status (the default on a route: flying yellow, arrived green, "
+                        "collided red, breached orange, timeout grey, obstacle magenta)")
     p.add_argument("--size", type=parse_size, default="640x480",
                    help="WIDTHxHEIGHT, even, at most 1280x720")
     p.add_argument("--fps", type=cli.positive_float, default=10.0,
@@ -203,13 +221,30 @@ def make_batch(args: argparse.Namespace, config: mjc.EnvConfig) -> mjc.CorridorB
 
 
 def outcome_table(recording: Recording, dt: float) -> str:
-    """One line per UAV: name, final status and travel time (arrived UAVs only)."""
-    lines = [f"{'uav':<8}{'status':<10}travel time"]
+    """One line per UAV: name, final status and travel time (arrived UAVs only); on a
+    network also its path and destination (indices into network.paths, .destinations)."""
+    network = isinstance(recording.route, Network)
+    lines = [f"{'uav':<8}{'status':<10}travel time" + ("  path  destination" if network
+                                                       else "")]
     for i, status in enumerate(recording.status[-1]):
         name = mjc.STATUS_NAMES[int(status)]
         travel = f"{recording.flight_steps[i] * dt:g}" if status == mjc.ARRIVED else "-"
-        lines.append(f"{names.uav(i):<8}{name:<10}{travel}")
+        lines.append(f"{names.uav(i):<8}{name:<10}{travel}" + (
+            f"{'':<{13 - len(travel)}}{recording.paths[i]:<6}{recording.destinations[i]}"
+            if network else ""))
     return "\n".join(lines)
+
+
+def describe_layout(recording: Recording, args: argparse.Namespace) -> str:
+    """How the printout names what was flown: route 'letters', or network 'name' (counts;
+    a scenario's network is named by the scenario, printed after)."""
+    layout = recording.route
+    if not isinstance(layout, Network):
+        return f"route '{layout.spec}'"
+    counts = ", ".join(f"{n} {word}{'s' if n != 1 else ''}" for n, word in (
+        (len(layout.corridors), "corridor"), (len(layout.origins), "origin"),
+        (len(layout.destinations), "destination"), (len(layout.paths), "path")))
+    return ("network" if args.scenario else f"network '{args.route}'") + f" ({counts})"
 
 
 def flight_summary(flights) -> str:
@@ -240,7 +275,8 @@ def main(argv: Sequence[str] | None = None) -> RenderedRollout:
     still_index = recording.steps // 2
     width, height = args.size
     with FrameRenderer(recording.route, args.uavs, batch.config, width, height,
-                       args.camera) as renderer:
+                       args.camera, args.color_by) as renderer:
+        color_by = renderer.color_by
         frames = tqdm(replay(recording, renderer), total=recording.steps + 1, desc="render",
                       unit="frame", disable=args.quiet)
         count = write_mp4(frames, args.out, args.fps)
@@ -249,10 +285,14 @@ def main(argv: Sequence[str] | None = None) -> RenderedRollout:
           f"{args.camera} camera) and {still_path} (step {still_index})")
     obstacles = batch.config.obstacles
     body = f" ({batch.config.physics.body} bodies)" if args.mode == "physics" else ""
-    print(f"route '{recording.route.spec}', {args.mode} mode{body}, {recording.steps} steps"
+    print(f"{describe_layout(recording, args)}, {args.mode} mode{body}, {recording.steps} steps"
           + (f", {obstacles.static} static + {obstacles.mobile} mobile obstacles"
              if obstacles.count else "")
           + (f" (scenario {args.scenario})" if args.scenario else ""))
+    if isinstance(recording.route, Network) and color_by != "status":
+        print(f"UAVs coloured by {color_by} (ended ones greyed): " + "; ".join(
+            legend(recording.route) if color_by == "destination"
+            else path_legend(recording.route)))
     print(flight_summary(recording.flights) if batch.config.traffic.continuous
           else outcome_table(recording, batch.config.limits.dt))
     return RenderedRollout(args.out, still_path, count, recording)

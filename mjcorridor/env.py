@@ -37,8 +37,10 @@ class CorridorParallelEnv(ParallelEnv):
     recycled into new flights) is a feature of CorridorBatch, the trainer and the evaluator,
     and is refused here.
 
-    Rendering draws what the MP4s of eval/render_rollout.py show (status colours, the last
-    render.TRAIL_STEPS steps as trails, camera "overview" or "tracking"):
+    Rendering draws what the MP4s of eval/render_rollout.py show (UAV colours by
+    ``color_by``: render.COLOR_BY, None = by destination on a corridor network
+    (``route="net-merge"``), by status on a route; the last render.TRAIL_STEPS steps as
+    trails, camera "overview" or "tracking"):
     ``render_mode="rgb_array"``: ``env.render()`` returns a frame of ``render_size``;
     ``render_mode="human"``: a live MuJoCo viewer window, opened at the first reset, updated
     by every reset and step at ``metadata["render_fps"]`` and closed by ``close()``
@@ -54,7 +56,7 @@ class CorridorParallelEnv(ParallelEnv):
                  config: EnvConfig | None = None, test: bool | None = None,
                  difficulty: float = 1.0, scene: str | Path | None = None,
                  render_size: tuple[int, int] = (640, 480), camera: str = "overview",
-                 scenario: str | None = None):
+                 scenario: str | None = None, color_by: str | None = None):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, "
                              f"got {render_mode!r}")
@@ -64,7 +66,7 @@ class CorridorParallelEnv(ParallelEnv):
             raise ValueError("the PettingZoo env flies each agent once: TrafficConfig("
                              "continuous=True) is for CorridorBatch, the trainer and evaluate")
         self.render_mode = render_mode
-        self.render_size, self.camera = render_size, camera
+        self.render_size, self.camera, self.color_by = render_size, camera, color_by
         self._renderer = None          # FrameRenderer (rgb_array) or LiveViewer (human)
         self._history: list[tuple[np.ndarray, np.ndarray]] = []   # trails, newest last
         self._shown = -1               # human: the state (counter) the window shows
@@ -73,6 +75,9 @@ class CorridorParallelEnv(ParallelEnv):
             from . import names, render
             if camera not in names.CAMERAS:
                 raise ValueError(f"camera must be one of {names.CAMERAS}, got {camera!r}")
+            if color_by is not None and color_by not in render.COLOR_BY:
+                raise ValueError(f"color_by must be None or one of {render.COLOR_BY}, "
+                                 f"got {color_by!r}")
             self._trail_steps = render.TRAIL_STEPS
             if render_mode == "human":
                 render.require_display()
@@ -172,10 +177,16 @@ class CorridorParallelEnv(ParallelEnv):
         trail = np.stack([p for p, _ in past]) if past else None
         obstacles = self.batch.obstacle_positions[0]
         return dict(positions=self.batch.positions[0], status=self.batch.status[0],
-                    attitudes=self.batch.attitudes[0], trail=trail, route=self.batch.routes[0],
+                    attitudes=self.batch.attitudes[0], trail=trail, route=self._layout(),
+                    destinations=self.batch.destinations[0], paths=self.batch.path_index[0],
                     obstacles=obstacles if obstacles.shape[0] else None,
                     obstacle_trail=(np.stack([o for _, o in past])
                                     if past and obstacles.shape[0] else None))
+
+    def _layout(self):
+        """What the renderer draws: the world's corridor network, or its route."""
+        from .render import layout_of
+        return layout_of(self.batch)
 
     def render(self) -> np.ndarray | None:
         """rgb_array: an RGB frame (H, W, 3) uint8 of the current state. human: show the
@@ -188,15 +199,17 @@ class CorridorParallelEnv(ParallelEnv):
         if self._renderer is None:
             from .render import FrameRenderer
             width, height = self.render_size
-            self._renderer = FrameRenderer(self.batch.routes[0], self.batch.num_uavs,
-                                           self.batch.config, width, height, self.camera)
+            self._renderer = FrameRenderer(self._layout(), self.batch.num_uavs,
+                                           self.batch.config, width, height, self.camera,
+                                           self.color_by)
         return self._renderer.frame(**self._state())
 
     def _render_human(self) -> None:
         if self._renderer is None:
             from .render import LiveViewer
-            self._renderer = LiveViewer(self.batch.routes[0], self.batch.num_uavs,
-                                        self.batch.config, self.camera)
+            self._renderer = LiveViewer(self._layout(), self.batch.num_uavs,
+                                        self.batch.config, self.camera,
+                                        color_by=self.color_by)
         elif not self._renderer.is_running():
             return None       # closed by its user: the simulation goes on without it
         if self._shown == self._states:

@@ -5,9 +5,19 @@ Rollouts are recorded first (``rollout`` / ``Recorder``: UAV positions, attitude
 status, and the obstacle positions, per step) and rendered afterwards (``replay``) by
 writing the UAV positions and attitude quaternions into the qpos of the visual scene of
 ``mjcorridor.scene`` (the obstacles into its mocap bodies) and calling ``mj_forward``, so
-rendering never touches the simulation. With ``PhysicsConfig(body="quadrotor")`` in the
-config the scene draws each UAV as a quadrotor (core, arms, rotor discs, red at the front)
-turned to its attitude; spheres otherwise.
+rendering never touches the simulation. A recording, a frame and the live viewer take a
+``Route`` or a corridor ``Network`` (``batch.network``: ``scene.build`` draws every
+corridor's tube and every disc, origins green; with color_by "destination" each
+destination disc is drawn in its destination's colour).
+
+UAV colours (``color_by``): "status" (STATUS_RGBA, the default on a route), "destination"
+(the default on a network: each UAV in the colour of its destination, DESTINATION_RGBA by
+``batch.destinations``) or "path" (by ``batch.path_index``, the same palette); in the last
+two an ended UAV keeps its colour greyed (``ended_rgba``) and a waiting one is hidden.
+
+With ``PhysicsConfig(body="quadrotor")`` in the config the scene draws each UAV as a
+quadrotor (core, arms, rotor discs, red at the front) turned to its attitude; spheres
+otherwise.
 ``FrameRenderer`` draws one frame from positions and statuses; the env's
 ``render_mode="rgb_array"`` uses it directly. Obstacles are drawn static grey and mobile
 red, with a trail like the UAVs' in a replay. ``LiveViewer`` shows the same scene (colours,
@@ -51,6 +61,7 @@ from .batch import (
     CorridorBatch,
 )
 from .config import EnvConfig
+from .networks import Network
 from .obstacles import MOBILE, STATIC
 from .policies import Policy
 from .routes import Route
@@ -66,6 +77,23 @@ STATUS_RGBA = {FLYING: (1.0, 0.85, 0.1, 1.0), ARRIVED: (0.2, 0.85, 0.3, 1.0),
 timeout grey, hit an obstacle magenta; waiting to depart: not drawn (alpha 0, moved out of
 view, no halo, no trail). Obstacles: scene.obstacles.OBSTACLE_RGBA (static grey, mobile
 red)."""
+DESTINATION_RGBA = ((1.0, 0.45, 0.0, 1.0), (0.95, 0.1, 0.65, 1.0), (0.0, 0.85, 0.9, 1.0),
+                    (1.0, 0.95, 0.1, 1.0), (0.6, 0.3, 1.0, 1.0), (0.1, 0.85, 0.25, 1.0),
+                    (0.95, 0.1, 0.1, 1.0), (1.0, 1.0, 1.0, 1.0))
+"""UAV colour (rgba) by destination (color_by="destination": destination d, an index into
+``network.destinations``, takes entry d % 8) or by path (color_by="path": path q of
+``network.paths``, entry q % 8): orange, magenta, cyan, yellow, violet, green, red, white
+(green, the origin discs' colour, comes late).
+A network's destination discs are drawn in their destination's colour (color_by
+"destination"), so the scene is its own legend."""
+DESTINATION_NAMES = ("orange", "magenta", "cyan", "yellow", "violet", "green", "red", "white")
+COLOR_BY = ("destination", "path", "status")
+"""What a UAV's colour shows (FrameRenderer / LiveViewer ``color_by``); None picks
+"destination" on a network and "status" on a route."""
+ENDED_GREY, ENDED_MIX = 0.5, 0.7
+"""color_by "destination" / "path": an ended UAV (arrived, collided, breached, timed out or
+hit an obstacle) is drawn in its colour mixed ENDED_MIX of the way to grey ENDED_GREY
+(halo and trail too), so that the flying ones stand out; STATUS_RGBA tells the ends apart."""
 HIDDEN_DEPTH = 1.0e4
 """Waiting UAVs are drawn this far below the scene (out of every camera's view)."""
 TRAIL_STEPS = 15
@@ -134,6 +162,61 @@ def gl_backend() -> str:
     return chosen
 
 
+def ended_rgba(rgba: np.ndarray) -> np.ndarray:
+    """Colours (..., 4) greyed as an ended UAV's: rgb ENDED_MIX of the way to ENDED_GREY."""
+    rgba = np.array(rgba, dtype=np.float64)
+    rgba[..., :3] = (1.0 - ENDED_MIX) * rgba[..., :3] + ENDED_MIX * ENDED_GREY
+    return rgba
+
+
+def _indices(values: np.ndarray | None, num_uavs: int, name: str) -> np.ndarray:
+    """(N,) integer indices >= 0 (None: all 0, a route's one destination and path)."""
+    if values is None:
+        return np.zeros(num_uavs, dtype=np.int64)
+    values = np.asarray(values)
+    if (values.shape != (num_uavs,) or not np.issubdtype(values.dtype, np.integer)
+            or (values < 0).any()):
+        raise ValueError(f"{name} must be ({num_uavs},) integers >= 0 (batch.{name}[world]), "
+                         f"got {values.dtype} {values.shape}")
+    return values.astype(np.int64)
+
+
+def uav_colors(status: np.ndarray, color_by: str = "status",
+               destinations: np.ndarray | None = None,
+               paths: np.ndarray | None = None) -> np.ndarray:
+    """(N, 4) rgba of N UAVs: by status (STATUS_RGBA), or by destination or path
+    (DESTINATION_RGBA, ended UAVs greyed by ``ended_rgba``, waiting ones alpha 0 as in
+    STATUS_RGBA). destinations, paths: (N,) indices (``batch.destinations[world]``,
+    ``batch.path_index[world]``); None: all 0."""
+    if color_by not in COLOR_BY:
+        raise ValueError(f"color_by must be one of {COLOR_BY}, got {color_by!r}")
+    status = np.asarray(status)
+    if color_by == "status":
+        return np.array([STATUS_RGBA[int(s)] for s in status], dtype=np.float64).reshape(-1, 4)
+    key = _indices(destinations if color_by == "destination" else paths, len(status),
+                   "destinations" if color_by == "destination" else "path_index")
+    rgba = np.asarray(DESTINATION_RGBA, dtype=np.float64)[key % len(DESTINATION_RGBA)]
+    ended = (status != FLYING) & (status != WAITING)
+    rgba[ended] = ended_rgba(rgba[ended])
+    rgba[status == WAITING, 3] = 0.0
+    return rgba
+
+
+def legend(network: Network) -> list[str]:
+    """One line per destination of `network`: its number, disc and colour name
+    (DESTINATION_RGBA), e.g. ``destination 0 (disc_5): orange``."""
+    return [f"destination {d} (disc_{disc}): "
+            f"{DESTINATION_NAMES[d % len(DESTINATION_NAMES)]}"
+            for d, disc in enumerate(network.destinations)]
+
+
+def path_legend(network: Network) -> list[str]:
+    """One line per path of `network` (color_by="path"): number, corridors and colour."""
+    return [f"path {q} (corridors {', '.join(map(str, p.corridors))}): "
+            f"{DESTINATION_NAMES[q % len(DESTINATION_NAMES)]}"
+            for q, p in enumerate(network.paths)]
+
+
 def level_attitudes(num_uavs: int) -> np.ndarray:
     """(N, 4) identity quaternions: UAVs level, heading along world x."""
     quats = np.zeros((num_uavs, 4))
@@ -157,21 +240,29 @@ def unit_quaternions(attitudes: np.ndarray, num_uavs: int) -> np.ndarray:
 
 
 class _UAVScene:
-    """The visual scene of N UAVs on a route (model and data of ``scene.build`` plus the
-    obstacle bodies) and how a state is drawn in it: positions and status colours written
-    into the model, halos and trails added to an ``mujoco.MjvScene``."""
+    """The visual scene of N UAVs on a route or network (model and data of ``scene.build``
+    plus the obstacle bodies) and how a state is drawn in it: positions and colours
+    (``color_by``) written into the model, halos and trails added to an
+    ``mujoco.MjvScene``."""
 
-    def __init__(self, num_uavs: int, config: EnvConfig | None, camera: str):
+    def __init__(self, num_uavs: int, config: EnvConfig | None, camera: str,
+                 color_by: str | None = None):
         if camera not in names.CAMERAS:
             raise ValueError(f"camera must be one of {names.CAMERAS}, got {camera!r}")
+        if color_by is not None and color_by not in COLOR_BY:
+            raise ValueError(f"color_by must be None or one of {COLOR_BY}, got {color_by!r}")
         self.num_uavs, self.config = int(num_uavs), config or EnvConfig()
-        self.camera = camera
+        self.camera, self._color_by = camera, color_by
 
-    def _build(self, route: Route) -> None:
+    def _build(self, route: Route | Network) -> None:
         import mujoco
 
         from .scene import add_obstacle_bodies, build
+        if not isinstance(route, Route | Network):
+            raise ValueError(f"route must be a Route or a Network, got {type(route).__name__}")
         self.route = route
+        self.color_by = self._color_by or ("destination" if isinstance(route, Network)
+                                           else "status")
         spec = build(route, self.num_uavs, self.config)
         obstacles = self.config.obstacles
         self.obstacle_kinds = np.repeat([STATIC, MOBILE], [obstacles.static, obstacles.mobile])
@@ -189,17 +280,23 @@ class _UAVScene:
         self._obstacle_mocap = np.array([self.model.body(o).mocapid[0] for o in ids], dtype=int)
         self._obstacle_geoms = np.array([self.model.geom(o).id for o in ids], dtype=int)
         self._obstacle_rgba = self.model.geom_rgba[self._obstacle_geoms].copy()
+        if isinstance(route, Network) and self.color_by == "destination":
+            for d, disc in enumerate(route.destinations):      # the scene is the legend
+                site = self.model.site(names.disc(disc))
+                site.rgba[:3] = DESTINATION_RGBA[d % len(DESTINATION_RGBA)][:3]
 
     @property
     def num_obstacles(self) -> int:
         return len(self.obstacle_kinds)
 
     def _pose(self, positions: np.ndarray, status: np.ndarray, obstacles: np.ndarray | None,
-              attitudes: np.ndarray | None = None
+              attitudes: np.ndarray | None = None, destinations: np.ndarray | None = None,
+              paths: np.ndarray | None = None
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Write a state into model and data (validated) and run mj_forward; returns the
         positions, the UAV colours (N, 4) and the obstacle positions as float arrays.
-        attitudes: (N, 4) quaternions (w, x, y, z), normalised here; None: level."""
+        attitudes: (N, 4) quaternions (w, x, y, z), normalised here; None: level.
+        destinations, paths: (N,) indices that color_by "destination" / "path" reads."""
         import mujoco
         positions = np.asarray(positions, dtype=np.float64)
         status = np.asarray(status)
@@ -218,7 +315,7 @@ class _UAVScene:
         self.data.qpos[self._qpos[:, None] + np.arange(3)] = np.where(
             hidden[:, None], (0.0, 0.0, -HIDDEN_DEPTH), positions)
         self.data.qpos[self._qpos[:, None] + np.arange(3, 7)] = quats
-        rgba = np.array([STATUS_RGBA[int(s)] for s in status])
+        rgba = uav_colors(status, self.color_by, destinations, paths)
         self.model.geom_rgba[self._geoms] = rgba
         if m:
             shown = self._obstacle_rgba.copy()
@@ -285,18 +382,23 @@ def _add_trail(scene, path: np.ndarray, rgba: np.ndarray, width: float) -> None:
 
 
 class FrameRenderer(_UAVScene):
-    """Renders frames of N UAVs on a route's scene, from positions and statuses.
+    """Renders frames of N UAVs on the scene of a route or a corridor network, from
+    positions and statuses.
 
-    width x height: image size in pixels (at most 1280 x 720). camera: "overview" (the
-    whole route) or "tracking" (follows the centroid of the flying UAVs).
+    route: a ``Route`` or a ``Network`` (``batch.network``). width x height: image size in
+    pixels (at most 1280 x 720). camera: "overview" (the whole route or network) or
+    "tracking" (follows the centroid of the flying UAVs). color_by: "status",
+    "destination" or "path" (COLOR_BY; None: "destination" on a network, "status" on a
+    route).
     The scene has config.obstacles.count obstacle bodies (static ones first, as in
     CorridorBatch.obstacle_positions); a frame shows them where it is told to.
     Call ``close()`` (or use it as a context manager) to free the GL context.
     """
 
-    def __init__(self, route: Route, num_uavs: int, config: EnvConfig | None = None,
-                 width: int = 640, height: int = 480, camera: str = names.OVERVIEW_CAMERA):
-        super().__init__(num_uavs, config, camera)
+    def __init__(self, route: Route | Network, num_uavs: int, config: EnvConfig | None = None,
+                 width: int = 640, height: int = 480, camera: str = names.OVERVIEW_CAMERA,
+                 color_by: str | None = None):
+        super().__init__(num_uavs, config, camera, color_by)
         for value, name, top in ((width, "width", 1280), (height, "height", 720)):
             if not isinstance(value, int | np.integer) or not 1 <= value <= top:
                 raise ValueError(f"{name} must be an integer in [1, {top}], got {value!r}")
@@ -304,7 +406,7 @@ class FrameRenderer(_UAVScene):
         self._renderer = None
         self._load(route)
 
-    def _load(self, route: Route) -> None:
+    def _load(self, route: Route | Network) -> None:
         backend = gl_backend()
         import mujoco
         self._build(route)
@@ -317,26 +419,32 @@ class FrameRenderer(_UAVScene):
                                  "works") from err
 
     def frame(self, positions: np.ndarray, status: np.ndarray, trail: np.ndarray | None = None,
-              route: Route | None = None, obstacles: np.ndarray | None = None,
+              route: Route | Network | None = None, obstacles: np.ndarray | None = None,
               obstacle_trail: np.ndarray | None = None,
-              attitudes: np.ndarray | None = None) -> np.ndarray:
+              attitudes: np.ndarray | None = None, destinations: np.ndarray | None = None,
+              paths: np.ndarray | None = None) -> np.ndarray:
         """An RGB image (height, width, 3) uint8.
 
-        positions: (N, 3) world positions; status: (N,) codes of STATUS_NAMES (colours);
+        positions: (N, 3) world positions; status: (N,) codes of STATUS_NAMES (the colours
+        with color_by "status"; the others hide waiting UAVs and grey ended ones);
         trail: optional (L, N, 3) earlier positions, oldest first, drawn as fading lines;
-        route: the route to show, when it may have changed since the last frame (a new
-        episode); the scene is rebuilt only if it is a different Route object.
+        route: the route (or network) to show, when it may have changed since the last
+        frame (a new episode); the scene is rebuilt only if it is a different object.
         obstacles: (M, 3) obstacle positions (M = config.obstacles.count); None hides them.
         obstacle_trail: optional (L, M, 3) earlier obstacle positions, as trail.
         attitudes: optional (N, 4) quaternions (w, x, y, z), body to world, as
         ``CorridorBatch.attitudes`` (a quadrotor's tilt and heading); None: level.
+        destinations, paths: optional (N,) indices into ``network.destinations`` and
+        ``network.paths`` (``batch.destinations[world]``, ``batch.path_index[world]``), the
+        colours of color_by "destination" and "path"; None: all 0.
         """
         if self._renderer is None:
             raise RuntimeError("FrameRenderer is closed")
         if route is not None and route is not self.route:
             self.close()
             self._load(route)
-        positions, rgba, obstacles = self._pose(positions, status, obstacles, attitudes)
+        positions, rgba, obstacles = self._pose(positions, status, obstacles, attitudes,
+                                                destinations, paths)
         self._renderer.update_scene(self.data, self.camera)
         self._decorate(self._renderer.scene, positions, rgba, trail, obstacles, obstacle_trail)
         return self._renderer.render()
@@ -515,25 +623,28 @@ class Window:
 
 
 class LiveViewer(_UAVScene):
-    """Shows N UAVs on a route live in MuJoCo's viewer, drawn as FrameRenderer draws them
-    (status colours, halos in the overview, trails, the "overview" or "tracking" camera).
+    """Shows N UAVs on a route or network live in MuJoCo's viewer, drawn as FrameRenderer
+    draws them (colours by color_by, halos in the overview, trails, the "overview" or
+    "tracking" camera).
 
     ``show()`` takes a state like ``FrameRenderer.frame`` and returns False (drawing
     nothing) once the window was closed by its user. Raises NoDisplayError without a
     display. ``close()`` closes the window and ends its thread.
     """
 
-    def __init__(self, route: Route, num_uavs: int, config: EnvConfig | None = None,
-                 camera: str = names.OVERVIEW_CAMERA, show_ui: bool = False):
-        super().__init__(num_uavs, config, camera)
+    def __init__(self, route: Route | Network, num_uavs: int, config: EnvConfig | None = None,
+                 camera: str = names.OVERVIEW_CAMERA, show_ui: bool = False,
+                 color_by: str | None = None):
+        super().__init__(num_uavs, config, camera, color_by)
         require_display()
         self._build(route)
         self.window = Window(self.model, self.data, camera, show_ui)
 
     def show(self, positions: np.ndarray, status: np.ndarray, trail: np.ndarray | None = None,
-             route: Route | None = None, obstacles: np.ndarray | None = None,
+             route: Route | Network | None = None, obstacles: np.ndarray | None = None,
              obstacle_trail: np.ndarray | None = None,
-             attitudes: np.ndarray | None = None) -> bool:
+             attitudes: np.ndarray | None = None, destinations: np.ndarray | None = None,
+             paths: np.ndarray | None = None) -> bool:
         """Draw a state in the window (arguments as FrameRenderer.frame); False if closed."""
         if not self.window.is_running():
             return False
@@ -541,7 +652,8 @@ class LiveViewer(_UAVScene):
             self._build(route)
             self.window.load(self.model, self.data)
         with self.window.lock():
-            positions, rgba, obstacles = self._pose(positions, status, obstacles, attitudes)
+            positions, rgba, obstacles = self._pose(positions, status, obstacles, attitudes,
+                                                    destinations, paths)
             scene = self.window.user_scn
             scene.ngeom = 0
             self._decorate(scene, positions, rgba, trail, obstacles, obstacle_trail)
@@ -589,10 +701,13 @@ class Recording:
     (T+1, M, 3) (None: no obstacles, M = 0); obstacle_kinds: (M,) STATIC or MOBILE.
     attitudes: (T+1, N, 4) UAV quaternions (w, x, y, z) of ``CorridorBatch.attitudes``
     (None: level throughout). flights: the traffic.FlightRecords of the flights that ended
-    (a batch with traffic; None without).
+    (a batch with traffic; None without). route: the Route, or the Network of a batch on
+    corridor networks (``layout_of``). destinations, paths: (N,) each UAV's destination
+    and path (``batch.destinations``, ``batch.path_index``; all 0 on a route; None: not
+    recorded).
     """
 
-    route: Route
+    route: Route | Network
     positions: np.ndarray
     status: np.ndarray
     flight_steps: np.ndarray
@@ -600,10 +715,18 @@ class Recording:
     obstacle_kinds: np.ndarray | None = None
     attitudes: np.ndarray | None = None
     flights: FlightRecords | None = None
+    destinations: np.ndarray | None = None
+    paths: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
         return len(self.positions) - 1
+
+
+def layout_of(batch: CorridorBatch, world: int = 0) -> Route | Network:
+    """What a world of `batch` flies, as a renderer takes it: its Network on a corridor
+    network (``batch.networks``: fixed or drawn per episode), else its Route."""
+    return batch.networks[world] if batch.own_paths is not None else batch.routes[world]
 
 
 class Recorder:
@@ -623,12 +746,14 @@ class Recorder:
         self._obstacles.append(self.batch.obstacle_positions[self.world].copy())
 
     def recording(self, flights: FlightRecords | None = None) -> Recording:
-        kinds = self.batch.obstacle_kinds
-        return Recording(self.batch.routes[self.world], np.stack(self._positions),
-                         np.stack(self._status), self.batch.flight_steps[self.world].copy(),
+        kinds, batch = self.batch.obstacle_kinds, self.batch
+        return Recording(layout_of(batch, self.world), np.stack(self._positions),
+                         np.stack(self._status),
+                         batch.flight_steps[self.world].copy(),
                          np.stack(self._obstacles) if len(kinds) else None,
                          np.array(kinds) if len(kinds) else None, np.stack(self._attitudes),
-                         flights)
+                         flights, batch.destinations[self.world].copy(),
+                         batch.path_index[self.world].copy())
 
 
 def rollout(batch: CorridorBatch, policy: Policy, seed: int | None = None,
@@ -678,7 +803,8 @@ def recorded_frame(recording: Recording, renderer: FrameRenderer, t: int,
                           recording.route,
                           None if obstacles is None else obstacles[t],
                           None if obstacles is None else obstacles[past],
-                          None if recording.attitudes is None else recording.attitudes[t])
+                          None if recording.attitudes is None else recording.attitudes[t],
+                          recording.destinations, recording.paths)
 
 
 def flight_trail(positions: np.ndarray, status: np.ndarray) -> np.ndarray:
