@@ -2,7 +2,7 @@
 
     python -m eval.arrival --figures 4 5 6 --episodes 2000 --out results
     python -m eval.arrival --figures htransrl --out results
-    python -m eval.arrival --figures networks --out results
+    python -m eval.arrival --figures networks --out results/networks
 
 Fig. 4: each TransRL-n on random test routes of n corridors, N = 2..10 UAVs.
 Fig. 5: N = 5 on random test routes of 1..4 corridors, every model.
@@ -28,8 +28,8 @@ Each cell (figure, model, route, N) is written on its own as JSON under OUT/cell
 file + rename, so a cell is never half-written); a rerun skips the cells already there, so
 an interrupted sweep resumes. Cells run in parallel worker processes, or with
 ``--ray [ADDRESS]`` as tasks on a Ray cluster (helpers in eval/ray_backend.py). The
-tables (OUT/fig{4,5,6}.csv and .md) and plots (OUT/fig{4,5,6}.png) are rebuilt from all
-cells.
+tables (OUT/fig{4,5,6}.csv and .md, htransrl.*, networks.*) and plots (OUT/fig{4,5,6}.png,
+htransrl.png, networks.png) are rebuilt from all cells.
 """
 
 from __future__ import annotations
