@@ -6,7 +6,7 @@ status, and the obstacle positions, per step) and rendered afterwards (``replay`
 writing the UAV positions and attitude quaternions into the qpos of the visual scene of
 ``mjcorridor.scene`` (the obstacles into its mocap bodies) and calling ``mj_forward``, so
 rendering never touches the simulation. A recording, a frame and the live viewer take a
-``Route`` or a corridor ``Network`` (``batch.network``: ``scene.build`` draws every
+``Route`` or a corridor ``Network`` (``layout_of(batch)``: ``scene.build`` draws every
 corridor's tube and every disc, origins green; with color_by "destination" each
 destination disc is drawn in its destination's colour).
 
@@ -385,8 +385,8 @@ class FrameRenderer(_UAVScene):
     """Renders frames of N UAVs on the scene of a route or a corridor network, from
     positions and statuses.
 
-    route: a ``Route`` or a ``Network`` (``batch.network``). width x height: image size in
-    pixels (at most 1280 x 720). camera: "overview" (the whole route or network) or
+    route: a ``Route`` or a ``Network`` (``layout_of(batch)``). width x height: image size
+    in pixels (at most 1280 x 720). camera: "overview" (the whole route or network) or
     "tracking" (follows the centroid of the flying UAVs). color_by: "status",
     "destination" or "path" (COLOR_BY; None: "destination" on a network, "status" on a
     route).
