@@ -420,7 +420,9 @@ class CorridorBatch:
         self._backend.reset_worlds(worlds, self._pos[worlds], self._vel[worlds])
         if self._obstacles is not None and (self._fixed_route is not None
                                             or self._nets is not None):  # else pooled
-            draw_obstacles(self._obstacles, worlds, self._packed, self.rng)
+            origins = (None if self._nets is None
+                       else self._nets.origin_center[worlds, :self._nets.num_origins[worlds[0]]])
+            draw_obstacles(self._obstacles, worlds, self._packed, self.rng, origins)
             if self._pinned is not None:
                 self._pinned.pin(self._obstacles, worlds)
         self._features[worlds] = shape_features(self._packed.shape_table(worlds),

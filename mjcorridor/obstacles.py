@@ -13,7 +13,8 @@ first ``static`` columns are static, the rest mobile (``ObstacleState.kinds``). 
   box (corridor anchors and disc centres, enlarged by ``ObstacleConfig.margin``), also
   beyond the clearance, with a waypoint uniform in that box and a speed
   U(speed_min, speed_max). The clearance keeps the UAVs' spawn points, around the first
-  entry disc centre, free.
+  entry disc centre, free (on a corridor network, around every origin disc's centre:
+  ``draw(..., origins=...)``, distances to the nearest).
 - ``advance``: one env step of S substeps; returns the (S+1, B, M, 3) path like the UAV
   path of ``events.detect`` (substep s is the segment path[s] -> path[s+1]).
 - ``obstacle_hits``: the swept test of every UAV against every obstacle on every substep,
@@ -170,10 +171,10 @@ def _first_accepted(keep: BoolArray) -> tuple[BoolArray, IntArray]:
 
 
 def _draw_static(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
-                 rng: np.random.Generator) -> None:
+                 rng: np.random.Generator, origins: FloatArray) -> None:
     cfg, w, k = state.config, len(worlds), packed.num_corridors
-    origin = packed.entry_center[worlds, 0]                                  # (W, 3)
-    reach = np.linalg.norm(packed.exit_center[worlds] - origin[:, None], axis=-1)
+    reach = np.linalg.norm(packed.exit_center[worlds][:, :, None] - origins[:, None],
+                           axis=-1).min(axis=2)                              # (W, K)
     eligible = reach >= cfg.clearance + packed.radius[worlds]                # (W, K)
     count = eligible.sum(axis=1)
     if not count.all():
@@ -187,7 +188,7 @@ def _draw_static(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
     r, c = worlds[item_world], corridor.reshape(-1)
     kind, radius, length = packed.kind[r, c], packed.radius[r, c], packed.length[r, c]
     major, mu = packed.major[r, c], packed.mu[r, c]
-    rotation, anchor, item_origin = packed.rotation[r, c], packed.anchor[r, c], origin[item_world]
+    rotation, anchor, item_origin = packed.rotation[r, c], packed.anchor[r, c], origins[item_world]
     home = np.zeros((w * cfg.static, 3))
     pending = np.arange(w * cfg.static)
     for _ in range(DRAW_ROUNDS):
@@ -197,8 +198,8 @@ def _draw_static(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
         at = np.repeat(pending, tries)
         q, keep = _corridor_points(rng, kind[at], radius[at], length[at], major[at], mu[at])
         p = np.einsum("pji,pj->pi", rotation[at], q) + anchor[at]
-        off = p - item_origin[at]
-        keep &= dot(off, off) >= cfg.clearance * cfg.clearance
+        off = p[:, None] - item_origin[at]
+        keep &= dot(off, off).min(axis=1) >= cfg.clearance * cfg.clearance
         done, first = _first_accepted(keep.reshape(-1, tries))
         home[pending[done]] = p[first]
         pending = pending[~done]
@@ -206,8 +207,8 @@ def _draw_static(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
         i, j = divmod(int(pending[0]), cfg.static)
         raise ValueError(f"no point of corridor_{corridor[i, j]} of world "
                          f"{worlds[i]} found beyond ObstacleConfig.clearance="
-                         f"{cfg.clearance:g} of the first entry disc centre in "
-                         f"{DRAW_ROUNDS} rounds")
+                         f"{cfg.clearance:g} of the first entry disc centre (every "
+                         f"origin's on a network) in {DRAW_ROUNDS} rounds")
     home = home.reshape(w, cfg.static, 3)
     m = slice(0, cfg.static)
     state.home[worlds, m] = state.positions[worlds, m] = state.waypoint[worlds, m] = home
@@ -217,10 +218,9 @@ def _draw_static(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
 
 
 def _draw_mobile(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
-                 rng: np.random.Generator) -> None:
+                 rng: np.random.Generator, origins: FloatArray) -> None:
     cfg, w = state.config, len(worlds)
     low, high = route_box(packed, worlds, cfg.margin)
-    origin = packed.entry_center[worlds, 0]
     start = np.zeros((w * cfg.mobile, 3))            # one item per (world, mobile obstacle)
     item_world = np.repeat(np.arange(w), cfg.mobile)
     pending = np.arange(w * cfg.mobile)
@@ -230,16 +230,16 @@ def _draw_mobile(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
         tries = _tries(len(pending))
         at = item_world[np.repeat(pending, tries)]
         p = _in_box(low[at], high[at], rng.random((len(at), 3)))
-        off = p - origin[at]
-        keep = dot(off, off) >= cfg.clearance * cfg.clearance
+        off = p[:, None] - origins[at]
+        keep = dot(off, off).min(axis=1) >= cfg.clearance * cfg.clearance
         done, first = _first_accepted(keep.reshape(-1, tries))
         start[pending[done]] = p[first]
         pending = pending[~done]
     if len(pending):
         world = worlds[item_world[pending[0]]]
         raise ValueError(f"no start of a mobile obstacle in world {world} lies beyond"
-                         f" ObstacleConfig.clearance={cfg.clearance:g} of the "
-                         f"first entry disc centre in {DRAW_ROUNDS} rounds")
+                         f" ObstacleConfig.clearance={cfg.clearance:g} of the first entry disc "
+                         f"centre (every origin's on a network) in {DRAW_ROUNDS} rounds")
     m = slice(cfg.static, cfg.static + cfg.mobile)
     state.box_low[worlds], state.box_high[worlds] = low, high
     state.home[worlds, m] = state.positions[worlds, m] = start.reshape(w, cfg.mobile, 3)
@@ -273,17 +273,21 @@ def _times(vectors: FloatArray, factor: FloatArray) -> FloatArray:
 
 
 def draw(state: ObstacleState, worlds: IntArray, packed: PackedRoutes,
-         rng: np.random.Generator) -> None:
+         rng: np.random.Generator, origins: FloatArray | None = None) -> None:
     """Draw new obstacles for each world in `worlds` (rows of state), on their routes in
-    `packed` (see the module docstring). Raises ValueError when the clearance leaves no
-    room (rejection sampling, DRAW_ROUNDS rounds)."""
+    `packed` (see the module docstring). origins: (W, O, 3) the centres the clearance is
+    kept from, the origin discs of a network (default: each route's first entry disc).
+    Raises ValueError when the clearance leaves no room (rejection sampling, DRAW_ROUNDS
+    rounds)."""
     worlds = np.asarray(worlds, dtype=np.int64).reshape(-1)
     if not len(worlds):
         return
+    if origins is None:
+        origins = packed.entry_center[worlds, :1]
     if state.config.static:
-        _draw_static(state, worlds, packed, rng)
+        _draw_static(state, worlds, packed, rng, origins)
     if state.config.mobile:
-        _draw_mobile(state, worlds, packed, rng)
+        _draw_mobile(state, worlds, packed, rng, origins)
 
 
 def place(state: ObstacleState, worlds: IntArray, positions: FloatArray) -> None:

@@ -199,6 +199,14 @@ def test_static_obstacles_are_in_the_networks_corridors():
     assert inside.all()
 
 
+def test_obstacles_keep_their_clearance_from_every_origin_of_a_network():
+    batch = mjc.CorridorBatch(32, 6, route="net-merge", config=HTRANSRL, seed=1)
+    batch.reset()
+    centres = batch.network.disc_center[list(batch.network.origins)]          # (2, 3)
+    gaps = np.linalg.norm(batch.obstacle_positions[:, :, None] - centres, axis=-1)
+    assert gaps.min() >= HTRANSRL.obstacles.clearance
+
+
 def test_state_dict_round_trip_on_a_network_continues_exactly():
     batch = mjc.CorridorBatch(3, 6, route="net-diamond", seed=0, auto_reset=True)
     first = fly(batch, 30, seed=4)[-1]
