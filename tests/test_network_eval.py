@@ -104,16 +104,20 @@ def test_a_route_has_no_pairs_or_junctions_and_a_chain_network_one_pair():
     assert pair.uavs == 16 and pair.arrival_rate == result.arrival_rate
 
 
-def merge_batch():
+IDEAL = mjc.EnvConfig(physics=mjc.PhysicsConfig.ideal())
+
+
+def merge_batch(mode):
     """A net-merge batch of 6 UAVs, reset; the merge disc is disc 4 at (0, 0, 12)."""
-    batch = mjc.CorridorBatch(1, 6, route="net-merge", seed=0)
+    batch = mjc.CorridorBatch(1, 6, route="net-merge", mode=mode, seed=0, config=IDEAL)
     batch.reset()
     assert batch.network.merge_discs == (4,)
     return batch
 
 
-def test_a_collision_at_a_merge_disc_is_a_conflict_there_and_one_far_away_is_not():
-    batch = merge_batch()
+@pytest.mark.parametrize("mode", ["kinematic", "physics"])
+def test_a_collision_at_a_merge_disc_is_a_conflict_there_and_one_far_away_is_not(mode):
+    batch = merge_batch(mode)
     net = batch.network
     north = np.flatnonzero(batch.path_index[0] == 0)        # path 0: corridors 0, 1, 4
     south = np.flatnonzero(batch.path_index[0] == 1)        # path 1: corridors 2, 3, 4
@@ -137,7 +141,7 @@ def test_a_collision_at_a_merge_disc_is_a_conflict_there_and_one_far_away_is_not
     assert merge.center == tuple(center)
     assert merge.conflicts == 4 and merge.conflict_rate == pytest.approx(4 / 6)
     # the same collisions, all far from the merge: none counted
-    batch = merge_batch()
+    batch = merge_batch(mode)
     pos[0, :, 0] += 2 * reach
     batch.set_state(positions=pos, velocities=np.zeros((1, 6, 3)),
                     corridor_index=np.full((1, 6), 2))
