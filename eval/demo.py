@@ -44,7 +44,8 @@ def main(argv: list[str] | None = None) -> mjc.EvalResult:
     parser.add_argument("--policy", default="auto",
                         help="auto (shipped TransRL-4, else scripted), scripted, or a .pt file")
     parser.add_argument("--route", type=render_rollout.route_arg, default="cttc",
-                        help="route letters or a scene .xml file")
+                        help="route letters, a network layout (net-merge, net-split, "
+                             "net-diamond) or a scene .xml file")
     parser.add_argument("--uavs", type=cli.positive_int, default=7, help="UAVs per episode")
     parser.add_argument("--episodes", type=cli.positive_int, default=500,
                         help="test-mode episodes")
