@@ -128,10 +128,6 @@ class CorridorBatch:
         """The corridor network every world flies (None: a route per world, or random
         networks: see ``networks``)."""
         self._random_networks = route if isinstance(route, RandomNetworks) else None
-        on_network = self.network is not None or self._random_networks is not None
-        if on_network and config.traffic.staggered:
-            raise ValueError("departure schedules (EnvConfig.traffic) do not work on corridor "
-                             "networks yet: use the default TrafficConfig() there")
         self.num_corridors = (len(route) if self._fixed_route is not None
                               else len(route.corridors) if self.network is not None
                               else route.corridors if self._random_networks is not None
@@ -185,7 +181,8 @@ class CorridorBatch:
         self._obstacles = (ObstacleState.empty(b, self.config.obstacles)
                            if self.config.obstacles.count else None)
         self._traffic = (Traffic(self.config.traffic, b, n, self.config.limits,
-                                 self.config.spawn, self._spawn_radius())
+                                 self.config.spawn, self._spawn_radius(),
+                                 1 if self._nets is None else self._nets.origin_center.shape[1])
                          if self.config.traffic.staggered else None)
         self._pinned = None  # a scene's static obstacles, fixed in every episode
         if scene is not None and self._obstacles is not None:
@@ -397,7 +394,7 @@ class CorridorBatch:
             self._draw_routes(worlds)
         for b in worlds:
             self._routes[b] = self._fixed_route
-        if self._nets is not None:
+        if self._nets is not None and self._traffic is None:
             self._pos[worlds] = self._network_spawn(worlds)
             self._status[worlds] = FLYING
         elif self._traffic is None:
@@ -407,11 +404,11 @@ class CorridorBatch:
                 self.rng)
             self._status[worlds] = FLYING
         else:               # every slot waits on its spawn point until its flight departs
-            self._traffic.reset(worlds, self.rng)
+            self._traffic.reset(worlds, self.rng,
+                                None if self._nets is None else self._origin[worlds])
             w, i = np.repeat(worlds, self.num_uavs), np.tile(np.arange(self.num_uavs),
                                                               len(worlds))
-            self._pos[w, i] = self._traffic.spawn_points(w, i, self._packed.entry_center[:, 0],
-                                                         self._packed.entry_frame)
+            self._pos[w, i] = self._traffic.spawn_points(w, i, *self._stream_discs())
             self._status[worlds] = WAITING
         self._vel[worlds] = 0.0
         self._index[worlds] = 0
@@ -469,6 +466,14 @@ class CorridorBatch:
                     self.rng).reshape(-1, 3)
         return positions
 
+    def _stream_discs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Centre (B O, 3) and frame (B O, 3, 3) of each traffic stream's entry disc: every
+        world's first entry disc, or on a network each origin disc of each world."""
+        if self._nets is None:
+            return self._packed.entry_center[:, 0], self._packed.entry_frame
+        return (self._nets.origin_center.reshape(-1, 3),
+                self._nets.origin_frame.reshape(-1, 3, 3))
+
     def _current(self, index: np.ndarray, rows: tuple | None = None) -> np.ndarray:
         """The corridor numbers of path positions `index` of the UAVs at `rows` (None: all,
         (worlds,) whole worlds, (worlds, uavs) single UAVs); on a route, `index` itself."""
@@ -482,11 +487,15 @@ class CorridorBatch:
         return np.take_along_axis(corridors, index[..., None], axis=-1)[..., 0]
 
     def _path_position(self, sel) -> PathPosition | None:
-        """The own-path positions of the worlds `sel` selects (None on a route)."""
+        """The own-path positions of the worlds `sel` selects, or of the UAVs (worlds, slots)
+        (then (C, 1) arrays); None on a route."""
         if self._own_paths is None:
             return None
         index, corridors = self._index[sel], self._own_paths.corridors[sel]
-        last = index == self._own_paths.length[sel] - 1
+        length = self._own_paths.length[sel]
+        if isinstance(sel, tuple):
+            index, corridors, length = index[:, None], corridors[:, None], length[:, None]
+        last = index == length - 1
         following = np.take_along_axis(
             corridors, np.minimum(index + 1, corridors.shape[-1] - 1)[..., None], axis=-1)[..., 0]
         return PathPosition(np.take_along_axis(corridors, index[..., None], axis=-1)[..., 0],
@@ -760,8 +769,7 @@ class CorridorBatch:
             w, i = w[again], i[again]
             traffic.queue(w, i, self._steps[w], self.rng)
             self._status[w, i] = WAITING
-            self._pos[w, i] = traffic.spawn_points(w, i, self._packed.entry_center[:, 0],
-                                                   self._packed.entry_frame)
+            self._pos[w, i] = traffic.spawn_points(w, i, *self._stream_discs())
             self._vel[w, i] = 0.0
             self._index[w, i] = 0
             self._track((w, i))
@@ -809,7 +817,7 @@ class CorridorBatch:
                          Local(*(a[rows][:, None] for a in self._local)),
                          Measure(*(a[rows][:, None] for a in self._where)),
                          self._features[worlds], self.config.observation,
-                         self.config.limits.v_max)[:, 0]
+                         self.config.limits.v_max, self._path_position(rows))[:, 0]
 
     def _tokens(self) -> tuple[np.ndarray, np.ndarray]:
         cfg = self.config

@@ -17,13 +17,19 @@ Flights are numbered in the order their slots are queued (slot order within a st
 freed slot takes the next flight of the schedule, so its due step may already be past (it
 then departs as soon as it can: a queue).
 
+Streams: on a route a world is one stream of flights from its first entry disc; on a
+corridor network with O origins, each origin of each world is a stream with a schedule of
+its own (stream w * O + o: its slots are the UAVs of origin o, which keep their origin and
+path from flight to flight), so the flight numbers, the Poisson clock and the spawn point
+order below are per stream.
+
 Spawn points: the first layer of the spawn grid (``spawn.spawn_offsets``), M points; each
-world draws a random order of them at reset and flight k uses point order[k mod M], so
+stream draws a random order of them at reset and flight k uses point order[k mod M], so
 consecutive flights use different points. A due flight departs when its point is *clear*:
 no flying UAV is closer than ``clearance`` = d_safe + a_max dt^2 / 2 (how far a UAV at rest
-gets in its first step) to it, and no flight numbered lower that departs in the same step
-either. Until then it waits (at rest on its point, out of everyone's reach) and its delay
-grows.
+gets in its first step) to it, and no flight of its stream numbered lower that departs in
+the same step either. Until then it waits (at rest on its point, out of everyone's reach)
+and its delay grows.
 """
 
 from __future__ import annotations
@@ -104,7 +110,8 @@ class FlightRecords(NamedTuple):
         return cls(i, i, i, i, i, i, i, np.zeros(0, dtype=np.int8), np.zeros(0, dtype=bool))
 
 
-TRAFFIC_ARRAYS = ("due", "queued", "departure", "flight", "point", "issued", "clock", "order")
+TRAFFIC_ARRAYS = ("due", "queued", "departure", "flight", "point", "issued", "clock", "order",
+                  "stream")
 """The arrays of a Traffic state (what CorridorBatch.state_dict saves)."""
 
 
@@ -119,13 +126,14 @@ class Traffic:
     """Schedule and departure state of B worlds x N slots (see the module docstring).
 
     Arrays (B, N) int64: due (scheduled step of the slot's current flight), queued (the step
-    the slot took it), departure (-1 while waiting), flight (its number), point (its spawn
-    point); (B,): issued (flights queued so far), clock (poisson: time of the last one
-    queued); (B, M): order (the world's spawn point order).
+    the slot took it), departure (-1 while waiting), flight (its number in its stream),
+    point (its spawn point), stream (the slot's stream: w * origins + its origin); (B O,):
+    issued (flights queued so far), clock (poisson: time of the last one queued); (B O, M):
+    order (the stream's spawn point order).
     """
 
     def __init__(self, cfg: TrafficConfig, num_worlds: int, num_uavs: int, limits: Limits,
-                 spawn: SpawnConfig, radius: float):
+                 spawn: SpawnConfig, radius: float, origins: int = 1):
         self.cfg = cfg
         self.offsets = spawn_offsets(radius, spawn)                   # (M, 2)
         self.depth = spawn.depth
@@ -133,60 +141,78 @@ class Traffic:
         self.flight_limit = limits.t_max
         self.episode_limit = cfg.horizon if cfg.continuous else limits.t_max
         b, n, m = num_worlds, num_uavs, len(self.offsets)
+        self.origins = origins
+        self.stream = np.repeat(np.arange(b) * origins, n).reshape(b, n)  # all at origin 0
         self.due = np.zeros((b, n), dtype=np.int64)
         self.queued = np.zeros((b, n), dtype=np.int64)
         self.departure = np.full((b, n), -1, dtype=np.int64)
         self.flight = np.zeros((b, n), dtype=np.int64)
         self.point = np.zeros((b, n), dtype=np.int64)
-        self.issued = np.zeros(b, dtype=np.int64)
-        self.clock = np.zeros(b)
-        self.order = np.tile(np.arange(m), (b, 1))
+        self.issued = np.zeros(b * origins, dtype=np.int64)
+        self.clock = np.zeros(b * origins)
+        self.order = np.tile(np.arange(m), (b * origins, 1))
 
     # ------------------------------------------------------------------ queueing
-    def reset(self, worlds: IntArray, rng: np.random.Generator) -> None:
-        """New episodes in `worlds`: a new spawn point order, every slot queued."""
-        worlds = np.sort(worlds)
-        self.issued[worlds] = 0
-        self.clock[worlds] = 0.0
-        self.order[worlds] = np.argsort(rng.random((len(worlds), self.order.shape[1])), axis=1)
+    def reset(self, worlds: IntArray, rng: np.random.Generator,
+              origin: IntArray | None = None) -> None:
+        """New episodes in `worlds`: each slot's stream (origin: (W, N) the slots' origins,
+        on a network), a new spawn point order per stream, every slot queued."""
+        order = np.argsort(worlds)
+        worlds = worlds[order]
+        if origin is not None:
+            self.stream[worlds] = worlds[:, None] * self.origins + origin[order]
+        streams = (worlds[:, None] * self.origins + np.arange(self.origins)).reshape(-1)
+        self.issued[streams] = 0
+        self.clock[streams] = 0.0
+        self.order[streams] = np.argsort(rng.random((len(streams), self.order.shape[1])),
+                                         axis=1)
         n = self.due.shape[1]
         self.queue(np.repeat(worlds, n), np.tile(np.arange(n), len(worlds)), 0, rng)
 
     def queue(self, worlds: IntArray, slots: IntArray, now: int | IntArray,
               rng: np.random.Generator) -> None:
         """Give the slots (worlds, slots) (sorted by world, then slot) the next flights of
-        their worlds' schedule, `now` being the step count of their worlds (scalar or per
-        entry). Poisson draws one exponential gap per flight from `rng`."""
+        their streams' schedule, `now` being the step count of their worlds (scalar or per
+        entry). Poisson draws one exponential gap per flight from `rng` (in the order of
+        the streams, then the slots)."""
         if not len(worlds):
             return
-        rank, first = groups(worlds)
-        k = self.issued[worlds] + rank                                 # flight numbers
-        last = np.r_[worlds[1:] != worlds[:-1], True]                  # each world's last
+        streams = self.stream[worlds, slots]
+        if self.origins > 1:         # (one stream per world on a route: already in order)
+            by_stream = np.argsort(streams, kind="stable")
+            worlds, slots, streams = worlds[by_stream], slots[by_stream], streams[by_stream]
+            if np.ndim(now):
+                now = np.asarray(now)[by_stream]
+        rank, first = groups(streams)
+        k = self.issued[streams] + rank                                # flight numbers
+        last = np.r_[streams[1:] != streams[:-1], True]                # each stream's last
         cfg = self.cfg
         if cfg.schedule == "waves":
             due = (k // cfg.size) * cfg.interval
         elif cfg.schedule == "poisson":
             total = np.cumsum(rng.exponential(1.0 / cfg.rate, len(worlds)))
-            before = np.where(first > 0, total[first - 1], 0.0)        # sums of earlier worlds
-            times = self.clock[worlds] + (total - before)
+            before = np.where(first > 0, total[first - 1], 0.0)        # sums of earlier streams
+            times = self.clock[streams] + (total - before)
             due = np.floor(times).astype(np.int64)
-            self.clock[worlds[last]] = times[last]
+            self.clock[streams[last]] = times[last]
         else:
             due = np.broadcast_to(np.asarray(now, dtype=np.int64), k.shape)
-        self.issued[worlds[last]] = k[last] + 1
+        self.issued[streams[last]] = k[last] + 1
         self.due[worlds, slots] = due
         self.queued[worlds, slots] = now
         self.flight[worlds, slots] = k
         self.departure[worlds, slots] = -1
-        self.point[worlds, slots] = self.order[worlds, k % self.order.shape[1]]
+        self.point[worlds, slots] = self.order[streams, k % self.order.shape[1]]
 
     def spawn_points(self, worlds: IntArray, slots: IntArray, entry_center: np.ndarray,
                      entry_frame: np.ndarray) -> np.ndarray:
         """(C, 3) world positions of the spawn points of the slots' current flights, from each
-        world's first entry disc: centre (B, 3) and frame (B, 3, 3) rows (e_x, e_y, normal)."""
+        stream's entry disc (a world's first, or an origin of a network): centre (B O, 3)
+        and frame (B O, 3, 3) rows (e_x, e_y, normal), by stream."""
         xy = self.offsets[self.point[worlds, slots]]                   # (C, 2)
-        frame = entry_frame[worlds]
-        return (entry_center[worlds] + self.depth * frame[:, 2]
+        streams = self.stream[worlds, slots]
+        frame = entry_frame[streams]
+        return (entry_center[streams] + self.depth * frame[:, 2]
                 + xy[:, :1] * frame[:, 0] + xy[:, 1:] * frame[:, 1])
 
     # ------------------------------------------------------------------ departing
@@ -206,6 +232,8 @@ class Traffic:
         close = d2 < self.clearance ** 2
         flying = status[w] == FLYING
         earlier = due[w] & (self.flight[w] < self.flight[w, i][:, None])
+        if self.origins > 1:                       # flight numbers are per stream
+            earlier &= self.stream[w] == self.stream[w, i][:, None]
         blocked = np.any(close & (flying | earlier), axis=1)
         return w[~blocked], i[~blocked]
 
@@ -254,7 +282,9 @@ class Traffic:
         return {name: getattr(self, name).copy() for name in TRAFFIC_ARRAYS}
 
     def load(self, arrays: dict[str, np.ndarray]) -> None:
-        """Set the arrays saved by ``arrays`` (ValueError naming one of another shape)."""
+        """Set the arrays saved by ``arrays`` (ValueError naming one of another shape; a state
+        saved before streams existed has none: one stream per world)."""
+        arrays = {"stream": self.stream, **arrays}
         for name in TRAFFIC_ARRAYS:
             ours = getattr(self, name)
             if np.shape(arrays[name]) != ours.shape:

@@ -260,9 +260,6 @@ def test_bad_input_is_one_line_and_leaves_the_state_unchanged():
         batch.set_state(corridor_index=np.full((1, 4), 3))
     assert "\n" not in str(err.value)
     assert same((batch.positions, batch.corridor_index, batch.observation()), before)
-    with pytest.raises(ValueError, match="do not work on corridor networks"):
-        mjc.CorridorBatch(1, 4, route="net-merge",
-                          config=mjc.EnvConfig(traffic=mjc.TrafficConfig("waves", size=1)))
 
 
 def test_random_networks_are_drawn_per_world_and_episode_and_saved_with_the_state():
@@ -321,3 +318,51 @@ def test_a_tiny_training_on_random_networks_writes_a_policy_that_flies_net_diamo
                            num_worlds=2)
     assert outcome.episodes == 2 and outcome.arrival_rate + outcome.collision_rate + (
         outcome.breach_rate + outcome.obstacle_rate + outcome.timeout_rate) == pytest.approx(1.0)
+
+
+def test_each_origin_of_a_network_has_its_own_departure_schedule():
+    waves = mjc.TrafficConfig("waves", size=1, interval=10)
+    batch = mjc.CorridorBatch(3, 6, route="net-merge", config=mjc.EnvConfig(traffic=waves),
+                              seed=0)
+    obs, _ = batch.reset()
+    net = batch.network
+    for b in range(3):           # waiting slots sit on their own origin's spawn grid
+        for i in range(6):
+            disc = net.origins[batch.origins[b, i]]
+            gap = batch.positions[b, i] - net.disc_center[disc]
+            assert abs(np.dot(gap, net.disc_normal[disc])) < 0.1 and np.linalg.norm(gap) < 2
+    policy = mjc.ScriptedPolicy(batch.config)
+    for _ in range(25):
+        obs, *_ = batch.step(policy.act(obs))
+    for b in range(3):
+        for o in range(2):
+            mine = batch.origins[b] == o
+            assert sorted(batch.due_steps[b, mine].tolist()) == [0, 10, 20]
+            departed = batch.departure_steps[b, mine]
+            assert sorted(departed[departed >= 0].tolist())[:2] == [0, 10]
+
+
+def test_poisson_flow_on_a_network_departs_at_the_rate_from_every_origin():
+    flow = mjc.TrafficConfig("poisson", rate=0.2, continuous=True, horizon=300)
+    batch = mjc.CorridorBatch(8, 40, route="net-merge", config=mjc.EnvConfig(traffic=flow),
+                              seed=1)
+    obs, _ = batch.reset()
+    policy = mjc.ScriptedPolicy(batch.config)
+    flights = []
+    for _ in range(300):
+        obs, *_, info = batch.step(policy.act(obs))
+        flights.append(info["flights"])
+    records = mjc.traffic.FlightRecords.concatenate(flights)
+    origin = batch.origins[records.world, records.slot]
+    scheduled = np.bincount(origin[records.scheduled < 250], minlength=2)
+    expected = 0.2 * 250 * 8                                   # per origin
+    assert (np.abs(scheduled - expected) < 4 * np.sqrt(expected)).all()
+
+
+def test_parallel_api_test_under_waves_on_a_network():
+    waves = mjc.TrafficConfig("waves", size=1, interval=5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parallel_api_test(mjc.parallel_env(route="net-merge", num_uavs=4, seed=0,
+                                           config=mjc.EnvConfig(traffic=waves)),
+                          num_cycles=200)
