@@ -113,6 +113,14 @@ def plot(table: dict[str, dict[int, float]], figure: int, path: Path) -> None:
     plt.close(fig)
 
 
+def write_csv(path: Path, columns: tuple[str, ...] | list[str], rows: list[dict]) -> None:
+    """`rows` as a CSV of `columns` (other keys ignored)."""
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+
+
 def write_figures(rows: list[dict], figures: list[int | str], out: Path,
                   notes: Mapping[str, tuple[str, ...]] | None = None) -> None:
     """Write OUT/fig{k}.csv (every cell, long form), .md (pivot) and .png for each figure
@@ -130,10 +138,7 @@ def write_figures(rows: list[dict], figures: list[int | str], out: Path,
             continue
         mine = sorted((r for r in rows if r["figure"] == figure),
                       key=lambda r: (r["model"], str(r["route"]), int(r["num_uavs"])))
-        with (out / f"fig{figure}.csv").open("w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
-            writer.writeheader()
-            writer.writerows(mine)
+        write_csv(out / f"fig{figure}.csv", COLUMNS, mine)
         table = series(mine, figure)
         (out / f"fig{figure}.md").write_text(f"{TITLES[figure]}, per-UAV arrival rate\n\n"
                                              + markdown(table, figure))
@@ -245,10 +250,7 @@ def write_htransrl(rows: list[dict], out: Path, notes: tuple[str, ...] = ()) -> 
     """OUT/htransrl.csv (our cells, then the reference rows), .md (with the notes) and
     .png."""
     table = htransrl_rows(rows) + htransrl_reference()
-    with (out / f"{HTRANSRL}.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=HTRANSRL_COLUMNS, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(table)
+    write_csv(out / f"{HTRANSRL}.csv", HTRANSRL_COLUMNS, table)
     (out / f"{HTRANSRL}.md").write_text(htransrl_markdown(table, notes))
     htransrl_plot(table, out / f"{HTRANSRL}.png")
 
@@ -346,9 +348,6 @@ def network_plot(table: list[dict], path: Path) -> None:
 def write_networks(rows: list[dict], out: Path, notes: tuple[str, ...] = ()) -> None:
     """OUT/networks.csv (NETWORK_COLUMNS), .md (with the notes) and .png."""
     table = network_rows(rows)
-    with (out / f"{NETWORKS}.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=NETWORK_COLUMNS, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(table)
+    write_csv(out / f"{NETWORKS}.csv", NETWORK_COLUMNS, table)
     (out / f"{NETWORKS}.md").write_text(network_markdown(table, notes))
     network_plot(table, out / f"{NETWORKS}.png")

@@ -155,14 +155,12 @@ class CorridorBatch:
             spec = self._random_networks
             self._nets = PackedNetworks(b, spec.corridors, spec.num_origins * (1 + spec.splits),
                                         spec.corridors, spec.num_origins)
-            self._nets.path_length[:, 0] = 1          # corridor 0 until the first reset
-            self._nets.paths[:, 0, 0] = 0
             self._world_networks = [None] * b  # type: ignore[list-item]
         if self._nets is not None:
             self._packed = self._nets.corridors
-            self._own_paths = OwnPaths(  # path 0 for all until the first reset assigns
-                np.repeat(self._nets.paths[:, :1], n, axis=1),
-                np.repeat(self._nets.path_length[:, :1], n, axis=1))
+            self._own_paths = OwnPaths(  # corridor 0 for all until the first reset assigns
+                np.zeros((b, n, self._nets.paths.shape[-1]), dtype=np.int64),
+                np.ones((b, n), dtype=np.int64))
         self._path_index = np.zeros((b, n), dtype=np.int64)
         self._origin = np.zeros((b, n), dtype=np.int64)
         self._destination = np.zeros((b, n), dtype=np.int64)
@@ -491,15 +489,17 @@ class CorridorBatch:
         (then (C, 1) arrays); None on a route."""
         if self._own_paths is None:
             return None
-        index, corridors = self._index[sel], self._own_paths.corridors[sel]
-        length = self._own_paths.length[sel]
-        if isinstance(sel, tuple):
-            index, corridors, length = index[:, None], corridors[:, None], length[:, None]
-        last = index == length - 1
-        following = np.take_along_axis(
-            corridors, np.minimum(index + 1, corridors.shape[-1] - 1)[..., None], axis=-1)[..., 0]
-        return PathPosition(np.take_along_axis(corridors, index[..., None], axis=-1)[..., 0],
-                            np.where(last, self.num_corridors, following), index == 0, last)
+        rows = (None if isinstance(sel, slice) else sel if isinstance(sel, tuple)
+                else (sel,))
+        index = self._index[sel]
+        last = index == self._own_paths.length[sel] - 1
+        following = self._current(np.minimum(index + 1, self._own_paths.corridors.shape[-1] - 1),
+                                  rows)
+        position = PathPosition(self._current(index, rows),
+                                np.where(last, self.num_corridors, following), index == 0, last)
+        if isinstance(sel, tuple):        # single UAVs: (C, 1), as own_state takes them
+            position = PathPosition(*(a[:, None] for a in position))
+        return position
 
     def _depart(self, worlds: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Start the flights that are due and clear (traffic.Traffic.departing), in `worlds`

@@ -172,7 +172,7 @@ def own_timelines(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
     """Each flying UAV's exit crossings and breach or arrival along `path` (S+1, B, N, 3):
     on its world's route (corridor k, then k + 1) or, with `paths`, on its own path."""
     steps = path.shape[0] - 1
-    last = (np.full(flying.shape, routes.num_corridors - 1) if paths is None
+    last = (np.broadcast_to(routes.num_corridors - 1, flying.shape) if paths is None
             else paths.length - 1)
     end = np.where(flying, steps, -1)
     arrives = np.zeros(flying.shape, dtype=bool)
