@@ -65,13 +65,18 @@ class Timeline(NamedTuple):
 
 
 @functools.lru_cache(maxsize=32)
-def pair_indices(n: int) -> tuple[IntArray, IntArray, IntArray]:
-    """The N(N-1)/2 unordered UAV pairs (i < j) and their (P, N) incidence matrix."""
-    first, second = np.triu_indices(n, 1)
-    incidence = np.zeros((len(first), n), dtype=np.int64)
-    incidence[np.arange(len(first)), first] = 1
-    incidence[np.arange(len(first)), second] = 1
-    return first, second, incidence
+def pair_indices(n: int) -> tuple[IntArray, IntArray]:
+    """The N(N-1)/2 unordered UAV pairs (i < j): their first and second UAVs."""
+    return np.triu_indices(n, 1)
+
+
+def pair_counts(pairs: BoolArray, first: IntArray, second: IntArray, n: int) -> IntArray:
+    """(B, N) how many of the (B, P) marked pairs each UAV is in (marked pairs are few: a
+    count of those beats a (B, P) @ (P, N) incidence product, integer or BLAS)."""
+    w, p = np.nonzero(pairs)
+    rows, size = w * n, pairs.shape[0] * n
+    return (np.bincount(rows + first[p], minlength=size)
+            + np.bincount(rows + second[p], minlength=size)).reshape(pairs.shape[0], n)
 
 
 def swept_close_pairs(path: FloatArray, d_safe: float, first: IntArray, second: IntArray
@@ -199,8 +204,8 @@ def own_timelines(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
     return Timeline(end, arrives, crossings, Measure(*(a[-1] for a in where)))
 
 
-def settle_collisions(close: BoolArray, end: IntArray, first: IntArray, second: IntArray,
-                      incidence: IntArray) -> tuple[IntArray, IntArray, BoolArray]:
+def settle_collisions(close: BoolArray, end: IntArray, first: IntArray, second: IntArray
+                      ) -> tuple[IntArray, IntArray, BoolArray]:
     """Collisions in substep order.
 
     close: (S, B, P) pairs close on each substep. end: (B, N) substep of each UAV's own
@@ -215,7 +220,7 @@ def settle_collisions(close: BoolArray, end: IntArray, first: IntArray, second: 
         return collision, end, np.zeros(close.shape[1:], dtype=bool)
     if close.shape[0] == 1:                  # one substep: no order, flying pairs count
         counted = close[0] & (end[:, first] >= 0) & (end[:, second] >= 0)
-        collision = np.where((counted @ incidence) > 0, 0, never)
+        collision = np.where(pair_counts(counted, first, second, end.shape[1]) > 0, 0, never)
         return collision, np.minimum(end, collision), counted
     touch = first_true(close, never)                                        # (B, P)
     settled = np.full((end.shape[0], 1), -1)
@@ -223,7 +228,7 @@ def settle_collisions(close: BoolArray, end: IntArray, first: IntArray, second: 
         valid = touch <= np.minimum(end[:, first], end[:, second])
         pending = np.where(valid & (touch > settled), touch, never)
         earliest = pending.min(axis=1, keepdims=True, initial=never)
-        hit = ((valid & (touch == earliest)) @ incidence) > 0
+        hit = pair_counts(valid & (touch == earliest), first, second, end.shape[1]) > 0
         collision = np.where(hit, earliest, collision)
         end = np.minimum(end, collision)
         if not ((pending > earliest) & (pending < never)).any():
@@ -247,7 +252,7 @@ def detect(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
     hit, which comes before a breach or an arrival (docs/design.md section 4).
     """
     steps = path.shape[0] - 1
-    first, second, incidence = pair_indices(path.shape[2])
+    first, second = pair_indices(path.shape[2])
     close = close_on_substeps(path, flying, d_safe, first, second)         # (S, B, P)
     if contacts is not None:
         close |= contacts[:, :, first, second]
@@ -257,7 +262,7 @@ def detect(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
     if obstacle_hit is not None:    # a hit no later than the UAV's own end ends it there
         hits = flying & (obstacle_hit < steps) & (obstacle_hit <= own.end)
         end = np.where(hits, obstacle_hit, own.end)
-    collision, end, counted = settle_collisions(close, end, first, second, incidence)
+    collision, end, counted = settle_collisions(close, end, first, second)
     collided = collision <= steps
     obstacle = np.zeros_like(collided) if obstacle_hit is None else hits & ~collided
     ended_alone = (own.end >= 0) & (own.end < steps) & ~collided & ~obstacle
@@ -265,5 +270,5 @@ def detect(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
     for w, i, at in own.crossings:
         exits[w, i] += at < end[w, i]
     return StepEvents(collided, ended_alone & ~own.arrives, ended_alone & own.arrives,
-                      obstacle, exits, counted @ incidence, counted.sum(axis=-1),
-                      corridor_index + exits, own.where)
+                      obstacle, exits, pair_counts(counted, first, second, flying.shape[1]),
+                      counted.sum(axis=-1), corridor_index + exits, own.where)

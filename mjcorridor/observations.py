@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .config import EnvConfig, ObservationConfig
-from .geometry import FloatArray, dot
+from .geometry import FloatArray
 from .obstacles import squared_distances, worlds_last
 from .routes import Local, Measure
 
@@ -167,18 +167,19 @@ def own_state(velocities: FloatArray, corridor_index: NDArray[np.int64], local: 
         path = PathPosition(corridor_index, corridor_index + 1, corridor_index == 0,
                             corridor_index == num_corridors - 1)
     last = path.last
-    rows = np.arange(b)[:, None]
+    table = features.reshape(-1, features.shape[-1])      # corridor k of world b: row b (K+1) + k
+    rows = np.arange(b)[:, None] * (num_corridors + 1)
     nxt = np.where(last | (not cfg.lookahead), num_corridors, path.following)
     own = np.empty((b, n, SELF_DIM), dtype=np.float32)
     own[..., _S["position"]] = where.q * (1.0 / cfg.position_scale)
     own[..., _S["velocity"]] = (np.einsum("...ij,...j->...i", local.rotation, velocities)
                                 * (1.0 / v_max))
-    own[..., _KIND_SHAPE] = features[rows, path.corridor]
+    own[..., _KIND_SHAPE] = table.take(rows + path.corridor, axis=0)
     own[..., _FIRST] = path.first
     own[..., _LAST] = last
     own[..., _WALL] = where.wall / local.radius
     own[..., _REMAINING] = 1.0 - where.progress
-    own[..., _NEXT_KIND_SHAPE] = features[rows, nxt]
+    own[..., _NEXT_KIND_SHAPE] = table.take(rows + nxt, axis=0)
     return own
 
 
@@ -191,12 +192,16 @@ def no_tokens(b: int, n: int, cfg: ObservationConfig) -> tuple[NDArray[np.float3
 
 
 @functools.lru_cache(maxsize=32)
-def directed_pairs(n: int, e: int | None = None) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """The N(E-1) ordered pairs (observer i < N, other entity j < E, j != i), grouped by
-    observer; entities are the N UAVs, then the obstacles (E = N without obstacles)."""
-    e = n if e is None else e
-    observer, other = np.nonzero(np.arange(n)[:, None] != np.arange(e)[None, :])
-    return observer, other
+def directed_pairs(b: int, n: int) -> tuple[NDArray[np.int64], ...]:
+    """The B N(N-1) ordered UAV pairs of B worlds (observer i, other UAV j != i), grouped by
+    observer, as rows of the (B N) UAVs of all worlds: the observer's row, the other's
+    row and the other's index j in its world (read-only)."""
+    observer, other = np.nonzero(np.arange(n)[:, None] != np.arange(n)[None, :])
+    start = (np.arange(b) * n)[:, None]
+    rows = ((start + observer).reshape(-1), (start + other).reshape(-1), other)
+    for a in rows:
+        a.flags.writeable = False
+    return rows
 
 
 class Others(NamedTuple):
@@ -223,30 +228,30 @@ def neighbor_tokens(positions: FloatArray, velocities: FloatArray, flying: NDArr
     their selection (`_merge_obstacles`), which gives the same tokens as selecting from
     all candidates at once."""
     b, n, _ = positions.shape
-    tokens, full_mask = no_tokens(b, n, cfg)
     c = n - 1                                      # UAV candidates per observer
-    observer, other = directed_pairs(n)
+    m = min(c, cfg.max_neighbors)
+    observer, other, other_uav = directed_pairs(b, n)
     # scaled first, so that differences and distances come out in token units
     state = np.concatenate([positions * (1.0 / cfg.sensing_radius), velocities * (1.0 / v_max)],
                            axis=-1).reshape(b * n, 6)
-    start = (np.arange(b) * n)[:, None]
-    pairs = b * n * c
-    rel = np.empty((pairs + 1, 6))                  # (B * N * c + 1, 6): j - i, then a zero row
-    np.subtract(np.take(state, (start + other).reshape(-1), axis=0),
-                np.take(state, (start + observer).reshape(-1), axis=0), out=rel[:pairs])
-    rel[pairs] = 0.0
-    dist2 = dot(rel[:pairs, :3], rel[:pairs, :3]).reshape(b, n, c)         # / sensing_radius^2
-    seen = flying[:, :, None] & np.take(flying, other, axis=1).reshape(b, n, c) & (dist2 < 1.0)
-    order = np.argsort(np.where(seen, dist2, np.inf), axis=-1, kind="stable")
-    order = order[..., :cfg.max_neighbors]
-    m = order.shape[-1]                                                      # min(c, K)
+    # the squared distances of all pairs by coordinate; the 6-wide differences only of the
+    # picked pairs (those of all pairs are the largest temporaries of a step)
+    gap = [x.take(other) - x.take(observer) for x in state[:, :3].T]      # j - i
+    dist2 = (gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]).reshape(b, n, c)
+    seen = (flying[:, :, None] & flying.take(other_uav, axis=1).reshape(b, n, c)
+            & (dist2 < 1.0))
+    order = np.argsort(np.where(seen, dist2, np.inf), axis=-1, kind="stable")[..., :m]
     pick = (order + (np.arange(b * n) * c).reshape(b, n, 1)).reshape(-1)
-    mask = seen.reshape(-1)[pick]
-    picked = np.take(rel, np.where(mask, pick, pairs), axis=0)   # padding reads the zero row
+    mask = seen.take(pick)
+    own_row = observer.take(pick)
+    picked = state.take(np.where(mask, other.take(pick), own_row), axis=0)
+    picked -= state.take(own_row, axis=0)      # padding pairs the observer with itself: 0
     turned = np.matmul(picked.reshape(b, n, 2 * m, 3),
                        np.ascontiguousarray(np.swapaxes(rotation, -1, -2)))
+    del picked                                     # freed before the tokens are allocated
+    picked_dist2 = np.where(mask, dist2.take(pick), 0.0).reshape(b, n, m)
+    tokens, full_mask = no_tokens(b, n, cfg)
     tokens[:, :, :m, _MOTION] = turned.reshape(b, n, m, 6)
-    picked_dist2 = dot(picked[:, :3], picked[:, :3]).reshape(b, n, m)
     tokens[:, :, :m, _DISTANCE] = np.sqrt(picked_dist2)
     full_mask[:, :, :m] = mask.reshape(b, n, m)
     if cfg.token_types:

@@ -24,10 +24,7 @@ from .geometry import (
     FloatArray,
     PartialTorus,
     cylinder_progress,
-    cylinder_wall_distance,
     torus_angle,
-    torus_progress,
-    torus_wall_distance,
 )
 
 DISC_TOLERANCE = 1e-6
@@ -131,12 +128,14 @@ def measure(local: Local, p: FloatArray) -> Measure:
     q = np.einsum("...ij,...j->...i", local.rotation, p - local.anchor)
     is_torus = local.kind == TORUS
     safe_length = np.where(is_torus, 1.0, local.length)
-    wall = np.where(is_torus, torus_wall_distance(q, local.radius, local.major),
-                    cylinder_wall_distance(q, local.radius))
+    # geometry's wall distances and progress, sharing the axial distance and the angle
+    axial = np.hypot(q[..., 0], q[..., 1])
+    wall = np.where(is_torus, np.hypot(axial - local.major, q[..., 2]), axial) - local.radius
     angle = torus_angle(q)
     within = np.where(is_torus, (angle >= local.mu - 1e-12) & (angle <= 0.5 * np.pi + 1e-12),
                       np.abs(q[..., 2]) <= 0.5 * safe_length)
-    progress = np.where(is_torus, torus_progress(q, local.mu), cylinder_progress(q, safe_length))
+    progress = np.where(is_torus, (angle - local.mu) / (0.5 * np.pi - local.mu),
+                        cylinder_progress(q, safe_length))
     return Measure(q, wall, (wall <= 0) & within, progress)
 
 
@@ -286,10 +285,9 @@ class PackedRoutes:
     def local(self, corridor_index: NDArray[np.int64],
               worlds: NDArray[np.int64] | None = None) -> Local:
         """Gather corridor `corridor_index[w, i]` of each world w (all, or `worlds`)."""
-        rows, idx = self._select(worlds), corridor_index
-        return Local(self.kind[rows, idx], self.anchor[rows, idx], self.rotation[rows, idx],
-                     self.radius[rows, idx], self.length[rows, idx], self.major[rows, idx],
-                     self.mu[rows, idx], self.exit_center[rows, idx], self.exit_normal[rows, idx])
+        flat = self._select(worlds) * self.num_corridors + corridor_index    # rows of B K
+        return Local(*(_corridor_rows(getattr(self, name)).take(flat, axis=0)
+                       for name in Local._fields))
 
     def local_at(self, worlds: NDArray[np.int64], corridor_index: NDArray[np.int64]) -> Local:
         """Gather corridor corridor_index[m] of world worlds[m] for M single UAVs: (M, ...)."""
@@ -306,6 +304,11 @@ class PackedRoutes:
         table[:, :-1] = np.stack([~torus, torus, self.radius[sel], self.length[sel],
                                   self.major[sel], self.mu[sel]], axis=-1)
         return table
+
+
+def _corridor_rows(table: np.ndarray) -> np.ndarray:
+    """A (B, K, ...) packed array as (B K, ...) rows, corridor k of world b at row b K + k."""
+    return table.reshape((-1,) + table.shape[2:])
 
 
 def _torus_rows(frame: FloatArray, center: FloatArray, major: FloatArray, mu: FloatArray,
