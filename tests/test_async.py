@@ -223,17 +223,19 @@ def test_an_actor_that_fails_reports_its_error(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
-def test_cli_prints_one_error_line_when_the_actor_is_killed(tmp_path):
+@pytest.mark.parametrize("parallel, who", [("actor", "actor"), ("data", "partner")])
+def test_cli_prints_one_error_line_when_the_second_process_is_killed(tmp_path, parallel,
+                                                                       who):
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "train.transrl", "--corridors", "1", "--num-worlds", "4",
            "--num-uavs", "3", "--rollout-steps", "16", "--minibatch-size", "64",
            "--total-steps", "100000000", "--validate-every", "0", "--checkpoint-every", "0",
-           "--no-progress", "--no-tensorboard", "--out", str(out)]
+           "--no-progress", "--no-tensorboard", "--out", str(out), "--parallel", parallel]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     try:
         deadline = time.monotonic() + 120
-        while not (out / "progress.csv").exists():  # training: the actor is up
+        while not (out / "progress.csv").exists():  # training: the second process is up
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.2)
         spawned = children(proc.pid)
@@ -247,7 +249,7 @@ def test_cli_prints_one_error_line_when_the_actor_is_killed(tmp_path):
             proc.wait()
     assert proc.returncode == 1
     lines = stderr.strip().splitlines()
-    assert lines[-1].startswith("error: the actor process (pid ") and "--resume" in lines[-1]
+    assert lines[-1].startswith(f"error: the {who} process (pid ") and "--resume" in lines[-1]
     assert not any("Traceback" in line for line in lines)
     time.sleep(1.0)
     assert not [p for p in spawned if alive(p)]  # nor the actor, nor a resource tracker

@@ -111,8 +111,12 @@ def test_training_checkpoint_resumes_and_exports_a_policy_that_cannot_resume(tmp
                 checkpoint_every=0, validate_every=0, progress=False, tensorboard=False)
     result = main(args)
     training = torch.load(result["checkpoint"], weights_only=True)
-    assert training["kind"] == "training" and training["env"]["batch"]["positions"].shape == (
-        4, 3, 3)
+    env = training["env"]  # the episodes of all 4 worlds, split as they were flown
+    halves = [env["batch"], env["partner"]["env"]["batch"]] if "partner" in env else [
+        env["batch"]]
+    assert training["kind"] == "training"
+    assert sum(h["positions"].shape[0] for h in halves) == 4
+    assert all(h["positions"].shape[1:] == (3, 3) for h in halves)
     policy_file = export_policy(result["checkpoint"], tmp_path / "policy.pt")
     policy = torch.load(policy_file, weights_only=True)
     assert policy["kind"] == "policy" and "optimizer" not in policy

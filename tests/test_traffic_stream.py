@@ -40,9 +40,10 @@ def test_training_with_continuous_flow_logs_flights_as_episodes(tmp_path):
     assert isinstance(mjc.evaluate(policy, num_uavs=2, episodes=2), mjc.EvalResult)
 
 
-def test_the_actor_process_trains_on_continuous_flow_too(tmp_path):
+@pytest.mark.parametrize("parallel", ["actor", "data"])
+def test_the_second_process_trains_on_continuous_flow_too(tmp_path, parallel):
     result = train_main(tiny_args(tmp_path, sync=False, traffic="waves", wave_size=2,
-                                  wave_interval=3))
+                                  wave_interval=3, parallel=parallel))
     assert result["updates"] == 3
     assert sum(int(r["episodes"]) for r in csv.DictReader(
         (tmp_path / "progress.csv").open())) > 20

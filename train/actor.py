@@ -148,6 +148,10 @@ PADDING = -1
 """The status of a slot past its world's UAV count in a MixedBatch (never flies)."""
 
 
+PART_SEED = 100_003
+"""A data-parallel rank r seeds its worlds seed + PART_SEED * r (rank 0: the run's seed)."""
+
+
 def training_route(args: Args) -> tuple[str | int, bool | None]:
     """The route spec and test flag the trainer draws episodes from: the scenario's, or
     random routes of --corridors corridors (training mode)."""
@@ -242,28 +246,51 @@ class Collector:
     """The batch of worlds, each UAV's episode so far and the curriculum; ``collect`` flies
     one rollout with ``net`` (sampling with torch's global RNG). With --uav-mix the worlds
     have different UAV counts (a MixedBatch: padded slots never fly, so they give no
-    transitions and no GAE terms)."""
+    transitions and no GAE terms).
+
+    part = (rank, ranks): this collector flies worlds rank, rank + ranks, ... of the run's
+    (the data-parallel trainer's share), its batch seeded seed + PART_SEED * rank; with more
+    than one rank the curriculum is not moved within a rollout: ``advance`` moves it after
+    one, from the finished episodes of every rank."""
 
     def __init__(self, args: Args, env_config: EnvConfig, net: TransRLNet,
-                 device: torch.device):
+                 device: torch.device, part: tuple[int, int] = (0, 1)):
         self.args, self.net, self.device = args, net, device
         self.curriculum = Curriculum(args.zeta_start, args.zeta_step, args.promote_rate,
                                      args.promote_window)
-        counts = uav_counts(args)
+        self.live_curriculum = part[1] == 1
+        counts = uav_counts(args)[part[0]::part[1]]
+        if not counts:
+            raise ValueError(f"--num-worlds {args.num_worlds} leaves no world to collector "
+                             f"{part[0]} of {part[1]}")
         self.uavs = np.array(counts)  # each world's UAV count
+        self.num_worlds = len(counts)
+        seed = args.seed + PART_SEED * part[0]
         route, test = training_route(args)
         common = {"route": route, "mode": args.mode, "config": env_config, "test": test,
                   "difficulty": self.curriculum.zeta}
         if len(set(counts)) == 1:
-            self.batch = CorridorBatch(num_worlds=args.num_worlds, num_uavs=counts[0],
-                                       seed=args.seed, auto_reset=True, **common)
+            self.batch = CorridorBatch(num_worlds=self.num_worlds, num_uavs=counts[0],
+                                       seed=seed, auto_reset=True, **common)
         else:
-            self.batch = MixedBatch(counts, args.seed, **common)
+            self.batch = MixedBatch(counts, seed, **common)
         self.obs, _ = self.batch.reset()
-        shape = (args.num_worlds, self.batch.num_uavs)
+        shape = (self.num_worlds, self.batch.num_uavs)
         self.ep_return, self.ep_discount = np.zeros(shape), np.ones(shape)
         self.ep_terms = np.zeros((*shape, len(TERMS)))
-        self.world_zeta = np.full(args.num_worlds, self.curriculum.zeta)
+        self.world_zeta = np.full(self.num_worlds, self.curriculum.zeta)
+
+    def advance(self, episodes: list[dict]) -> None:
+        """Feed the curriculum the finished episodes drawn at its level (in order) and fly
+        the next ones at its zeta: after a rollout, with more than one rank."""
+        self.curriculum.record(np.array([e["arrival"] for e in episodes
+                                         if e["zeta"] == self.curriculum.zeta]))
+        self.set_zeta(self.curriculum.zeta)
+
+    def set_zeta(self, zeta: float) -> None:
+        """Episodes from now on are drawn at zeta (a partner rank: the learner's level)."""
+        self.curriculum.zeta = zeta
+        self.batch.difficulty = zeta
 
     @torch.no_grad()
     def _policy(self, obs: dict[str, np.ndarray]):
@@ -288,12 +315,12 @@ class Collector:
     def collect(self) -> Rollout:
         a, t, n = self.args, self.args.rollout_steps, self.batch.num_uavs
         buf = Rollout(obs={k: np.zeros((t, *v.shape), v.dtype) for k, v in self.obs.items()},
-                      **{name: np.zeros((t, a.num_worlds, n), dtype)
+                      **{name: np.zeros((t, self.num_worlds, n), dtype)
                          for name, dtype in (("logp", np.float32), ("values", np.float32),
                                              ("rewards", np.float32), ("active", bool),
                                              ("terminated", bool), ("truncated", bool),
                                              ("final_values", np.float32))},
-                      actions=np.zeros((t, a.num_worlds, n, 3)))
+                      actions=np.zeros((t, self.num_worlds, n, 3)))
         for step in range(t):
             for k, v in self.obs.items():
                 buf.obs[k][step] = v
@@ -332,8 +359,8 @@ class Collector:
                              "arrival": float(arrival[j]),
                              "status": np.bincount(status[j, :n], minlength=len(STATUS_NAMES)),
                              "terms": self.ep_terms[w, :n].mean(axis=0)})
-        current = self.world_zeta[done] == self.curriculum.zeta
-        self.curriculum.record(arrival[current])
+        if self.live_curriculum:
+            self.curriculum.record(arrival[self.world_zeta[done] == self.curriculum.zeta])
         self.ep_return[done], self.ep_discount[done], self.ep_terms[done] = 0.0, 1.0, 0.0
         self.world_zeta[done] = self.batch.difficulty
         self.batch.difficulty = self.curriculum.zeta
@@ -358,7 +385,8 @@ class Collector:
                         for z, r, x, c, t in zip(zeta[own], self.ep_return[w, i][own],
                                                  arrival[own], status[own],
                                                  self.ep_terms[w, i][own], strict=True))
-        self.curriculum.record(arrival[own & (zeta == self.curriculum.zeta)])
+        if self.live_curriculum:
+            self.curriculum.record(arrival[own & (zeta == self.curriculum.zeta)])
         self.ep_return[w, i], self.ep_discount[w, i], self.ep_terms[w, i] = 0.0, 1.0, 0.0
         done = np.flatnonzero(info["done_worlds"])
         self.world_zeta[done] = self.batch.difficulty

@@ -117,8 +117,9 @@ def summary(trainer, final: Path, start: tuple[int, int]) -> dict:
     transitions when this process began, so a resumed run measures only its own share).
 
     The time is the learner's loop without validation and logging: collection (with
-    --sync) or waiting for the actor's rollout, and the updates; the collection share of an
-    asynchronous run is the actor's busy time, spent alongside."""
+    --sync, and this process's half when data-parallel) or waiting for the actor's or the
+    partner's rollout, and the updates; the collection share of an actor run is the
+    actor's busy time, spent alongside."""
     a = trainer.args
     t = trainer.time
     spent = t["spent"]
@@ -140,14 +141,17 @@ def summary(trainer, final: Path, start: tuple[int, int]) -> dict:
               "collect_fraction": share(t["collect_s"]),
               "update_fraction": share(t["update_s"]),
               "wait_fraction": share(t["wait_s"]), "validate_s": t["validate_s"]}
-    how = "synchronous" if a.sync else "actor process"
+    how = {"sync": "synchronous", "actor": "actor process",
+           "data": "data-parallel, 2 processes"}[trainer.scheme]
+    alongside = {"sync": "", "actor": " (collection in the actor, alongside)",
+                 "data": " (waiting: for the partner's rollout)"}[trainer.scheme]
     print(f"benchmark: {result['env_steps_per_s']:.0f} env steps/s "
           f"({result['transitions_per_s']:.0f} UAV transitions/s) over {spent:.0f} s "
           f"({a.num_worlds} worlds x {a.uav_mix or a.num_uavs} UAVs, {a.mode}, {a.device}, {how}); "
           f"collection {100 * result['collect_fraction']:.0f}% / update "
           f"{100 * result['update_fraction']:.0f}% / waiting "
           f"{100 * result['wait_fraction']:.0f}%"
-          + ("" if a.sync else " (collection in the actor, alongside)")
+          + alongside
           + f"; validation {t['validate_s']:.0f} s; zeta {result['zeta']:.1f}; "
           + (f"best validation arrival {result['best_validation']:.3f}"
              if trainer.best >= 0 else "no validation run"))

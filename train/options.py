@@ -18,6 +18,9 @@ from mjcorridor import cli
 from mjcorridor.config import MODES, PHYSICS_PRESETS, SCHEDULES, Limits, TrafficConfig
 from mjcorridor.scenarios import scenario
 
+PARALLEL = ("actor", "data")
+"""--parallel's choices (train.parallel, train.actor)."""
+
 
 def option(default, help: str, choices: tuple[str, ...] | None = None):
     """A field of Args: its default, the help text of its flag and its allowed values."""
@@ -45,8 +48,14 @@ class Args:
     sync: bool = option(
         False,
         "collect each rollout in this process between two updates (the trainer before the "
-        "actor process, bit for bit); default: an actor process collects the next rollout "
-        "while this one updates, with weights one update old")
+        "actor process, bit for bit); default: two processes, see --parallel")
+    parallel: str = option(
+        "actor",
+        "how the run uses a second core (not with --sync): actor = an actor process "
+        "collects the next rollout while this one updates, with weights one update old; "
+        "data = two processes, each collecting half of the worlds and taking half of every "
+        "gradient step, in lockstep (PPO without lag, as --sync; CPU only)",
+        choices=PARALLEL)
 
     # how long
     total_steps: int = option(
@@ -149,6 +158,11 @@ class Args:
     tensorboard: bool = option(True, "write TensorBoard events to out/tensorboard/")
 
 
+def scheme(args: Args) -> str:
+    """How a run collects and updates: "sync", "actor" or "data" (--sync, --parallel)."""
+    return "sync" if args.sync else args.parallel
+
+
 RESUME_OVERRIDES = ("total_steps", "max_minutes", "out", "checkpoint_every", "device",
                     "threads", "progress", "tensorboard", "resume")
 """The options a resumed run takes from the command line; the rest come from the checkpoint."""
@@ -172,12 +186,21 @@ def check_args(args: Args) -> None:
     if args.physics != "default" and args.mode != "physics":
         raise ValueError(f"--physics {args.physics} needs --mode physics (got --mode "
                          f"{args.mode})")
+    if args.parallel not in PARALLEL:
+        raise ValueError(f"--parallel must be one of {', '.join(PARALLEL)}, got "
+                         f"{args.parallel!r}")
+    if scheme(args) == "data" and args.device.split(":")[0] != "cpu":
+        raise ValueError(f"--parallel data runs on the CPU (got --device {args.device}); "
+                         "use --parallel actor with a GPU")
     if args.init_policy is not None and args.resume is not None:
         raise ValueError("--init-policy and --resume exclude each other (a resumed run "
                          "keeps its own weights)")
     for name in _AT_LEAST_1:
         if getattr(args, name) < 1:
             raise ValueError(f"{flag(name)} must be >= 1, got {getattr(args, name)}")
+    if scheme(args) == "data" and args.num_worlds < 2:
+        raise ValueError(f"--parallel data needs --num-worlds >= 2 (half for each process), "
+                         f"got {args.num_worlds}")
     uav_counts(args)  # a bad --uav-mix raises here
     traffic_config(args)  # a bad schedule or rate raises here
     if args.traffic != "together" and args.uav_mix:

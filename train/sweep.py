@@ -3,7 +3,7 @@
     python -m train.sweep --seeds 0 1 2 --corridors 1 2 --total-steps 200000 --out runs/sweep
 
 Each run is ``train.transrl.main(Args(...))`` in its own Ray task (2 CPUs: the learner and
-its actor process, torch threads 1 each; 1 CPU with --sync; with --device cuda also
+its partner or actor process, torch threads 1 each; 1 CPU with --sync; with --device cuda also
 --gpus-per-run of a GPU), writing to OUT/transrl-{n}_seed{s}/:
 checkpoints/, progress.csv, TensorBoard events, fig3.png and train.log (its console output).
 After training, a task evaluates its final policy on --eval-episodes test routes of its n.
@@ -161,7 +161,7 @@ def sweep(runs: list[Args], opts: argparse.Namespace) -> tuple[list[dict], str |
             return list(rows.values()), (f"error: --device {todo[0].device} needs {gpus:g} "
                                          "GPU per run and the Ray cluster has "
                                          f"{ray.cluster_resources().get('GPU', 0.0):g}")
-        cpus = 1 if todo[0].sync else 2  # the learner, and the actor process unless --sync
+        cpus = 1 if todo[0].sync else 2  # the learner, and its second process unless --sync
         if ray.cluster_resources().get("CPU", 0.0) < cpus:
             return list(rows.values()), (f"error: a run takes {cpus} CPUs (--sync: 1) and the "
                                          "Ray cluster has "

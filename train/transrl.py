@@ -9,17 +9,22 @@ collection and the actor process ``train/actor.py``, the curriculum and GAE ``tr
 the CSV/TensorBoard logging and Fig. 3 ``train/logs.py``.
 Time is counted in env steps (one step of one world, all its UAVs at once, as the paper's
 "time steps"); every UAV that flew in a step gives one PPO transition. Rollouts run on numpy
-in ``CorridorBatch`` (many worlds, auto-reset) in an actor process, which collects the next
-rollout while this process updates on the last one, with weights one update old (PPO's
-ratio is taken against the log-probabilities of the weights that collected it); with
-``--sync`` both take turns in this process, as before the actor existed (bit for bit). The
+in ``CorridorBatch`` (many worlds, auto-reset). Two processes share the work
+(``--parallel``): by default an actor process collects the next rollout while this one
+updates on the last, with weights one update old (the ratio is taken against the
+log-probabilities of the weights that collected it: ``train/actor.py``); with
+``--parallel data`` this one and a partner process each collect half of the worlds and
+take half of every gradient step, in lockstep, without lag (``train/parallel.py``); with
+``--sync`` both take turns in this process, as before either existed (bit for bit). The
 network is trained on ``--device``; the actor always runs it on the CPU.
 """
 
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
+import math
 import sys
 import time
 from pathlib import Path
@@ -60,15 +65,18 @@ from train.options import (
     Args,
     check_args,
     parse_args,
+    scheme,
     traffic_config,
     uav_counts,
 )
+from train.parallel import Partner, lockstep_update
 from train.ppo import behaviour_weights
 
 
 class Trainer:
     """Owns the network, the optimiser and where rollouts come from (the collector in this
-    process, or the actor process while ``actor_running``); one PPO update at a time."""
+    process, with the partner process's half while ``partner_running``, or the actor
+    process while ``actor_running``); one PPO update at a time."""
 
     def __init__(self, args: Args, env_config: EnvConfig):
         self.args, self.env_config = args, env_config
@@ -78,14 +86,22 @@ class Trainer:
                                         layers=args.layers, ff=args.ff, hidden=args.hidden)
         torch.manual_seed(args.seed)
         self.net = TransRLNet(self.model_config).to(self.device)
+        self.scheme = scheme(args)
         # the same function, faster on a CPU; --sync keeps the reference, bit for bit
-        self.net.fast = not args.sync and self.device.type == "cpu"
-        self.opt = torch.optim.Adam(self.net.parameters(), lr=args.lr, eps=1e-5, foreach=True)
+        self.net.fast = self.scheme != "sync" and self.device.type == "cpu"
+        # one fused Adam kernel on a CPU (--sync: the reference's foreach Adam, bit for bit)
+        kernel = {"fused": True} if self.net.fast else {"foreach": True}
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=args.lr, eps=1e-5, **kernel)
         self.rng = np.random.default_rng(args.seed)
-        self.collector = Collector(args, env_config, self.net, self.device)
-        self.actor: Actor | None = None       # while actor_running (not with --sync)
+        self.collector = Collector(args, env_config, self.net, self.device,
+                                   part=(0, 2 if self.scheme == "data" else 1))
+        self.actor: Actor | None = None       # while actor_running (--parallel actor)
         self.snapshot: dict | None = None     # the actor's state after its last rollout
         self.behaviour: dict | None = None    # the weights of the rollout being collected
+        self.partner: Partner | None = None   # while partner_running (--parallel data)
+        self.partner_snapshot: dict | None = None  # its state after its last rollout
+        self.partner_size = 0                 # the transitions of its last rollout
+        self.resume_point: dict | None = None  # a checkpoint of the last whole update
         self.reset_seed: int | None = None    # restored without episode state: reset with it
         self.updates, self.global_step, self.transitions = 0, 0, 0
         # seconds: the logger's TIMING, and "spent", the loop's but validation and logging
@@ -108,14 +124,32 @@ class Trainer:
         self.global_step += self.args.rollout_steps * self.args.num_worlds
         return buf
 
+    def running(self):
+        """The context in which the run's second process works (none with --sync)."""
+        if self.scheme == "data":
+            return self.partner_running()
+        if self.scheme == "actor":
+            return self.actor_running()
+        return contextlib.nullcontext()
+
+    @contextlib.contextmanager
+    def partner_running(self):
+        """With the partner process flying the other half of the worlds and taking half of
+        every gradient step (it starts with the current weights, from its snapshot)."""
+        with Partner(self.args, self.env_config, self.model_config, self.net,
+                     self.partner_snapshot, self.reset_seed) as partner:
+            partner.opt = self.opt
+            self.partner = partner
+            try:
+                yield
+            finally:
+                self.partner = None
+
     @contextlib.contextmanager
     def actor_running(self):
-        """With the actor process collecting (not with --sync): it starts from the
-        collector's state, with the weights of its first two rollouts queued (those a
-        checkpoint resumes the rollout in flight with, then the current ones)."""
-        if self.args.sync:
-            yield
-            return
+        """With the actor process collecting: it starts from the collector's state, with
+        the weights of its first two rollouts queued (those a checkpoint resumes the
+        rollout in flight with, then the current ones)."""
         current = cpu_weights(self.net)
         with Actor(self.args, self.env_config, self.model_config, self.collector.snapshot(),
                    self.reset_seed, compact=self.net.fast) as actor:
@@ -131,12 +165,33 @@ class Trainer:
     def next_rollout(self) -> tuple[Rollout | Transitions, float, float]:
         """The next rollout to learn from and the seconds spent collecting it and waiting."""
         start = time.perf_counter()
+        if self.partner is not None:
+            return self._next_rollouts()
         if self.actor is None:
             return self.collect(), time.perf_counter() - start, 0.0
         data, self.snapshot, collect_s = self.actor.receive()
         self.curriculum.load(self.snapshot["curriculum"])
         self.global_step += self.args.rollout_steps * self.args.num_worlds
         return data, collect_s, time.perf_counter() - start
+
+    def _next_rollouts(self) -> tuple[Transitions, float, float]:
+        """Both halves' rollouts (data-parallel): this process's transitions, with the
+        partner's episodes added and the curriculum moved by both."""
+        self.resume_point = copy.deepcopy(self.checkpoint())
+        self.partner.collect(self.curriculum.zeta)
+        start = time.perf_counter()
+        a = self.args
+        data = transitions(self.collect(), a.gamma, a.gae_lambda, compact=self.net.fast)
+        collect_s = time.perf_counter() - start
+        self.partner_size, episodes, self.partner_snapshot, _ = self.partner.receive()
+        data.episodes = data.episodes + episodes
+        self.collector.advance(data.episodes)
+        return data, collect_s, time.perf_counter() - start - collect_s
+
+    def resume_checkpoint(self) -> dict:
+        """What a run that stops on a dead process saves: the state after the last whole
+        update (data-parallel: the one before the update or rollouts it died in)."""
+        return self.resume_point if self.resume_point is not None else self.checkpoint()
 
     def publish(self) -> None:
         """Send the actor the weights after this update, for the rollout after the one it
@@ -156,6 +211,12 @@ class Trainer:
         if a.anneal_lr:
             for group in self.opt.param_groups:
                 group["lr"] = a.lr * max(1.0 - progress, 0.0)
+        if self.partner is not None:
+            total = len(data) + self.partner_size
+            parts = max(1, math.ceil(total / a.minibatch_size))
+            self.partner.update(parts, self.updates)
+            stats = lockstep_update(self.net, a, data, self.rng, parts, self.partner)
+            return self._finish(stats, total, lag)
         tensors = [torch.as_tensor(x, device=self.device) for x in (
             data.own, data.tokens, data.mask, data.actions, data.logp, data.adv, data.ret,
             *([] if weights is None else [weights]))]
@@ -168,8 +229,12 @@ class Trainer:
                 mb = [x[start:start + size] for x in shuffled]
                 stats.append(self._minibatch(*mb[:7], mb[7] if len(mb) > 7 else None,
                                              groups[j] if groups else None))
+        return self._finish(stats, len(data), lag)
+
+    def _finish(self, stats: list[torch.Tensor], size: int, lag: dict) -> dict[str, float]:
+        """Count the update of `size` transitions; the means of its minibatches' STATS."""
         self.updates += 1
-        self.transitions += len(data)
+        self.transitions += size
         rows = torch.stack(stats).tolist() if stats else [[float("nan")] * len(STATS)]
         columns = zip(*rows, strict=True)
         return {**{k: float(np.mean(v)) for k, v in zip(STATS, columns, strict=True)}, **lag}
@@ -226,7 +291,8 @@ class Trainer:
     def checkpoint(self) -> dict:
         """A training checkpoint: everything needed to resume, and the policy. The episode
         state ("env") is the collector's, or the actor's after its last rollout with the
-        weights of the one it is collecting ("behaviour"): a resumed run goes on exactly."""
+        weights of the one it is collecting ("behaviour"), and the partner's half after its
+        last rollout ("partner"): a resumed run goes on exactly."""
         snapshot = self.snapshot or self.collector.snapshot()
         env = snapshot["env"]
         if env is not None:  # None in physics mode: MuJoCo's state is not saved
@@ -234,6 +300,9 @@ class Trainer:
             behaviour = self.actor.behaviour if self.actor is not None else self.behaviour
             if behaviour is not None:
                 env["behaviour"] = behaviour
+            if self.partner_snapshot is not None:
+                env["partner"] = {"env": arrays_to_tensors(self.partner_snapshot["env"]),
+                                  "torch": self.partner_snapshot["torch"]}
         return make_checkpoint(
             "training", model=self.net.state_dict(), optimizer=self.opt.state_dict(),
             model_config=dataclasses.asdict(self.model_config),
@@ -247,7 +316,9 @@ class Trainer:
             env=env)
 
     def restore(self, ckpt: dict) -> None:
-        """Continue from a training checkpoint; without its env state, episodes restart."""
+        """Continue from a training checkpoint; without its env state (physics mode), or
+        with one of another split of the worlds (a data-parallel checkpoint resumed with
+        the actor or --sync, or the other way round), episodes restart."""
         self.net.load_state_dict(ckpt["model"])
         self.opt.load_state_dict(ckpt["optimizer"])
         counters = ckpt["counters"]
@@ -258,16 +329,33 @@ class Trainer:
             torch.cuda.set_rng_state_all(ckpt["rng"]["cuda"])
         env = dict(ckpt["env"]) if ckpt["env"] is not None else None
         self.behaviour = env.pop("behaviour", None) if env is not None else None
+        partner = env.pop("partner", None) if env is not None else None
+        if env is not None and (partner is not None) != (self.scheme == "data"):
+            print(f"note: {ckpt_origin(partner)}; the episodes in progress restart")
+            env = partner = None
+        if partner is not None:
+            self.partner_snapshot = {"env": tensors_to_arrays(partner["env"]),
+                                     "curriculum": ckpt["curriculum"],
+                                     "torch": partner["torch"]}
         self.reset_seed = None if env is not None else self.args.seed + self.updates
         self.collector.load({"env": tensors_to_arrays(env) if env is not None else None,
                              "curriculum": ckpt["curriculum"], "torch": ckpt["rng"]["torch"]},
                             self.reset_seed)
 
 
+def ckpt_origin(partner: dict | None) -> str:
+    """Why a checkpoint's episodes do not fit this run's split of the worlds."""
+    return ("the checkpoint was written by the data-parallel trainer and this run is not "
+            "data-parallel" if partner is not None else
+            "the checkpoint was written by one process collecting all the worlds and this "
+            "run is data-parallel")
+
+
 # ---------------------------------------------------------------------- the loop
 def train(trainer: Trainer, out: Path) -> dict:
     """Rollout -> update -> log -> checkpoint until total_steps or max_minutes. If the
-    actor process dies, a checkpoint of the last update is written and ActorDied names it."""
+    actor or partner process dies, a checkpoint of the last whole update is written and
+    ActorDied (or PartnerDied) names it."""
     args = trainer.args
     start = (trainer.updates, trainer.transitions)  # this process's share is measured
     logger = Logger(out, args.tensorboard)
@@ -280,7 +368,7 @@ def train(trainer: Trainer, out: Path) -> dict:
         return max(trainer.global_step / args.total_steps, by_time)
 
     try:
-        with trainer.actor_running():
+        with trainer.running():
             while (done := progress()) < 1.0:
                 t0 = time.perf_counter()
                 data, collect_s, wait_s = trainer.next_rollout()
@@ -309,9 +397,10 @@ def train(trainer: Trainer, out: Path) -> dict:
                     save_checkpoint(out / "checkpoints" / f"update_{trainer.updates:06d}.pt",
                                     trainer.checkpoint())
     except ActorDied as err:
-        path = save_checkpoint(out / "checkpoints" / f"update_{trainer.updates:06d}.pt",
-                               trainer.checkpoint())
-        raise ActorDied(f"{err} during update {trainer.updates + 1}; the run stopped, "
+        payload = trainer.resume_checkpoint()
+        done_updates = payload["counters"]["updates"]
+        path = save_checkpoint(out / "checkpoints" / f"update_{done_updates:06d}.pt", payload)
+        raise type(err)(f"{err} during update {trainer.updates + 1}; the run stopped, "
                         f"resume with --resume {path}") from None
     finally:
         bar.close()
@@ -374,8 +463,8 @@ def main(args: Args) -> dict:
 
 
 def cli_main(argv: list[str] | None = None) -> dict:
-    """The command line: a bad option is one ``error:`` line (exit 2), a dead actor process
-    one ``error:`` line naming the checkpoint to resume from (exit 1)."""
+    """The command line: a bad option is one ``error:`` line (exit 2), a dead actor or
+    partner process one ``error:`` line naming the checkpoint to resume from (exit 1)."""
     try:
         return main(parse_args(argv, description=__doc__.split("\n\n")[0]))
     except ActorDied as err:
