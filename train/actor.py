@@ -443,68 +443,56 @@ def _from_pipe(snapshot: dict) -> dict:
     return {**snapshot, "torch": torch.from_numpy(snapshot["torch"])}
 
 
-class Actor:
-    """The learner's handle on the actor process.
+class Worker:
+    """A process the trainer spawns (torch threads 1, Ctrl-C ignored, gone when the pipe
+    closes) and the one pipe to it: messages are tuples, ("error", line) is how the process
+    reports its own failure. ``died`` is raised, in one line, when it is gone; ``close()``
+    ends and reaps it (also on errors: use it as a context manager)."""
 
-    ``send(weights)`` queues the weights of a coming rollout (the actor collects one rollout
-    per weights sent, in order); ``receive()`` waits for the next rollout and returns
-    (transitions, snapshot, collect_seconds); ``behaviour`` is the weights of the rollout
-    now being collected (what a checkpoint stores to resume exactly). ``close()`` ends the
-    process (also on errors: use it as a context manager).
-    """
+    name = "worker"
+    died: type[RuntimeError] = RuntimeError
 
-    def __init__(self, args: Args, env_config: EnvConfig, model_config: ModelConfig,
-                 snapshot: dict, reset_seed: int | None, compact: bool):
+    def __init__(self, target, setup: dict):
         ctx = mp.get_context("spawn")  # never fork a process that holds torch's threads
         self.conn, child = ctx.Pipe()
-        setup = {"args": args, "env_config": env_config, "model_config": model_config,
-                 "snapshot": _to_pipe(snapshot), "reset_seed": reset_seed,
-                 "fast": True, "compact": compact}
-        self.process = ctx.Process(target=_actor_main, args=(child, setup), daemon=True,
-                                   name="mjcorridor-actor")
+        self.process = ctx.Process(target=target, args=(child, setup), daemon=True,
+                                   name=f"mjcorridor-{self.name}")
         self.process.start()
         child.close()
-        self.sent: deque[dict[str, torch.Tensor]] = deque()
 
-    @property
-    def behaviour(self) -> dict[str, torch.Tensor]:
-        return self.sent[0]
-
-    def send(self, weights: dict[str, torch.Tensor]) -> None:
-        self.sent.append(weights)
+    def _send(self, message) -> None:
         try:
-            self.conn.send({k: v.numpy() for k, v in weights.items()})
+            self.conn.send(message)
         except (BrokenPipeError, ConnectionResetError, EOFError):
-            raise ActorDied(self._why()) from None
+            raise self.died(self._why()) from None
 
-    def receive(self) -> tuple[Transitions, dict, float]:
+    def _receive(self):
         while not self.conn.poll(0.2):
             if not self.process.is_alive() and not self.conn.poll(0):  # (its last words?)
-                raise ActorDied(self._why())
+                raise self.died(self._why())
         try:
             message = self.conn.recv()
         except (EOFError, ConnectionResetError):
-            raise ActorDied(self._why()) from None
+            raise self.died(self._why()) from None
         if message[0] == "error":
-            raise ActorDied(f"the actor process failed: {message[1]}")
-        self.sent.popleft()
-        return message[1], _from_pipe(message[2]), message[3]
+            raise self.died(f"the {self.name} process failed: {message[1]}")
+        return message
 
     def _why(self) -> str:
-        """Why the actor is gone: its own error message if it sent one, else its exit."""
+        """Why the process is gone: its own error message if it sent one, else its exit."""
         try:
             if self.conn.poll(0) and (message := self.conn.recv())[0] == "error":
-                return f"the actor process failed: {message[1]}"
+                return f"the {self.name} process failed: {message[1]}"
         except (EOFError, OSError):
             pass
         self.process.join(1.0)
         code = self.process.exitcode
         how = (f"was killed by signal {signal.Signals(-code).name}" if code and code < 0
                else f"exited with status {code}" if code is not None else "stopped answering")
-        return f"the actor process (pid {self.process.pid}) {how}"
+        return f"the {self.name} process (pid {self.process.pid}) {how}"
 
     def close(self) -> None:
-        """End the actor (it may be mid-rollout: that rollout is not needed) and reap it."""
+        """End the process (whatever it is doing is not needed any more) and reap it."""
         self.conn.close()
         if self.process.is_alive():
             self.process.terminate()
@@ -514,11 +502,44 @@ class Actor:
             self.process.join()
         self.process.close()
 
-    def __enter__(self) -> Actor:
+    def __enter__(self):
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class Actor(Worker):
+    """The learner's handle on the actor process.
+
+    ``send(weights)`` queues the weights of a coming rollout (the actor collects one rollout
+    per weights sent, in order); ``receive()`` waits for the next rollout and returns
+    (transitions, snapshot, collect_seconds); ``behaviour`` is the weights of the rollout
+    now being collected (what a checkpoint stores to resume exactly).
+    """
+
+    name, died = "actor", ActorDied
+
+    def __init__(self, args: Args, env_config: EnvConfig, model_config: ModelConfig,
+                 snapshot: dict, reset_seed: int | None, compact: bool):
+        super().__init__(_actor_main, {
+            "args": args, "env_config": env_config, "model_config": model_config,
+            "snapshot": _to_pipe(snapshot), "reset_seed": reset_seed, "fast": True,
+            "compact": compact})
+        self.sent: deque[dict[str, torch.Tensor]] = deque()
+
+    @property
+    def behaviour(self) -> dict[str, torch.Tensor]:
+        return self.sent[0]
+
+    def send(self, weights: dict[str, torch.Tensor]) -> None:
+        self.sent.append(weights)
+        self._send({k: v.numpy() for k, v in weights.items()})
+
+    def receive(self) -> tuple[Transitions, dict, float]:
+        message = self._receive()
+        self.sent.popleft()
+        return message[1], _from_pipe(message[2]), message[3]
 
 
 def _actor_main(conn, setup: dict) -> None:

@@ -30,7 +30,6 @@ line) if it dies first.
 from __future__ import annotations
 
 import math
-import multiprocessing as mp
 import signal
 import time
 from multiprocessing import shared_memory
@@ -45,6 +44,7 @@ from train.actor import (
     ActorDied,
     Collector,
     Transitions,
+    Worker,
     _from_pipe,
     _to_pipe,
     cpu_weights,
@@ -172,62 +172,26 @@ class SharedBlock:
             self.memory.unlink()
 
 
-class Partner:
+class Partner(Worker):
     """The learner's handle on the partner process: ``collect(zeta)`` starts its rollout,
     ``receive()`` waits for it (its size, episodes, snapshot and collection seconds),
     ``update(parts, index)`` starts its side of the update, and the learner's side runs
-    ``lockstep_update`` with this as the peer. ``close()`` ends the process (a context
-    manager)."""
+    ``lockstep_update`` with this as the peer (``moments``, ``step``)."""
+
+    name, died = "partner", PartnerDied
 
     def __init__(self, args: Args, env_config: EnvConfig, model_config: ModelConfig,
                  net: TransRLNet, snapshot: dict | None, reset_seed: int | None):
         self.params = [p for p in net.parameters()]
         self.block = SharedBlock([p.shape for p in self.params])
-        ctx = mp.get_context("spawn")  # never fork a process that holds torch's threads
-        self.conn, child = ctx.Pipe()
-        setup = {"args": args, "env_config": env_config, "model_config": model_config,
-                 "weights": {k: v.numpy() for k, v in cpu_weights(net).items()},
-                 "snapshot": None if snapshot is None else _to_pipe(snapshot),
-                 "reset_seed": None if reset_seed is None else reset_seed + PART_SEED,
-                 "block": self.block.memory.name}
-        self.process = ctx.Process(target=_partner_main, args=(child, setup), daemon=True,
-                                   name="mjcorridor-partner")
-        self.process.start()
-        child.close()
+        super().__init__(_partner_main, {
+            "args": args, "env_config": env_config, "model_config": model_config,
+            "weights": {k: v.numpy() for k, v in cpu_weights(net).items()},
+            "snapshot": None if snapshot is None else _to_pipe(snapshot),
+            "reset_seed": None if reset_seed is None else reset_seed + PART_SEED,
+            "block": self.block.memory.name})
         self.opt: torch.optim.Optimizer | None = None  # the learner's, set by the trainer
         self.max_grad_norm = args.max_grad_norm
-
-    # ------------------------------------------------------------------ messages
-    def _send(self, message) -> None:
-        try:
-            self.conn.send(message)
-        except (BrokenPipeError, ConnectionResetError, EOFError):
-            raise PartnerDied(self._why()) from None
-
-    def _receive(self):
-        while not self.conn.poll(0.2):
-            if not self.process.is_alive() and not self.conn.poll(0):  # (its last words?)
-                raise PartnerDied(self._why())
-        try:
-            message = self.conn.recv()
-        except (EOFError, ConnectionResetError):
-            raise PartnerDied(self._why()) from None
-        if message[0] == "error":
-            raise PartnerDied(f"the partner process failed: {message[1]}")
-        return message
-
-    def _why(self) -> str:
-        """Why the partner is gone: its own error message if it sent one, else its exit."""
-        try:
-            if self.conn.poll(0) and (message := self.conn.recv())[0] == "error":
-                return f"the partner process failed: {message[1]}"
-        except (EOFError, OSError):
-            pass
-        self.process.join(1.0)
-        code = self.process.exitcode
-        how = (f"was killed by signal {signal.Signals(-code).name}" if code and code < 0
-               else f"exited with status {code}" if code is not None else "stopped answering")
-        return f"the partner process (pid {self.process.pid}) {how}"
 
     def collect(self, zeta: float) -> None:
         self._send(("collect", zeta))
@@ -259,23 +223,10 @@ class Partner:
         return stats
 
     def close(self) -> None:
-        """End the partner (it may be mid-rollout or mid-update: neither is needed), reap it
-        and free the shared block."""
-        self.conn.close()
-        if self.process.is_alive():
-            self.process.terminate()
-        self.process.join(10.0)
-        if self.process.is_alive():
-            self.process.kill()
-            self.process.join()
-        self.process.close()
+        """End the partner (mid-rollout or mid-update: neither is needed) and free the
+        shared block."""
+        super().close()
         self.block.close(unlink=True)
-
-    def __enter__(self) -> Partner:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 class _PartnerPeer:
