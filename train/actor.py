@@ -542,6 +542,16 @@ class Actor(Worker):
         return message[1], _from_pipe(message[2]), message[3]
 
 
+def report(conn, err: Exception) -> None:
+    """A worker's failure, as its one-line ("error", ...) message (if the pipe still
+    stands)."""
+    first = str(err).strip().splitlines()[0] if str(err).strip() else ""
+    try:
+        conn.send(("error", f"{type(err).__name__}: {first}"))
+    except OSError:
+        pass
+
+
 def _actor_main(conn, setup: dict) -> None:
     """The actor process: a Collector with a CPU network; one rollout per weights received."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the learner's to handle
@@ -563,8 +573,4 @@ def _actor_main(conn, setup: dict) -> None:
     except (EOFError, BrokenPipeError, ConnectionResetError):
         return  # the learner is gone or closed the pipe: nothing left to do
     except Exception as err:  # noqa: BLE001 - reported to the learner, in one line
-        first = str(err).strip().splitlines()[0] if str(err).strip() else ""
-        try:
-            conn.send(("error", f"{type(err).__name__}: {first}"))
-        except OSError:
-            pass
+        report(conn, err)

@@ -48,6 +48,7 @@ from train.actor import (
     _from_pipe,
     _to_pipe,
     cpu_weights,
+    report,
     transitions,
 )
 from train.logs import STATS
@@ -293,11 +294,7 @@ def _partner_main(conn, setup: dict) -> None:
     except (EOFError, BrokenPipeError, ConnectionResetError):
         return  # the learner is gone or closed the pipe: nothing left to do
     except Exception as err:  # noqa: BLE001 - reported to the learner, in one line
-        first = str(err).strip().splitlines()[0] if str(err).strip() else ""
-        try:
-            conn.send(("error", f"{type(err).__name__}: {first}"))
-        except OSError:
-            pass
+        report(conn, err)
     finally:
         if block is not None:
             block.close()
