@@ -70,9 +70,21 @@ def frame_from_axis(z_axis: FloatArray) -> FloatArray:
 # ---------------------------------------------------------------- standard-frame kernels
 
 
+def axial_distance(q: FloatArray) -> FloatArray:
+    """Distance from the standard frame's z axis (what both wall distances start from)."""
+    return np.hypot(q[..., 0], q[..., 1])
+
+
+def circle_distance(q: FloatArray, major: ArrayLike,
+                    axial: FloatArray | None = None) -> FloatArray:
+    """Distance to a torus's centre circle (radius R in the x-y plane); axial: q's
+    axial_distance, if already taken."""
+    return np.hypot((axial_distance(q) if axial is None else axial) - major, q[..., 2])
+
+
 def cylinder_wall_distance(q: FloatArray, radius: ArrayLike) -> FloatArray:
     """Radial distance to the axis minus r (negative inside). q in the standard frame."""
-    return np.hypot(q[..., 0], q[..., 1]) - radius
+    return axial_distance(q) - radius
 
 
 def cylinder_progress(q: FloatArray, length: ArrayLike) -> FloatArray:
@@ -82,7 +94,7 @@ def cylinder_progress(q: FloatArray, length: ArrayLike) -> FloatArray:
 
 def torus_wall_distance(q: FloatArray, radius: ArrayLike, major: ArrayLike) -> FloatArray:
     """Distance to the centre circle (radius R in the x-y plane) minus r."""
-    return np.hypot(np.hypot(q[..., 0], q[..., 1]) - major, q[..., 2]) - radius
+    return circle_distance(q, major) - radius
 
 
 def torus_angle(q: FloatArray) -> FloatArray:
@@ -90,9 +102,10 @@ def torus_angle(q: FloatArray) -> FloatArray:
     return np.arctan2(q[..., 1], q[..., 0])
 
 
-def torus_progress(q: FloatArray, mu: ArrayLike) -> FloatArray:
-    """Fraction of the arc swept: 0 at the entry angle mu, 1 at pi/2."""
-    return (torus_angle(q) - mu) / (0.5 * np.pi - mu)
+def torus_progress(q: FloatArray, mu: ArrayLike, angle: FloatArray | None = None) -> FloatArray:
+    """Fraction of the arc swept: 0 at the entry angle mu, 1 at pi/2 (angle: torus_angle(q),
+    if already taken)."""
+    return ((torus_angle(q) if angle is None else angle) - mu) / (0.5 * np.pi - mu)
 
 
 def segment_crosses_disc(p0: FloatArray, p1: FloatArray, center: FloatArray,

@@ -23,8 +23,11 @@ from .geometry import (
     Cylinder,
     FloatArray,
     PartialTorus,
+    axial_distance,
+    circle_distance,
     cylinder_progress,
     torus_angle,
+    torus_progress,
 )
 
 DISC_TOLERANCE = 1e-6
@@ -128,13 +131,12 @@ def measure(local: Local, p: FloatArray) -> Measure:
     q = np.einsum("...ij,...j->...i", local.rotation, p - local.anchor)
     is_torus = local.kind == TORUS
     safe_length = np.where(is_torus, 1.0, local.length)
-    # geometry's wall distances and progress, sharing the axial distance and the angle
-    axial = np.hypot(q[..., 0], q[..., 1])
-    wall = np.where(is_torus, np.hypot(axial - local.major, q[..., 2]), axial) - local.radius
-    angle = torus_angle(q)
+    # geometry's wall distances, sharing the axial distance (and the angle, below)
+    axial, angle = axial_distance(q), torus_angle(q)
+    wall = np.where(is_torus, circle_distance(q, local.major, axial), axial) - local.radius
     within = np.where(is_torus, (angle >= local.mu - 1e-12) & (angle <= 0.5 * np.pi + 1e-12),
                       np.abs(q[..., 2]) <= 0.5 * safe_length)
-    progress = np.where(is_torus, (angle - local.mu) / (0.5 * np.pi - local.mu),
+    progress = np.where(is_torus, torus_progress(q, local.mu, angle),
                         cylinder_progress(q, safe_length))
     return Measure(q, wall, (wall <= 0) & within, progress)
 
