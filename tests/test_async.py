@@ -141,17 +141,22 @@ def test_the_first_async_update_is_the_sync_one(tmp_path):
 
 
 # ---------------------------------------------------------------------- resume, death
-def test_async_resume_continues_exactly(tmp_path):
-    straight = main(tiny(tmp_path / "a", total_steps=4 * 16 * 5, checkpoint_every=2))
+def assert_resumes_exactly(tmp_path, held: str, **kw) -> None:
+    """5 updates straight = 2, a checkpoint holding the episode state `held`, then 3."""
+    straight = main(tiny(tmp_path / "a", total_steps=4 * 16 * 5, checkpoint_every=2, **kw))
     middle = tmp_path / "a" / "run" / "checkpoints" / "update_000002.pt"
-    assert "behaviour" in load_checkpoint(middle)["env"]
-    resumed = main(tiny(tmp_path / "b", total_steps=4 * 16 * 5, resume=str(middle)))
+    assert held in load_checkpoint(middle)["env"]
+    resumed = main(tiny(tmp_path / "b", total_steps=4 * 16 * 5, resume=str(middle), **kw))
     a, b = load_checkpoint(straight["checkpoint"]), load_checkpoint(resumed["checkpoint"])
     assert b["counters"] == a["counters"] and b["counters"]["updates"] == 5
     for name, tensor in a["model"].items():
         assert torch.equal(tensor, b["model"][name]), name
     assert a["curriculum"] == b["curriculum"]
     assert_no_actor_left()
+
+
+def test_async_resume_continues_exactly(tmp_path):
+    assert_resumes_exactly(tmp_path, "behaviour")
 
 
 def test_a_sync_run_resumes_sync_and_an_older_checkpoint_with_the_actor(tmp_path, capsys):

@@ -8,7 +8,7 @@ import signal
 import numpy as np
 import pytest
 import torch
-from test_async import assert_no_actor_left, children
+from test_async import assert_no_actor_left, assert_resumes_exactly, children
 
 from mjcorridor.config import EnvConfig
 from mjcorridor.transrl import load_checkpoint
@@ -148,16 +148,7 @@ def test_the_halves_fly_alternate_worlds_of_a_mix_and_the_curriculum_sees_both(t
 
 
 def test_a_data_parallel_run_resumes_exactly(tmp_path):
-    straight = main(tiny(tmp_path / "a", total_steps=4 * 16 * 5, checkpoint_every=2))
-    middle = tmp_path / "a" / "run" / "checkpoints" / "update_000002.pt"
-    assert "partner" in load_checkpoint(middle)["env"]
-    resumed = main(tiny(tmp_path / "b", total_steps=4 * 16 * 5, resume=str(middle)))
-    a, b = load_checkpoint(straight["checkpoint"]), load_checkpoint(resumed["checkpoint"])
-    assert b["counters"] == a["counters"] and b["counters"]["updates"] == 5
-    for name, tensor in a["model"].items():
-        assert torch.equal(tensor, b["model"][name]), name
-    assert a["curriculum"] == b["curriculum"]
-    assert_no_actor_left()
+    assert_resumes_exactly(tmp_path, "partner", parallel="data")
 
 
 def test_a_partner_killed_mid_update_stops_the_run_with_a_checkpoint_that_resumes(

@@ -101,18 +101,25 @@ class Transitions:
                                s["truncated"], s["final_values"], s["next_values"], gamma, lam)
         return replace(self, adv=adv.reshape(-1)[idx], ret=ret.reshape(-1)[idx])
 
+    def share(self, rows: np.ndarray) -> tuple[np.ndarray, list[int] | None]:
+        """The rows of one minibatch sorted by neighbour count, and its groups (how many
+        rows have 0, 1, ... neighbours) for the fast network; as they are, with None, if
+        the tokens are not compacted."""
+        if self.counts is None:
+            return rows, None
+        rows = rows[np.argsort(self.counts[rows], kind="stable")]
+        return rows, np.bincount(self.counts[rows], minlength=self.mask.shape[1] + 1).tolist()
+
     def group(self, order: np.ndarray, size: int) -> list[list[int]] | None:
         """Sort the rows of each minibatch (order[start:start + size]) by neighbour count,
-        in place, and return each one's groups (rows with 0, 1, ... neighbours) for the fast
-        network; None if the tokens are not compacted."""
+        in place, and return each one's groups for the fast network; None if the tokens
+        are not compacted."""
         if self.counts is None:
             return None
         groups = []
         for start in range(0, len(order), size):
-            rows = order[start:start + size]
-            rows[:] = rows[np.argsort(self.counts[rows], kind="stable")]
-            groups.append(np.bincount(self.counts[rows],
-                                      minlength=self.mask.shape[1] + 1).tolist())
+            order[start:start + size], share = self.share(order[start:start + size])
+            groups.append(share)
         return groups
 
 

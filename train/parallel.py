@@ -38,7 +38,7 @@ import numpy as np
 import torch
 
 from mjcorridor.config import EnvConfig
-from mjcorridor.transrl.model import ModelConfig, TransRLNet, evaluate_actions
+from mjcorridor.transrl.model import ModelConfig, TransRLNet
 from train.actor import (
     PART_SEED,
     ActorDied,
@@ -53,6 +53,7 @@ from train.actor import (
 )
 from train.logs import STATS
 from train.options import Args
+from train.ppo import clipped_terms
 
 PARTNER = 1
 """The partner's rank (the learner is rank 0)."""
@@ -67,14 +68,7 @@ def share_plan(order: np.ndarray, data: Transitions, parts: int
     """Split a permutation of the rows into `parts` shares of near-equal size (array_split),
     each sorted by neighbour count with its groups for the fast network (None without
     compacted tokens)."""
-    plan = []
-    for rows in np.array_split(order, parts):
-        groups = None
-        if data.counts is not None:
-            rows = rows[np.argsort(data.counts[rows], kind="stable")]
-            groups = np.bincount(data.counts[rows], minlength=data.mask.shape[1] + 1).tolist()
-        plan.append((rows, groups))
-    return plan
+    return [data.share(rows) for rows in np.array_split(order, parts)]
 
 
 def adv_moments(adv: np.ndarray, plan: list[tuple[np.ndarray, list[int] | None]]) -> np.ndarray:
@@ -101,11 +95,9 @@ def share_loss(net: TransRLNet, args: Args, own, tokens, mask, actions, old_logp
     """One side's part of a gradient step on a union of `union` rows: (loss, STATS) summed
     over these rows and divided by the union's size, so that the two sides' parts add up to
     the PPO loss and statistics of the union (advantages normalised with its mean, std)."""
-    logp, entropy, value = evaluate_actions(net, own, tokens, mask, actions, groups)
-    log_ratio = logp - old_logp
-    ratio = log_ratio.clamp(max=20.0).exp()  # a far-tail old action must not overflow
     adv = (adv - mean) / (std + 1e-8) if union > 1 else adv * 0.0
-    surrogate = torch.max(-adv * ratio, -adv * ratio.clamp(1 - args.clip, 1 + args.clip))
+    surrogate, value, entropy, ratio, log_ratio = clipped_terms(
+        net, own, tokens, mask, actions, old_logp, adv, args.clip, groups)
     policy, value_loss = surrogate.sum() / union, 0.5 * (value - ret).pow(2).sum() / union
     ent = entropy.sum() / union
     loss = policy + args.vf_coef * value_loss - args.ent_coef * ent
@@ -123,7 +115,7 @@ def lockstep_update(net: TransRLNet, args: Args, data: Transitions, rng: np.rand
     Returns the union's STATS of every step."""
     tensors = [torch.as_tensor(x) for x in (data.own, data.tokens, data.mask, data.actions,
                                             data.logp, data.adv, data.ret)]
-    params = [p for p in net.parameters()]
+    params = list(net.parameters())
     stats = []
     for _ in range(args.epochs):
         plan = share_plan(rng.permutation(len(data)), data, parts)
@@ -183,7 +175,7 @@ class Partner(Worker):
 
     def __init__(self, args: Args, env_config: EnvConfig, model_config: ModelConfig,
                  net: TransRLNet, snapshot: dict | None, reset_seed: int | None):
-        self.params = [p for p in net.parameters()]
+        self.params = list(net.parameters())
         self.block = SharedBlock([p.shape for p in self.params])
         super().__init__(_partner_main, {
             "args": args, "env_config": env_config, "model_config": model_config,
@@ -236,7 +228,7 @@ class _PartnerPeer:
 
     def __init__(self, conn, block: SharedBlock, net: TransRLNet):
         self.conn, self.block = conn, block
-        self.params = [p for p in net.parameters()]
+        self.params = list(net.parameters())
 
     def moments(self, mine: np.ndarray) -> np.ndarray:
         self.conn.send(("moments", mine))

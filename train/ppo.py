@@ -7,6 +7,9 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+import torch
+
+from mjcorridor.transrl.model import evaluate_actions
 
 
 class Curriculum:
@@ -61,6 +64,18 @@ def compute_gae(rewards: np.ndarray, values: np.ndarray, active: np.ndarray,
         adv[t] = last
         following = values[t]
     return adv, np.where(active, adv + values, 0.0)
+
+
+def clipped_terms(net, own, tokens, mask, actions, old_logp, adv, clip: float,
+                  groups: list[int] | None = None):
+    """Per transition of a minibatch: PPO's clipped surrogate max(-A r, -A clip(r)) for the
+    (normalised) advantages A, and the value, entropy, ratio r and log-ratio it came from;
+    each caller takes its own means (groups: see ``TransRLNet.encode``)."""
+    logp, entropy, value = evaluate_actions(net, own, tokens, mask, actions, groups)
+    log_ratio = logp - old_logp
+    ratio = log_ratio.clamp(max=20.0).exp()  # a far-tail old action must not overflow
+    surrogate = torch.max(-adv * ratio, -adv * ratio.clamp(1 - clip, 1 + clip))
+    return surrogate, value, entropy, ratio, log_ratio
 
 
 BEHAVIOUR_CLIP = 2.0

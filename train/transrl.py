@@ -70,7 +70,7 @@ from train.options import (
     uav_counts,
 )
 from train.parallel import Partner, lockstep_update
-from train.ppo import behaviour_weights
+from train.ppo import behaviour_weights, clipped_terms
 
 
 class Trainer:
@@ -260,11 +260,9 @@ class Trainer:
         """One gradient step (old_logp: the rollout's, or the proximal policy's with the
         behaviour weights); returns the STATS of it (a tensor: no sync here)."""
         a = self.args
-        logp, entropy, value = evaluate_actions(self.net, own, tokens, mask, actions, groups)
-        log_ratio = logp - old_logp
-        ratio = log_ratio.clamp(max=20.0).exp()  # a far-tail old action must not overflow
         adv = (adv - adv.mean()) / (adv.std() + 1e-8) if len(adv) > 1 else adv * 0.0
-        surrogate = torch.max(-adv * ratio, -adv * ratio.clamp(1 - a.clip, 1 + a.clip))
+        surrogate, value, entropy, ratio, log_ratio = clipped_terms(
+            self.net, own, tokens, mask, actions, old_logp, adv, a.clip, groups)
         policy_loss = (surrogate if weights is None else weights * surrogate).mean()
         value_loss = 0.5 * (value - ret).pow(2).mean()
         loss = policy_loss + a.vf_coef * value_loss - a.ent_coef * entropy.mean()
