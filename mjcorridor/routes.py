@@ -286,7 +286,12 @@ class PackedRoutes:
 
     def local(self, corridor_index: NDArray[np.int64],
               worlds: NDArray[np.int64] | None = None) -> Local:
-        """Gather corridor `corridor_index[w, i]` of each world w (all, or `worlds`)."""
+        """Gather corridor `corridor_index[w, i]` of each world w (all, or `worlds`); an
+        index outside [0, K) raises IndexError (the flat gather would read another world)."""
+        if corridor_index.size and not (0 <= corridor_index.min()
+                                        and corridor_index.max() < self.num_corridors):
+            raise IndexError(f"corridor index out of range [0, {self.num_corridors}): "
+                             f"{corridor_index.min()}..{corridor_index.max()}")
         flat = self._select(worlds) * self.num_corridors + corridor_index    # rows of B K
         return Local(*(_corridor_rows(getattr(self, name)).take(flat, axis=0)
                        for name in Local._fields))

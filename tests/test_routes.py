@@ -71,3 +71,21 @@ def test_disconnected_route_names_corridor():
                                  b.corridors[0].length)
     with pytest.raises(ValueError, match="corridor_1"):
         Route((a.corridors[0], moved))
+
+
+def test_local_gathers_each_worlds_own_corridor_and_refuses_an_index_past_it():
+    packed = PackedRoutes(3, 4)
+    rng = np.random.default_rng(4)
+    packed.draw(np.arange(3), 4, rng=rng, difficulty=1.0, test=False, sampling=CorridorSampling())
+    index = np.array([[0, 3], [2, 1], [3, 3]])
+    local = packed.local(index)
+    for w in range(3):
+        for i in range(2):
+            k = index[w, i]
+            np.testing.assert_array_equal(local.anchor[w, i], packed.anchor[w, k])
+            np.testing.assert_array_equal(local.rotation[w, i], packed.rotation[w, k])
+            assert local.kind[w, i] == packed.kind[w, k]
+    # index K would be the next world's first corridor in the flat gather: refused
+    for bad in (np.array([[0, 4], [0, 0], [0, 0]]), np.array([[0, -1], [0, 0], [0, 0]])):
+        with pytest.raises(IndexError, match=r"corridor index out of range \[0, 4\)"):
+            packed.local(bad)
