@@ -84,6 +84,11 @@ class ObservationConfig:
 
     sensing_radius: other flying UAVs closer than this are observed (any corridor).
     max_neighbors: tokens per UAV; the nearest are kept, the rest of the rows are padding.
+    obstacle_slots: up to this many of the nearest obstacles within the sensing radius get
+      a token before any UAV does; the other max_neighbors - (those seen) slots go to the
+      nearest of the rest, UAVs and obstacles (tokens stay in distance order). 0: the
+      nearest first, whatever their type. In a crowd the budget fills with UAVs and an
+      obstacle enters the token set only when it is very near (docs/design.md section 5).
     lookahead: include the next corridor's type and shape (the paper's proposed fix);
       False reproduces the paper's observation (the fields are then zero).
     token_types: add a type one-hot (UAV, static obstacle, mobile obstacle) to every token;
@@ -94,6 +99,7 @@ class ObservationConfig:
 
     sensing_radius: float = 6.0
     max_neighbors: int = 6
+    obstacle_slots: int = 0
     lookahead: bool = True
     token_types: bool = False
     position_scale: float = 10.0
@@ -104,6 +110,11 @@ class ObservationConfig:
     def __post_init__(self) -> None:
         _positive(self, "sensing_radius", "max_neighbors", "position_scale", "radius_scale",
                   "major_scale", "length_scale")
+        slots = self.obstacle_slots
+        if isinstance(slots, bool) or not isinstance(slots, int) or not (
+                0 <= slots <= self.max_neighbors):
+            raise ValueError(f"ObservationConfig.obstacle_slots must be an integer in "
+                             f"[0, max_neighbors={self.max_neighbors}], got {slots!r}")
 
 
 @dataclass(frozen=True)

@@ -183,10 +183,11 @@ def own_state(velocities: FloatArray, corridor_index: NDArray[np.int64], local: 
     return own
 
 
-def no_tokens(b: int, n: int, cfg: ObservationConfig) -> tuple[NDArray[np.float32],
-                                                                NDArray[np.int8]]:
-    """All-padding tokens and mask for (b, n) UAVs: what UAVs see when none of them flies."""
-    k = cfg.max_neighbors
+def no_tokens(b: int, n: int, cfg: ObservationConfig, extra: int = 0
+              ) -> tuple[NDArray[np.float32], NDArray[np.int8]]:
+    """All-padding tokens and mask for (b, n) UAVs: what UAVs see when none of them flies
+    (`extra` slots wider than the budget: neighbor_tokens' room to reserve obstacles)."""
+    k = cfg.max_neighbors + extra
     return (np.zeros((b, n, k, token_dim(cfg)), dtype=np.float32),
             np.zeros((b, n, k), dtype=np.int8))
 
@@ -226,7 +227,8 @@ def neighbor_tokens(positions: FloatArray, velocities: FloatArray, flying: NDArr
     the K nearest visible ones are kept, ties to the earlier candidate. The UAV pairs are
     selected first; only the observers that see an obstacle then merge the obstacles into
     their selection (`_merge_obstacles`), which gives the same tokens as selecting from
-    all candidates at once."""
+    all candidates at once. With cfg.obstacle_slots = s > 0 the merge is made s tokens
+    wider and then cut to K by `_reserve_obstacles` (the s nearest seen obstacles kept)."""
     b, n, _ = positions.shape
     c = n - 1                                      # UAV candidates per observer
     m = min(c, cfg.max_neighbors)
@@ -250,22 +252,50 @@ def neighbor_tokens(positions: FloatArray, velocities: FloatArray, flying: NDArr
                        np.ascontiguousarray(np.swapaxes(rotation, -1, -2)))
     del picked                                     # freed before the tokens are allocated
     picked_dist2 = np.where(mask, dist2.take(pick), 0.0).reshape(b, n, m)
-    tokens, full_mask = no_tokens(b, n, cfg)
+    obstacles = others is not None and others.positions.shape[1] > 0
+    reserve = cfg.obstacle_slots if obstacles else 0
+    tokens, full_mask = no_tokens(b, n, cfg, extra=reserve)
     tokens[:, :, :m, _MOTION] = turned.reshape(b, n, m, 6)
     tokens[:, :, :m, _DISTANCE] = np.sqrt(picked_dist2)
     full_mask[:, :, :m] = mask.reshape(b, n, m)
     if cfg.token_types:
         tokens[:, :, :m, _TYPE.start] = full_mask[:, :, :m]                 # UAV flag
-    if others is not None and others.positions.shape[1]:
-        _merge_obstacles(tokens, full_mask, state.reshape(b, n, 6), flying, rotation,
-                         np.where(mask.reshape(b, n, m), picked_dist2, np.inf), others, cfg,
-                         v_max)
+    if obstacles:
+        placed = _merge_obstacles(tokens, full_mask, state.reshape(b, n, 6), flying, rotation,
+                                  np.where(mask.reshape(b, n, m), picked_dist2, np.inf), others,
+                                  cfg, v_max)
+        if reserve:
+            return _reserve_obstacles(tokens, full_mask, placed, reserve)
     return tokens, full_mask
+
+
+def _reserve_obstacles(tokens: NDArray[np.float32], full_mask: NDArray[np.int8],
+                       placed: NDArray[np.int64], reserve: int
+                       ) -> tuple[NDArray[np.float32], NDArray[np.int8]]:
+    """Cut merged tokens (B, N, K + reserve, ...), nearest first, to K per observer: its
+    first `reserve` obstacle tokens (`placed`: their flat slots) and the first K - (those)
+    of the others, in their order."""
+    b, n, wide, width = tokens.shape
+    k, rows = wide - reserve, b * n
+    obstacle = np.zeros(rows * wide, dtype=bool)
+    obstacle[placed] = True
+    obstacle = obstacle.reshape(rows, wide)
+    real = full_mask.reshape(rows, wide) != 0
+    kept = obstacle & (np.cumsum(obstacle, axis=1) <= reserve)
+    rest = real & ~kept
+    keep = kept | (rest & (np.cumsum(rest, axis=1) <= k - kept.sum(axis=1, keepdims=True)))
+    row, column = np.nonzero(keep)
+    at = row * k + np.cumsum(keep, axis=1)[row, column] - 1
+    out_tokens, out_mask = np.zeros((rows * k, width), dtype=np.float32), np.zeros(rows * k,
+                                                                                   np.int8)
+    out_tokens[at] = tokens.reshape(rows * wide, width)[row * wide + column]
+    out_mask[at] = 1
+    return out_tokens.reshape(b, n, k, width), out_mask.reshape(b, n, k)
 
 
 def _merge_obstacles(tokens: NDArray[np.float32], full_mask: NDArray[np.int8], state: FloatArray,
                      flying: NDArray[np.bool_], rotation: FloatArray, uav_key: FloatArray,
-                     others: Others, cfg: ObservationConfig, v_max: float) -> None:
+                     others: Others, cfg: ObservationConfig, v_max: float) -> NDArray[np.int64]:
     """Merge the obstacles within the sensing radius into the UAV tokens, in place.
 
     tokens, full_mask: the UAV tokens, nearest first, m = uav_key.shape[-1] of them per
@@ -277,9 +307,10 @@ def _merge_obstacles(tokens: NDArray[np.float32], full_mask: NDArray[np.int8], s
     slot is the number of its observer's UAV tokens no farther than it plus its rank among
     the observer's seen obstacles (by distance, then index); a UAV token moves back by the
     number of obstacles before it (those with at most its slot of UAV tokens before them).
-    Tokens are made only for the seen obstacles with a slot below K. The UAV-obstacle
-    distances come from (N, M, B) arrays, worlds last (obstacles.squared_distances); the
-    rest works on flat arrays (numpy's per-call cost dominates at these sizes).
+    Tokens are made only for the seen obstacles with a slot below K (K = tokens.shape[2]);
+    returns their flat slots (observer row x K + slot). The UAV-obstacle distances come
+    from (N, M, B) arrays, worlds last (obstacles.squared_distances); the rest works on flat
+    arrays (numpy's per-call cost dominates at these sizes).
     """
     b, n, m = uav_key.shape
     mo = others.positions.shape[1]
@@ -293,7 +324,7 @@ def _merge_obstacles(tokens: NDArray[np.float32], full_mask: NDArray[np.int8], s
     seen &= flying.T[:, None]
     pair = np.flatnonzero(seen)                       # flat (observer, obstacle, world)
     if not len(pair):
-        return
+        return pair
     d2 = np.take(dist2, pair)
     i, column = np.divmod(pair, mo * b)
     j, w = np.divmod(column, b)
@@ -344,4 +375,5 @@ def _merge_obstacles(tokens: NDArray[np.float32], full_mask: NDArray[np.int8], s
     at = row * k + slot
     flat_tokens[at] = token.T
     flat_mask[at] = 1
+    return at
 

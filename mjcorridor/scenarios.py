@@ -39,9 +39,12 @@ HTRANSRL_OBSTACLES = ObstacleConfig(static=4, mobile=3, radius=0.0, jitter=0.003
 """4 static points jittering about +-0.005 per axis per step (a std of 0.003) and 3 mobile
 points between waypoints of the route's box enlarged by 10, speed U(0.5, 2.0)."""
 
-HTRANSRL_OBSERVATION = ObservationConfig(max_neighbors=10, token_types=True)
+HTRANSRL_OBSERVATION = ObservationConfig(max_neighbors=10, obstacle_slots=3, token_types=True)
 """Sensing radius 6.0 (HTransRL's test value; it trains with 6.75, one policy here keeps one
-layout), a token budget of 10 for dense scenes, token type flags (UAV, static, mobile)."""
+layout), a token budget of 10 for dense scenes, of which the 3 nearest obstacles within
+the radius always get theirs (HTransRL observes every obstacle within it; with the nearest
+first, 36 UAVs fill the budget and an obstacle is seen only within about 2), token type
+flags (UAV, static, mobile)."""
 
 HTRANSRL = replace(EnvConfig(), observation=HTRANSRL_OBSERVATION, obstacles=HTRANSRL_OBSTACLES)
 HTRANSRL_SOURCE = ("HTransRL (Yu, Li, Ansari, Sun, IEEE Trans. Mobile Computing 2025) and its "

@@ -111,7 +111,9 @@ def test_no_constant_observation_element_over_random_episodes():
 def plain_tokens(positions, velocities, flying, rotation, cfg, v_max, others):
     """neighbor_tokens with plain loops: per flying observer, every other flying UAV (in
     index order) and every obstacle within the sensing radius, sorted by distance (ties to
-    the earlier candidate), the first K, turned into the observer's frame."""
+    the earlier candidate), the first K, turned into the observer's frame; with
+    cfg.obstacle_slots = s, the first s obstacles of that order and the first K - (those)
+    of the rest, in that order."""
     b, n = flying.shape
     k, r = cfg.max_neighbors, cfg.sensing_radius
     tokens = np.zeros((b, n, k, token_dim(cfg)), dtype=np.float32)
@@ -130,7 +132,10 @@ def plain_tokens(positions, velocities, flying, rotation, cfg, v_max, others):
                 if d < r:
                     seen.append((d, index, p, v, kind))
             seen.sort(key=lambda c: c[:2])
-            for slot, (d, _, p, v, kind) in enumerate(seen[:k]):
+            reserved = [c for c in seen if c[4] != 0][:cfg.obstacle_slots]
+            rest = [c for c in seen if all(c is not r for r in reserved)]
+            chosen = sorted(reserved + rest[:k - len(reserved)], key=lambda c: c[:2])
+            for slot, (d, _, p, v, kind) in enumerate(chosen):
                 token = tokens[w, i, slot]
                 token[TOKEN_SLICES["rel_position"]] = rotation[w, i] @ (p - positions[w, i]) / r
                 token[TOKEN_SLICES["rel_velocity"]] = (rotation[w, i] @ (v - velocities[w, i])
@@ -142,14 +147,16 @@ def plain_tokens(positions, velocities, flying, rotation, cfg, v_max, others):
     return tokens, mask
 
 
+@pytest.mark.parametrize("slots", [0, 1, 2])
 @pytest.mark.parametrize("n, m, k, types", [(5, 7, 10, True), (6, 4, 3, True), (3, 5, 6, False),
-                                            (1, 3, 2, True), (4, 1, 12, False)])
-def test_tokens_with_obstacles_equal_a_plain_loop(n, m, k, types):
+                                            (1, 3, 2, True), (4, 1, 12, False), (9, 5, 4, True)])
+def test_tokens_with_obstacles_equal_a_plain_loop(n, m, k, types, slots):
     """The UAV tokens merged with the obstacles per observer equal one selection from all
     candidates: random states with UAVs and obstacles inside and beyond the sensing radius,
     budgets below and above the candidate count, exact ties (an obstacle on a UAV, two on
-    one point) resolved to the earlier candidate."""
-    cfg = ObservationConfig(max_neighbors=k, token_types=types)
+    one point) resolved to the earlier candidate; with obstacle slots, the nearest
+    obstacles are kept before the UAVs that are nearer than them."""
+    cfg = ObservationConfig(max_neighbors=k, token_types=types, obstacle_slots=min(slots, k))
     rng = np.random.default_rng(n * 100 + m * 10 + k)
     b, v_max = 40, 2.0
     spread = np.where(np.arange(b) % 2, 2.5, 8.0)[:, None, None]     # dense and sparse worlds
@@ -171,3 +178,7 @@ def test_tokens_with_obstacles_equal_a_plain_loop(n, m, k, types):
     assert (want_mask.sum(axis=-1) == k).any() or k >= n - 1 + m    # the budget binds
     if types:                                           # obstacles are among the tokens
         assert tokens[..., TOKEN_SLICES["type"].start + 1:].sum() > 0
+    if slots and n - 1 > k:             # a full budget: the reserved slots change the tokens
+        nearest = neighbor_tokens(positions, velocities, flying, rotation,
+                                  dataclasses.replace(cfg, obstacle_slots=0), v_max, others)[0]
+        assert not np.array_equal(tokens, nearest)

@@ -1,6 +1,8 @@
 """The vectorised UAV-obstacle geometry behind the tokens and hits: exact distances, crowded
 observers with tied obstacles, and UAVs that do not fly (plain loops as the reference)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -28,13 +30,14 @@ def test_squared_distances_sum_the_coordinates_as_dot_does():
     np.testing.assert_array_equal(worlds_last(others, 0.5), 0.5 * others.transpose(2, 1, 0))
 
 
+@pytest.mark.parametrize("slots", [0, 2, 3])
 @pytest.mark.parametrize("k", [3, 6, 12])
-def test_crowded_observers_with_tied_obstacles_equal_a_plain_loop(k):
+def test_crowded_observers_with_tied_obstacles_equal_a_plain_loop(k, slots):
     """Up to all 7 obstacles seen by one observer, with exact ties: three on one point, two
     mirrored about the observer (equal distances, different places), one on a UAV; budgets
-    below and above the candidate count. Ties go to the earlier candidate (UAVs first, then
-    obstacles by index)."""
-    cfg = ObservationConfig(max_neighbors=k, token_types=True)
+    below and above the candidate count, with and without slots kept for obstacles. Ties
+    go to the earlier candidate (UAVs first, then obstacles by index)."""
+    cfg = ObservationConfig(max_neighbors=k, token_types=True, obstacle_slots=slots)
     rng = np.random.default_rng(k)
     b, n, m, v_max = 30, 4, 7, 2.0
     positions = rng.uniform(-2.0, 2.0, (b, n, 3))
@@ -89,3 +92,55 @@ def test_uavs_that_do_not_fly_never_hit_and_change_no_hits_whatever_their_path()
         np.testing.assert_array_equal(again.substep, hits.substep)
         np.testing.assert_array_equal(
             first_hit_substep(grounded, flying, obstacle_path, 0.8), substep)
+
+
+@pytest.mark.parametrize("slots", [-1, 11, 1.5, True])
+def test_bad_obstacle_slots_name_the_field(slots):
+    with pytest.raises(ValueError, match=r"ObservationConfig.obstacle_slots must be an integer "
+                                         r"in \[0, max_neighbors=10\]") as err:
+        ObservationConfig(max_neighbors=10, obstacle_slots=slots)
+    assert "\n" not in str(err.value)
+
+
+def test_a_crowd_hides_no_obstacle_within_the_sensing_radius_from_the_reserved_slots():
+    """36 UAVs on htransrl-l21, whose budget of 10 the crowd fills: with the scenario's 3
+    obstacle slots every flying UAV has a token for each of its min(3, seen) nearest
+    obstacles (nearest first otherwise: most of them were hidden), in distance order."""
+    from mjcorridor.batch import FLYING, CorridorBatch
+    from mjcorridor.observations import TOKEN_SLICES
+    from mjcorridor.policies import ScriptedPolicy
+    from mjcorridor.scenarios import scenario
+
+    preset = scenario("htransrl-l21")
+    cfg = preset.config.observation
+    assert cfg.obstacle_slots == 3 and cfg.max_neighbors == 10
+    nearest_first = dataclasses.replace(
+        preset.config, observation=dataclasses.replace(cfg, obstacle_slots=0))
+    batches = [CorridorBatch(8, 36, preset.route, config=c, test=True)
+               for c in (preset.config, nearest_first)]
+    observed = [batch.reset(5)[0] for batch in batches]
+    policy = ScriptedPolicy(preset.config)
+    hidden_without, checked = 0, 0
+    for _ in range(30):
+        batch = batches[0]
+        flying = batch.status == FLYING
+        d = np.linalg.norm(batch.positions[:, :, None] - batch.obstacle_positions[:, None],
+                           axis=-1)
+        within = np.where(d < cfg.sensing_radius, d, np.inf)
+        for obs, counted in zip(observed, (True, False), strict=True):
+            is_obstacle = (obs["neighbors"][..., TOKEN_SLICES["type"]][..., 1:].sum(-1) > 0)
+            tokens_d = obs["neighbors"][..., TOKEN_SLICES["distance"]][..., 0] * cfg.sensing_radius
+            for w, i in zip(*np.nonzero(flying), strict=True):
+                want = np.sort(within[w, i][np.isfinite(within[w, i])])[:3]
+                got = np.sort(tokens_d[w, i][is_obstacle[w, i] & (obs["mask"][w, i] == 1)])[:3]
+                if counted:
+                    checked += len(want)
+                    np.testing.assert_allclose(got[:len(want)], want, atol=1e-5)
+                    real = tokens_d[w, i][obs["mask"][w, i] == 1]
+                    assert np.all(np.diff(real) >= 0)             # still nearest first
+                else:
+                    gap = np.abs(want[:, None] - got[None, :]).min(axis=1, initial=np.inf)
+                    hidden_without += int((gap > 1e-5).sum())
+        actions = policy.act(observed[0])
+        observed = [batch.step(actions)[0] for batch in batches]
+    assert checked > 500 and hidden_without > 0.2 * checked
