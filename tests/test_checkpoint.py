@@ -57,6 +57,9 @@ def test_files_that_are_not_checkpoints_get_one_clear_line(tmp_path):
     random_bytes = tmp_path / "random.pt"
     random_bytes.write_bytes(np.random.default_rng(0).bytes(5000))
     _refused(random_bytes, "not a torch file")
+    short = tmp_path / "junk.pt"                   # too short for torch's legacy header
+    short.write_bytes(b"junk")
+    _refused(short, "not a torch file")
     truncated = tmp_path / "truncated.pt"
     truncated.write_bytes(SHIPPED[0].read_bytes()[:1000])
     _refused(truncated, "truncated")

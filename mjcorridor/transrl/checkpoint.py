@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import pickle
+import struct
 import tempfile
 import warnings
 import zipfile
@@ -149,7 +150,7 @@ def _read(path: Path) -> object:
                if "Unsupported global" in str(err) else "not a torch file, or damaged")
         raise NotACheckpoint(path, why) from None
     except (RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError, KeyError,
-            AttributeError, TypeError):
+            AttributeError, TypeError, struct.error):
         raise NotACheckpoint(path, "not a torch file, or truncated") from None
 
 
