@@ -200,6 +200,26 @@ def test_corridor_batch_runs_on_an_edited_scene(tmp_path, mode):
     assert np.all(batch.status == ARRIVED)
 
 
+BUILT_BY = {   # assets/README.md: how each committed scene was made
+    "cttc": ["--route", "cttc", "--seed", "0", "--test"],
+    "six": ["--route", "6", "--seed", "6", "--test"],
+    "htransrl-l20": ["--scenario", "htransrl-l20", "--seed", "0"],
+    "net-diamond": ["--scenario", "net-diamond", "--uavs", "12"],
+}
+
+
+@pytest.mark.parametrize("name", sorted(BUILT_BY))
+def test_committed_example_scenes_are_what_their_build_commands_write(name, tmp_path, capsys):
+    out = tmp_path / f"{name}.xml"
+    scene_cli(["build", *BUILT_BY[name], "--out", str(out)])
+    assert out.read_text() == (ASSETS / f"{name}.xml").read_text()
+    meshes = sorted((tmp_path / f"{name}_meshes").iterdir())
+    assert [m.name for m in meshes] == sorted(
+        m.name for m in (ASSETS / f"{name}_meshes").iterdir())
+    for mesh in meshes:
+        assert mesh.read_bytes() == (ASSETS / f"{name}_meshes" / mesh.name).read_bytes()
+
+
 def test_committed_example_scenes_load():
     cttc = scene.load_route(ASSETS / "cttc.xml")
     assert cttc.spec == "cttc"

@@ -92,22 +92,22 @@
     <body name="obstacle_0" pos="42.208 10.1882 -21.8788" mocap="true">
       <geom name="obstacle_0" size="0.2" contype="0" conaffinity="0" rgba="0.35 0.35 0.38 1" material="uav" />
     </body>
-    <body name="obstacle_1" pos="27.3358 -2.37421 11.5816" mocap="true">
+    <body name="obstacle_1" pos="25.0952 -3.51128 12.7288" mocap="true">
       <geom name="obstacle_1" size="0.2" contype="0" conaffinity="0" rgba="0.35 0.35 0.38 1" material="uav" />
     </body>
-    <body name="obstacle_2" pos="57.5315 -2.58207 -3.23279" mocap="true">
+    <body name="obstacle_2" pos="54.7478 -5.43927 -3.58008" mocap="true">
       <geom name="obstacle_2" size="0.2" contype="0" conaffinity="0" rgba="0.35 0.35 0.38 1" material="uav" />
     </body>
-    <body name="obstacle_3" pos="51.0773 11.691 -11.069" mocap="true">
+    <body name="obstacle_3" pos="58.3328 3.53298 -4.18628" mocap="true">
       <geom name="obstacle_3" size="0.2" contype="0" conaffinity="0" rgba="0.35 0.35 0.38 1" material="uav" />
     </body>
     <body name="obstacle_4" pos="38.9273 -9.47542 -34.5832" mocap="true">
       <geom name="obstacle_4" size="0.2" contype="0" conaffinity="0" rgba="0.85 0.05 0.05 1" material="uav" />
     </body>
-    <body name="obstacle_5" pos="-8.73045 12.8615 16.8525" mocap="true">
+    <body name="obstacle_5" pos="22.4636 15.5025 -31.8786" mocap="true">
       <geom name="obstacle_5" size="0.2" contype="0" conaffinity="0" rgba="0.85 0.05 0.05 1" material="uav" />
     </body>
-    <body name="obstacle_6" pos="36.5978 9.41846 -4.92645" mocap="true">
+    <body name="obstacle_6" pos="36.3854 0.609333 12.1302" mocap="true">
       <geom name="obstacle_6" size="0.2" contype="0" conaffinity="0" rgba="0.85 0.05 0.05 1" material="uav" />
     </body>
   </worldbody>
@@ -121,7 +121,10 @@
       right-hand rule), begin / end = centres of the entry / exit discs
       (|begin - anchor| = |end - anchor| = R > radius), radius = tube radius.
     Consecutive corridors must share their disc exactly (corridor k's exit = k+1's entry).
+    uavs_body: how the UAVs are drawn, point (spheres) or quadrotor (arms and rotors);
+      regen keeps it (edit it and regen to switch).
   -->
+    <text name="uavs_body" data="point" />
     <text name="corridor_0_type" data="cylinder" />
     <numeric name="corridor_0_anchor" data="10.0 0.0 12.0" />
     <numeric name="corridor_0_direction" data="1.0 0.0 0.0" />
@@ -177,8 +180,8 @@
     <numeric name="obstacles_speed_max" data="2.0" />
     <numeric name="obstacles_margin" data="10.0" />
     <numeric name="obstacle_0_home" data="42.208021904288174 10.188236959211427 -21.878797076692063" />
-    <numeric name="obstacle_1_home" data="27.33577089840692 -2.3742143276672367 11.581632026641497" />
-    <numeric name="obstacle_2_home" data="57.53149635677109 -2.5820709505389554 -3.2327884794946136" />
-    <numeric name="obstacle_3_home" data="51.077315338189976 11.690996374714178 -11.069006353962262" />
+    <numeric name="obstacle_1_home" data="25.095152586800033 -3.511275885413692 12.72882086223455" />
+    <numeric name="obstacle_2_home" data="54.7477629347665 -5.439266236834532 -3.5800759619269864" />
+    <numeric name="obstacle_3_home" data="58.33280042583897 3.532976801536023 -4.186279377755908" />
   </custom>
 </mujoco>
