@@ -86,7 +86,9 @@ _TYPE_FLAGS = np.eye(TYPE_FIELDS[0][1], dtype=np.float32)
 
 
 def layout(cfg: ObservationConfig) -> dict:
-    """Everything a trained policy depends on, for checkpoints to compare against an env."""
+    """Everything a trained policy depends on, for checkpoints to compare against an env
+    (the shapes and scales; not obstacle_slots, which changes which tokens fill the budget,
+    not what they are)."""
     return {
         "self_fields": [list(f) for f in SELF_FIELDS],
         "token_fields": [list(f) for f in token_fields(cfg)],
