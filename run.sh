@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # mjcorridor's two commands:
 #   bash run.sh demo [ARGS]   the main job: evaluate the shipped policy on route cttc and
-#                             print the per-UAV outcome table (see eval/demo.py --help)
+#                             print the per-UAV outcome table (see python -m eval.demo --help)
 #   bash run.sh test [ARGS]   the test suite (pytest ARGS)
 # Both create or reuse the virtual environment .venv (override with MJC_VENV) and install
 # what is missing: torch 2.13.0 (CPU) first, then this package with its [dev] extra (the

@@ -188,6 +188,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> Path:
     """Run the comparison; returns the output folder."""
     args = parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)      # a bad --out fails before the runs
     policy = mjc.ScriptedPolicy() if args.policy is None else mjc.load_policy(args.policy)
     route = int(args.route) if args.route.isdigit() else args.route
     trained_on = getattr(policy, "env_config", None)
@@ -207,7 +208,6 @@ def main(argv: list[str] | None = None) -> Path:
     label = "scripted baseline" if args.policy is None else str(args.policy)
     title = (f"{label}, route {args.route} ({'test' if args.test else 'training'} mode), "
              f"N = {args.num_uavs}, seed {args.seed}")
-    args.out.mkdir(parents=True, exist_ok=True)
     write_csv(args.out / "compare.csv", RATE_COLUMNS, rows)
     (args.out / "compare.md").write_text(markdown(
         rows, f"Kinematic vs physics mode: {title}, {args.episodes} episodes, per-UAV rates"))

@@ -14,8 +14,8 @@ import sys
 from collections.abc import Callable
 from typing import NoReturn
 
-USAGE_ERRORS = (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError,
-                PermissionError)
+USAGE_ERRORS = (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError,
+                NotADirectoryError, PermissionError)
 """Exceptions that mean the user's input was bad (raised with a one-line message)."""
 
 
@@ -35,6 +35,7 @@ class ArgumentParser(argparse.ArgumentParser):
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("formatter_class", HelpFormatter)
+        kwargs.setdefault("allow_abbrev", False)   # --seed is not a prefix of --seeds
         super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:

@@ -2,6 +2,7 @@
 
 import dataclasses
 import io
+import pickle
 import zipfile
 from pathlib import Path
 
@@ -86,6 +87,13 @@ def test_a_checkpoint_with_a_pickled_object_inside_is_refused(tmp_path):
     torch.save({**ckpt, "args": Intruder()}, buf)
     path.write_bytes(buf.getvalue())
     _refused(path, "pickled Python objects")
+
+
+def test_the_refusal_crosses_a_process_pool_whole():
+    """Sweeps load policies in worker processes: the error must unpickle as itself."""
+    err = pickle.loads(pickle.dumps(NotACheckpoint("x.pt", "not a torch file")))
+    assert type(err) is NotACheckpoint
+    assert str(err) == "x.pt is not a mjcorridor checkpoint (not a torch file)"
 
 
 def test_missing_file_is_named(tmp_path):

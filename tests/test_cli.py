@@ -56,6 +56,10 @@ CASES = {
     "transrl --corridors 0": module("train.transrl", "--corridors", "0", "--out",
                                     "TMP/transrl"),
     "transrl --lr x": module("train.transrl", "--lr", "x", "--out", "TMP/transrl"),
+    "transrl --lr inf": module("train.transrl", "--lr", "inf", "--out", "TMP/transrl"),
+    "transrl --sync --parallel data": module("train.transrl", "--sync", "--parallel", "data",
+                                             "--out", "TMP/transrl"),
+    "compare_modes --out a file": module("eval.compare_modes", "--out", "TMP/not_xml.xml"),
 }
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -189,6 +190,9 @@ def check_args(args: Args) -> None:
     if args.parallel not in PARALLEL:
         raise ValueError(f"--parallel must be one of {', '.join(PARALLEL)}, got "
                          f"{args.parallel!r}")
+    if args.sync and args.parallel == "data":
+        raise ValueError("--sync and --parallel data exclude each other (--sync is one "
+                         "process)")
     if scheme(args) == "data" and args.device.split(":")[0] != "cpu":
         raise ValueError(f"--parallel data runs on the CPU (got --device {args.device}); "
                          "use --parallel actor with a GPU")
@@ -216,6 +220,11 @@ def check_args(args: Args) -> None:
         raise ValueError(f"--device must be cpu or cuda, got {args.device!r}")
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         raise ValueError("--device cuda was asked for but torch sees no CUDA device")
+    for name in ("zeta_start", "zeta_step", "promote_rate", "lr", "clip", "reward_scale",
+                 "max_grad_norm", "gamma", "gae_lambda", "max_minutes", "ent_coef", "vf_coef",
+                 "rate"):
+        if not math.isfinite(getattr(args, name)):
+            raise ValueError(f"{flag(name)} must be a finite number, got {getattr(args, name)}")
     for name in ("zeta_start", "zeta_step", "promote_rate"):
         if not 0.0 < getattr(args, name) <= 1.0:
             raise ValueError(f"{flag(name)} must be in (0, 1], got {getattr(args, name)}")

@@ -45,6 +45,10 @@ class NotACheckpoint(ValueError):
 
     def __init__(self, path: str | Path, why: str):
         super().__init__(f"{path} is not a mjcorridor checkpoint ({why})")
+        self.path, self.why = path, why
+
+    def __reduce__(self):      # it crosses process pools: rebuilt from its two arguments
+        return type(self), (self.path, self.why)
 
 
 def env_config_to_dict(config: EnvConfig) -> dict:
