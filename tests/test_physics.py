@@ -362,7 +362,10 @@ def obstacle_backend(num_uavs, obstacles, num_worlds=1, physics=None):
 
 def test_ideal_physics_equals_kinematic_mode_over_whole_episodes_with_obstacles():
     preset = scenario("htransrl-l20")
-    cfg = dataclasses.replace(preset.config, physics=PhysicsConfig.ideal())
+    # nearest-first tokens: the crowd hides the obstacle below until late, so UAVs hit it
+    observation = dataclasses.replace(preset.config.observation, obstacle_slots=0)
+    cfg = dataclasses.replace(preset.config, physics=PhysicsConfig.ideal(),
+                              observation=observation)
     assert cfg.obstacles.static and cfg.obstacles.mobile and cfg.obstacles.jitter > 0
     kin = mjc.CorridorBatch(2, 12, preset.route, mode="kinematic", config=cfg, test=True)
     phy = mjc.CorridorBatch(2, 12, preset.route, mode="physics", config=cfg, test=True)
