@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import hashlib
 import re
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -134,10 +136,15 @@ def view(path: str | Path, viewer_factory: Callable[[object, object], Viewer] | 
         print(f"{path}: {text}" + (f": {detail}" if detail else ""), file=out, flush=True)
         window.message(text, detail)
 
+    # Ctrl-C stops the loop at its next look at the file, not inside the viewer's calls
+    # (a KeyboardInterrupt raised within them could leave its thread unable to end)
+    interrupted = threading.Event()
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set()) if in_main else None
     try:
         report(f"showing it, {loaded.status[0]}", loaded.status[1])
         window.sync()
-        while window.is_running():
+        while window.is_running() and not interrupted.is_set():
             if max_reloads is not None and reloads >= max_reloads:
                 break
             if timeout is not None and time.monotonic() - started >= timeout:
@@ -159,5 +166,9 @@ def view(path: str | Path, viewer_factory: Callable[[object, object], Viewer] | 
             window.sync()
     finally:
         window.close()
+        if in_main:
+            signal.signal(signal.SIGINT, previous or signal.default_int_handler)
+    if interrupted.is_set():
+        raise KeyboardInterrupt
     return reloads
 
