@@ -1,14 +1,15 @@
 """Kinematic against physics mode: one policy, the same seeds and routes, both modes.
 
     python -m eval.compare_modes [--policy PATH.pt] [--preset ideal realistic quadrotor]
-        [--episodes 200] [--route cttc] [--num-uavs 5] [--seed 0] [--out results/compare]
+        [--episodes 200] [--route cttc | --scenario htransrl-l21] [--num-uavs 5] [--seed 0]
+        [--out results/compare]
 
 Outcome rates: `mjcorridor.evaluate` runs the policy (deterministic) for the same episodes
 (same seeds, so the same routes and spawns) in kinematic mode and in physics mode with
 each PhysicsConfig preset (``quadrotor``: Crazyflie class quadrotors on four rotors, flown
 by ``mjcorridor.control``'s flight controller from the same acceleration commands).
-Written to OUT/compare.md and OUT/compare.csv: per-UAV arrival, collision, breach and
-timeout rates and the mean travel time (env steps) of arrived UAVs.
+Written to OUT/compare.md and OUT/compare.csv: per-UAV arrival, collision, breach,
+obstacle-hit and timeout rates and the mean travel time (env steps) of arrived UAVs.
 
 Trajectory divergence: the policy flies the same --divergence-worlds worlds (same seed,
 so the same initial state) once in each mode, each mode in its own closed loop (the
@@ -34,6 +35,7 @@ from tqdm.auto import tqdm
 import mjcorridor as mjc
 from mjcorridor import cli
 from mjcorridor.routes import parse_spec
+from mjcorridor.scenarios import scenario
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -46,14 +48,14 @@ PRESETS: dict[str, Callable[[], mjc.PhysicsConfig]] = {
     "default": mjc.PhysicsConfig,
 }
 RATE_COLUMNS = ("mode", "preset", "episodes", "arrival_rate", "collision_rate", "breach_rate",
-                "timeout_rate", "mean_travel_time")
+                "obstacle_rate", "timeout_rate", "mean_travel_time")
 DIVERGENCE_COLUMNS = ("preset", "step", "flying_in_both", "mean_distance", "max_distance")
 
 
 @dataclasses.dataclass(frozen=True)
 class Setup:
     """What both modes share: the route, the UAV count, the seed, test-mode routes and the
-    env config (the one the policy was trained with, if it says)."""
+    env config (a scenario's, or the one the policy was trained with, if it says)."""
 
     route: str | int
     num_uavs: int
@@ -115,12 +117,13 @@ def divergence(first: tuple[np.ndarray, np.ndarray], second: tuple[np.ndarray, n
 
 
 def markdown(rows: list[dict], title: str) -> str:
-    lines = [f"{title}\n", "| mode | preset | arrival | collision | breach | timeout | "
-             "mean travel time (steps) |", "|---|---|---|---|---|---|---|"]
+    lines = [f"{title}\n", "| mode | preset | arrival | collision | breach | obstacle | "
+             "timeout | mean travel time (steps) |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['mode']} | {r['preset'] or '-'} | {r['arrival_rate']:.3f} | "
                      f"{r['collision_rate']:.3f} | {r['breach_rate']:.3f} | "
-                     f"{r['timeout_rate']:.3f} | {r['mean_travel_time']:.1f} |")
+                     f"{r['obstacle_rate']:.3f} | {r['timeout_rate']:.3f} | "
+                     f"{r['mean_travel_time']:.1f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -161,12 +164,18 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                              "mode")
     parser.add_argument("--episodes", type=cli.positive_int, default=200,
                         help="episodes per mode and preset for the rate table")
-    parser.add_argument("--route", default="cttc",
-                        help="route letters ('c' cylinder, 't' torus) or a corridor count")
+    parser.add_argument("--route", default=None,
+                        help="route letters ('c' cylinder, 't' torus) or a corridor count "
+                             "(default: cttc)")
+    parser.add_argument("--scenario", default=None,
+                        help="a named scenario (mjcorridor.scenarios, e.g. htransrl-l21) "
+                             "instead of --route and --test: its route, obstacles and "
+                             "observation (default: the route in the env config the policy "
+                             "was trained with)")
     parser.add_argument("--num-uavs", type=cli.positive_int, default=5, help="UAVs per world (N)")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the episodes and of the divergence worlds")
-    parser.add_argument("--test", action=argparse.BooleanOptionalAction, default=True,
+    parser.add_argument("--test", action=argparse.BooleanOptionalAction, default=None,
                         help="the paper's test-mode routes (default) or training-mode ones")
     parser.add_argument("--num-worlds", type=cli.positive_int, default=100,
                         help="episodes run at once (a batch of worlds) for the rate table")
@@ -177,6 +186,17 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.policy is not None and not args.policy.is_file():
         parser.error(f"policy file {args.policy} does not exist")
+    if args.scenario is not None:
+        if args.route is not None or args.test is not None:
+            parser.error("--scenario sets the route and test mode: do not also give "
+                         + ("--route" if args.route is not None else "--test/--no-test"))
+        try:
+            scenario(args.scenario)
+        except ValueError as err:
+            parser.error(f"argument --scenario: {err}")
+        return args
+    args.route = "cttc" if args.route is None else args.route
+    args.test = True if args.test is None else args.test
     try:
         parse_spec(int(args.route) if args.route.isdigit() else args.route,
                    np.random.default_rng(0))
@@ -190,9 +210,16 @@ def main(argv: list[str] | None = None) -> Path:
     args = parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)      # a bad --out fails before the runs
     policy = mjc.ScriptedPolicy() if args.policy is None else mjc.load_policy(args.policy)
-    route = int(args.route) if args.route.isdigit() else args.route
-    trained_on = getattr(policy, "env_config", None)
-    setup = Setup(route, args.num_uavs, args.seed, args.test, trained_on or mjc.EnvConfig())
+    if args.scenario is not None:
+        preset = scenario(args.scenario)
+        setup = Setup(preset.route, args.num_uavs, args.seed, preset.test, preset.config)
+        where = f"scenario {args.scenario}"
+    else:
+        route = int(args.route) if args.route.isdigit() else args.route
+        trained_on = getattr(policy, "env_config", None)
+        setup = Setup(route, args.num_uavs, args.seed, args.test,
+                      trained_on or mjc.EnvConfig())
+        where = f"route {args.route} ({'test' if args.test else 'training'} mode)"
     presets = list(dict.fromkeys(args.preset))
     jobs = [("rates", p) for p in [None, *presets]] + [("trajectory", p)
                                                        for p in [None, *presets]]
@@ -206,8 +233,7 @@ def main(argv: list[str] | None = None) -> Path:
                 runs[preset] = trajectory(policy, setup, preset, args.divergence_worlds)
     series = {p: divergence(runs[None], runs[p]) for p in presets}
     label = "scripted baseline" if args.policy is None else str(args.policy)
-    title = (f"{label}, route {args.route} ({'test' if args.test else 'training'} mode), "
-             f"N = {args.num_uavs}, seed {args.seed}")
+    title = f"{label}, {where}, N = {args.num_uavs}, seed {args.seed}"
     write_csv(args.out / "compare.csv", RATE_COLUMNS, rows)
     (args.out / "compare.md").write_text(markdown(
         rows, f"Kinematic vs physics mode: {title}, {args.episodes} episodes, per-UAV rates"))

@@ -57,6 +57,11 @@ def main(argv: list[str] | None = None) -> mjc.EvalResult:
                         help="video frame size WIDTHxHEIGHT (even, at most 1280x720)")
     parser.add_argument("--no-video", action="store_true", help="skip rendering")
     args = parser.parse_args(argv)
+    if not args.no_video:
+        try:
+            cli.writable_file(args.video, "--video", ".mp4")
+        except ValueError as err:
+            parser.error(str(err))
     policy, label, source = pick_policy(args.policy)
     scene = args.route if args.route.endswith(".xml") else None
     start = time.perf_counter()

@@ -173,6 +173,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         args.max_steps = args.max_steps or STREAM_STEPS
         args.uavs = args.uavs or STREAM_SLOTS
     args.uavs = args.uavs or 5
+    try:
+        cli.writable_file(args.out, "--out", ".mp4")
+        cli.writable_file(args.still or args.out.with_suffix(".png"), "--still", ".png")
+    except ValueError as err:
+        p.error(str(err))
     return args
 
 
@@ -271,7 +276,6 @@ def main(argv: Sequence[str] | None = None) -> RenderedRollout:
     recording = rollout(batch, policy, seed=args.seed, max_steps=args.max_steps,
                         deterministic=not args.stochastic, progress=not args.quiet)
     still_path = args.still or args.out.with_suffix(".png")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
     still_index = recording.steps // 2
     width, height = args.size
     with FrameRenderer(recording.route, args.uavs, batch.config, width, height,

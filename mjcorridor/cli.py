@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import NoReturn
 
 USAGE_ERRORS = (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError,
@@ -82,3 +83,22 @@ def run(main: Callable[..., object], argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         raise SystemExit(130) from None
+
+
+def writable_file(path: Path, option: str, suffix: str) -> None:
+    """Refuse, before any work, an output file that cannot be written: a wrong suffix, a
+    directory, or a place where no file can be made (ValueError naming `option`). Makes the
+    parent folders; an existing file is left as it is."""
+    if path.suffix.lower() != suffix:
+        raise ValueError(f"{option} must be a {suffix} file, got {path}")
+    if path.is_dir():
+        raise ValueError(f"{option} {path} is a directory, not a {suffix} file")
+    existed = path.exists()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("ab"):
+            pass
+    except OSError as err:
+        raise ValueError(f"cannot write {option} {path}: {err.strerror or err}") from None
+    if not existed:
+        path.unlink()

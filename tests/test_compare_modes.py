@@ -14,7 +14,8 @@ from mjcorridor.observations import layout
 from mjcorridor.transrl import ModelConfig, TransRLNet, save_checkpoint
 from mjcorridor.transrl.checkpoint import env_config_to_dict
 
-RATES = ("arrival_rate", "collision_rate", "breach_rate", "timeout_rate", "mean_travel_time")
+RATES = ("arrival_rate", "collision_rate", "breach_rate", "obstacle_rate", "timeout_rate",
+         "mean_travel_time")
 
 
 def read(path):
@@ -35,7 +36,7 @@ def test_writes_the_table_csv_and_plot(scripted_run):
         ("kinematic", ""), ("physics", "ideal"), ("physics", "realistic")]
     assert all(int(r["episodes"]) == 4 for r in rows)
     for r in rows:
-        shares = [float(r[k]) for k in RATES[:4]]
+        shares = [float(r[k]) for k in RATES[:5]]
         assert all(0.0 <= x <= 1.0 for x in shares) and sum(shares) == pytest.approx(1.0)
     md = (scripted_run / "compare.md").read_text()
     assert "| physics | realistic |" in md and "| kinematic | - |" in md
@@ -76,3 +77,23 @@ def test_policy_option_flies_the_checkpoint_and_preset_picks_the_physics(tmp_pat
     for k in RATES:
         assert np.isclose(float(rows[0][k]), getattr(direct, k), equal_nan=True), k
     assert {r["preset"] for r in read(out / "divergence.csv")} == {"realistic"}
+
+
+def test_a_scenario_sets_route_obstacles_and_observation_in_both_modes(tmp_path):
+    out = tmp_path / "l21"
+    compare_modes.main(["--scenario", "htransrl-l21", "--num-uavs", "6", "--preset", "ideal",
+                        "--episodes", "2", "--num-worlds", "2", "--divergence-worlds", "1",
+                        "--out", str(out)])
+    rows = {r["preset"]: r for r in read(out / "compare.csv")}
+    assert all(rows["ideal"][k] == rows[""][k] for k in RATES)       # ideal = kinematic
+    assert sum(float(rows[""][k]) for k in RATES[:5]) == pytest.approx(1.0)
+    assert "scenario htransrl-l21, N = 6" in (out / "compare.md").read_text()
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--route", "cttc"], "do not also give --route"),
+    (["--no-test"], "do not also give --test/--no-test")])
+def test_a_scenario_refuses_its_own_route_options(tmp_path, capsys, extra, message):
+    with pytest.raises(SystemExit) as err:
+        compare_modes.main(["--scenario", "htransrl-l21", *extra, "--out", str(tmp_path)])
+    assert err.value.code == 2 and message in capsys.readouterr().err
