@@ -276,22 +276,31 @@ def _reserve_obstacles(tokens: NDArray[np.float32], full_mask: NDArray[np.int8],
                        ) -> tuple[NDArray[np.float32], NDArray[np.int8]]:
     """Cut merged tokens (B, N, K + reserve, ...), nearest first, to K per observer: its
     first `reserve` obstacle tokens (`placed`: their flat slots) and the first K - (those)
-    of the others, in their order."""
+    of the others, in their order. The merged tokens of an observer are its first slots,
+    so one with at most K of them keeps them as they are: only the others are cut slot by
+    slot."""
     b, n, wide, width = tokens.shape
     k, rows = wide - reserve, b * n
-    obstacle = np.zeros(rows * wide, dtype=bool)
-    obstacle[placed] = True
-    obstacle = obstacle.reshape(rows, wide)
-    real = full_mask.reshape(rows, wide) != 0
-    kept = obstacle & (np.cumsum(obstacle, axis=1) <= reserve)
-    rest = real & ~kept
-    keep = kept | (rest & (np.cumsum(rest, axis=1) <= k - kept.sum(axis=1, keepdims=True)))
-    row, column = np.nonzero(keep)
-    at = row * k + np.cumsum(keep, axis=1)[row, column] - 1
-    out_tokens, out_mask = np.zeros((rows * k, width), dtype=np.float32), np.zeros(rows * k,
-                                                                                   np.int8)
-    out_tokens[at] = tokens.reshape(rows * wide, width)[row * wide + column]
-    out_mask[at] = 1
+    out_tokens = np.ascontiguousarray(tokens[:, :, :k]).reshape(rows, k, width)
+    out_mask = np.ascontiguousarray(full_mask[:, :, :k]).reshape(rows, k)
+    over = full_mask.reshape(rows, wide)[:, k:].any(axis=1)     # more than K tokens
+    seeing = np.flatnonzero(over)
+    if len(seeing):
+        placed = placed[over[placed // wide]]      # those of the observers to cut
+        obstacle = np.zeros((len(seeing), wide), dtype=bool)
+        obstacle[np.searchsorted(seeing, placed // wide), placed % wide] = True
+        real = full_mask.reshape(rows, wide)[seeing] != 0
+        kept = obstacle & (np.cumsum(obstacle, axis=1) <= reserve)
+        rest = real & ~kept
+        keep = kept | (rest & (np.cumsum(rest, axis=1)
+                               <= k - kept.sum(axis=1, keepdims=True)))
+        row, column = np.nonzero(keep)
+        slot = np.cumsum(keep, axis=1)[row, column] - 1
+        picked = tokens.reshape(rows, wide, width)[seeing]
+        out_tokens[seeing] = 0.0
+        out_mask[seeing] = 0
+        out_tokens[seeing[row], slot] = picked[row, column]
+        out_mask[seeing[row], slot] = 1
     return out_tokens.reshape(b, n, k, width), out_mask.reshape(b, n, k)
 
 
