@@ -877,6 +877,9 @@ class CorridorBatch:
         ValueError naming what differs, and nothing changes)."""
         if self.mode != "kinematic":
             raise ValueError("only a kinematic-mode batch can load an episode state")
+        if not isinstance(state, dict):
+            raise ValueError(f"a batch state is a dict (from state_dict), got "
+                             f"{type(state).__name__}")
         if state.get("version") != self.STATE_VERSION:
             raise ValueError(f"batch state version {state.get('version')!r} is not "
                              f"{self.STATE_VERSION}")
@@ -894,6 +897,18 @@ class CorridorBatch:
             if arrays[attr].shape != getattr(self, attr).shape:
                 raise ValueError(f"saved batch {name} has shape {arrays[attr].shape}, "
                                  f"expected {getattr(self, attr).shape}")
+        for name, attr in (("positions", "_pos"), ("velocities", "_vel")):
+            if not np.isfinite(arrays[attr]).all():
+                raise ValueError(f"saved batch {name} are not all finite")
+        if not np.isin(arrays["_status"], np.arange(len(STATUS_NAMES))).all():
+            raise ValueError(f"saved batch status holds codes outside "
+                             f"[0, {len(STATUS_NAMES)})")
+        for name, attr, high in (("corridor_index", "_index", self.num_corridors),
+                                 ("steps", "_steps", None), ("flight_steps", "_flight", None)):
+            values = arrays[attr]
+            if values.size and (values.min() < 0 or (high is not None and values.max() >= high)):
+                bound = f"[0, {high})" if high is not None else ">= 0"
+                raise ValueError(f"saved batch {name} must be in {bound}")
         saved = state.get("obstacles")
         if (saved is None) != (self._obstacles is None):
             raise ValueError("saved batch and this batch differ in having obstacles")

@@ -202,3 +202,29 @@ def test_needs_a_reset_first():
     batch = mjc.CorridorBatch(1, 2, route="c", seed=0)
     with pytest.raises(RuntimeError, match="reset"):
         batch.set_state(status=np.zeros((1, 2), dtype=np.int8))
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("positions", np.nan, "positions are not all finite"),
+    ("velocities", np.inf, "velocities are not all finite"),
+    ("status", 99, r"status holds codes outside \[0, 7\)"),
+    ("corridor_index", 4, r"corridor_index must be in \[0, 4\)"),
+    ("steps", -1, "steps must be in >= 0")])
+def test_a_saved_state_with_impossible_values_is_refused_and_changes_nothing(field, value,
+                                                                             message):
+    batch = mjc.CorridorBatch(2, 3, "cttc", seed=0)
+    batch.reset()
+    batch.step(np.full((2, 3, 3), 0.7))
+    before = batch.state_dict()
+    bad = batch.state_dict()
+    bad[field] = np.array(bad[field], dtype=float if field in ("positions", "velocities")
+                          else bad[field].dtype)
+    bad[field].flat[1] = value
+    with pytest.raises(ValueError, match=message) as err:
+        batch.load_state_dict(bad)
+    assert "\n" not in str(err.value)
+    after = batch.state_dict()
+    for name in ("positions", "velocities", "status", "corridor_index", "steps"):
+        np.testing.assert_array_equal(after[name], before[name])
+    with pytest.raises(ValueError, match="a batch state is a dict"):
+        batch.load_state_dict("x")
