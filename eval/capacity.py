@@ -448,7 +448,7 @@ def main(argv: list[str] | None = None) -> dict:
                      f"part of --horizon ({args.horizon}) to measure")
     for source in args.policies:
         if source != "scripted" and not Path(source).is_file():
-            parser.error(f"policy file {source} does not exist (or use 'scripted')")
+            parser.error(f"policy file {source} {cli.absent(source)} (or use 'scripted')")
     for route in args.routes:
         try:
             corridor_count(route)

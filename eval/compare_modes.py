@@ -185,7 +185,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="output folder")
     args = parser.parse_args(argv)
     if args.policy is not None and not args.policy.is_file():
-        parser.error(f"policy file {args.policy} does not exist")
+        parser.error(f"policy file {args.policy} {cli.absent(args.policy)}")
     if args.scenario is not None:
         if args.route is not None or args.test is not None:
             parser.error("--scenario sets the route and test mode: do not also give "

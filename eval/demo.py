@@ -25,7 +25,7 @@ def pick_policy(name: str) -> tuple[object, str, str]:
         return mjc.ScriptedPolicy(), "scripted baseline", "scripted"
     path = SHIPPED if name == "auto" else Path(name)
     if not path.is_file():
-        raise FileNotFoundError(f"policy file {path} does not exist")
+        raise FileNotFoundError(f"policy file {path} {cli.absent(path)}")
     label = str(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path)
     return mjc.load_policy(path), label, str(path)
 

@@ -85,7 +85,7 @@ def route_arg(text: str) -> str:
         return text
     if text.endswith(".xml"):
         if not Path(text).is_file():
-            raise argparse.ArgumentTypeError(f"scene file {text} does not exist")
+            raise argparse.ArgumentTypeError(f"scene file {text} {cli.absent(text)}")
     else:
         try:
             parse_spec(int(text) if text.isdigit() else text, np.random.default_rng(0))
@@ -98,7 +98,7 @@ def route_arg(text: str) -> str:
 def policy_arg(text: str) -> str:
     """argparse type: 'scripted' or an existing checkpoint file (loaded later)."""
     if text != "scripted" and not Path(text).is_file():
-        raise argparse.ArgumentTypeError(f"policy file {text} does not exist "
+        raise argparse.ArgumentTypeError(f"policy file {text} {cli.absent(text)} "
                                          "(or use 'scripted')")
     return text
 
@@ -201,7 +201,7 @@ def make_policy(name: str, config: mjc.EnvConfig | None = None):
     if name == "scripted":
         return mjc.ScriptedPolicy(config)
     if not Path(name).is_file():
-        raise FileNotFoundError(f"policy file {name} does not exist (or use 'scripted')")
+        raise FileNotFoundError(f"policy file {name} {cli.absent(name)} (or use 'scripted')")
     return mjc.load_policy(name)
 
 

@@ -85,6 +85,12 @@ def run(main: Callable[..., object], argv: list[str] | None = None) -> None:
         raise SystemExit(130) from None
 
 
+def absent(path: str | Path) -> str:
+    """Why an existing file was not found at `path`: "does not exist" or "is a directory,
+    not a file" (for the one-line errors of the readers)."""
+    return "is a directory, not a file" if Path(path).is_dir() else "does not exist"
+
+
 def writable_file(path: Path, option: str, suffix: str) -> None:
     """Refuse, before any work, an output file that cannot be written: a wrong suffix, a
     directory, or a place where no file can be made (ValueError naming `option`). Makes the

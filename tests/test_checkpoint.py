@@ -99,6 +99,8 @@ def test_the_refusal_crosses_a_process_pool_whole():
 def test_missing_file_is_named(tmp_path):
     with pytest.raises(ValueError, match="does not exist"):
         load_checkpoint(tmp_path / "nope.pt")
+    with pytest.raises(ValueError, match="is a directory, not a file"):
+        load_checkpoint(tmp_path)
 
 
 def test_env_config_round_trips_and_fills_fields_added_later():

@@ -23,6 +23,7 @@ import numpy as np
 from trimesh.exchange.obj import export_obj
 
 from .. import names
+from ..cli import absent
 from ..config import BODIES, EnvConfig, PhysicsConfig
 from ..geometry import Corridor, Cylinder, PartialTorus
 from ..networks import Network
@@ -121,7 +122,7 @@ def save(route: Route | Network, num_uavs: int, path: str | Path,
 
 def _parse(path: Path) -> ET.Element:
     if not path.is_file():
-        raise ValueError(f"scene file {path} does not exist")
+        raise ValueError(f"scene file {path} {absent(path)}")
     try:
         return ET.parse(path).getroot()
     except ET.ParseError as err:

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..cli import absent
 from ..config import EnvConfig
 from ..observations import check_layout, layout, token_dim
 from .model import ModelConfig, TransRLNet, TransRLPolicy
@@ -164,7 +165,7 @@ def load_checkpoint(path: str | Path, kind: str | None = None) -> dict:
     Version 1 files come back as policy checkpoints."""
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"checkpoint {str(path)!r} does not exist")
+        raise ValueError(f"checkpoint {str(path)!r} {absent(path)}")
     ckpt = _read(path)
     if not isinstance(ckpt, dict):
         raise NotACheckpoint(path, f"it holds a {type(ckpt).__name__}, not a dict")
