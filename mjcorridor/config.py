@@ -6,7 +6,8 @@ Every number the simulator uses lives here; override with ``dataclasses.replace`
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+import numbers
+from dataclasses import dataclass, field, fields, replace
 
 
 def _positive(obj, *names: str) -> None:
@@ -34,6 +35,8 @@ class Limits:
 
     def __post_init__(self) -> None:
         _positive(self, "dt", "v_max", "a_max", "d_safe", "t_max")
+        if isinstance(self.t_max, bool) or not isinstance(self.t_max, numbers.Integral):
+            raise ValueError(f"Limits.t_max must be an integer (steps), got {self.t_max!r}")
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,13 @@ class Rewards:
     time: float = -0.2
     liability: float = -10.0
     obstacle: float = -80.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not (isinstance(value, numbers.Real)
+                                               and math.isfinite(value)):
+                raise ValueError(f"Rewards.{f.name} must be a finite number, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -369,6 +379,11 @@ class EnvConfig:
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
 
     def __post_init__(self) -> None:
+        for f in fields(self):
+            section = getattr(self, f.name)
+            if not isinstance(section, f.default_factory):
+                raise ValueError(f"EnvConfig.{f.name} must be a {f.default_factory.__name__}, "
+                                 f"got {section!r}")
         if self.spawn.spacing <= self.limits.d_safe:
             raise ValueError("SpawnConfig.spacing must exceed Limits.d_safe")
         if self.obstacles.count and not self.observation.token_types:

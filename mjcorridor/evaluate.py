@@ -356,8 +356,15 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
     Episodes run in chunks of `num_worlds` worlds; chunk c is seeded from
     SeedSequence(seed) so results do not depend on the machine.
     """
+    if not callable(getattr(policy, "act", None)):
+        raise TypeError(f"policy must have act(obs, deterministic) (a Policy, e.g. "
+                        f"mjc.ScriptedPolicy() or mjc.load_policy(path)), got {policy!r}")
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if num_worlds < 1:
+        raise ValueError(f"num_worlds must be >= 1, got {num_worlds}")
+    if warmup < 0 or cooldown < 0:
+        raise ValueError(f"warmup ({warmup}) and cooldown ({cooldown}) must be >= 0")
     if scenario is not None:
         route, config, test = resolve(route, config, test, scene, scenario)
     config = env_config_for(policy, config)

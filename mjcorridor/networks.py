@@ -28,7 +28,14 @@ from numpy.typing import NDArray
 
 from .config import CorridorSampling
 from .geometry import Corridor, Cylinder, FloatArray, PartialTorus, cross, frame_from_axis
-from .routes import DISC_TOLERANCE, PackedRoutes, Route, frames_from_axes, make_route
+from .routes import (
+    DISC_TOLERANCE,
+    PackedRoutes,
+    Route,
+    check_generator,
+    frames_from_axes,
+    make_route,
+)
 
 
 class Path(NamedTuple):
@@ -378,6 +385,7 @@ def make_network(corridors: int, merges: int = 0, splits: int = 0, *,
                              ("splits", splits, 0)):
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
             raise ValueError(f"make_network {name} must be an integer >= {low}, got {value!r}")
+    check_generator(rng, "make_network")
     junctions = int(merges + splits)
     if corridors < 2 * junctions + 1:
         raise ValueError(f"make_network corridors={corridors} is too few for {merges} merges "
@@ -512,6 +520,10 @@ def assign_paths(network: Network, num_uavs: int, rng: np.random.Generator) -> A
     UAVs in random order. Draws from `rng` only where there is a choice: a network with one
     path (a chain) leaves `rng` untouched.
     """
+    if not isinstance(network, Network):
+        raise TypeError(f"assign_paths needs a Network (networks.network(name) for a layout), "
+                        f"got {type(network).__name__}")
+    check_generator(rng, "assign_paths")
     if isinstance(num_uavs, bool) or not isinstance(num_uavs, int | np.integer) or num_uavs < 1:
         raise ValueError(f"num_uavs must be a positive integer, got {num_uavs!r}")
     slot = np.arange(num_uavs)

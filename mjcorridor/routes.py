@@ -78,9 +78,17 @@ def parse_spec(spec: str | int, rng: np.random.Generator) -> str:
     return "".join(rng.choice(["c", "t"], size=int(spec)))
 
 
+def check_generator(rng, caller: str) -> None:
+    """TypeError (one line) unless `rng` is a numpy Generator (np.random.default_rng(seed))."""
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"{caller} needs rng=np.random.default_rng(seed), got "
+                        f"{type(rng).__name__}")
+
+
 def make_route(spec: str | int, *, rng: np.random.Generator, difficulty: float = 1.0,
                test: bool = False, sampling: CorridorSampling | None = None) -> Route:
     """Draw one route (see `draw_routes` for the sampling)."""
+    check_generator(rng, "make_route")
     packed = PackedRoutes(1, len(parse_spec(spec, np.random.default_rng(0))))
     packed.draw(np.array([0]), spec, rng=rng, difficulty=difficulty, test=test,
                 sampling=sampling or CorridorSampling())

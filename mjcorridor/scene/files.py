@@ -93,6 +93,9 @@ def save(route: Route | Network, num_uavs: int, path: str | Path,
     `obstacles` (scene.obstacles.SceneObstacles), their parameters and bodies too.
     The UAVs are drawn as ``config.physics.body`` says (spheres or quadrotors)."""
     path = Path(path)
+    if path.suffix != ".xml" or path.is_dir():
+        raise ValueError(f"a scene is saved to a .xml file, got {path}"
+                         + (" (a directory)" if path.is_dir() else ""))
     config = config or EnvConfig()
     spec = build(route, num_uavs, config, obstacles)
     mesh_dir = _mesh_dir(path)

@@ -1,0 +1,46 @@
+"""Bad arguments to the public Python API: one-line errors naming what is wrong, found by a
+bad-input audit (each used to be an AttributeError deep inside, a silent NaN, or a write
+before the refusal)."""
+
+import numpy as np
+import pytest
+
+import mjcorridor as mjc
+from mjcorridor import scene
+from mjcorridor.networks import assign_paths, make_network, network
+from mjcorridor.routes import make_route
+
+
+@pytest.mark.parametrize("call, kind, message", [
+    (lambda: mjc.Rewards(arrival=float("nan")), ValueError, "Rewards.arrival must be a finite"),
+    (lambda: mjc.Rewards(time="x"), ValueError, "Rewards.time must be a finite number"),
+    (lambda: mjc.EnvConfig(limits="x"), ValueError, "EnvConfig.limits must be a Limits"),
+    (lambda: mjc.EnvConfig(traffic={"rate": 1}), ValueError,
+     "EnvConfig.traffic must be a TrafficConfig"),
+    (lambda: mjc.Limits(t_max=2.5), ValueError, "Limits.t_max must be an integer"),
+    (lambda: make_route("cttc", rng=None), TypeError, "make_route needs rng=np.random"),
+    (lambda: make_network(5, merges=1, rng=0), TypeError, "make_network needs rng="),
+    (lambda: assign_paths(network("net-merge"), 3, None), TypeError, "assign_paths needs rng="),
+    (lambda: assign_paths("net-merge", 3, np.random.default_rng(0)), TypeError,
+     "assign_paths needs a Network"),
+    (lambda: mjc.evaluate("scripted"), TypeError, "policy must have act"),
+    (lambda: mjc.evaluate(mjc.ScriptedPolicy(), num_worlds=0), ValueError,
+     "num_worlds must be >= 1"),
+    (lambda: mjc.evaluate(mjc.ScriptedPolicy(), warmup=-1), ValueError,
+     r"warmup \(-1\) and cooldown \(0\) must be >= 0"),
+])
+def test_bad_arguments_are_one_line_errors_naming_them(call, kind, message):
+    with pytest.raises(kind, match=message) as err:
+        call()
+    assert "\n" not in str(err.value)
+
+
+def test_a_scene_saved_to_a_directory_writes_nothing(tmp_path):
+    route = make_route("cttc", rng=np.random.default_rng(0), test=True)
+    target = tmp_path / "scenes"
+    target.mkdir()
+    for bad in (target, tmp_path / "scene.txt"):
+        with pytest.raises(ValueError, match="a scene is saved to a .xml file"):
+            scene.save(route, 3, bad)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scenes"]
+    assert not any(target.iterdir())
