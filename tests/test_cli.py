@@ -63,6 +63,8 @@ CASES = {
     "transrl --sync --parallel data": module("train.transrl", "--sync", "--parallel", "data",
                                              "--out", "TMP/transrl"),
     "compare_modes --out a file": module("eval.compare_modes", "--out", "TMP/not_xml.xml"),
+    "benchmarl fig6 no label": module("train.benchmarl", "fig6", "noequals"),
+    "benchmarl fig6 not a policy": module("train.benchmarl", "fig6", "A=TMP/not_xml.xml"),
 }
 
 
@@ -113,3 +115,9 @@ def test_bench_runs_both_modes():
                                                  ["64", "10"]]
     assert kinematic < physics
     assert all(float(r[2].replace(",", "")) > 0 for r in kinematic_rows + physics_rows)
+
+
+def test_benchmarl_help_explains_without_a_configuration():
+    result = run(module("train.benchmarl", "--help"))
+    assert result.returncode == 0 and "Traceback" not in result.stderr
+    assert "python -m train.benchmarl fig6" in result.stdout

@@ -34,8 +34,11 @@ default 1).
 from __future__ import annotations
 
 import copy
+import pickle
+import struct
 import tempfile
 import time
+import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -61,6 +64,7 @@ from torchrl.envs import EnvBase, Transform  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
 from torchrl.objectives import ClipPPOLoss  # noqa: E402
 
+from mjcorridor import cli  # noqa: E402
 from mjcorridor.batch import ARRIVED  # noqa: E402
 from mjcorridor.config import EnvConfig  # noqa: E402
 from mjcorridor.torchrl import GROUP, CorridorTorchRLEnv, flat_observation  # noqa: E402
@@ -409,7 +413,12 @@ def load_policy(path: str | Path) -> BenchMARLPolicy:
     """A BenchMARLPolicy from a file written by ``export_policy`` (``export=``), or from a
     BenchMARL checkpoint (``<run>/checkpoints/checkpoint_<frames>.pt``, its run folder
     around it)."""
-    data = torch.load(path, map_location="cpu", weights_only=False)
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=False)
+    except (pickle.UnpicklingError, EOFError, RuntimeError, struct.error, ValueError,
+            KeyError, AttributeError, ModuleNotFoundError, zipfile.BadZipFile) as err:
+        raise ValueError(f"{path} is not a BenchMARL policy file or checkpoint "
+                         f"({type(err).__name__})") from None
     if isinstance(data, dict) and data.get("format") == EXPORT_FORMAT:
         task = MjCorridorTask[data["task"]].get_task(config=data["task_config"])
         with tempfile.TemporaryDirectory() as folder:
@@ -529,16 +538,24 @@ def write_fig6(rows: list[dict], out: Path) -> None:
 
 def fig6_main(argv: list[str]) -> None:
     """python -m train.benchmarl fig6 LABEL=PATH ... [--episodes E] [--out results/X]"""
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="python -m train.benchmarl fig6",
-                                     description=fig6_rows.__doc__)
-    parser.add_argument("policies", nargs="+", metavar="LABEL=PATH")
-    parser.add_argument("--episodes", type=int, default=2000)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=Path("results/benchmarl_fig6"))
+    parser = cli.ArgumentParser(prog="python -m train.benchmarl fig6",
+                                description=fig6_rows.__doc__)
+    parser.add_argument("policies", nargs="+", metavar="LABEL=PATH",
+                        help="a label and an exported BenchMARL policy (or checkpoint) file")
+    parser.add_argument("--episodes", type=cli.positive_int, default=2000,
+                        help="episodes per cell")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the episodes")
+    parser.add_argument("--out", type=Path, default=Path("results/benchmarl_fig6"),
+                        help="output path without suffix (.csv and .md are written)")
     args = parser.parse_args(argv)
-    policies = dict(item.split("=", 1) for item in args.policies)
+    policies = {}
+    for item in args.policies:
+        label, sep, path = item.partition("=")
+        if not (sep and label and path):
+            parser.error(f"{item!r}: expected LABEL=PATH")
+        if not Path(path).is_file():
+            parser.error(f"policy file {path} {cli.absent(path)}")
+        policies[label] = path
     torch.set_num_threads(1)
     rows = fig6_rows(policies, args.episodes, args.seed)
     write_fig6(rows, args.out)
@@ -549,7 +566,12 @@ def main() -> None:
     import sys
 
     if sys.argv[1:2] == ["fig6"]:
-        fig6_main(sys.argv[2:])
+        cli.run(fig6_main, sys.argv[2:])
+        return
+    if sys.argv[1:] in (["--help"], ["-h"]):    # Hydra's own help needs a config first
+        print(__doc__)
+        print("Hydra's options for one configuration: python -m train.benchmarl "
+              "algorithm=mappo task=mjcorridor/cttc --help")
         return
     import hydra
     from hydra.core.hydra_config import HydraConfig
