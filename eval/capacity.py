@@ -446,9 +446,15 @@ def main(argv: list[str] | None = None) -> dict:
     if args.warmup + args.cooldown >= args.horizon:
         parser.error(f"--warmup ({args.warmup}) and --cooldown ({args.cooldown}) must leave "
                      f"part of --horizon ({args.horizon}) to measure")
+    from mjcorridor.transrl import NotACheckpoint, load_checkpoint
     for source in args.policies:
         if source != "scripted" and not Path(source).is_file():
             parser.error(f"policy file {source} {cli.absent(source)} (or use 'scripted')")
+        if source != "scripted":
+            try:
+                load_checkpoint(source)
+            except NotACheckpoint as err:
+                parser.error(str(err))
     for route in args.routes:
         try:
             corridor_count(route)

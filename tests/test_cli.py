@@ -64,6 +64,9 @@ CASES = {
                                              "--out", "TMP/transrl"),
     "compare_modes --out a file": module("eval.compare_modes", "--out", "TMP/not_xml.xml"),
     "benchmarl fig6 no label": module("train.benchmarl", "fig6", "noequals"),
+    "capacity --policies not a checkpoint": module("eval.capacity", "--policies",
+                                                   "TMP/truncated.pt", "--out", "TMP/cap"),
+    "sweep --seeds 0 0": module("train.sweep", "--seeds", "0", "0", "--out", "TMP/sweep"),
     "benchmarl fig6 not a policy": module("train.benchmarl", "fig6", "A=TMP/not_xml.xml"),
 }
 

@@ -195,6 +195,11 @@ def parse(argv: list[str] | None = None) -> tuple[argparse.Namespace, dict]:
     add_arguments(parser.add_argument_group("trainer options (the same for every run)"),
                   skip=SWEEP_SET)
     opts = parser.parse_args(argv)
+    for name in ("seeds", "corridors"):
+        values = getattr(opts, name)
+        if len(set(values)) < len(values):
+            twice = next(v for v in values if values.count(v) > 1)
+            parser.error(f"--{name} lists {twice} twice (each run has its own folder)")
     opts.out = opts.out.resolve()  # the tasks' working folder is not the driver's
     names = {f.name for f in dataclasses.fields(Args)} - set(SWEEP_SET)
     return opts, {k: v for k, v in vars(opts).items() if k in names}
