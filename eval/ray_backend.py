@@ -10,6 +10,7 @@ one ``error:`` line and exits with status 2: import it only when Ray is asked fo
 from __future__ import annotations
 
 import os
+import socket
 from collections.abc import Callable, Hashable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -31,6 +32,22 @@ LOCAL = "local"  # Ray's own name for "start a new cluster on this machine"
 MAX_RETRIES = 3
 RETRY_EXCEPTIONS = [OSError, MemoryError]
 TASK_OPTIONS = {"num_cpus": 1, "max_retries": MAX_RETRIES, "retry_exceptions": RETRY_EXCEPTIONS}
+def check_reachable(address: str, timeout: float = 5.0) -> None:
+    """ValueError (one line) when a head node's host:port (or ray://host:port) takes no
+    connection within `timeout` seconds: ray.init would retry for minutes without a word.
+    "auto" and "local" are Ray's to resolve."""
+    if address in (LOCAL, "auto"):
+        return
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit():
+        raise ValueError(f"--ray address must be auto, local or HOST:PORT, got {address!r}")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as err:
+        raise ValueError(f"cannot reach the Ray cluster at {address}: "
+                         f"{err.strerror or type(err).__name__}") from None
+
+
 @contextmanager
 def cluster(address: str, num_cpus: int) -> Iterator[None]:
     """Connect to the Ray cluster at address (auto, or the head node's host:port), or start
@@ -41,6 +58,7 @@ def cluster(address: str, num_cpus: int) -> Iterator[None]:
     if ray.is_initialized():
         yield
         return
+    check_reachable(address)
     runtime_env = {"env_vars": {"PYTHONPATH": os.pathsep.join(
         p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}}
     # address="local" starts a new cluster even where `ray start` already runs one here

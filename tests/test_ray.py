@@ -179,3 +179,16 @@ def test_training_sweep_summarises_every_run_and_skips_finished_ones(tmp_path, m
                                          r"\(ValueError: .* holds a run with lr=0.001"):
         training.cli_main(["--seeds", "0", "--corridors", "1", "--out", str(out), "--lr", "0.01",
                       *TINY])
+
+
+@pytest.mark.parametrize("address, message", [
+    ("127.0.0.1:1", "cannot reach the Ray cluster at 127.0.0.1:1: Connection refused"),
+    ("ray://127.0.0.1:1", "cannot reach the Ray cluster at ray://127.0.0.1:1"),
+    ("nowhere", "--ray address must be auto, local or HOST:PORT")])
+def test_an_unreachable_cluster_is_one_line_at_once_not_a_hang(address, message):
+    """What cluster() checks before ray.init (which would retry for minutes)."""
+    with pytest.raises(ValueError, match=message) as err:
+        ray_backend.check_reachable(address, timeout=5.0)
+    assert "\n" not in str(err.value)
+    ray_backend.check_reachable(LOCAL)          # Ray's own names are Ray's to resolve
+    ray_backend.check_reachable("auto")
