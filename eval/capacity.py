@@ -177,11 +177,16 @@ def evaluate_task(fields: dict) -> dict:
 
 def fitting(pairs: list[tuple[str, str]]) -> tuple[list[tuple[str, str]], list[str]]:
     """The (source, route) pairs whose policy's observation layout fits the route's config,
-    and a note for each one skipped."""
+    and a note for each one skipped; a file that is not a checkpoint raises (NotACheckpoint,
+    one line), before any work."""
+    from mjcorridor.transrl import NotACheckpoint
+
     fit, notes = [], []
     for source, route in pairs:
         try:
             flow_setup(source, route, 0.1, 100)
+        except NotACheckpoint:
+            raise
         except ValueError as err:
             notes.append(f"{label(source)} on {route}: skipped, its observation layout does "
                          f"not fit ({err})")
@@ -446,15 +451,9 @@ def main(argv: list[str] | None = None) -> dict:
     if args.warmup + args.cooldown >= args.horizon:
         parser.error(f"--warmup ({args.warmup}) and --cooldown ({args.cooldown}) must leave "
                      f"part of --horizon ({args.horizon}) to measure")
-    from mjcorridor.transrl import NotACheckpoint, load_checkpoint
     for source in args.policies:
         if source != "scripted" and not Path(source).is_file():
             parser.error(f"policy file {source} {cli.absent(source)} (or use 'scripted')")
-        if source != "scripted":
-            try:
-                load_checkpoint(source)
-            except NotACheckpoint as err:
-                parser.error(str(err))
     for route in args.routes:
         try:
             corridor_count(route)

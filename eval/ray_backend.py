@@ -32,6 +32,8 @@ LOCAL = "local"  # Ray's own name for "start a new cluster on this machine"
 MAX_RETRIES = 3
 RETRY_EXCEPTIONS = [OSError, MemoryError]
 TASK_OPTIONS = {"num_cpus": 1, "max_retries": MAX_RETRIES, "retry_exceptions": RETRY_EXCEPTIONS}
+
+
 def check_reachable(address: str, timeout: float = 5.0) -> None:
     """ValueError (one line) when a head node's host:port (or ray://host:port) takes no
     connection within `timeout` seconds: ray.init would retry for minutes without a word.

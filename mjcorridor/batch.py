@@ -81,6 +81,25 @@ def resolve(route: str | int | Route | None, config: EnvConfig | None, test: boo
     return ("cttc" if route is None else route), (config or EnvConfig()), bool(test)
 
 
+def _check_finite(name: str, array: np.ndarray, rows: np.ndarray, what: str = "uav") -> None:
+    """ValueError naming the first (world, row) of a (W, M, 3) array with a non-finite
+    entry; rows: the worlds of the W rows."""
+    finite = np.isfinite(array).all(axis=-1)
+    if not finite.all():
+        r, i = map(int, np.argwhere(~finite)[0])
+        raise ValueError(f"{name} must be finite: {what}_{i} in world {int(rows[r])} "
+                         f"has {array[r, i].tolist()}")
+
+
+def _check_codes(name: str, array: np.ndarray, rows: np.ndarray, high: int, what: str) -> None:
+    """ValueError naming the first UAV of a (W, N) integer array outside [0, high)."""
+    bad = (array < 0) | (array >= high)
+    if bad.any():
+        r, i = map(int, np.argwhere(bad)[0])
+        raise ValueError(f"{name} must hold {what}: uav_{i} in world {int(rows[r])} "
+                         f"has {int(array[r, i])}")
+
+
 def _read_only(a: np.ndarray) -> np.ndarray:
     view = a.view()
     view.flags.writeable = False
@@ -592,12 +611,8 @@ class CorridorBatch:
                 raise ValueError(f"{name} must be a numeric array of shape {shape}") from None
             if array.shape != shape:
                 raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
-            finite = np.isfinite(array).all(axis=-1)
-            if not finite.all():
-                r, i = map(int, np.argwhere(~finite)[0])
-                what = "obstacle" if name == "obstacle_positions" else "uav"
-                raise ValueError(f"{name} must be finite: {what}_{i} in world {int(rows[r])} "
-                                 f"has {array[r, i].tolist()}")
+            _check_finite(name, array, rows,
+                          "obstacle" if name == "obstacle_positions" else "uav")
             new[name] = array
         for name, value, high, what in (
                 ("corridor_index", corridor_index, k, f"corridor indices in [0, {k})"),
@@ -610,11 +625,7 @@ class CorridorBatch:
                 raise ValueError(f"{name} must have shape {(w, n)}, got {array.shape}")
             if not np.issubdtype(array.dtype, np.integer):
                 raise ValueError(f"{name} must hold integers ({what}), got dtype {array.dtype}")
-            bad = (array < 0) | (array >= high)
-            if bad.any():
-                r, i = map(int, np.argwhere(bad)[0])
-                raise ValueError(f"{name} must hold {what}: uav_{i} in world {int(rows[r])} "
-                                 f"has {int(array[r, i])}")
+            _check_codes(name, array, rows, high, what)
             new[name] = array
         if "corridor_index" in new and self._own_paths is not None:
             length = self._own_paths.length[rows]
@@ -897,18 +908,17 @@ class CorridorBatch:
             if arrays[attr].shape != getattr(self, attr).shape:
                 raise ValueError(f"saved batch {name} has shape {arrays[attr].shape}, "
                                  f"expected {getattr(self, attr).shape}")
+        every = np.arange(self.num_worlds)      # the same value checks as set_state's
         for name, attr in (("positions", "_pos"), ("velocities", "_vel")):
-            if not np.isfinite(arrays[attr]).all():
-                raise ValueError(f"saved batch {name} are not all finite")
-        if not np.isin(arrays["_status"], np.arange(len(STATUS_NAMES))).all():
-            raise ValueError(f"saved batch status holds codes outside "
-                             f"[0, {len(STATUS_NAMES)})")
-        for name, attr, high in (("corridor_index", "_index", self.num_corridors),
-                                 ("steps", "_steps", None), ("flight_steps", "_flight", None)):
-            values = arrays[attr]
-            if values.size and (values.min() < 0 or (high is not None and values.max() >= high)):
-                bound = f"[0, {high})" if high is not None else ">= 0"
-                raise ValueError(f"saved batch {name} must be in {bound}")
+            _check_finite(f"saved batch {name}", arrays[attr], every)
+        k = self.num_corridors
+        _check_codes("saved batch corridor_index", arrays["_index"], every, k,
+                     f"corridor indices in [0, {k})")
+        _check_codes("saved batch status", arrays["_status"], every, len(STATUS_NAMES),
+                     f"status codes in [0, {len(STATUS_NAMES)}) (STATUS_NAMES)")
+        for name, attr in (("steps", "_steps"), ("flight_steps", "_flight")):
+            if (arrays[attr] < 0).any():
+                raise ValueError(f"saved batch {name} must be >= 0")
         saved = state.get("obstacles")
         if (saved is None) != (self._obstacles is None):
             raise ValueError("saved batch and this batch differ in having obstacles")

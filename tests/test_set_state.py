@@ -205,11 +205,11 @@ def test_needs_a_reset_first():
 
 
 @pytest.mark.parametrize("field, value, message", [
-    ("positions", np.nan, "positions are not all finite"),
-    ("velocities", np.inf, "velocities are not all finite"),
-    ("status", 99, r"status holds codes outside \[0, 7\)"),
-    ("corridor_index", 4, r"corridor_index must be in \[0, 4\)"),
-    ("steps", -1, "steps must be in >= 0")])
+    ("positions", np.nan, "saved batch positions must be finite: uav_0 in world 0"),
+    ("velocities", np.inf, "saved batch velocities must be finite: uav_0 in world 0"),
+    ("status", 99, r"saved batch status must hold status codes in \[0, 7\)"),
+    ("corridor_index", 4, r"saved batch corridor_index must hold corridor indices in \[0, 4\)"),
+    ("steps", -1, "saved batch steps must be >= 0")])
 def test_a_saved_state_with_impossible_values_is_refused_and_changes_nothing(field, value,
                                                                              message):
     batch = mjc.CorridorBatch(2, 3, "cttc", seed=0)

@@ -220,23 +220,20 @@ def check_args(args: Args) -> None:
         raise ValueError(f"--device must be cpu or cuda, got {args.device!r}")
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         raise ValueError("--device cuda was asked for but torch sees no CUDA device")
-    for name in ("zeta_start", "zeta_step", "promote_rate", "lr", "clip", "reward_scale",
-                 "max_grad_norm", "gamma", "gae_lambda", "max_minutes", "ent_coef", "vf_coef",
-                 "rate"):
-        if not math.isfinite(getattr(args, name)):
-            raise ValueError(f"{flag(name)} must be a finite number, got {getattr(args, name)}")
     for name in ("zeta_start", "zeta_step", "promote_rate"):
         if not 0.0 < getattr(args, name) <= 1.0:
             raise ValueError(f"{flag(name)} must be in (0, 1], got {getattr(args, name)}")
     for name in ("lr", "clip", "reward_scale", "max_grad_norm"):
-        if not getattr(args, name) > 0:
-            raise ValueError(f"{flag(name)} must be > 0, got {getattr(args, name)}")
+        if not 0 < getattr(args, name) < math.inf:
+            raise ValueError(f"{flag(name)} must be a finite number > 0, got "
+                             f"{getattr(args, name)}")
     for name in ("gamma", "gae_lambda"):
         if not 0.0 <= getattr(args, name) <= 1.0:
             raise ValueError(f"{flag(name)} must be in [0, 1], got {getattr(args, name)}")
     for name in ("max_minutes", "checkpoint_every", "validate_every", "ent_coef", "vf_coef"):
-        if getattr(args, name) < 0:
-            raise ValueError(f"{flag(name)} must be >= 0, got {getattr(args, name)}")
+        if not 0 <= getattr(args, name) < math.inf:
+            raise ValueError(f"{flag(name)} must be a finite number >= 0, got "
+                             f"{getattr(args, name)}")
 
 
 def traffic_config(args: Args) -> TrafficConfig:
@@ -244,7 +241,7 @@ def traffic_config(args: Args) -> TrafficConfig:
     or poisson departures; ValueError naming a bad --rate."""
     if args.traffic == "together":
         return TrafficConfig()
-    if not args.rate > 0:
+    if not 0 < args.rate < math.inf:
         raise ValueError(f"--rate must be > 0 (departures per step), got {args.rate}")
     return TrafficConfig(schedule=args.traffic, size=args.wave_size,
                          interval=args.wave_interval, rate=args.rate, continuous=True,
