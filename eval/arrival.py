@@ -26,7 +26,8 @@ The scripted baseline is a row everywhere. Per-UAV arrival rate, deterministic p
 
 Each cell (figure, model, route, N) is written on its own as JSON under OUT/cells/ (temp
 file + rename, so a cell is never half-written); a rerun skips the cells already there, so
-an interrupted sweep resumes. Cells run in parallel worker processes, or with
+an interrupted sweep resumes, and recomputes those whose policy file or scenario changed
+since (each row keeps a fingerprint of them). Cells run in parallel worker processes, or with
 ``--ray [ADDRESS]`` as tasks on a Ray cluster (helpers in eval/ray_backend.py). The
 tables (OUT/fig{4,5,6}.csv and .md, htransrl.*, networks.*) and plots (OUT/fig{4,5,6}.png,
 htransrl.png, networks.png) are rebuilt from all cells.
@@ -34,7 +35,7 @@ htransrl.png, networks.png) are rebuilt from all cells.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 from eval import cells
@@ -72,6 +73,7 @@ class Cell:
     episodes: int
     seed: int
     scenario: str = ""  # a named scenario (htransrl, networks), which sets route, config, test
+    fingerprint: str = ""  # of the policy file and the scenario (or env config): not in key
 
     @property
     def key(self) -> str:
@@ -302,24 +304,31 @@ def main(argv: list[str] | None = None) -> Path:
         from eval import ray_backend  # noqa: F401  (no Ray: one error line, before any work)
     figures = [int(f) if f.isdigit() else f for f in args.figures]
     models = available_models(args.policies, args.models)
-    cells = plan([f for f in figures if f not in (HTRANSRL, NETWORKS)], models, args.episodes,
+    planned = plan([f for f in figures if f not in (HTRANSRL, NETWORKS)], models, args.episodes,
                  args.seed)
     notes: dict[str, list[str]] = {}
     if HTRANSRL in figures:
         fit, notes[HTRANSRL] = fitting_models(models, list(HTRANSRL_LEVELS.values()))
-        cells += plan([HTRANSRL], fit, args.episodes, args.seed)
+        planned += plan([HTRANSRL], fit, args.episodes, args.seed)
     if NETWORKS in figures:
         chosen = models if args.models else {m: models[m] for m in NETWORK_MODELS if m in models}
         more, notes[NETWORKS] = network_plan(chosen, args.episodes, args.seed)
-        cells += more
+        planned += more
     for note in (n for figure_notes in notes.values() for n in figure_notes):
         print(note)
-    done = {row_key(r) for r in load_cells(args.out)} if (args.out / "cells").exists() else set()
-    todo = [c for c in cells if c.key not in done]
+    planned = [replace(c, fingerprint=cell_fingerprint(c, models[c.model])) for c in planned]
+    done = {row_key(r): r for r in load_cells(args.out)}
+    todo = [c for c in planned if c.key not in done or cells.stale(done[c.key], c.fingerprint)]
+    changed = sum(c.key in done for c in todo)
     where = {None: f"{args.workers} workers", "local": f"a local Ray cluster of {args.workers} "
              "CPUs"}.get(args.ray, f"the Ray cluster at {args.ray}")
-    print(f"{len(cells)} cells, {len(cells) - len(todo)} already done, {len(todo)} to run "
-          f"on {where}")
+    print(f"{len(planned)} cells, {len(planned) - len(todo)} already done, {len(todo)} to run "
+          f"on {where}" + (f" ({changed} of them stale: their policy file or scenario "
+                           "changed since)" if changed else ""))
+    note = cells.unfingerprinted_note(
+        sum("fingerprint" not in done[c.key] for c in planned if c.key in done), args.out)
+    if note:
+        print(note)
     error = None
     if todo and args.ray is None:
         run_local(todo, models, args.out, args.workers)
@@ -331,6 +340,15 @@ def main(argv: list[str] | None = None) -> Path:
     if error:
         raise SystemExit(error)
     return args.out
+
+
+def cell_fingerprint(cell: Cell, source: str) -> str:
+    """The fingerprint of a cell's policy file and of the scenario (or, for the paper's
+    figures, the default env config) it flies in."""
+    from mjcorridor.config import EnvConfig
+    from mjcorridor.scenarios import scenario
+
+    return cells.fingerprint(source, scenario(cell.scenario) if cell.scenario else EnvConfig())
 
 
 def row_key(row: dict) -> str:

@@ -35,10 +35,12 @@ checkpoint path, labelled by its file name.
 
 Each evaluation is a cell, written as OUT/cells/KEY.json the moment it is done; a rerun
 skips the cells already there and the bisection replays the same midpoints, so an
-interrupted sweep resumes. Cells run in worker processes, or with --ray [ADDRESS] as Ray
-tasks (eval/ray_backend.py). Written from all cells: OUT/capacity.csv (every cell),
-OUT/capacities.csv (one row per policy and route), OUT/capacity.md and OUT/capacity.png
-(throughput and loss against inflow per route, the capacities marked).
+interrupted sweep resumes; a cell whose policy file or scenario changed since it was
+written (each row keeps a fingerprint of them) is not used, and is computed again. Cells run
+in worker processes, or with --ray [ADDRESS] as Ray tasks (eval/ray_backend.py). Written
+from all cells: OUT/capacity.csv (every cell), OUT/capacities.csv (one row per policy and
+route), OUT/capacity.md and OUT/capacity.png (throughput and loss against inflow per route,
+the capacities marked).
 """
 
 from __future__ import annotations
@@ -78,6 +80,7 @@ class Cell:
     cooldown: int
     uavs: int
     seed: int
+    fingerprint: str = ""  # of the policy file and the scenario (or route): not in key
 
     @property
     def key(self) -> str:
@@ -103,7 +106,7 @@ class Settings:
     def cell(self, policy: str, source: str, route: str, rate: float) -> Cell:
         return Cell(policy, source, route, round(rate, 6), self.worlds, self.horizon,
                     self.warmup, self.cooldown, self.uavs or auto_slots(rate, route),
-                    self.seed)
+                    self.seed, pair_fingerprint(source, route))
 
     def passes(self, row: Mapping) -> bool:
         """At least `target` of the measured flights arrived and their mean delay is at most
@@ -126,6 +129,28 @@ def corridor_count(route: str) -> int:
 def auto_slots(rate: float, route: str) -> int:
     """Slots per world for an inflow: 1.5 times the flights in the air, plus 8."""
     return math.ceil(1.5 * rate * SLOTS_PER_CORRIDOR * corridor_count(route)) + 8
+
+
+def pair_fingerprint(source: str, route: str) -> str:
+    """The fingerprint of a policy file and of the scenario (or, for letters and counts, the
+    route and the default env config) its cells fly in."""
+    from mjcorridor.config import EnvConfig
+    from mjcorridor.scenarios import SCENARIOS
+
+    return cells.fingerprint(source, SCENARIOS[route] if route in SCENARIOS else route,
+                             EnvConfig())
+
+
+def current_rows(rows: list[dict], pairs: list[tuple[str, str]]
+                 ) -> tuple[list[dict], int, int]:
+    """The rows not made stale by a changed policy file or scenario (of the pairs swept;
+    others are kept as they are), how many were stale and how many of those kept carry no
+    fingerprint."""
+    prints = {(label(source), route): pair_fingerprint(source, route) for source, route in pairs}
+    kept = [r for r in rows if not ((r["policy"], r["route"]) in prints and cells.stale(
+        r, prints[(r["policy"], r["route"])]))]
+    unmarked = sum((r["policy"], r["route"]) in prints and "fingerprint" not in r for r in kept)
+    return kept, len(rows) - len(kept), unmarked
 
 
 def label(source: str) -> str:
@@ -468,9 +493,16 @@ def main(argv: list[str] | None = None) -> dict:
         print(note)
     grid = tuple(sorted(set(args.rates)))
     args.out.mkdir(parents=True, exist_ok=True)
+    _, stale, unmarked = current_rows(cells.load_cells(args.out), pairs)
+    if stale:
+        print(f"{stale} cell{'s' if stale > 1 else ''} stale (their policy file or scenario "
+              "changed since): computed again where the sweep needs them")
+    note = cells.unfingerprinted_note(unmarked, args.out)
+    if note:
+        print(note)
     error, rounds = None, 0
     while True:      # the grid, then one bisection step of every unsettled pair per round
-        rows = cells.load_cells(args.out)
+        rows = current_rows(cells.load_cells(args.out), pairs)[0]
         found, todo = capacities(rows, pairs, settings, grid)
         if not todo or error:
             break

@@ -3,13 +3,19 @@
 A sweep is a set of *cells*, each computed on its own and written as one JSON file
 ``OUT/cells/KEY.json`` (temp file + rename, so a cell is never half-written) as soon as its
 result arrives; a rerun skips the keys already there, so an interrupted sweep resumes.
-Cells run in worker processes (``run_local``) or as Ray tasks (``run_ray``, helpers in
+Each row keeps a *fingerprint* of what its result depends on beyond its key (the policy
+file's bytes, the scenario or env config): a rerun recomputes a cell whose fingerprint
+differs (the policy file or the scenario changed since), so a table never mixes results
+of an old policy with a new one. Rows written before fingerprints existed are kept, and
+counted. Cells run in worker processes (``run_local``) or as Ray tasks (``run_ray``, helpers in
 eval/ray_backend.py); only this process writes files.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import hashlib
 import json
 import os
 from collections.abc import Callable, Hashable, Mapping
@@ -30,6 +36,42 @@ def add_parallel_options(parser: argparse.ArgumentParser) -> None:
                         help="run the cells as Ray tasks: alone, on a new local cluster; with "
                              "an address (auto, or the head node's host:port), on that cluster "
                              "(needs the [distributed] extra)")
+
+
+@functools.cache
+def _digest(path: str, stat: tuple[int, int]) -> bytes:
+    """(stat, the file's mtime and size, is in the cache key: a rewritten file is read again)"""
+    return hashlib.sha256(Path(path).read_bytes()).digest()
+
+
+def _file_digest(path: str) -> bytes:
+    info = os.stat(path)
+    return _digest(str(Path(path).resolve()), (info.st_mtime_ns, info.st_size))
+
+
+def fingerprint(source: str, *parts: object) -> str:
+    """16 hex digits of what a cell's result depends on beyond its key: the policy
+    (`source`: the checkpoint file, by its bytes; "scripted" for the baseline) and the
+    reprs of `parts` (the scenario or env config the cell flies in)."""
+    h = hashlib.sha256(b"scripted" if source == "scripted" else _file_digest(source))
+    for part in parts:
+        h.update(repr(part).encode())
+    return h.hexdigest()[:16]
+
+
+def stale(row: Mapping, expected: str) -> bool:
+    """A row written with another fingerprint (rows without one, written before
+    fingerprints were kept, are not: they are kept as they are)."""
+    return row.get("fingerprint") is not None and row["fingerprint"] != expected
+
+
+def unfingerprinted_note(count: int, out: Path) -> str | None:
+    """The line that says how many cells of a sweep carry no fingerprint, if any."""
+    if not count:
+        return None
+    return (f"note: {count} cell{'s' if count > 1 else ''} in {out}/cells carry no fingerprint "
+            "(written before fingerprints were kept): they are used as they are; delete "
+            "a cell's file to recompute it with the current policy and scenario")
 
 
 def write_cell(out: Path, key: str, row: dict) -> None:

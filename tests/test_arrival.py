@@ -1,10 +1,17 @@
-"""eval/arrival.py on a tiny grid: files written, interrupted sweeps resume."""
+"""eval/arrival.py on a tiny grid: files written, interrupted sweeps resume, stale cells
+(policy file or scenario changed) are computed again."""
 
 import csv
+import json
+import shutil
+from pathlib import Path
 
 import pytest
 
-from eval import arrival
+from eval import arrival, cells
+from mjcorridor.config import EnvConfig
+
+POLICIES = Path(__file__).resolve().parents[1] / "assets" / "policies"
 
 
 def cells_run(monkeypatch) -> list:
@@ -43,6 +50,57 @@ def test_tiny_sweep_writes_tables_and_plots_and_resumes(tmp_path, monkeypatch):
     run(tmp_path)
     assert [c.key + ".json" for c in ran] == [missing.name]
     assert missing.exists()
+
+
+def test_a_cell_of_a_changed_policy_file_is_computed_again_and_an_old_row_is_kept(
+        tmp_path, monkeypatch, capsys):
+    """Each row keeps the fingerprint of its policy file and env config: after the file
+    under a model's label is replaced, a rerun recomputes that model's cells (and no
+    other's); a row without a fingerprint (written before they were kept) is used as it
+    is, with a note."""
+    policies = tmp_path / "policies"
+    policies.mkdir()
+    shutil.copy(POLICIES / "transrl-1.pt", policies / "transrl-1.pt")
+    out = tmp_path / "out"
+
+    def sweep():
+        arrival.main(["--figures", "5", "--episodes", "1", "--models", "scripted", "TransRL-1",
+                      "--policies", str(policies), "--workers", "1", "--out", str(out)])
+
+    sweep()
+    rows = {p.name: json.loads(p.read_text()) for p in (out / "cells").glob("*.json")}
+    assert len(rows) == 8 and all(len(r["fingerprint"]) == 16 for r in rows.values())
+    assert len({r["fingerprint"] for r in rows.values()}) == 2  # one per policy file
+    ran = cells_run(monkeypatch)
+    sweep()
+    assert not ran                                              # nothing changed
+    shutil.copy(POLICIES / "transrl-2.pt", policies / "transrl-1.pt")  # other weights
+    legacy = out / "cells" / next(n for n in sorted(rows) if "_scripted_" in n)
+    row = json.loads(legacy.read_text())
+    del row["fingerprint"]
+    legacy.write_text(json.dumps(row))
+    capsys.readouterr()
+    sweep()
+    printed = capsys.readouterr().out
+    assert sorted(c.key for c in ran) == sorted(n[:-5] for n in rows if "_TransRL-1_" in n)
+    assert "4 to run" in printed and "(4 of them stale: their policy file" in printed
+    assert "note: 1 cell in" in printed and "carry no fingerprint" in printed
+    fresh = {p.name: json.loads(p.read_text()) for p in (out / "cells").glob("*.json")}
+    assert {fresh[n]["fingerprint"] for n in fresh if "_TransRL-1_" in n} == {
+        cells.fingerprint(str(policies / "transrl-1.pt"), EnvConfig())} != {
+        rows[n]["fingerprint"] for n in rows if "_TransRL-1_" in n}
+
+
+def test_a_fingerprint_follows_the_file_bytes_and_the_config(tmp_path):
+    a, b = tmp_path / "a.pt", tmp_path / "b.pt"
+    a.write_bytes(b"one")
+    b.write_bytes(b"one")
+    assert cells.fingerprint(str(a), 1) == cells.fingerprint(str(b), 1)
+    assert cells.fingerprint(str(a), 1) != cells.fingerprint(str(a), 2)
+    assert cells.fingerprint("scripted", 1) != cells.fingerprint(str(a), 1)
+    before = cells.fingerprint(str(a), 1)
+    a.write_bytes(b"two!")                                      # rewritten in place
+    assert cells.fingerprint(str(a), 1) != before
 
 
 def test_unknown_model_is_refused(tmp_path):

@@ -1,7 +1,8 @@
 """eval/capacity.py: the bisection finds a known threshold, the sweep walks its grid, writes
-its files and resumes, bad options are one error line."""
+its files and resumes (and recomputes stale cells), bad options are one error line."""
 
 import csv
+import json
 import math
 
 import pytest
@@ -73,7 +74,7 @@ def sweep(out, *extra):
                           "--out", str(out), *extra])
 
 
-def test_tiny_sweep_writes_tables_and_plot_and_resumes(tmp_path, monkeypatch):
+def test_tiny_sweep_writes_tables_and_plot_and_resumes(tmp_path, monkeypatch, capsys):
     found = sweep(tmp_path)
     lo, hi, converged = found[("scripted", "cttc")]
     assert converged
@@ -99,6 +100,21 @@ def test_tiny_sweep_writes_tables_and_plot_and_resumes(tmp_path, monkeypatch):
     lost.unlink()
     assert sweep(tmp_path) == found
     assert [c.key for c in ran] == [lost.stem]
+    # a cell of another policy file or scenario (its fingerprint differs) is not used but
+    # computed again; one without a fingerprint (written before they were kept) is used
+    stale, old = sorted((tmp_path / "cells").glob("*.json"))[:2]
+    for path, change in ((stale, {"fingerprint": "0" * 16}), (old, {"fingerprint": None})):
+        row = {**json.loads(path.read_text()), **change}
+        path.write_text(json.dumps({k: v for k, v in row.items() if v is not None}))
+    ran.clear()
+    capsys.readouterr()
+    assert sweep(tmp_path) == found
+    printed = capsys.readouterr().out
+    assert [c.key for c in ran] == [stale.stem]
+    assert "1 cell stale (their policy file or scenario changed since)" in printed
+    assert "note: 1 cell in" in printed and "carry no fingerprint" in printed
+    assert json.loads(stale.read_text())["fingerprint"] == capacity.pair_fingerprint(
+        "scripted", "cttc")
 
 
 @pytest.mark.parametrize("extra, message", [
