@@ -103,6 +103,13 @@ def policy_arg(text: str) -> str:
     return text
 
 
+STREAM_SLOTS, STREAM_STEPS = 40, 300
+"""Default slots and length of a rendered stream (--traffic waves or poisson)."""
+STREAM_OPTIONS = {"rate": "poisson", "wave_size": "waves", "wave_interval": "waves"}
+"""The stream options and the --traffic schedule each one belongs to."""
+STREAM_DEFAULTS = {"rate": 0.3, "wave_size": 3, "wave_interval": 10}
+
+
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """The options; a bad one (unknown route letter, missing file, odd size) is one
     ``error:`` line and exit status 2."""
@@ -122,12 +129,14 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                    help="together: one episode, all UAVs leave at step 0; waves or poisson: "
                         "a continuous stream for --max-steps steps (default "
                         f"{STREAM_STEPS}), slots departing again as their flights end")
-    p.add_argument("--rate", type=cli.positive_float, default=0.3,
-                   help="--traffic poisson: mean departures per step")
-    p.add_argument("--wave-size", type=cli.positive_int, default=3,
-                   help="--traffic waves: UAVs per wave")
-    p.add_argument("--wave-interval", type=cli.positive_int, default=10,
-                   help="--traffic waves: steps between waves")
+    p.add_argument("--rate", type=cli.positive_float, default=None,
+                   help=f"--traffic poisson: mean departures per step (default "
+                        f"{STREAM_DEFAULTS['rate']})")
+    p.add_argument("--wave-size", type=cli.positive_int, default=None,
+                   help=f"--traffic waves: UAVs per wave (default {STREAM_DEFAULTS['wave_size']})")
+    p.add_argument("--wave-interval", type=cli.positive_int, default=None,
+                   help=f"--traffic waves: steps between waves (default "
+                        f"{STREAM_DEFAULTS['wave_interval']})")
     p.add_argument("--mode", choices=MODES, default=None,
                    help="simulator backend (default kinematic, or physics with --physics)")
     p.add_argument("--physics", choices=PHYSICS_PRESETS, default=None,
@@ -169,6 +178,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     else:
         args.route = args.route or "cttc"
         args.test = True if args.test is None else args.test
+    for name, schedule in STREAM_OPTIONS.items():
+        if getattr(args, name) is not None and args.traffic != schedule:
+            p.error(f"argument --{name.replace('_', '-')}: only with --traffic {schedule} "
+                    f"(got --traffic {args.traffic})")
+        setattr(args, name, getattr(args, name) or STREAM_DEFAULTS[name])
     if args.traffic != "together":
         args.max_steps = args.max_steps or STREAM_STEPS
         args.uavs = args.uavs or STREAM_SLOTS
@@ -181,8 +195,6 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     return args
 
 
-STREAM_SLOTS, STREAM_STEPS = 40, 300
-"""Default slots and length of a rendered stream (--traffic waves or poisson)."""
 
 
 def adjusted(config: mjc.EnvConfig, args: argparse.Namespace) -> mjc.EnvConfig:

@@ -39,6 +39,8 @@ CASES = {
     "render_rollout.py --size 12": script(RENDER, "--size", "12", "--out", "TMP/c.mp4"),
     "render_rollout.py --out unwritable": script(RENDER, "--out", "/proc/x.mp4"),
     "render_rollout.py --out not an mp4": script(RENDER, "--out", "TMP/c.gif"),
+    "render_rollout.py --rate without poisson": script(RENDER, "--rate", "0.5", "--out",
+                                                       "TMP/d.mp4"),
     "demo --video a folder": module("eval.demo", "--video", "TMP"),
     "arrival --figures 9": module("eval.arrival", "--figures", "9", "--out", "TMP/arrival"),
     "arrival --episodes 0": module("eval.arrival", "--episodes", "0", "--out", "TMP/arrival"),

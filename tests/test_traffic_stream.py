@@ -120,3 +120,25 @@ def test_render_rollout_refuses_a_bad_rate(capsys):
         parse_args(["--traffic", "poisson", "--rate", "-1"])
     assert "error: argument --rate" in capsys.readouterr().err
 
+
+@pytest.mark.parametrize("argv, message", [
+    (["--rate", "0.5"], "--rate: only with --traffic poisson (got --traffic together)"),
+    (["--traffic", "waves", "--rate", "0.5"], "--rate: only with --traffic poisson"),
+    (["--traffic", "poisson", "--wave-size", "2"], "--wave-size: only with --traffic waves"),
+    (["--wave-interval", "4"], "--wave-interval: only with --traffic waves"),
+])
+def test_render_rollout_refuses_a_stream_option_of_another_schedule(argv, message, capsys):
+    """An option that the schedule would ignore is refused, not dropped without a word."""
+    from eval.render_rollout import parse_args
+    with pytest.raises(SystemExit):
+        parse_args([*argv, "--out", "x.mp4"])
+    assert message in capsys.readouterr().err
+
+
+def test_render_rollout_stream_options_default_per_schedule():
+    from eval.render_rollout import parse_args
+    waves = parse_args(["--traffic", "waves", "--wave-size", "2"])
+    assert (waves.wave_size, waves.wave_interval, waves.rate) == (2, 10, 0.3)
+    poisson = parse_args(["--traffic", "poisson", "--rate", "0.5"])
+    assert (poisson.rate, poisson.max_steps, poisson.uavs) == (0.5, 300, 40)
+
