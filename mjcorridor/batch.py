@@ -47,7 +47,7 @@ from .observations import (
 from .obstacles import OBSTACLE_ARRAYS, ObstacleState, advance, first_hit_substep, place
 from .obstacles import draw as draw_obstacles
 from .rewards import TERMS, reward_terms
-from .routes import Local, Measure, PackedRoutes, Route, measure, parse_spec
+from .routes import Local, Measure, PackedRoutes, Route, check_seed, measure, parse_spec
 from .spawn import check_capacity, spawn_positions
 from .traffic import FlightRecords, Traffic
 
@@ -205,6 +205,7 @@ class CorridorBatch:
         if scene is not None and self._obstacles is not None:
             from .scene import read_obstacles
             self._pinned = read_obstacles(scene, self._fixed_route)
+        check_seed(seed, "CorridorBatch")
         self.rng = np.random.default_rng(seed)
         self._obs: Observation | None = None
         self._rebuild()
@@ -395,6 +396,7 @@ class CorridorBatch:
             raise ValueError(f"worlds must be distinct world indices in [0, "
                              f"{self.num_worlds}), got {np.asarray(worlds).tolist()!r}")
         if seed is not None:
+            check_seed(seed, "CorridorBatch.reset")
             self.rng = np.random.default_rng(seed)
             self._pool = None
         if len(rows):

@@ -33,7 +33,7 @@ from .batch import (
 from .config import EnvConfig
 from .networks import Network
 from .policies import Policy, env_config_for
-from .routes import Route
+from .routes import Route, check_seed
 from .traffic import FlightRecords
 
 JUNCTION_REACH = 3.0
@@ -365,6 +365,7 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
         raise ValueError(f"num_worlds must be >= 1, got {num_worlds}")
     if warmup < 0 or cooldown < 0:
         raise ValueError(f"warmup ({warmup}) and cooldown ({cooldown}) must be >= 0")
+    check_seed(seed, "evaluate")
     if scenario is not None:
         route, config, test = resolve(route, config, test, scene, scenario)
     config = env_config_for(policy, config)

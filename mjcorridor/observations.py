@@ -102,6 +102,19 @@ def layout(cfg: ObservationConfig) -> dict:
     }
 
 
+OBSERVATION_KEYS = ("self", "neighbors", "mask")
+"""The arrays of an observation (what a policy's act takes)."""
+
+
+def check_observation(obs, caller: str) -> None:
+    """TypeError (one line) unless `obs` is a mapping with the observation's arrays."""
+    if not hasattr(obs, "keys") or any(k not in obs for k in OBSERVATION_KEYS):
+        have = sorted(obs.keys()) if hasattr(obs, "keys") else type(obs).__name__
+        raise TypeError(f"{caller} takes an observation dict with keys "
+                        f"{', '.join(OBSERVATION_KEYS)} (as env.reset / batch.step return), "
+                        f"got {have}")
+
+
 def check_layout(checkpoint_layout: dict, env_config: EnvConfig) -> None:
     """Raise ValueError naming the first field where a checkpoint's observation layout
     differs from what env_config produces."""

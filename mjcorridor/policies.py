@@ -14,7 +14,13 @@ import numpy as np
 
 from .config import EnvConfig, TrafficConfig
 from .kinematics import acceleration_to_action, limit_speed
-from .observations import SELF_SLICES, TOKEN_DIM, TOKEN_SLICES, check_layout
+from .observations import (
+    SELF_SLICES,
+    TOKEN_DIM,
+    TOKEN_SLICES,
+    check_layout,
+    check_observation,
+)
 
 # Columns of the own-state vector (observations.SELF_FIELDS); one-wide fields as an index.
 POS, VEL = SELF_SLICES["position"], SELF_SLICES["velocity"]
@@ -122,6 +128,7 @@ class ScriptedPolicy:
         self.gains = gains or ScriptedGains()
 
     def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> np.ndarray:
+        check_observation(obs, "ScriptedPolicy.act")
         s = np.asarray(obs["self"], dtype=np.float64)
         cfg, g = self.config.observation, self.gains
         limits = self.config.limits

@@ -85,6 +85,13 @@ def check_generator(rng, caller: str) -> None:
                         f"{type(rng).__name__}")
 
 
+def check_seed(seed, caller: str) -> None:
+    """ValueError (one line) for a negative integer seed (numpy's own message says only
+    "expected non-negative integer"); None, other integers and numpy's seed types pass."""
+    if isinstance(seed, int | np.integer) and not isinstance(seed, bool) and seed < 0:
+        raise ValueError(f"{caller}: seed must be a non-negative integer or None, got {seed}")
+
+
 def make_route(spec: str | int, *, rng: np.random.Generator, difficulty: float = 1.0,
                test: bool = False, sampling: CorridorSampling | None = None) -> Route:
     """Draw one route (see `draw_routes` for the sampling)."""

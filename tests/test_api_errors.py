@@ -2,6 +2,8 @@
 bad-input audit (each used to be an AttributeError deep inside, a silent NaN, or a write
 before the refusal)."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -9,6 +11,8 @@ import mjcorridor as mjc
 from mjcorridor import scene
 from mjcorridor.networks import assign_paths, make_network, network
 from mjcorridor.routes import make_route
+
+POLICY = str(Path(__file__).resolve().parents[1] / "assets" / "policies" / "transrl-4.pt")
 
 
 @pytest.mark.parametrize("call, kind, message", [
@@ -28,11 +32,28 @@ from mjcorridor.routes import make_route
      "num_worlds must be >= 1"),
     (lambda: mjc.evaluate(mjc.ScriptedPolicy(), warmup=-1), ValueError,
      r"warmup \(-1\) and cooldown \(0\) must be >= 0"),
+    (lambda: mjc.evaluate(mjc.ScriptedPolicy(), seed=-1), ValueError,
+     "evaluate: seed must be a non-negative integer or None, got -1"),
+    (lambda: mjc.CorridorBatch(num_worlds=1, num_uavs=2, seed=-3), ValueError,
+     "CorridorBatch: seed must be a non-negative integer"),
+    (lambda: mjc.CorridorBatch(num_worlds=1, num_uavs=2).reset(seed=-2), ValueError,
+     "CorridorBatch.reset: seed must be a non-negative integer"),
+    (lambda: mjc.ScriptedPolicy().act({}), TypeError,
+     "ScriptedPolicy.act takes an observation dict with keys self, neighbors, mask"),
+    (lambda: mjc.ScriptedPolicy().act(np.zeros(3)), TypeError, "got ndarray"),
+    (lambda: mjc.load_policy(POLICY).act({"self": np.zeros(9)}), TypeError,
+     r"the policy's act takes an observation dict .* got \['self'\]"),
 ])
 def test_bad_arguments_are_one_line_errors_naming_them(call, kind, message):
     with pytest.raises(kind, match=message) as err:
         call()
     assert "\n" not in str(err.value)
+
+
+def test_a_seed_of_numpys_other_kinds_still_seeds_a_batch():
+    a = mjc.CorridorBatch(num_worlds=1, num_uavs=2, seed=np.int64(5)).reset()[0]["self"]
+    b = mjc.CorridorBatch(num_worlds=1, num_uavs=2, seed=np.random.SeedSequence(5)).reset()[0]
+    assert np.array_equal(a, b["self"])
 
 
 def test_a_scene_saved_to_a_directory_writes_nothing(tmp_path):

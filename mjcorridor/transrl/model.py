@@ -17,7 +17,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ..config import EnvConfig
-from ..observations import SELF_DIM, TOKEN_DIM
+from ..observations import SELF_DIM, TOKEN_DIM, check_observation
 
 ACTION_DIM = 3
 ACTION_EPS = 1e-6  # actions are kept this far inside (0, 1) so log-probs stay finite
@@ -208,6 +208,7 @@ def obs_to_tensors(obs: dict[str, np.ndarray], device: torch.device | str = "cpu
 
     Returns ((own (M, SELF_DIM), tokens (M, K, TOKEN_DIM), mask (M, K) bool), leading shape).
     """
+    check_observation(obs, "the policy's act")
     own, tokens, mask = (np.asarray(obs[k]) for k in ("self", "neighbors", "mask"))
     lead = own.shape[:-1]
     if tokens.shape[:-2] != lead or mask.shape != tokens.shape[:-1]:
