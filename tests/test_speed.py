@@ -41,3 +41,22 @@ def test_a_run_that_fails_is_one_error_line(capsys):
     assert exit_.value.code == 1 and len(err) == 1
     assert err[0].startswith("error: -m train.transrl --corridors ... exited with status 2: "
                              "error: argument --lr")
+
+
+def test_the_parts_bound_is_the_even_split_of_the_pieces():
+    text = speed.parts_text({"collection (64 worlds)": 0.3, "--sync update": 0.7,
+                             "fast gradient steps": 0.6, "proximal pass": 0.1}).splitlines()
+    assert text[4] == "--sync per update: collection + update = 1.000 s"
+    assert text[5] == ("all of it split evenly over 2 cores at no cost: 0.500 s with the "
+                       "proximal pass (2.00x --sync), 0.450 s without it (2.22x)")
+
+
+@pytest.mark.slow
+def test_parts_times_every_piece_of_an_update_on_a_trained_policys_rollout(capsys):
+    pieces = speed.main(["--parts", "--rounds", "1"])
+    assert list(pieces) == ["collection (64 worlds)", "--sync update", "fast gradient steps",
+                            "proximal pass"]
+    assert all(seconds > 0 for seconds in pieces.values())
+    first = capsys.readouterr().out.splitlines()[0]
+    transitions = int(first.split()[2])
+    assert 64 * 5 < transitions <= 64 * 64 * 5          # flying UAVs of one 64-step rollout

@@ -12,18 +12,34 @@ run between them. Printed: each run's env steps per second, then per scheme the 
 its ratio to --sync's median (with the fraction of the time the learner collected,
 updated and waited in its last run). Timings of a shared machine are noisy: compare the
 medians of one invocation, never runs of two.
+
+    python -m train.speed --parts                  # what one update costs, piece by piece
+
+--parts times, in this process alone, the pieces of one update on one rollout of a trained
+policy (assets/policies/transrl-4.pt, 64 worlds x 5 UAVs of 4-corridor routes at full
+difficulty: a late rollout of a run), each repeated and interleaved, medians: collecting
+the rollout; --sync's update (the reference network); the fast network's gradient steps
+(the actor and data schemes); the proximal pass the actor scheme adds (the log-probs and
+values of the current weights, for a rollout collected one update behind). From them it
+prints what a scheme could reach at most if it split that work evenly over two cores at no
+cost of coordination, against --sync's collection plus update.
 """
 
 from __future__ import annotations
 
+import copy
 import re
 import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from mjcorridor import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+TRAINED = ROOT / "assets" / "policies" / "transrl-4.pt"
 
 SCHEMES = {"sync": ["--sync"], "actor": ["--parallel", "actor"], "data": ["--parallel", "data"],
            "sync-pair": ["--sync"]}
@@ -43,7 +59,7 @@ def run(commands: list[list[str]]) -> list[dict]:
     """Run the commands at once; each one's env steps/s and time split (a failed run: one
     error line naming it, its last line of output)."""
     processes = [subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                  text=True, cwd=Path(__file__).resolve().parents[1])
+                                  text=True, cwd=ROOT)
                  for c in commands]
     results = []
     for c, p in zip(commands, processes, strict=True):
@@ -87,27 +103,94 @@ def table(runs: dict[str, list[dict]]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> dict[str, list[dict]]:
+def parts(repeats: int, seed: int) -> dict[str, float]:
+    """Median seconds of each piece of one update (see the module's --parts), interleaved;
+    every update starts from the same weights."""
+    import torch
+
+    from mjcorridor.transrl.checkpoint import initial_state, load_checkpoint
+    from train.actor import transitions
+    from train.options import Args
+    from train.transrl import Trainer, training_env_config
+
+    torch.set_num_threads(1)
+    trainers = {}
+    for name, sync in (("sync", True), ("fast", False)):
+        args = Args(corridors=4, seed=seed, sync=sync)  # (a Trainer writes nothing)
+        trainer = Trainer(args, training_env_config(args))
+        trainer.net.load_state_dict(initial_state(load_checkpoint(TRAINED), trainer.env_config))
+        trainer.collector.set_zeta(1.0)
+        trainers[name] = trainer
+    sync, fast = trainers["sync"], trainers["fast"]
+    a = sync.args
+    rollout = sync.collect()
+    data = {"sync": transitions(rollout, a.gamma, a.gae_lambda),
+            "fast": transitions(rollout, a.gamma, a.gae_lambda, compact=True),
+            "lagged": transitions(rollout, a.gamma, a.gae_lambda, compact=True, gae=False)}
+    start = {k: (copy.deepcopy(t.net.state_dict()), copy.deepcopy(t.opt.state_dict()))
+             for k, t in trainers.items()}
+
+    def update(name: str) -> None:
+        trainers[name].update(data[name], 0.0)
+        trainers[name].net.load_state_dict(start[name][0])
+        trainers[name].opt.load_state_dict(start[name][1])
+
+    pieces = {"collection (64 worlds)": sync.collect, "--sync update": lambda: update("sync"),
+              "fast gradient steps": lambda: update("fast"),
+              "proximal pass": lambda: fast._proximal(data["lagged"])}
+    times: dict[str, list[float]] = {k: [] for k in pieces}
+    for _ in range(repeats):
+        for name, piece in pieces.items():
+            began = time.perf_counter()
+            piece()
+            times[name].append(time.perf_counter() - began)
+    print(f"one rollout: {len(data['sync'])} transitions, "
+          f"{a.epochs * -(-len(data['sync']) // a.minibatch_size)} gradient steps")
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
+def parts_text(t: dict[str, float]) -> str:
+    """The pieces and the even-split bounds they give (see the module's --parts)."""
+    collect, sync, steps, proximal = t.values()
+    lines = [f"{name:24s} {seconds:.3f} s" for name, seconds in t.items()]
+    base = collect + sync
+    lagged, lag_free = (collect + steps + proximal) / 2, (collect + steps) / 2
+    lines += [f"--sync per update: collection + update = {base:.3f} s",
+              f"all of it split evenly over 2 cores at no cost: {lagged:.3f} s with the "
+              f"proximal pass ({base / lagged:.2f}x --sync), {lag_free:.3f} s without it "
+              f"({base / lag_free:.2f}x)"]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> dict:
     parser = cli.ArgumentParser(prog="python -m train.speed", description=__doc__)
     parser.add_argument("--schemes", nargs="+", choices=list(SCHEMES),
                         default=list(DEFAULT_SCHEMES), metavar="SCHEME",
                         help=f"which to run, in this order each round ({', '.join(SCHEMES)}; "
                              "sync-pair: two --sync runs at once)")
-    parser.add_argument("--rounds", type=cli.positive_int, default=2,
-                        help="runs of each scheme, taken in turn")
+    parser.add_argument("--rounds", type=cli.positive_int, default=None,
+                        help="runs of each scheme, taken in turn (default 2; with --parts: "
+                             "repeats of each piece, default 5)")
     parser.add_argument("--steps", type=cli.positive_int, default=300_000,
                         help="env steps of every run (300k: about 1.5 minutes of --sync on "
                              "2 cores)")
     parser.add_argument("--seed", type=int, default=0, help="seed of every run")
+    parser.add_argument("--parts", action="store_true",
+                        help="time the pieces of one update instead (in this process; "
+                             "--rounds repeats of each); see above")
     parser.add_argument("--train-options", default="", metavar="'OPTIONS'",
                         help="more train.transrl options for every run, in one quoted string "
                              "(e.g. '--num-worlds 128')")
     args = parser.parse_args(argv)
     if len(set(args.schemes)) != len(args.schemes):
         parser.error(f"argument --schemes: a scheme is listed twice ({args.schemes})")
+    if args.parts:
+        pieces = parts(args.rounds or 5, args.seed)
+        print(parts_text(pieces))
+        return pieces
     with tempfile.TemporaryDirectory(prefix="mjcorridor-speed-") as work:
         try:
-            runs = measure(args.schemes, args.rounds, args.steps, args.seed,
+            runs = measure(args.schemes, args.rounds or 2, args.steps, args.seed,
                            args.train_options.split(), Path(work))
         except RuntimeError as err:
             parser.exit(1, f"error: {err}\n")
