@@ -61,9 +61,9 @@ def run(commands: list[list[str]]) -> list[dict]:
     processes = [subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                   text=True, cwd=ROOT)
                  for c in commands]
+    outputs = [p.communicate()[0] for p in processes]  # every one ends before any is read
     results = []
-    for c, p in zip(commands, processes, strict=True):
-        output = p.communicate()[0]
+    for c, p, output in zip(commands, processes, outputs, strict=True):
         found = BENCHMARK.search(output)
         if p.returncode or not found:
             last = output.strip().splitlines()[-1] if output.strip() else "no output"
