@@ -69,9 +69,10 @@ def unfingerprinted_note(count: int, out: Path) -> str | None:
     """The line that says how many cells of a sweep carry no fingerprint, if any."""
     if not count:
         return None
-    return (f"note: {count} cell{'s' if count > 1 else ''} in {out}/cells carry no fingerprint "
-            "(written before fingerprints were kept): they are used as they are; delete "
-            "a cell's file to recompute it with the current policy and scenario")
+    cells, have = ("cells", "have") if count > 1 else ("cell", "has")
+    return (f"note: {count} {cells} in {out}/cells {have} no fingerprint (written before "
+            "fingerprints were kept), used as written; delete a cell's file to recompute it "
+            "with the current policy and scenario")
 
 
 def write_cell(out: Path, key: str, row: dict) -> None:

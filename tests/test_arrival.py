@@ -84,7 +84,7 @@ def test_a_cell_of_a_changed_policy_file_is_computed_again_and_an_old_row_is_kep
     printed = capsys.readouterr().out
     assert sorted(c.key for c in ran) == sorted(n[:-5] for n in rows if "_TransRL-1_" in n)
     assert "4 to run" in printed and "(4 of them stale: their policy file" in printed
-    assert "note: 1 cell in" in printed and "carry no fingerprint" in printed
+    assert "note: 1 cell in" in printed and "has no fingerprint" in printed
     fresh = {p.name: json.loads(p.read_text()) for p in (out / "cells").glob("*.json")}
     assert {fresh[n]["fingerprint"] for n in fresh if "_TransRL-1_" in n} == {
         cells.fingerprint(str(policies / "transrl-1.pt"), EnvConfig())} != {

@@ -112,7 +112,7 @@ def test_tiny_sweep_writes_tables_and_plot_and_resumes(tmp_path, monkeypatch, ca
     printed = capsys.readouterr().out
     assert [c.key for c in ran] == [stale.stem]
     assert "1 cell stale (their policy file or scenario changed since)" in printed
-    assert "note: 1 cell in" in printed and "carry no fingerprint" in printed
+    assert "note: 1 cell in" in printed and "has no fingerprint" in printed
     assert json.loads(stale.read_text())["fingerprint"] == capacity.pair_fingerprint(
         "scripted", "cttc")
 
