@@ -60,3 +60,11 @@ def test_parts_times_every_piece_of_an_update_on_a_trained_policys_rollout(capsy
     first = capsys.readouterr().out.splitlines()[0]
     transitions = int(first.split()[2])
     assert 64 * 5 < transitions <= 64 * 64 * 5          # flying UAVs of one 64-step rollout
+
+
+@pytest.mark.parametrize("extra", ["--out /tmp/x", "--sync", "--seed=3", "--max-minutes 1"])
+def test_train_options_the_benchmark_sets_itself_are_refused(extra, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        speed.main([f"--train-options={extra}"])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and "is set by train.speed itself" in err

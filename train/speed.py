@@ -45,6 +45,9 @@ SCHEMES = {"sync": ["--sync"], "actor": ["--parallel", "actor"], "data": ["--par
            "sync-pair": ["--sync"]}
 """The schemes' train.transrl options ("sync-pair": two such runs at once)."""
 DEFAULT_SCHEMES = ("sync", "actor", "data", "sync-pair")
+OWN_OPTIONS = ("--corridors", "--total-steps", "--seed", "--sync", "--parallel", "--out",
+               "--validate-every", "--max-minutes", "--resume")
+"""train.transrl options that the benchmark sets (or that would make runs differ in work)."""
 BENCHMARK = re.compile(r"benchmark: (\d+) env steps/s .*?collection (\d+)% / update (\d+)% / "
                        r"waiting (\d+)%")
 
@@ -180,18 +183,24 @@ def main(argv: list[str] | None = None) -> dict:
                              "--rounds repeats of each); see above")
     parser.add_argument("--train-options", default="", metavar="'OPTIONS'",
                         help="more train.transrl options for every run, in one quoted string "
-                             "(e.g. '--num-worlds 128')")
+                             "(e.g. '--num-worlds 128'; a lone flag as "
+                             "--train-options=--anneal-lr)")
     args = parser.parse_args(argv)
     if len(set(args.schemes)) != len(args.schemes):
         parser.error(f"argument --schemes: a scheme is listed twice ({args.schemes})")
+    extra = args.train_options.split()
+    taken = sorted({o.split("=")[0] for o in extra} & set(OWN_OPTIONS))
+    if taken:
+        parser.error(f"argument --train-options: {', '.join(taken)} is set by train.speed "
+                     f"itself (the benchmark's own: {', '.join(OWN_OPTIONS)})")
     if args.parts:
         pieces = parts(args.rounds or 5, args.seed)
         print(parts_text(pieces))
         return pieces
     with tempfile.TemporaryDirectory(prefix="mjcorridor-speed-") as work:
         try:
-            runs = measure(args.schemes, args.rounds or 2, args.steps, args.seed,
-                           args.train_options.split(), Path(work))
+            runs = measure(args.schemes, args.rounds or 2, args.steps, args.seed, extra,
+                           Path(work))
         except RuntimeError as err:
             parser.exit(1, f"error: {err}\n")
     print(table(runs))
