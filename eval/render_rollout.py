@@ -195,8 +195,6 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     return args
 
 
-
-
 def adjusted(config: mjc.EnvConfig, args: argparse.Namespace) -> mjc.EnvConfig:
     """`config` with the --physics preset and the --traffic stream, where given."""
     if args.physics is not None:

@@ -208,7 +208,6 @@ def obs_to_tensors(obs: dict[str, np.ndarray], device: torch.device | str = "cpu
 
     Returns ((own (M, SELF_DIM), tokens (M, K, TOKEN_DIM), mask (M, K) bool), leading shape).
     """
-    check_observation(obs, "the policy's act")
     own, tokens, mask = (np.asarray(obs[k]) for k in ("self", "neighbors", "mask"))
     lead = own.shape[:-1]
     if tokens.shape[:-2] != lead or mask.shape != tokens.shape[:-1]:
@@ -232,6 +231,7 @@ class TransRLPolicy:
     def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> np.ndarray:
         """obs: "self" (..., SELF_DIM), "neighbors" (..., K, TOKEN_DIM), "mask" (..., K)
         -> actions (..., 3) float64 in [0, 1] (Beta mode when deterministic, else a sample)."""
+        check_observation(obs, "the policy's act")
         (own, tokens, mask), lead = obs_to_tensors(obs, self.device)
         cfg = self.net.config
         if own.shape[-1] != cfg.self_dim or tokens.shape[-1] != cfg.token_dim:
