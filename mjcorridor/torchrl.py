@@ -15,13 +15,21 @@ N UAVs, every per-UAV entry shaped ``(B, N, ...)``:
   ``("agents", "mask")`` bool ``(B, N, K)`` (True = a real token): CorridorBatch's
   observation dict as a set, for models that take one;
 - ``("agents", "info", "status")`` int64 ``(B, N)``: codes of mjcorridor.STATUS_NAMES;
-- ``("agents", "action")`` float32 ``(B, N, 3)`` in [0, 1] (rows of ended UAVs ignored);
+- ``("agents", "action")`` float32 ``(B, N, 3)`` in [0, 1] (rows of UAVs that do not fly
+  are ignored);
 - ``("agents", "reward")`` float32 ``(B, N, 1)``;
 - ``("agents", "done" | "terminated" | "truncated")`` bool ``(B, N, 1)``: the UAV has ended
   (arrived, collided, breached, hit an obstacle: terminated; timed out: truncated), and
-  stays so until its world resets;
+  stays so until its world resets. With continuous flow (docs/design.md section 14) they
+  are per flight: set in the step whose flight ended (the slot's next flight is already
+  queued in ``("next", ...)``), clear again from the next step on;
 - ``"done" | "terminated" | "truncated"`` bool ``(B, 1)``: the world has ended (no UAV
-  flies); truncated if any of its UAVs timed out, else terminated.
+  flies or waits); truncated if any of its UAVs timed out, else terminated.
+
+Departure schedules (``config.traffic``): a UAV waiting to depart (status WAITING) is alive
+but inactive, as in the PettingZoo env: not done, an all-zero observation (mask all False),
+reward 0, its action ignored. So a world is not done while any UAV waits, and a reset never
+returns a done world, whatever the schedule.
 
 Auto-reset the TorchRL way: ``step`` never resets. A done world's last observation is in
 ``("next", ...)`` of the step that ended it; TorchRL (``rollout``, collectors,
@@ -43,7 +51,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from .batch import FLYING, STATUS_NAMES, TIMEOUT, CorridorBatch
+from .batch import FLYING, STATUS_NAMES, TIMEOUT, WAITING, CorridorBatch
 from .config import EnvConfig
 from .observations import SELF_DIM, token_dim
 
@@ -171,8 +179,8 @@ class CorridorTorchRLEnv(EnvBase):
         action = tensordict.get((GROUP, "action")).detach().to("cpu", torch.float64).numpy()
         if self.clamp_actions:
             action = np.clip(action, 0.0, 1.0)
-        obs, rewards, _, _, _ = self.batch.step(action)
-        return self._output(obs, rewards)
+        obs, rewards, terminated, truncated, _ = self.batch.step(action)
+        return self._output(obs, rewards, terminated, truncated)
 
     # ------------------------------------------------------------------ building outputs
     def _tensor(self, array: np.ndarray, dtype: torch.dtype | None = None) -> torch.Tensor:
@@ -182,14 +190,21 @@ class CorridorTorchRLEnv(EnvBase):
         t = torch.from_numpy(array)
         return t.to(device=self.device, dtype=dtype or t.dtype)
 
-    def _output(self, obs: dict[str, np.ndarray],
-                rewards: np.ndarray | None = None) -> TensorDictBase:
+    def _output(self, obs: dict[str, np.ndarray], rewards: np.ndarray | None = None,
+                terminated: np.ndarray | None = None,
+                truncated: np.ndarray | None = None) -> TensorDictBase:
+        """The tensordict of a reset (no rewards) or of a step (with the step's rewards and
+        its per-flight terminations and truncations (B, N), which with continuous flow are
+        the only trace of a flight that ended: its slot is already queued again)."""
         b, n = self.num_worlds, self.num_uavs
         status = self.batch.status
-        ended = status != FLYING
+        live = (status == FLYING) | (status == WAITING)
         timeout = status == TIMEOUT
-        world_done = ended.all(axis=1, keepdims=True)
+        world_done = ~live.any(axis=1, keepdims=True)
         world_truncated = world_done & timeout.any(axis=1, keepdims=True)
+        term, trunc = ~live & ~timeout, timeout
+        if terminated is not None:
+            term, trunc = term | terminated, trunc | truncated
         group = {
             "observation": self._tensor(flat_observation(obs)),
             "self": self._tensor(obs["self"]),
@@ -197,9 +212,9 @@ class CorridorTorchRLEnv(EnvBase):
             "mask": self._tensor(obs["mask"] != 0),
             "info": TensorDict(status=self._tensor(status, torch.int64), batch_size=(b, n),
                                device=self.device),
-            "done": self._tensor(ended[..., None]),
-            "terminated": self._tensor((ended & ~timeout)[..., None]),
-            "truncated": self._tensor(timeout[..., None]),
+            "done": self._tensor((term | trunc)[..., None]),
+            "terminated": self._tensor(term[..., None]),
+            "truncated": self._tensor(trunc[..., None]),
         }
         if rewards is not None:
             group["reward"] = self._tensor(rewards[..., None], torch.float32)

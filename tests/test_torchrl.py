@@ -4,6 +4,7 @@ auto-reset the TorchRL way (the [torchrl] extra; CI installs it, so nothing skip
 import os
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -14,10 +15,11 @@ else:
     torch = pytest.importorskip("torch")
     pytest.importorskip("torchrl")
 
+from torchrl.collectors import Collector  # noqa: E402  (SyncDataCollector before 0.15)
 from torchrl.envs.utils import check_env_specs  # noqa: E402
 
 import mjcorridor as mjc  # noqa: E402
-from mjcorridor.batch import FLYING, TIMEOUT, CorridorBatch  # noqa: E402
+from mjcorridor.batch import FLYING, TIMEOUT, WAITING, CorridorBatch  # noqa: E402
 from mjcorridor.torchrl import (  # noqa: E402
     GROUP,
     CorridorTorchRLEnv,
@@ -188,6 +190,92 @@ def test_device_argument_places_the_tensors():
     td = env.rand_step(env.reset())
     assert env.device == torch.device("cpu")
     assert td["next", GROUP, "observation"].device == torch.device("cpu")
+
+
+SCHEDULES = {
+    "together": mjc.TrafficConfig(),
+    "waves": mjc.TrafficConfig(schedule="waves", size=1, interval=4),
+    "poisson": mjc.TrafficConfig(schedule="poisson", rate=0.3),
+    "continuous": mjc.TrafficConfig(schedule="poisson", rate=0.3, continuous=True, horizon=40),
+}
+
+
+def schedule_config(name: str) -> mjc.EnvConfig:
+    """Short episodes (t_max 60) under one of the departure schedules of SCHEDULES."""
+    config = mjc.EnvConfig()
+    return replace(config, limits=replace(config.limits, t_max=60), traffic=SCHEDULES[name])
+
+
+def assert_waiting_uavs_are_not_done(td, continuous: bool) -> None:
+    """A waiting UAV is alive but inactive: neither it nor its world is done (under continuous
+    flow a slot waits for its next flight in the step its last one ended, flagged done)."""
+    status = td[GROUP, "info", "status"]
+    waiting = status == WAITING
+    assert continuous or not td[GROUP, "done"][..., 0][waiting].any()
+    assert not td["done"][..., 0][waiting.any(-1)].any()
+    live = ((status == FLYING) | waiting).any(-1)
+    np.testing.assert_array_equal(td["done"][..., 0].numpy(), ~live.numpy())
+
+
+@pytest.mark.parametrize("schedule", sorted(SCHEDULES))
+def test_check_env_specs_and_a_collector_pass_with_every_schedule(schedule):
+    env = CorridorTorchRLEnv(3, 4, route="c", config=schedule_config(schedule), seed=0)
+    check_env_specs(env, seed=0)
+    first = env.reset(seed=1)
+    assert not first["done"].any() and not first[GROUP, "done"].any()
+    if schedule != "together":
+        assert (first[GROUP, "info", "status"] == WAITING).any()
+    collector = Collector(env, None, frames_per_batch=3 * 70, total_frames=3 * 140)
+    worlds_done = 0
+    for data in collector:
+        assert not data["done"].any()                 # every step starts in a live world
+        assert_waiting_uavs_are_not_done(data["next"], env.config.traffic.continuous)
+        worlds_done += int(data["next", "done"].sum())
+    collector.shutdown()
+    assert worlds_done >= 3
+
+
+@pytest.mark.parametrize("schedule", sorted(SCHEDULES))
+def test_trajectories_equal_corridor_batch_under_every_schedule(schedule):
+    """Same seed and actions: TorchRL's auto-reset gives CorridorBatch(auto_reset=True)'s
+    observations, rewards, statuses and done worlds, and the UAV flags are the batch's
+    terminations and truncations (per flight under continuous flow, else until the reset)."""
+    b, n = 3, 4
+    config = schedule_config(schedule)
+    env = CorridorTorchRLEnv(b, n, route="c", config=config, seed=5)
+    ref = CorridorBatch(b, n, "c", config=config, seed=5, auto_reset=True)
+    policy = mjc.ScriptedPolicy(config)
+
+    def act(td):
+        td[GROUP, "action"] = torch.from_numpy(policy.act(obs_of(td)).astype(np.float32))
+        return td
+
+    rollout = env.rollout(150, act, break_when_any_done=False)
+    obs, _ = ref.reset(5)
+    term_so_far = np.zeros((b, n), dtype=bool)
+    trunc_so_far = np.zeros((b, n), dtype=bool)
+    ended_with_others_waiting = resets = 0
+    for t in range(rollout.shape[1]):
+        td = rollout[:, t]
+        assert_same_obs(obs_of(td), td[GROUP, "observation"].numpy(), obs)
+        obs, rewards, term, trunc, info = ref.step(td[GROUP, "action"].numpy().astype(np.float64))
+        np.testing.assert_array_equal(td["next", GROUP, "reward"][..., 0].numpy(),
+                                      rewards.astype(np.float32))
+        done = info["done_worlds"]
+        np.testing.assert_array_equal(td["next", "done"][:, 0].numpy(), done)
+        if not config.traffic.continuous:
+            term, trunc = term_so_far | term, trunc_so_far | trunc
+        np.testing.assert_array_equal(td["next", GROUP, "terminated"][..., 0].numpy(), term)
+        np.testing.assert_array_equal(td["next", GROUP, "truncated"][..., 0].numpy(), trunc)
+        status = info["status"]
+        np.testing.assert_array_equal(td["next", GROUP, "info", "status"].numpy(), status)
+        ended_with_others_waiting += int(((term | trunc).any(1)
+                                          & (status == WAITING).any(1) & ~done).sum())
+        resets += int(done.sum())
+        term_so_far, trunc_so_far = term & ~done[:, None], trunc & ~done[:, None]
+    assert resets >= 2
+    if schedule != "together":
+        assert ended_with_others_waiting > 0       # a world goes on while its UAVs wait
 
 
 def test_mjcorridor_does_not_import_torchrl():
