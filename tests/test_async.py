@@ -1,11 +1,9 @@
 """The asynchronous actor-learner trainer (train/actor.py) and --sync.
 
---sync is checked bit for bit against tests/data/sync_trainer.npz, written by the trainer
-before the actor process existed (commit 9cda1b6) with
-
-    .venv/bin/python tests/data/make_sync_fixture.py
-
-(regenerate it only when the environment's dynamics change on purpose: see that script).
+--sync is checked against tests/data/sync_trainer.npz, what the trainer before the actor
+process existed (commit 9cda1b6) did for a fixed seed: bit for bit on the machine that wrote
+the file, within float32 rounding on any other (see tests/data/make_sync_fixture.py and
+docs/design.md, "Reproducibility").
 """
 
 import copy
@@ -73,14 +71,47 @@ def assert_no_actor_left(pids=()) -> None:
 
 
 # ---------------------------------------------------------------------- --sync, bit for bit
-def test_sync_reproduces_the_trainer_before_the_actor_bit_for_bit():
-    want = np.load(FIXTURE)
+SCALE_TOLERANCE = (("rollout", 1e-5), ("update", 1e-5), ("run/progress", 1e-4),
+                   ("run/env", 1e-4), ("run/ep_return", 1e-4), ("run/", 1e-2),
+                   ("trainer/", 1e-2))
+"""Across CPUs, float32 results differ in their last bits (summation order, FMA, vector
+width) and the differences grow with every Adam step. Each float array must agree to this
+share of its largest magnitude (per column for progress.csv): about 25x what an Intel (AMX)
+and an AMD (AVX2) machine differ by (4e-7 in the rollouts, 9e-6 in progress.csv, 4.3e-4 in
+the weights after the run's 12 updates). Integers, booleans and rewards must be equal."""
+
+
+def agree_in_float32(key: str, got: np.ndarray, want: np.ndarray) -> None:
+    assert got.shape == want.shape and got.dtype == want.dtype, key
+    if want.dtype.kind not in "f" or key.endswith("rewards"):
+        np.testing.assert_array_equal(got, want, err_msg=key, strict=True)
+        return
+    share = next(tol for prefix, tol in SCALE_TOLERANCE if key.startswith(prefix))
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(want), err_msg=key)
+    scale = np.nanmax(np.abs(want), axis=0 if key == "run/progress" else None, initial=0.0)
+    gap = np.abs(got.astype(np.float64) - want.astype(np.float64))
+    worst = np.nanmax(gap - share * np.maximum(scale, 1e-12), initial=-1.0)
+    assert worst <= 0, f"{key}: differs by more than {share} of its scale"
+
+
+def test_sync_reproduces_the_trainer_before_the_actor():
+    """Bit for bit where it can be (on the machine that wrote the fixture, and between two
+    runs in this process), within float32 rounding on any other machine."""
+    want = dict(np.load(FIXTURE))
+    written_by = str(want.pop("machine"))
     got = make_sync_fixture.record()
-    assert sorted(got) == sorted(want.files)
+    again = make_sync_fixture.record()
+    assert sorted(got) == sorted(want) == sorted(again)
+    for key in got:
+        np.testing.assert_array_equal(again[key], got[key], err_msg=key, strict=True)
     columns = list(got["run/columns"])  # the trainer now logs more columns than it did
     got["run/progress"] = got["run/progress"][:, [columns.index(c) for c in want["run/columns"]]]
-    for key in set(want.files) - {"run/columns"}:
-        np.testing.assert_array_equal(got[key], want[key], err_msg=key, strict=True)
+    got["run/columns"] = np.asarray(columns)[[columns.index(c) for c in want["run/columns"]]]
+    for key in sorted(want):
+        if written_by == make_sync_fixture.machine():
+            np.testing.assert_array_equal(got[key], want[key], err_msg=key, strict=True)
+        else:
+            agree_in_float32(key, got[key], want[key])
 
 
 # ---------------------------------------------------------------------- the behaviour policy

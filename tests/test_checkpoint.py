@@ -1,6 +1,8 @@
 """Checkpoints: weights-only files, versioned, one clear line for anything that is not one."""
 
+import copy
 import dataclasses
+import hashlib
 import io
 import pickle
 import zipfile
@@ -19,6 +21,7 @@ from mjcorridor.transrl.checkpoint import (
     env_config_to_dict,
     save_checkpoint,
 )
+from mjcorridor.transrl.model import obs_to_tensors, sample_actions
 from train.options import Args
 from train.transrl import main
 
@@ -26,18 +29,48 @@ ROOT = Path(__file__).parents[1]
 SHIPPED = [ROOT / "assets" / "policies" / f"transrl-{n}.pt" for n in range(1, 5)]
 
 
+def weights_digest(model: dict[str, torch.Tensor]) -> str:
+    """sha256 over a state dict's names and tensor bytes: stored numbers, the same on every
+    machine."""
+    h = hashlib.sha256()
+    for name in sorted(model):
+        h.update(name.encode())
+        h.update(model[name].contiguous().numpy().tobytes())
+    return h.hexdigest()
+
+
+def float32_error(policy, obs: dict[str, np.ndarray]) -> tuple[np.ndarray, float]:
+    """The policy's float32 actions and their largest distance from the same network's
+    actions in float64 (the exact result, up to 1e-16): how far float32 rounding moves them
+    on this machine."""
+    actions = policy.act(obs, deterministic=True)
+    (own, tokens, mask), lead = obs_to_tensors(obs)
+    with torch.no_grad():
+        exact = sample_actions(copy.deepcopy(policy.net).double(), own.double(),
+                               tokens.double(), mask, True)[0].numpy().reshape(*lead, 3)
+    return actions, float(np.abs(actions - exact).max())
+
+
 @pytest.mark.parametrize("n", [1, 2, 3, 4])
 def test_shipped_policy_loads_weights_only_and_acts_as_before_the_resave(n):
-    """tests/data/shipped_actions.npz holds a fixed batch of observations and the actions
-    each shipped policy gave on it before the files were re-saved as policy-only files."""
+    """tests/data/shipped_actions.npz holds a fixed batch of observations, the actions each
+    shipped policy gave on it before the files were re-saved as policy-only files (float32,
+    on the development machine), and a digest of the weights of the re-saved files.
+
+    The weights must be equal bit for bit. The actions are float32 arithmetic on another
+    machine's CPU: each machine's result lies within its float32 error E of the exact one,
+    so two machines agree within 2E; with E measured here and a factor 2 for the other
+    machine's rounding, within 4E (4e-6 to 6e-4 for these four networks)."""
     raw = torch.load(SHIPPED[n - 1], map_location="cpu", weights_only=True)
     assert (raw["format"], raw["version"], raw["kind"]) == (FORMAT, VERSION, "policy")
     assert not {"optimizer", "rng", "env", "env_state", "curriculum"} & set(raw)
     data = np.load(ROOT / "tests" / "data" / "shipped_actions.npz")
+    assert weights_digest(raw["model"]) == str(data[f"weights_{n}"])
     obs = {k.removeprefix("obs_"): data[k] for k in data if k.startswith("obs_")}
     assert obs["mask"].sum() > 0            # neighbours are seen: the encoder is exercised
-    actions = load_policy(SHIPPED[n - 1]).act(obs, deterministic=True)
-    np.testing.assert_allclose(actions, data[f"actions_{n}"], rtol=0, atol=1e-6)
+    actions, error = float32_error(load_policy(SHIPPED[n - 1]), obs)
+    assert 0 < error < 1e-3                 # float32 rounding, not a different network
+    np.testing.assert_allclose(actions, data[f"actions_{n}"], rtol=0, atol=4 * error)
 
 
 class Intruder:

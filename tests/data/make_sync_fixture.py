@@ -1,20 +1,30 @@
 """Write tests/data/sync_trainer.npz: what the synchronous TransRL trainer does for a fixed seed.
 
+It holds what the trainer of commit 9cda1b6 (before the asynchronous actor-learner, which
+had no ``sync`` option) did, as the ``--sync`` trainer of today reproduces it: the first two
+rollouts (actions, log-probs, values, rewards) and two updates of a ``Trainer``, and a whole
+tiny ``main`` run (per-update CSV statistics, final parameters, optimiser moments, episode
+state and curriculum). The file of commit 85a9019 was written by 9cda1b6's trainer on the
+development machine (Intel); ``--sync`` reproduced it bit for bit there. On 2026-12-22 this
+file was rewritten on an AMD EPYC (AVX2) by ``--sync`` with the whole arrays in place of two
+sha256 digests, after checking it against the 85a9019 file: every integer, boolean and
+reward equal, every float within float32 rounding (at most 4e-7 of an array's largest value
+in the rollouts, 4.3e-4 in the weights after the 12 Adam steps of the run).
+
     .venv/bin/python tests/data/make_sync_fixture.py
 
-It was generated with the trainer of commit 9cda1b6 (before the asynchronous actor-learner),
-which had no ``sync`` option; with a later trainer it runs ``--sync``. tests/test_async.py
-checks that the synchronous trainer still reproduces it bit for bit: the first two rollouts
-(actions, log-probs, values, rewards) and one update of a ``Trainer``, and a whole tiny
-``main`` run (per-update CSV statistics, final parameters, optimiser moments, episode state
-and curriculum). Regenerate it only when the environment's dynamics change on purpose.
+The file also names the machine that wrote it (``machine``): tests/test_async.py asks for
+equal bits on a machine with the same name and for float32 agreement elsewhere
+(docs/design.md, "Reproducibility"). Regenerate it
+only when the environment's dynamics change on purpose.
 """
 
 from __future__ import annotations
 
+import argparse
 import csv
 import dataclasses
-import hashlib
+import platform
 import sys
 import tempfile
 from pathlib import Path
@@ -47,9 +57,21 @@ def run_args(out: str) -> Args:
                 promote_rate=0.3, anneal_lr=True, **SYNC)
 
 
-def digest(x: torch.Tensor) -> np.ndarray:
-    """sha256 of a float32 tensor's bytes: equal digests, bitwise equal tensors."""
-    return np.array(hashlib.sha256(x.detach().float().contiguous().numpy().tobytes()).hexdigest())
+def machine() -> str:
+    """What decides float32 rounding here: CPU model, instruction set torch uses, torch and
+    numpy versions. Two machines with the same string give the same bits."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            model = next((line.split(":", 1)[1].strip() for line in f
+                          if line.startswith(("model name", "Model"))), platform.processor())
+    except OSError:
+        model = platform.processor()
+    return " | ".join((platform.machine(), model, torch.backends.cpu.get_cpu_capability(),
+                       f"torch {torch.__version__}", f"numpy {np.__version__}"))
+
+
+def flat(tensors) -> np.ndarray:
+    return torch.cat([t.detach().reshape(-1) for t in tensors]).numpy()
 
 
 def record() -> dict[str, np.ndarray]:
@@ -66,8 +88,7 @@ def record() -> dict[str, np.ndarray]:
             stats = trainer.update(buf, 0.0)
             data[f"update{k}/stats"] = np.array([stats[s] for s in sorted(stats)
                                                  if s in STATS])
-        data["trainer/params"] = digest(torch.cat([p.detach().reshape(-1)
-                                                   for p in trainer.net.parameters()]))
+        data["trainer/params"] = flat(trainer.net.parameters())
 
         result = main(run_args(tmp + "/run"))
         ckpt = load_checkpoint(result["checkpoint"])
@@ -80,7 +101,7 @@ def record() -> dict[str, np.ndarray]:
             data[f"run/model/{name}"] = tensor.numpy()
         moments = [v for s in ckpt["optimizer"]["state"].values() for k, v in sorted(s.items())
                    if k != "step"]
-        data["run/adam"] = digest(torch.cat([m.reshape(-1) for m in moments]))
+        data["run/adam"] = flat(moments)
         for name in ("positions", "velocities", "status", "corridor_index", "steps"):
             data[f"run/env/{name}"] = ckpt["env"]["batch"][name].numpy()
         data["run/ep_return"] = ckpt["env"]["ep_return"].numpy()
@@ -97,6 +118,8 @@ progress.csv every column but the timing ones is kept."""
 
 
 if __name__ == "__main__":
-    path = ROOT / "tests" / "data" / "sync_trainer.npz"
-    np.savez_compressed(path, **record())
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", default=str(ROOT / "tests" / "data" / "sync_trainer.npz"))
+    path = Path(parser.parse_args().out)
+    np.savez_compressed(path, machine=np.array(machine()), **record())
     print(f"wrote {path}")
