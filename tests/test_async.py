@@ -3,7 +3,7 @@
 --sync is checked against tests/data/sync_trainer.npz, what the trainer before the actor
 process existed (commit 9cda1b6) did for a fixed seed: bit for bit on the machine that wrote
 the file, within float32 rounding on any other (see tests/data/make_sync_fixture.py and
-docs/design.md, "Reproducibility").
+docs/design.md section 15).
 """
 
 import copy
@@ -33,6 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 FIXTURE = ROOT / "tests" / "data" / "sync_trainer.npz"
 sys.path.insert(0, str(ROOT / "tests" / "data"))
 import make_sync_fixture  # noqa: E402
+from machine import machine, within_rounding  # noqa: E402
 
 
 def tiny(tmp_path, **kw) -> Args:
@@ -82,16 +83,11 @@ the weights after the run's 12 updates). Integers, booleans and rewards must be 
 
 
 def agree_in_float32(key: str, got: np.ndarray, want: np.ndarray) -> None:
-    assert got.shape == want.shape and got.dtype == want.dtype, key
-    if want.dtype.kind not in "f" or key.endswith("rewards"):
+    if key.endswith("rewards"):      # float64 sums of event rewards: the same everywhere
         np.testing.assert_array_equal(got, want, err_msg=key, strict=True)
         return
     share = next(tol for prefix, tol in SCALE_TOLERANCE if key.startswith(prefix))
-    np.testing.assert_array_equal(np.isnan(got), np.isnan(want), err_msg=key)
-    scale = np.nanmax(np.abs(want), axis=0 if key == "run/progress" else None, initial=0.0)
-    gap = np.abs(got.astype(np.float64) - want.astype(np.float64))
-    worst = np.nanmax(gap - share * np.maximum(scale, 1e-12), initial=-1.0)
-    assert worst <= 0, f"{key}: differs by more than {share} of its scale"
+    within_rounding(key, got, want, share, axis=0 if key == "run/progress" else None)
 
 
 def test_sync_reproduces_the_trainer_before_the_actor():
@@ -108,7 +104,7 @@ def test_sync_reproduces_the_trainer_before_the_actor():
     got["run/progress"] = got["run/progress"][:, [columns.index(c) for c in want["run/columns"]]]
     got["run/columns"] = np.asarray(columns)[[columns.index(c) for c in want["run/columns"]]]
     for key in sorted(want):
-        if written_by == make_sync_fixture.machine():
+        if written_by == machine():
             np.testing.assert_array_equal(got[key], want[key], err_msg=key, strict=True)
         else:
             agree_in_float32(key, got[key], want[key])

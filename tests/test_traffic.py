@@ -12,6 +12,7 @@ from mjcorridor.batch import ARRIVED, FLYING, TIMEOUT, WAITING
 from mjcorridor.config import Limits, SpawnConfig
 from mjcorridor.evaluate import FlowResult, flow_metrics
 from mjcorridor.traffic import FlightRecords, Traffic
+from tests.data.machine import machine, within_rounding
 from tests.data.make_together_fixture import CASES, run
 from train.ppo import compute_gae
 
@@ -56,14 +57,23 @@ def fly_episode(batch, policy, seed=0, steps=None):
 @pytest.mark.parametrize("case", sorted(CASES))
 @pytest.mark.parametrize("traffic", ["default", "explicit"])
 def test_together_reproduces_the_trajectories_of_before_traffic(case, traffic):
-    """The paper's episodes (together, not continuous) are bit for bit those recorded
-    before TrafficConfig existed (tests/data/make_together_fixture.py)."""
+    """The paper's episodes (together, not continuous) are those recorded before
+    TrafficConfig existed (tests/data/make_together_fixture.py): bit for bit on the machine
+    that recorded them; elsewhere every status, termination and mask equal and every float
+    within 1e-9 of its array's scale (float64 rounding differs across CPUs and libm builds
+    by about 1e-16 per operation; a_max changed by one part in a million fails it)."""
     config = (mjc.EnvConfig() if traffic == "default"
               else traffic_config(schedule="together", continuous=False, size=3, rate=0.7))
     got = run(CASES[case], config)
     want = np.load(DATA)
+    assert sorted(f"{case}/{key}" for key in got) == sorted(
+        k for k in want.files if k.startswith(f"{case}/"))
+    same_machine = str(want["machine"]) == machine()
     for key, value in got.items():
-        np.testing.assert_array_equal(value, want[f"{case}/{key}"], err_msg=f"{case}/{key}")
+        if same_machine:
+            np.testing.assert_array_equal(value, want[f"{case}/{key}"], err_msg=key, strict=True)
+        else:
+            within_rounding(f"{case}/{key}", value, want[f"{case}/{key}"], 1e-9)
 
 
 def test_together_has_no_waiting_and_no_flight_records():

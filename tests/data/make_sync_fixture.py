@@ -15,7 +15,7 @@ in the rollouts, 4.3e-4 in the weights after the 12 Adam steps of the run).
 
 The file also names the machine that wrote it (``machine``): tests/test_async.py asks for
 equal bits on a machine with the same name and for float32 agreement elsewhere
-(docs/design.md, "Reproducibility"). Regenerate it
+(tests/data/machine.py, docs/design.md section 15). Regenerate it
 only when the environment's dynamics change on purpose.
 """
 
@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
-import platform
 import sys
 import tempfile
 from pathlib import Path
@@ -39,6 +38,9 @@ from mjcorridor.config import EnvConfig  # noqa: E402
 from mjcorridor.transrl.checkpoint import load_checkpoint  # noqa: E402
 from train.options import Args  # noqa: E402
 from train.transrl import Trainer, main  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "tests" / "data"))
+from machine import machine  # noqa: E402
 
 TIMING = ("collect_s", "update_s", "wait_s", "env_steps_per_s")
 SYNC = {"sync": True} if "sync" in {f.name for f in dataclasses.fields(Args)} else {}
@@ -55,19 +57,6 @@ def run_args(out: str) -> Args:
                 minibatch_size=48, total_steps=4 * 16 * 12, out=out, checkpoint_every=0,
                 validate_every=0, progress=False, tensorboard=False, seed=7, promote_window=2,
                 promote_rate=0.3, anneal_lr=True, **SYNC)
-
-
-def machine() -> str:
-    """What decides float32 rounding here: CPU model, instruction set torch uses, torch and
-    numpy versions. Two machines with the same string give the same bits."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            model = next((line.split(":", 1)[1].strip() for line in f
-                          if line.startswith(("model name", "Model"))), platform.processor())
-    except OSError:
-        model = platform.processor()
-    return " | ".join((platform.machine(), model, torch.backends.cpu.get_cpu_capability(),
-                       f"torch {torch.__version__}", f"numpy {np.__version__}"))
 
 
 def flat(tensors) -> np.ndarray:
