@@ -45,7 +45,9 @@ class CorridorParallelEnv(ParallelEnv):
     ``render_mode="human"``: a live MuJoCo viewer window, opened at the first reset, updated
     by every reset and step at ``metadata["render_fps"]`` and closed by ``close()``
     (``render()`` returns None). Without a display, "human" raises render.NoDisplayError
-    (one line naming "rgb_array") here, at construction.
+    (one line naming "rgb_array") here, at construction. MuJoCo's viewer shows one window
+    per process: while another env's (or viewer's) window is open, the reset that would
+    open a second raises render.WindowOpenError (one line), state unchanged.
     """
 
     metadata = {"name": "mjcorridor_v0", "render_modes": list(RENDER_MODES), "render_fps": 10,
@@ -111,8 +113,13 @@ class CorridorParallelEnv(ParallelEnv):
         seed: reseeds the env's RNG (None: go on with it). options: the env takes no reset
         options and ignores them; the argument exists because the PettingZoo API has it
         (its ``parallel_api_test`` passes a non-empty dict, so they are not refused).
-        Returns (observations, infos) for every agent.
+        Returns (observations, infos) for every agent. render_mode="human" opens its window
+        at the first reset (and the first after close()); while another window of the
+        process is open that reset raises render.WindowOpenError, state unchanged.
         """
+        if self.render_mode == "human" and self._renderer is None:
+            from .render import require_no_window
+            require_no_window()
         obs, _ = self.batch.reset(seed)
         self.agents = list(self.possible_agents)
         status = self.batch.status[0]

@@ -25,6 +25,8 @@ halos, trails, cameras) live in MuJoCo's passive viewer window (``Window``, whic
 ``python -m mjcorridor.scene view`` uses too); the env's ``render_mode="human"`` uses it,
 paced by ``FramePacer``. A window needs a
 display: without one, ``NoDisplayError`` says so in one line and names ``rgb_array``.
+MuJoCo's viewer shows one window per process (a second crashes it), so while one is open
+another is refused with ``WindowOpenError``, one line, before MuJoCo is called.
 
 GL backend of the off-screen frames: when ``MUJOCO_GL`` is not set, EGL is tried first and
 OSMesa second, each in a subprocess (a failed GL start cannot be undone inside one process);
@@ -517,6 +519,28 @@ def require_display(what: str = "render_mode='human'", hint: str = HEADLESS_HINT
         raise NoDisplayError(f"{what} opens a MuJoCo viewer window, but {problem}; {hint}")
 
 
+class WindowOpenError(RuntimeError, ValueError):
+    """A MuJoCo viewer window of this process is open already. MuJoCo's passive viewer
+    crashes the process (a segfault) when a second one opens beside it, so a second window
+    is refused in one line before MuJoCo is called. A RuntimeError and a ValueError, as
+    NoDisplayError."""
+
+
+_OPEN_WINDOWS: list[Window] = []
+"""The windows this process opened and has not yet seen closed."""
+
+
+def require_no_window(what: str = "render_mode='human'") -> None:
+    """Raise WindowOpenError (one line naming what needs the window and how to free it) if a
+    Window of this process is open (closed by close() or by its user, it no longer is)."""
+    _OPEN_WINDOWS[:] = [w for w in _OPEN_WINDOWS if w.is_open()]
+    if _OPEN_WINDOWS:
+        raise WindowOpenError(
+            f"{what} opens a MuJoCo viewer window, but this process has one open already and "
+            f"MuJoCo's viewer shows one window per process (a second crashes it); close() the "
+            f"env or viewer that owns it first, or use render_mode='rgb_array'")
+
+
 class Window:
     """MuJoCo's passive viewer (``mujoco.viewer.launch_passive``) on a model.
 
@@ -526,24 +550,27 @@ class Window:
     ``with window.lock():``. ``user_scn`` takes extra geoms (trails, halos). ``load``
     shows another model and keeps the camera. ``close()`` closes the window and waits for
     the viewer's thread to end. Raises NoDisplayError without a display (what, hint: as
-    require_display).
+    require_display) and WindowOpenError while another Window of the process is open (one
+    window per process: require_no_window).
     """
 
     def __init__(self, model, data, camera: str | None = None, show_ui: bool = False,
                  what: str = "render_mode='human'", hint: str = HEADLESS_HINT):
         require_display(what, hint)
-        self._show_ui = show_ui
+        self._show_ui, self._what = show_ui, what
         self._launch(model, data)
         if camera is not None:
             self.look_through(camera)
 
     def _launch(self, model, data) -> None:
+        require_no_window(self._what)
         import mujoco.viewer
         self.model, self.data = model, data
         before = set(threading.enumerate())
         self._handle = mujoco.viewer.launch_passive(model, data, show_left_ui=self._show_ui,
                                                     show_right_ui=self._show_ui)
         self._threads = [t for t in threading.enumerate() if t not in before and t.daemon]
+        _OPEN_WINDOWS.append(self)
 
     @property
     def cam(self):
@@ -567,6 +594,10 @@ class Window:
     def is_running(self) -> bool:
         """False once the window was closed (by close() or by its user)."""
         return self._handle.is_running()
+
+    def is_open(self) -> bool:
+        """True until the window is closed and the viewer's thread has ended."""
+        return self._handle.is_running() or any(t.is_alive() for t in self._threads)
 
     def lock(self):
         return self._handle.lock()
@@ -620,6 +651,8 @@ class Window:
         for thread in self._threads:
             thread.join(timeout)
         self._threads = [t for t in self._threads if t.is_alive()]
+        if not self.is_open() and self in _OPEN_WINDOWS:
+            _OPEN_WINDOWS.remove(self)
 
 
 class LiveViewer(_UAVScene):
@@ -629,7 +662,8 @@ class LiveViewer(_UAVScene):
 
     ``show()`` takes a state like ``FrameRenderer.frame`` and returns False (drawing
     nothing) once the window was closed by its user. Raises NoDisplayError without a
-    display. ``close()`` closes the window and ends its thread.
+    display and WindowOpenError while another window of the process is open (MuJoCo's
+    viewer shows one per process). ``close()`` closes the window and ends its thread.
     """
 
     def __init__(self, route: Route | Network, num_uavs: int, config: EnvConfig | None = None,
@@ -637,6 +671,7 @@ class LiveViewer(_UAVScene):
                  color_by: str | None = None):
         super().__init__(num_uavs, config, camera, color_by)
         require_display()
+        require_no_window()
         self._build(route)
         self.window = Window(self.model, self.data, camera, show_ui)
 

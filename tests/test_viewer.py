@@ -201,6 +201,64 @@ def test_pettingzoo_render_test_passes(xvfb, tmp_path):
     assert _child(RENDER_TEST, xvfb, tmp_path)["threads"] == ["MainThread"]
 
 
+SECOND_WINDOW = """
+import json, threading
+import numpy as np
+import mjcorridor as mjc
+from mjcorridor.render import LiveViewer, Window, WindowOpenError
+from pettingzoo.test import render_test
+from pettingzoo.utils.conversions import parallel_to_aec
+
+def make(**kw):
+    return mjc.parallel_env(route="cttc", num_uavs=3, seed=0, render_size=(160, 120), **kw)
+
+def refusal(call):
+    try:
+        call()
+    except WindowOpenError as err:
+        return str(err)
+    return None
+
+first = make(render_mode="human")
+first.reset(seed=0)
+second = make(render_mode="human")
+rng, positions = second.batch.rng.bit_generator.state, second.batch.positions.copy()
+messages = [refusal(lambda: second.reset(seed=1)),
+            refusal(lambda: LiveViewer(first.batch.routes[0], 3)),
+            refusal(lambda: Window(first._renderer.model, first._renderer.data)),
+            refusal(lambda: render_test(lambda render_mode: parallel_to_aec(
+                make(render_mode=render_mode))))]
+unchanged = (second.agents == [] and second._renderer is None
+             and second.batch.rng.bit_generator.state == rng
+             and np.array_equal(second.batch.positions, positions))
+first.step({a: np.full(3, 0.5) for a in first.agents})     # the first window goes on
+first_running = first._renderer.is_running()
+first.close()
+second.reset(seed=1)                                          # its window opens now
+second_running = second._renderer.is_running()
+second.close()
+render_test(lambda render_mode: parallel_to_aec(make(render_mode=render_mode)))
+print(json.dumps(dict(messages=messages, unchanged=unchanged, first_running=first_running,
+                      second_running=second_running,
+                      threads=[t.name for t in threading.enumerate()])))
+"""
+
+
+@pytest.mark.gl
+def test_a_second_window_is_refused_in_one_line_not_a_crash(xvfb, tmp_path):
+    """MuJoCo's passive viewer segfaults when a second window opens in one process: every
+    way to a second window (an env's reset, LiveViewer, Window, PettingZoo's render_test)
+    is refused with one line, the refused env unchanged; once the first is closed the
+    second opens (the child would die of the segfault before printing otherwise)."""
+    result = _child(SECOND_WINDOW, xvfb, tmp_path)
+    for message in result["messages"]:
+        assert message is not None and len(message.splitlines()) == 1
+        assert "one open already" in message and "close()" in message
+        assert "rgb_array" in message
+    assert result["unchanged"] and result["first_running"] and result["second_running"]
+    assert result["threads"] == ["MainThread"]
+
+
 @pytest.mark.parametrize("display", [None, ":4321"])
 def test_human_mode_without_a_display_raises_one_line(monkeypatch, display):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
