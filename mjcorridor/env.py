@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from .batch import STATUS_NAMES, CorridorBatch
+from .batch import FLYING, STATUS_NAMES, TIMEOUT, WAITING, CorridorBatch
 from .config import EnvConfig
 from .observations import SELF_DIM, token_dim
 from .routes import Route
@@ -99,10 +100,22 @@ class CorridorParallelEnv(ParallelEnv):
         self._act_spaces = {a: act_space for a in self.possible_agents}
 
     def observation_space(self, agent: str) -> spaces.Space:
-        return self._obs_spaces[agent]
+        """The observation space of `agent` (the same object each call)."""
+        return self._obs_spaces[self._known(agent)]
 
     def action_space(self, agent: str) -> spaces.Space:
-        return self._act_spaces[agent]
+        """The action space of `agent` (the same object each call)."""
+        return self._act_spaces[self._known(agent)]
+
+    def _known(self, agent) -> str:
+        """`agent` if it is one of possible_agents, else a one-line ValueError."""
+        try:
+            if agent in self._index:
+                return agent
+        except TypeError:                  # unhashable: no agent name either
+            pass
+        raise ValueError(f"unknown agent {agent!r} (agents are uav_0..uav_"
+                         f"{len(self.possible_agents) - 1})")
 
     def _split(self, obs: dict[str, np.ndarray], agents: list[str]) -> dict[str, dict]:
         return {a: {k: v[0, self._index[a]].copy() for k, v in obs.items()} for a in agents}
@@ -130,37 +143,58 @@ class CorridorParallelEnv(ParallelEnv):
         return self._split(obs, self.agents), infos
 
     def step(self, actions: dict[str, np.ndarray]):
-        """Step with one action per live agent; bad input raises ValueError, state unchanged."""
+        """Step with one action per agent of ``agents`` (a dict: name -> 3 numbers in [0, 1]).
+
+        Bad input raises one line, state unchanged: TypeError for actions that are not a
+        dict or an action that is not numbers, ValueError for an unknown, ended or missing
+        agent, a wrong shape, or an action of a flying UAV outside [0, 1] or not finite.
+
+        ``agents`` follows the batch's status. An agent that ``env.batch.set_state`` (or
+        ``load_state_dict``) ended since the last step is in this step's results once more,
+        with reward 0 and its termination set (its truncation for status timeout), and
+        leaves ``agents``; the episode ends when no agent is left. An agent flies once: a
+        UAV set flying again after it left ``agents`` is refused (ValueError) at the next
+        step; reset() starts a new episode.
+        """
         if not self.agents:
-            raise RuntimeError("all agents have ended: call reset()")
-        unknown = [a for a in actions if a not in self._index]
-        if unknown:
-            raise ValueError(f"unknown agent {unknown[0]!r} (agents are uav_0..uav_"
-                             f"{len(self.possible_agents) - 1})")
+            raise RuntimeError("no live agents (before the first reset, or all have ended): "
+                               "call reset()")
+        if not isinstance(actions, Mapping):
+            raise TypeError(f"actions must be a dict of agent name -> 3 numbers, got "
+                            f"{type(actions).__name__}")
+        for a in actions:
+            self._known(a)
         ended = [a for a in actions if a not in self.agents]
         if ended:
             raise ValueError(f"agent {ended[0]!r} has ended and takes no action")
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"no action for live agent {missing[0]!r}")
+        status = self.batch.status[0]
+        revived = [a for a in self.possible_agents if a not in self.agents
+                   and status[self._index[a]] == FLYING]
+        if revived:
+            raise ValueError(f"{revived[0]} flies again after it ended (env.batch.set_state or "
+                             f"load_state_dict): an agent flies once per episode; set an end "
+                             f"status or reset()")
         batch_actions = np.zeros((1, len(self.possible_agents), 3))
         for a, act in actions.items():
-            act = np.asarray(act, dtype=np.float64)
-            if act.shape != (3,):
-                raise ValueError(f"action of {a} must have shape (3,), got {act.shape}")
-            batch_actions[0, self._index[a]] = act
+            batch_actions[0, self._index[a]] = _action_row(a, act)
         obs, rew, term, trunc, info = self.batch.step(batch_actions)
         acting = self.agents
         status = info["status"][0]
+        live = (status == FLYING) | (status == WAITING)
+        term = term[0] | (~live & (status != TIMEOUT))     # also those ended by a set
+        trunc = trunc[0] | (status == TIMEOUT)
         terms = info["reward_terms"]
         out_obs = self._split(obs, acting)
         rewards = {a: float(rew[0, self._index[a]]) for a in acting}
-        terminations = {a: bool(term[0, self._index[a]]) for a in acting}
-        truncations = {a: bool(trunc[0, self._index[a]]) for a in acting}
+        terminations = {a: bool(term[self._index[a]]) for a in acting}
+        truncations = {a: bool(trunc[self._index[a]]) for a in acting}
         infos = {a: {"status": STATUS_NAMES[status[self._index[a]]],
                      "reward_terms": {k: float(v[0, self._index[a]]) for k, v in terms.items()}}
                  for a in acting}
-        self.agents = [a for a in acting if not (terminations[a] or truncations[a])]
+        self.agents = [a for a in acting if live[self._index[a]]]
         if self.render_mode is not None:
             self._remember()
         return out_obs, rewards, terminations, truncations, infos
@@ -234,6 +268,20 @@ class CorridorParallelEnv(ParallelEnv):
             self._renderer.close()
             self._renderer = None
             self._shown = -1
+
+
+def _action_row(agent: str, action) -> np.ndarray:
+    """One agent's action as a float (3,) array; TypeError / ValueError (one line) if not."""
+    if action is None or isinstance(action, str | bytes | Mapping):
+        raise TypeError(f"action of {agent} must be 3 numbers, got {type(action).__name__}")
+    try:
+        row = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"action of {agent} must be 3 numbers, got "
+                        f"{type(action).__name__}") from None
+    if row.shape != (3,):
+        raise ValueError(f"action of {agent} must have shape (3,), got {row.shape}")
+    return row
 
 
 def parallel_env(**kwargs) -> CorridorParallelEnv:
