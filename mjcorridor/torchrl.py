@@ -92,6 +92,13 @@ class CorridorTorchRLEnv(EnvBase):
                  config: EnvConfig | None = None, test: bool | None = None,
                  difficulty: float = 1.0, scene=None, scenario: str | None = None,
                  device: torch.device | str = "cpu", clamp_actions: bool = False):
+        if not isinstance(clamp_actions, bool):
+            raise TypeError(f"clamp_actions must be True or False, got {clamp_actions!r}")
+        try:
+            device = torch.device(device)
+        except (RuntimeError, TypeError):
+            raise ValueError(f"device must be a torch.device or a device name such as 'cpu' "
+                             f"or 'cuda:0', got {device!r}") from None
         self.batch = CorridorBatch(num_worlds, num_uavs, route, mode, seed, config, test,
                                    difficulty, auto_reset=False, scene=scene,
                                    scenario=scenario)
@@ -146,10 +153,10 @@ class CorridorTorchRLEnv(EnvBase):
 
     # ------------------------------------------------------------------ TorchRL hooks
     def _set_seed(self, seed: int | None) -> None:
-        self._pending_seed = seed
+        self._pending_seed = _checked_seed(seed, "set_seed")
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        seed = kwargs.pop("seed", None)
+        seed = _checked_seed(kwargs.pop("seed", None), "reset")
         if seed is None:
             seed = self._pending_seed
         worlds = self._worlds_to_reset(tensordict)
@@ -167,16 +174,29 @@ class CorridorTorchRLEnv(EnvBase):
             return None
         keys = tensordict.keys(True)
         if "_reset" in keys:
-            mask = tensordict.get("_reset").reshape(self.num_worlds)
+            mask = tensordict.get("_reset")
+            if mask.numel() != self.num_worlds:
+                raise ValueError(f"_reset must have shape ({self.num_worlds}, 1), one flag per "
+                                 f"world, got {tuple(mask.shape)}")
+            mask = mask.reshape(self.num_worlds)
         elif (GROUP, "_reset") in keys:      # a world resets once all its UAVs do
-            mask = tensordict.get((GROUP, "_reset")).reshape(self.num_worlds, -1).all(-1)
+            mask = tensordict.get((GROUP, "_reset"))
+            if mask.numel() != self.num_worlds * self.num_uavs:
+                raise ValueError(f"('{GROUP}', '_reset') must have shape ({self.num_worlds}, "
+                                 f"{self.num_uavs}, 1), one flag per UAV, got "
+                                 f"{tuple(mask.shape)}")
+            mask = mask.reshape(self.num_worlds, -1).all(-1)
         else:
             return None
         mask = mask.cpu().numpy()
         return None if mask.all() else np.flatnonzero(mask)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get((GROUP, "action")).detach().to("cpu", torch.float64).numpy()
+        action = tensordict.get((GROUP, "action"), None)
+        if action is None:
+            raise ValueError(f"the tensordict has no ('{GROUP}', 'action'): put the "
+                             f"({self.num_worlds}, {self.num_uavs}, 3) actions there")
+        action = action.detach().to("cpu", torch.float64).numpy()
         if self.clamp_actions:
             action = np.clip(action, 0.0, 1.0)
         obs, rewards, terminated, truncated, _ = self.batch.step(action)
@@ -228,6 +248,16 @@ class CorridorTorchRLEnv(EnvBase):
     def __repr__(self) -> str:
         return (f"{type(self).__name__}(num_worlds={self.num_worlds}, "
                 f"num_uavs={self.num_uavs}, mode={self.batch.mode!r}, device={self.device})")
+
+
+def _checked_seed(seed, caller: str) -> int | None:
+    """`seed` if None or a non-negative integer (TorchRL derives further seeds from it as
+    integers), else a one-line ValueError naming `caller`."""
+    if seed is None or (isinstance(seed, int | np.integer) and not isinstance(seed, bool)
+                        and seed >= 0):
+        return seed
+    raise ValueError(f"CorridorTorchRLEnv.{caller}: seed must be a non-negative integer or "
+                     f"None, got {seed!r}")
 
 
 def make_env(**kwargs) -> CorridorTorchRLEnv:

@@ -185,6 +185,39 @@ def test_actions_outside_the_box_are_refused_or_clamped():
     assert clamped.step(td)["next", GROUP, "reward"].shape == (1, 2, 1)
 
 
+@pytest.mark.parametrize("kwargs, kind, message", [
+    (dict(device="xyz"), ValueError, "device must be a torch.device or a device name"),
+    (dict(clamp_actions="yes"), TypeError, "clamp_actions must be True or False, got 'yes'"),
+])
+def test_bad_construction_arguments_are_one_line_errors(kwargs, kind, message):
+    with pytest.raises(kind, match=message) as err:
+        CorridorTorchRLEnv(1, 2, route="c", **kwargs)
+    assert "\n" not in str(err.value)
+
+
+def test_bad_seeds_reset_masks_and_missing_actions_are_one_line_errors_changing_nothing():
+    env = CorridorTorchRLEnv(2, 2, route="c", seed=0)
+    td = env.reset()
+    td[GROUP, "action"] = torch.full((2, 2, 3), 0.5)
+    td = env.step(td)["next"].exclude((GROUP, "reward"))
+    before = (env.batch.positions.copy(), env.batch.steps.copy(),
+              env.batch.rng.bit_generator.state)
+    calls = [
+        (lambda: env.set_seed("a"), "CorridorTorchRLEnv.set_seed: seed must be a non-negative"),
+        (lambda: env.reset(seed=1.5), "CorridorTorchRLEnv.reset: seed must be a non-negative"),
+        (lambda: env.reset(td.clone().set("_reset", torch.ones(2, 3, dtype=torch.bool))),
+         r"_reset must have shape \(2, 1\), one flag per world, got \(2, 3\)"),
+        (lambda: env.step(td.clone()), r"the tensordict has no \('agents', 'action'\)"),
+    ]
+    for call, message in calls:
+        with pytest.raises(ValueError, match=message) as err:
+            call()
+        assert "\n" not in str(err.value)
+        np.testing.assert_array_equal(env.batch.positions, before[0])
+        np.testing.assert_array_equal(env.batch.steps, before[1])
+        assert env.batch.rng.bit_generator.state == before[2]
+
+
 def test_device_argument_places_the_tensors():
     env = CorridorTorchRLEnv(2, 2, route="c", seed=0, device="cpu")
     td = env.rand_step(env.reset())
