@@ -81,6 +81,11 @@ class CorridorParallelEnv(ParallelEnv):
             if color_by is not None and color_by not in render.COLOR_BY:
                 raise ValueError(f"color_by must be None or one of {render.COLOR_BY}, "
                                  f"got {color_by!r}")
+            if not (isinstance(render_size, tuple | list) and len(render_size) == 2
+                    and all(isinstance(v, int | np.integer) and not isinstance(v, bool)
+                            and v >= 1 for v in render_size)):
+                raise ValueError(f"render_size must be (width, height), two integers >= 1, "
+                                 f"got {render_size!r}")
             self._trail_steps = render.TRAIL_STEPS
             if render_mode == "human":
                 render.require_display()

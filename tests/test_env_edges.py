@@ -124,3 +124,10 @@ def test_the_spaces_of_an_unknown_agent_are_one_value_error(name):
     for space in (env.observation_space, env.action_space):
         with pytest.raises(ValueError, match=f"^{message}$"):
             space(name)
+
+
+@pytest.mark.parametrize("size", ["abc", (0, 10), (10.5, 10), (10, 10, 3), (True, 10)])
+def test_a_bad_render_size_is_one_value_error_at_construction(size):
+    message = re.escape(f"render_size must be (width, height), two integers >= 1, got {size!r}")
+    with pytest.raises(ValueError, match=f"^{message}$"):
+        mjc.parallel_env(num_uavs=2, render_mode="rgb_array", render_size=size)
