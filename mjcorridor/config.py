@@ -1,6 +1,10 @@
 """Frozen configuration dataclasses. Units are the paper's (Table I), not SI.
 
-Every number the simulator uses lives here; override with ``dataclasses.replace``.
+Every number the simulator uses lives here; override with ``dataclasses.replace``. Every
+field is checked at construction (integers are integers and not bools, numbers are real and
+finite, tuples have their length, ranges): a bad one is a one-line ValueError naming the
+class and the field. Accepted numbers are kept as plain Python ints and floats (numpy
+scalars are converted), so a config hashes, pickles and serialises as the defaults do.
 """
 
 from __future__ import annotations
@@ -8,14 +12,68 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass, field, fields, replace
+from typing import NoReturn
+
+INT_MAX = 2**31 - 1
+"""Largest value of an integer field (counts and steps fit the int32 and int64 arrays)."""
 
 
-def _positive(obj, *names: str) -> None:
+def _show(value: object) -> str:
+    """The repr of a refused value on one line, cut to 80 characters."""
+    text = " ".join(repr(value).split())
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _refuse(obj, name: str, want: str) -> NoReturn:
+    raise ValueError(f"{type(obj).__name__}.{name} must be {want}, got "
+                     f"{_show(getattr(obj, name))}")
+
+
+def _finite(value: object) -> bool:
+    """A real number (not a bool) that is finite as a float."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:              # an int too large for a float
+        return False
+
+
+_SIGNS = {"positive": lambda v: v > 0, "non-negative": lambda v: v >= 0, "finite": lambda v: True}
+
+
+def _real(obj, *names: str, sign: str = "positive", want: str | None = None) -> None:
+    """Each field: a finite real number of the sign (a key of _SIGNS), kept as a plain int or
+    float (other real types, numpy scalars among them, become floats)."""
     for name in names:
         value = getattr(obj, name)
-        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-            raise ValueError(f"{type(obj).__name__}.{name} must be a positive number, "
-                             f"got {value!r}")
+        if not (_finite(value) and _SIGNS[sign](value)):
+            _refuse(obj, name, want or f"a {sign} number")
+        if type(value) not in (int, float):
+            object.__setattr__(obj, name, float(value))
+
+
+def _integer(obj, *names: str, low: int = 1, want: str | None = None) -> None:
+    """Each field: an integer (not a bool) in [low, INT_MAX], kept as a plain int."""
+    for name in names:
+        value = getattr(obj, name)
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
+            _refuse(obj, name, want or f"an integer >= {low}")
+        if value > INT_MAX:
+            _refuse(obj, name, f"at most {INT_MAX}")
+        object.__setattr__(obj, name, int(value))
+
+
+def _flag(obj, *names: str) -> None:
+    for name in names:
+        if not isinstance(getattr(obj, name), bool):
+            _refuse(obj, name, "True or False")
+
+
+def _choice(obj, name: str, options: tuple[str, ...]) -> None:
+    value = getattr(obj, name)
+    if not (isinstance(value, str) and value in options):
+        _refuse(obj, name, f"one of {', '.join(options)}")
 
 
 @dataclass(frozen=True)
@@ -34,9 +92,8 @@ class Limits:
     t_max: int = 1000
 
     def __post_init__(self) -> None:
-        _positive(self, "dt", "v_max", "a_max", "d_safe", "t_max")
-        if isinstance(self.t_max, bool) or not isinstance(self.t_max, numbers.Integral):
-            raise ValueError(f"Limits.t_max must be an integer (steps), got {self.t_max!r}")
+        _real(self, "dt", "v_max", "a_max", "d_safe")
+        _integer(self, "t_max", want="an integer >= 1 (steps)")
 
 
 @dataclass(frozen=True)
@@ -57,11 +114,11 @@ class CorridorSampling:
     altitude: float = 12.0
 
     def __post_init__(self) -> None:
-        _positive(self, "radius", "l_min", "dl", "major_min", "major_max", "altitude")
+        _real(self, "radius", "l_min", "dl", "major_min", "major_max", "altitude")
         if self.major_min <= self.radius:
-            raise ValueError("CorridorSampling.major_min must exceed radius (R > r)")
+            _refuse(self, "major_min", f"above radius = {self.radius!r} (R > r)")
         if self.major_max < self.major_min:
-            raise ValueError("CorridorSampling.major_max must be >= major_min")
+            _refuse(self, "major_max", f">= major_min = {self.major_min!r}")
 
 
 @dataclass(frozen=True)
@@ -81,11 +138,7 @@ class Rewards:
     obstacle: float = -80.0
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not (isinstance(value, numbers.Real)
-                                               and math.isfinite(value)):
-                raise ValueError(f"Rewards.{f.name} must be a finite number, got {value!r}")
+        _real(self, *(f.name for f in fields(self)), sign="finite")
 
 
 @dataclass(frozen=True)
@@ -118,13 +171,14 @@ class ObservationConfig:
     length_scale: float = 20.0
 
     def __post_init__(self) -> None:
-        _positive(self, "sensing_radius", "max_neighbors", "position_scale", "radius_scale",
-                  "major_scale", "length_scale")
-        slots = self.obstacle_slots
-        if isinstance(slots, bool) or not isinstance(slots, int) or not (
-                0 <= slots <= self.max_neighbors):
-            raise ValueError(f"ObservationConfig.obstacle_slots must be an integer in "
-                             f"[0, max_neighbors={self.max_neighbors}], got {slots!r}")
+        _real(self, "sensing_radius", "position_scale", "radius_scale", "major_scale",
+              "length_scale")
+        _integer(self, "max_neighbors")
+        within = f"an integer in [0, max_neighbors={self.max_neighbors}]"
+        _integer(self, "obstacle_slots", low=0, want=within)
+        if self.obstacle_slots > self.max_neighbors:
+            _refuse(self, "obstacle_slots", within)
+        _flag(self, "lookahead", "token_types")
 
 
 @dataclass(frozen=True)
@@ -143,7 +197,8 @@ class SpawnConfig:
     max_layers: int = 3
 
     def __post_init__(self) -> None:
-        _positive(self, "spacing", "margin", "depth", "layer_gap", "max_layers")
+        _real(self, "spacing", "margin", "depth", "layer_gap")
+        _integer(self, "max_layers")
 
 
 INTEGRATORS = ("Euler", "implicit", "implicitfast", "RK4")
@@ -172,7 +227,8 @@ class PhysicsConfig:
     lag: actuator time constant (0 = none; first-order filter on the force, on each rotor's
       thrust for a quadrotor).
     drag: fluid density for MuJoCo's inertia-box drag model (0 = none).
-    wind: wind velocity (x, y, z) of the medium.
+    wind: wind velocity (x, y, z) of the medium (any sequence of 3 numbers, kept as a tuple
+      of floats).
     threads: rollout threads stepping the worlds (0 = os.cpu_count(); never more than
       the number of worlds). Results do not depend on it.
     max_thrust: quadrotor only, the thrust limit of each rotor (N); 4 max_thrust must lift
@@ -195,34 +251,39 @@ class PhysicsConfig:
     max_tilt: float = 30.0
 
     def __post_init__(self) -> None:
-        if self.body not in BODIES:
-            raise ValueError(f"PhysicsConfig.body must be one of {BODIES}, got {self.body!r}")
+        _choice(self, "body", BODIES)
         defaults = QUADROTOR_DEFAULTS if self.body == "quadrotor" else POINT_DEFAULTS
         for name, value in defaults.items():
             if getattr(self, name) is None:
                 object.__setattr__(self, name, value)
-        _positive(self, "timestep", "substeps", "mass")
-        if isinstance(self.threads, bool) or not isinstance(self.threads, int) or self.threads < 0:
-            raise ValueError(f"PhysicsConfig.threads must be an integer >= 0 (0 = all cores), "
-                             f"got {self.threads!r}")
-        if self.integrator not in INTEGRATORS:
-            raise ValueError(f"PhysicsConfig.integrator must be one of {INTEGRATORS}, "
-                             f"got {self.integrator!r}")
-        if self.lag < 0 or self.drag < 0:
-            raise ValueError("PhysicsConfig.lag and PhysicsConfig.drag must be >= 0")
-        if len(self.wind) != 3:
-            raise ValueError("PhysicsConfig.wind must have 3 components")
+        _real(self, "timestep", "mass")
+        _integer(self, "substeps")
+        _choice(self, "integrator", INTEGRATORS)
+        _real(self, "lag", "drag", sign="non-negative")
+        _integer(self, "threads", low=0, want="an integer >= 0 (0 = all cores)")
+        self._check_wind()
+        if self.max_thrust is not None:
+            _real(self, "max_thrust")
+        _real(self, "max_tilt", want="in (0, 90) degrees")
+        if not self.max_tilt < 90:
+            _refuse(self, "max_tilt", "in (0, 90) degrees")
         if self.body == "quadrotor":
-            _positive(self, "max_thrust")
             ratio = 4 * self.max_thrust / (self.mass * GRAVITY)
             if ratio < 1:
                 raise ValueError(f"PhysicsConfig: thrust-to-weight ratio 4 max_thrust / "
                                  f"(mass g) = {ratio:.3g} is below 1 (max_thrust "
                                  f"{self.max_thrust!r} N, mass {self.mass!r} kg): the "
                                  "quadrotor cannot hover")
-            if not (isinstance(self.max_tilt, int | float) and 0 < self.max_tilt < 90):
-                raise ValueError(f"PhysicsConfig.max_tilt must be in (0, 90) degrees, got "
-                                 f"{self.max_tilt!r}")
+
+    def _check_wind(self) -> None:
+        """wind: three finite numbers (any sequence of them), kept as a tuple of floats."""
+        try:
+            parts = tuple(self.wind)
+        except TypeError:              # not iterable
+            parts = None
+        if parts is None or len(parts) != 3 or not all(map(_finite, parts)):
+            _refuse(self, "wind", "3 finite numbers (x, y, z)")
+        object.__setattr__(self, "wind", tuple(float(w) for w in parts))
 
     @classmethod
     def ideal(cls) -> PhysicsConfig:
@@ -282,16 +343,9 @@ class ObstacleConfig:
     margin: float = 10.0
 
     def __post_init__(self) -> None:
-        for name in ("static", "mobile"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ValueError(f"ObstacleConfig.{name} must be a non-negative integer, "
-                                 f"got {value!r}")
-        for name in ("radius", "clearance", "jitter", "speed_min", "speed_max", "margin"):
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"ObstacleConfig.{name} must be a non-negative number, "
-                                 f"got {value!r}")
+        _integer(self, "static", "mobile", low=0, want="a non-negative integer")
+        _real(self, "radius", "clearance", "jitter", "speed_min", "speed_max", "margin",
+              sign="non-negative")
         if self.speed_min > self.speed_max:
             raise ValueError(f"ObstacleConfig.speed_min ({self.speed_min!r}) must be <= "
                              f"speed_max ({self.speed_max!r})")
@@ -333,20 +387,10 @@ class TrafficConfig:
     horizon: int = 1000
 
     def __post_init__(self) -> None:
-        if self.schedule not in SCHEDULES:
-            raise ValueError(f"TrafficConfig.schedule must be one of {', '.join(SCHEDULES)}, "
-                             f"got {self.schedule!r}")
-        for name in ("size", "interval", "horizon"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"TrafficConfig.{name} must be an integer >= 1, got {value!r}")
-        if not (isinstance(self.rate, int | float) and not isinstance(self.rate, bool)
-                and math.isfinite(self.rate) and self.rate > 0):
-            raise ValueError(f"TrafficConfig.rate must be a positive number (departures per "
-                             f"step), got {self.rate!r}")
-        if not isinstance(self.continuous, bool):
-            raise ValueError(f"TrafficConfig.continuous must be True or False, got "
-                             f"{self.continuous!r}")
+        _choice(self, "schedule", SCHEDULES)
+        _integer(self, "size", "interval", "horizon")
+        _real(self, "rate", want="a positive number (departures per step)")
+        _flag(self, "continuous")
 
     @property
     def staggered(self) -> bool:
@@ -382,10 +426,10 @@ class EnvConfig:
         for f in fields(self):
             section = getattr(self, f.name)
             if not isinstance(section, f.default_factory):
-                raise ValueError(f"EnvConfig.{f.name} must be a {f.default_factory.__name__}, "
-                                 f"got {section!r}")
+                _refuse(self, f.name, f"a {f.default_factory.__name__}")
         if self.spawn.spacing <= self.limits.d_safe:
-            raise ValueError("SpawnConfig.spacing must exceed Limits.d_safe")
+            raise ValueError(f"SpawnConfig.spacing ({self.spawn.spacing!r}) must exceed "
+                             f"Limits.d_safe ({self.limits.d_safe!r})")
         if self.obstacles.count and not self.observation.token_types:
             # obstacles are tokens among the neighbours: the type flags tell them apart
             object.__setattr__(self, "observation",

@@ -54,6 +54,16 @@ each, the controller in NumPy between them (``_fly``; one chunk of worlds per th
 B = 64, N = 5 with the preset (RK4, 25 substeps of 0.04) an env step costs 42 ms of CPU in
 the rollout threads and 16 ms in the calling thread (controller, events, observations;
 measured): about 8.7k UAV-steps/s on two idle cores, a third of the point body's rate.
+
+Instability: MuJoCo answers a NaN, Inf or huge value in qpos, qvel or qacc by resetting the
+world (its UAVs would jump to their parking spots, which the swept checks read as breaches),
+and ``rollout`` stops stepping a world after any warning. ``advance`` refuses such a step
+instead, with a ValueError naming the world, before it changes any state
+(``PhysicsBackend._check_stable``: a world's clock starts at one timestep and a reset puts
+it back; the last state must be finite). MuJoCo's warning counters cannot tell the worlds
+apart: the MjData belong to the rollout threads, and ``rollout`` clears them before each
+world. A control beyond mjMAXVAL, which MuJoCo zeroes, is refused at construction
+(``check_forces``).
 """
 
 from __future__ import annotations
@@ -86,6 +96,10 @@ PARK_DEPTH = 1.0e4
 PARK_PITCH = 10.0
 """Distance between the parking spots of UAV i and i+1 along world x."""
 STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+CLOCK = 0
+"""Column of MuJoCo's clock (time) in a STATE vector (mjSTATE_TIME comes first). A world's
+clock starts at one timestep, so that MuJoCo's automatic reset of an unstable world (to time
+0, then one step: a clock of one timestep) always puts it back (``_check_stable``)."""
 CONTROL = mujoco.mjtState.mjSTATE_CTRL
 CONTROL_AND_MOCAP = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_MOCAP_POS
 """What the rollout control vector of each substep holds: the actuator controls, then (with
@@ -359,6 +373,18 @@ def check_timing(physics: PhysicsConfig, limits: Limits) -> None:
                          f"(PhysicsConfig.quadrotor() uses {physics.quadrotor().timestep:g})")
 
 
+def check_forces(physics: PhysicsConfig, limits: Limits) -> None:
+    """Raise ValueError if an actuator could be asked for more than mjMAXVAL (MuJoCo zeroes
+    such a control and stops the world's rollout): the force mass * a_max of a point body,
+    a quadrotor's max_thrust."""
+    quadrotor = physics.body == "quadrotor"
+    largest = physics.max_thrust if quadrotor else physics.mass * limits.a_max
+    if not largest <= mujoco.mjMAXVAL:
+        what = "PhysicsConfig.max_thrust" if quadrotor else "PhysicsConfig.mass * Limits.a_max"
+        raise ValueError(f"{what} = {largest:g} is above {mujoco.mjMAXVAL:g}, the largest "
+                         "control MuJoCo applies")
+
+
 class PhysicsBackend:
     """Backend of CorridorBatch for physics mode: S MuJoCo substeps per env step.
 
@@ -372,13 +398,14 @@ class PhysicsBackend:
         if num_worlds < 1 or num_uavs < 1:
             raise ValueError(f"PhysicsBackend needs num_worlds >= 1 and num_uavs >= 1, got "
                              f"{num_worlds} and {num_uavs}")
-        physics = dataclasses.replace(config.physics, wind=tuple(map(float, config.physics.wind)))
+        physics = config.physics
         check_timing(physics, config.limits)
+        check_forces(physics, config.limits)
         self.limits, self.physics = config.limits, physics
         self.substeps = physics.substeps
         obstacles: ObstacleConfig = config.obstacles
         self.num_obstacles = obstacles.count
-        # wind hashable for the cache; the thread count does not change the model
+        # the thread count does not change the model
         self.model = uav_model(num_uavs, dataclasses.replace(physics, threads=0), config.limits,
                                obstacles.count, float(obstacles.radius) if obstacles.count else 0.0)
         b, n, s, m = num_worlds, num_uavs, self.substeps, self.model
@@ -389,6 +416,7 @@ class PhysicsBackend:
         self._models = [m] * b
         rest = np.empty(mujoco.mj_stateSize(m, STATE))
         mujoco.mj_getState(m, self._data[0], rest, STATE)
+        rest[CLOCK] = physics.timestep
         qpos = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)
         qvel = qpos + m.nq
         act = qvel + m.nv
@@ -516,6 +544,7 @@ class PhysicsBackend:
         self._pool.rollout(self._models, self._data, self._state, self._control,
                            control_spec=self._control_spec, skip_checks=True,
                            nstep=self.substeps, state=self._trajectory, sensordata=self._sensors)
+        self._check_stable(self._state[:, CLOCK], self._trajectory)
         self._state[:] = self._trajectory[:, -1]
 
     def _fly(self, accel: FloatArray, obstacle_path: FloatArray | None) -> None:
@@ -529,6 +558,7 @@ class PhysicsBackend:
         # one chunk of worlds per thread: the default (10 per thread) costs more in
         # dispatch than one MuJoCo step of a few worlds (2.3x the call time, measured)
         chunk = -(-b // max(self._nthread, 1))
+        before = control.copy()     # rotor_thrusts without lag reads it: kept if a step fails
         for k in range(s):
             t = k * h
             thrust = ctl(state[:, self._pos_cols], state[:, self._vel_cols],
@@ -541,10 +571,40 @@ class PhysicsBackend:
             self._pool.rollout(self._models, self._data, state, control,
                                control_spec=self._control_spec, skip_checks=True, nstep=1,
                                state=out, sensordata=self._subsensors[k], chunk_size=chunk)
+            try:
+                self._check_stable(state[:, CLOCK], out, k)
+            except ValueError:
+                control[:] = before
+                raise
             state = out[:, 0]
         self._trajectory[:] = np.moveaxis(self._substates[:, :, 0], 0, 1)
         self._sensors[:] = np.moveaxis(self._subsensors[:, :, 0], 0, 1)
         self._state[:] = state
+
+    def _check_stable(self, clock: FloatArray, states: FloatArray, first: int = 0) -> None:
+        """Raise ValueError naming the first world that MuJoCo reset or stopped in the states
+        (B, n, nstate) it just stepped from clocks (B,), the first of them substep `first` of
+        the env step. After "Nan, Inf or huge value" in qpos, qvel or qacc MuJoCo resets the
+        world (its clock goes back to one timestep); after any warning ``rollout`` stops
+        stepping it (its clock stops); RK4 checks only its first stage, so the last state
+        must also be finite and within mjMAXVAL. Per-world warning counters are no help:
+        the MjData belong to the threads, and ``rollout`` clears them before each world.
+        Nothing of the backend's state has been changed yet."""
+        h, n = self.physics.timestep, states.shape[1]
+        behind = states[:, :, CLOCK] < clock[:, None] + (np.arange(n) + 0.5) * h    # (B, n)
+        huge = ~(np.abs(states[:, -1]) <= mujoco.mjMAXVAL).all(axis=1)   # NaN fails <= too
+        worlds = np.flatnonzero(behind.any(axis=1) | huge)
+        if not len(worlds):
+            return
+        w = worlds[0]
+        substep = first + (int(behind[w].argmax()) if behind[w].any() else n - 1)
+        others = f" (and {len(worlds) - 1} other worlds)" if len(worlds) > 1 else ""
+        raise ValueError(f"MuJoCo's simulation of world {w}{others} became unstable by substep "
+                         f"{substep + 1} of {self.substeps} of this env step (a NaN, Inf or "
+                         f"huge value in its state or accelerations, which MuJoCo answers by "
+                         f"resetting the world): the step is refused and the physics state is "
+                         f"unchanged; shorten PhysicsConfig.timestep, or lower "
+                         f"PhysicsConfig.drag or Limits.a_max")
 
     @property
     def quaternions(self) -> FloatArray:

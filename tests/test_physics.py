@@ -542,3 +542,77 @@ def test_model_without_obstacles_is_unchanged_and_with_them_has_mocap_pairs_and_
     assert m.nu == plain.nu and m.nq == plain.nq
     obstacle_geoms = [m.geom(mjc.names.obstacle(j)).id for j in range(7)]
     assert not m.geom_contype[obstacle_geoms].any() and not m.geom_conaffinity[obstacle_geoms].any()
+
+
+# ---------------------------------------------------------------- MuJoCo instability
+
+STIFF_DRAG = 1e8
+"""A fluid density at which the drag of a UAV that moves makes MuJoCo diverge within the
+first env step (while UAVs at rest in still air feel none)."""
+
+
+@pytest.fixture
+def mujoco_log_in_tmp(tmp_path, monkeypatch):
+    """MuJoCo appends its warnings to MUJOCO_LOG.TXT in the working directory: not the
+    checkout's."""
+    monkeypatch.chdir(tmp_path)
+
+
+@pytest.mark.parametrize("physics", [
+    PhysicsConfig(drag=STIFF_DRAG), PhysicsConfig(drag=STIFF_DRAG, integrator="Euler"),
+    dataclasses.replace(PhysicsConfig.ideal(), drag=STIFF_DRAG),
+    dataclasses.replace(PhysicsConfig.quadrotor(), drag=STIFF_DRAG),
+    dataclasses.replace(PhysicsConfig.quadrotor(), drag=STIFF_DRAG, lag=0.0)],
+    ids=["rk4", "euler", "ideal", "quadrotor", "quadrotor-no-lag"])
+def test_an_unstable_world_is_refused_by_name_and_nothing_moves(physics, mujoco_log_in_tmp):
+    """MuJoCo resets a world it finds unstable (its UAVs jump to their parking spots, which
+    the swept checks would read as breaches): the step is refused instead, naming the world,
+    and the batch and the MuJoCo state stay as they were, so the other worlds fly on."""
+    batch = mjc.CorridorBatch(3, 2, "c", mode="physics", seed=0,
+                              config=EnvConfig(physics=physics))
+    batch.reset()
+    still = np.zeros((3, 2, 3))                  # no thrust: a0 = 0
+    push = still.copy()
+    push[1, 0] = [1.0, 0.5, 0.5]                   # world 1, uav_0 at full thrust
+    be = batch._backend
+    before = (batch.positions.copy(), batch.velocities.copy(), batch.status.copy(),
+              be.qpos, be.qvel, be.quaternions)
+    thrusts = be.rotor_thrusts if be.quadrotor else None
+    with pytest.raises(ValueError, match=r"^MuJoCo's simulation of world 1 became unstable "
+                                         r"by substep \d+ of \d+") as err:
+        batch.step(push)
+    assert "\n" not in str(err.value)
+    after = (batch.positions, batch.velocities, batch.status, be.qpos, be.qvel, be.quaternions)
+    for old, new in zip(before, after, strict=True):
+        np.testing.assert_array_equal(new, old)
+    if thrusts is not None:
+        np.testing.assert_array_equal(be.rotor_thrusts, thrusts)
+    batch.step(still)
+    assert (batch.status == FLYING).all()
+
+
+@pytest.mark.parametrize("physics", [PhysicsConfig(), PhysicsConfig.ideal()],
+                         ids=["20-substeps", "one-substep"])
+def test_a_world_with_a_non_finite_state_is_refused_by_name(physics, mujoco_log_in_tmp):
+    """A NaN in the MuJoCo state: MuJoCo resets the world in its first substep, to a finite
+    state; with one substep per env step its clock is all that tells."""
+    be = backend(2, physics, num_worlds=3)
+    p = np.array([[[0.0, 0.0, 12.0], [0.0, 1.0, 12.0]]] * 3)
+    p[2, 1, 0] = np.nan
+    be.reset_worlds(np.arange(3), p, np.zeros_like(p))
+    qpos = be.qpos
+    with pytest.raises(ValueError, match=f"world 2 became unstable by substep 1 of "
+                                         f"{physics.substeps} "):
+        be.advance(p, np.zeros_like(p), np.zeros_like(p), np.ones((3, 2), bool))
+    np.testing.assert_array_equal(be.qpos, qpos)
+
+
+@pytest.mark.parametrize("config, message", [
+    (EnvConfig(limits=mjc.Limits(a_max=2e10)), r"PhysicsConfig.mass \* Limits.a_max = 2e\+10"),
+    (EnvConfig(physics=dataclasses.replace(PhysicsConfig.quadrotor(), max_thrust=2e10)),
+     r"PhysicsConfig.max_thrust = 2e\+10")])
+def test_forces_beyond_mujocos_largest_control_are_refused(config, message):
+    """MuJoCo zeroes a control beyond mjMAXVAL and stops the world's rollout."""
+    with pytest.raises(ValueError, match=message) as err:
+        PhysicsBackend(1, 2, config)
+    assert "\n" not in str(err.value)
