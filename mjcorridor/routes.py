@@ -86,9 +86,20 @@ def check_generator(rng, caller: str) -> None:
 
 
 def check_seed(seed, caller: str) -> None:
-    """ValueError (one line) for a negative integer seed (numpy's own message says only
-    "expected non-negative integer"); None, other integers and numpy's seed types pass."""
-    if isinstance(seed, int | np.integer) and not isinstance(seed, bool) and seed < 0:
+    """One line for a seed numpy would refuse with its own words ("expected non-negative
+    integer", "SeedSequence expects int or sequence of ints"): ValueError for a negative
+    integer, TypeError for a bool, a float, a string or any other object. None, integers
+    >= 0, sequences of them and numpy's seed types pass."""
+    seed_types = (np.random.SeedSequence, np.random.BitGenerator, np.random.Generator)
+    if seed is None or isinstance(seed, seed_types):
+        return
+    values = np.asarray(seed, dtype=object).ravel() if isinstance(
+        seed, list | tuple | np.ndarray) else [seed]
+    if not len(values) or not all(isinstance(v, int | np.integer) and not isinstance(
+            v, bool | np.bool_) for v in values):
+        shown = " ".join(repr(seed).split())[:80]
+        raise TypeError(f"{caller}: seed must be a non-negative integer or None, got {shown}")
+    if any(v < 0 for v in values):
         raise ValueError(f"{caller}: seed must be a non-negative integer or None, got {seed}")
 
 
