@@ -38,6 +38,9 @@ from .policies import Policy, ScriptedPolicy, load_policy
 from .routes import Route, make_route
 from .scenarios import SCENARIOS, Scenario, scenario
 
+__version__ = "0.1.0"
+"""The release: pyproject.toml's version (tests/test_train_runs.py checks that they agree)."""
+
 __all__ = [
     "ARRIVED", "BREACHED", "COLLIDED", "FLYING", "OBSTACLE", "SCENARIOS", "STATUS_NAMES",
     "TIMEOUT", "CorridorBatch", "CorridorParallelEnv", "CorridorSampling", "Cylinder",
@@ -45,5 +48,5 @@ __all__ = [
     "PhysicsConfig", "Policy", "Rewards", "Route", "Scenario", "ScriptedPolicy", "SpawnConfig",
     "TrafficConfig", "WAITING", "evaluate", "load_policy", "make_route", "parallel_env", "scenario",
     "LAYOUTS", "Network", "PackedNetworks", "RandomNetworks", "assign_paths", "make_network",
-    "network",
+    "network", "__version__",
 ]

@@ -19,8 +19,9 @@ to receive; shared memory was not worth a second buffer): learner -> actor the w
 the next rollout; actor -> learner the rollout's transitions with GAE already taken, its
 finished episodes and a ``snapshot`` of the actor's state at the end of the rollout
 (episodes, curriculum, sampling RNG) from which a checkpoint resumes exactly. The actor
-ignores Ctrl-C and exits when the pipe closes; the learner terminates it at the end and
-raises ``ActorDied`` (one line) if it dies first.
+ignores Ctrl-C and SIGTERM (the learner's to handle: it finishes its update, writes the
+final checkpoint, then ends the actor, which also goes when the pipe closes); the learner
+kills it at the end and raises ``ActorDied`` (one line) if it dies first.
 """
 
 from __future__ import annotations
@@ -450,10 +451,20 @@ def _from_pipe(snapshot: dict) -> dict:
     return {**snapshot, "torch": torch.from_numpy(snapshot["torch"])}
 
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+"""What a worker ignores: a Ctrl-C or a SIGTERM sent to the whole process group is the
+learner's, which stops after its update and needs the worker for it."""
+
+
+def ignore_stop_signals() -> None:
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, signal.SIG_IGN)
+
+
 class Worker:
-    """A process the trainer spawns (torch threads 1, Ctrl-C ignored, gone when the pipe
-    closes) and the one pipe to it: messages are tuples, ("error", line) is how the process
-    reports its own failure. ``died`` is raised, in one line, when it is gone; ``close()``
+    """A process the trainer spawns (torch threads 1, Ctrl-C and SIGTERM ignored, gone when
+    the pipe closes) and the one pipe to it: messages are tuples, ("error", line) is how the
+    process reports its own failure. ``died`` is raised, in one line, when it is gone; ``close()``
     ends and reaps it (also on errors: use it as a context manager)."""
 
     name = "worker"
@@ -499,14 +510,12 @@ class Worker:
         return f"the {self.name} process (pid {self.process.pid}) {how}"
 
     def close(self) -> None:
-        """End the process (whatever it is doing is not needed any more) and reap it."""
+        """End the process (whatever it is doing is not needed any more: it ignores SIGTERM,
+        so SIGKILL) and reap it."""
         self.conn.close()
         if self.process.is_alive():
-            self.process.terminate()
-        self.process.join(10.0)
-        if self.process.is_alive():
             self.process.kill()
-            self.process.join()
+        self.process.join()
         self.process.close()
 
     def __enter__(self):
@@ -561,7 +570,7 @@ def report(conn, err: Exception) -> None:
 
 def _actor_main(conn, setup: dict) -> None:
     """The actor process: a Collector with a CPU network; one rollout per weights received."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the learner's to handle
+    ignore_stop_signals()
     torch.set_num_threads(1)
     try:
         args = setup["args"]

@@ -5,6 +5,9 @@ and the benchmark line printed at the end of a run."""
 from __future__ import annotations
 
 import csv
+import math
+import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -37,12 +40,17 @@ def tensorboard_tag(column: str) -> str:
 class Logger:
     """One CSV row (and TensorBoard scalars) per update; Fig. 3 drawn from the CSV."""
 
-    def __init__(self, out: Path, tensorboard: bool):
+    def __init__(self, out: Path, tensorboard: bool, updates: int = 0, global_step: int = 0):
+        """updates, global_step: where the run stands (a resumed run: its checkpoint's). An
+        existing progress.csv keeps its rows up to that update and loses the later ones
+        (they are flown again), and TensorBoard hides the events past global_step."""
         self.path = out / "progress.csv"
+        self.dropped = keep_rows(self.path, updates) if self.path.exists() else 0
         self.writer = None
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter
-            self.writer = SummaryWriter(str(out / "tensorboard"))
+            self.writer = SummaryWriter(str(out / "tensorboard"),
+                                        purge_step=global_step + 1 if global_step else None)
 
     def row(self, trainer, episodes: list[dict], stats: dict[str, float],
             times: dict[str, float]) -> dict[str, float]:
@@ -67,7 +75,7 @@ class Logger:
         return row
 
     def write(self, row: dict[str, float]) -> None:
-        new = not self.path.exists()
+        new = not self.path.exists() or self.path.stat().st_size == 0
         with self.path.open("a", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(row))
             if new:
@@ -81,6 +89,27 @@ class Logger:
     def close(self) -> None:
         if self.writer is not None:
             self.writer.close()
+
+
+def keep_rows(path: Path, updates: int) -> int:
+    """Drop the rows of progress.csv past `updates` (atomically); how many were dropped.
+    ValueError if it is not a trainer's progress.csv."""
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        rows, header = list(reader), reader.fieldnames or []
+    if header and "update" not in header:
+        raise ValueError(f"{path} is not a progress.csv of this trainer (no update column): "
+                         "move it away or choose another --out")
+    kept = [r for r in rows if r["update"].isdigit() and int(r["update"]) <= updates
+            and None not in r.values()]  # (a row cut short by a crash is dropped too)
+    if len(kept) < len(rows):
+        tmp = path.with_name(path.name + ".tmp")
+        with tmp.open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=header)
+            w.writeheader()
+            w.writerows(kept)
+        os.replace(tmp, path)
+    return len(rows) - len(kept)
 
 
 def _mean(x: np.ndarray) -> float:
@@ -112,6 +141,38 @@ def plot_fig3(csv_path: Path, png_path: Path, title: str) -> None:
     plt.close(fig)
 
 
+def expected_end(elapsed: float, steps_done: int, steps_left: int, time_left: float | None,
+                 now: float | None = None) -> str:
+    """The line a run prints of when it should end: at this process's rate so far
+    (`steps_done` env steps in `elapsed` seconds) for the `steps_left`, or when its time
+    budget (`time_left` seconds, None = no limit) runs out, whichever comes first."""
+    rate = steps_done / elapsed if elapsed > 0 else 0.0
+    by_steps = max(steps_left, 0) / rate if rate > 0 else math.inf
+    by_time = math.inf if time_left is None else max(time_left, 0.0)
+    seconds = min(by_steps, by_time)
+    if seconds == math.inf:
+        return "expected end: unknown (no env step timed yet)"
+    when = time.localtime((time.time() if now is None else now) + seconds)
+    minutes, secs = divmod(round(seconds), 60)
+    why = "--max-minutes" if by_time < by_steps else f"{rate:,.0f} env steps/s so far"
+    return (f"expected end: {time.strftime('%Y-%m-%d %H:%M', when)} (in {minutes // 60}:"
+            f"{minutes % 60:02d}:{secs:02d}; {why})")
+
+
+def shares(t: dict[str, float], scheme: str) -> dict[str, float]:
+    """Fractions of the time split, each in [0, 1]: update and waiting of the learner's
+    loop ("spent"); collection of it too, but an actor's (alongside) of the loop's whole
+    time ("wall": validation and logging included, the actor collects during them too).
+    0 where no time was counted."""
+    def share(seconds: float, of: float) -> float:
+        return min(max(seconds / of, 0.0), 1.0) if of > 0 else 0.0
+
+    collect_of = t["wall"] if scheme == "actor" else t["spent"]
+    return {"collect_fraction": share(t["collect_s"], collect_of),
+            "update_fraction": share(t["update_s"], t["spent"]),
+            "wait_fraction": share(t["wait_s"], t["spent"])}
+
+
 def summary(trainer, final: Path, start: tuple[int, int]) -> dict:
     """Print the benchmark line of a run and return its result (start: updates and
     transitions when this process began, so a resumed run measures only its own share).
@@ -119,40 +180,44 @@ def summary(trainer, final: Path, start: tuple[int, int]) -> dict:
     The time is the learner's loop without validation and logging: collection (with
     --sync, and this process's half when data-parallel) or waiting for the actor's or the
     partner's rollout, and the updates; the collection share of an actor run is the
-    actor's busy time, spent alongside."""
+    actor's busy time, spent alongside, as a share of the loop's whole time (``shares``).
+    A process that ran no update prints that instead of a split."""
     a = trainer.args
     t = trainer.time
     spent = t["spent"]
     steps = (trainer.updates - start[0]) * a.rollout_steps * a.num_worlds
     transitions = trainer.transitions - start[1]
     best = final.parent / "best.pt"
-
-    def share(seconds: float) -> float:
-        return seconds / spent if spent else float("nan")
-
+    ran = trainer.updates > start[0] and spent > 0
     result = {"checkpoint": str(final), "zeta": trainer.curriculum.zeta,
               "best_checkpoint": str(best) if best.exists() else None,
               "best_validation": trainer.best if trainer.best >= 0 else float("nan"),
               "updates": trainer.updates, "global_step": trainer.global_step,
               "window_arrival": (float(np.mean(trainer.curriculum.window))
                                  if trainer.curriculum.window else float("nan")),
-              "env_steps_per_s": steps / spent if spent else float("nan"),
-              "transitions_per_s": transitions / spent if spent else float("nan"),
-              "collect_fraction": share(t["collect_s"]),
-              "update_fraction": share(t["update_s"]),
-              "wait_fraction": share(t["wait_s"]), "validate_s": t["validate_s"]}
+              "env_steps_per_s": steps / spent if ran else float("nan"),
+              "transitions_per_s": transitions / spent if ran else float("nan"),
+              **shares(t, trainer.scheme), "validate_s": t["validate_s"]}
     how = {"sync": "synchronous", "actor": "actor process",
            "data": "data-parallel, 2 processes"}[trainer.scheme]
     alongside = {"sync": "", "actor": " (collection in the actor, alongside)",
                  "data": " (waiting: for the partner's rollout)"}[trainer.scheme]
+    setting = (f"{a.num_worlds} worlds x {a.uav_mix or a.num_uavs} UAVs, {a.mode}, {a.device}, "
+               f"{how}")
+    rest = (f"zeta {result['zeta']:.1f}; "
+            + (f"best validation arrival {result['best_validation']:.3f}"
+               if trainer.best >= 0 else "no validation run"))
+    if not ran:
+        print(f"benchmark: no update ran in this process (update {trainer.updates}, "
+              f"{trainer.global_step} of --total-steps {a.total_steps} env steps; {setting}); "
+              + rest)
+        return result
     print(f"benchmark: {result['env_steps_per_s']:.0f} env steps/s "
           f"({result['transitions_per_s']:.0f} UAV transitions/s) over {spent:.0f} s "
-          f"({a.num_worlds} worlds x {a.uav_mix or a.num_uavs} UAVs, {a.mode}, {a.device}, {how}); "
+          f"({setting}); "
           f"collection {100 * result['collect_fraction']:.0f}% / update "
           f"{100 * result['update_fraction']:.0f}% / waiting "
           f"{100 * result['wait_fraction']:.0f}%"
           + alongside
-          + f"; validation {t['validate_s']:.0f} s; zeta {result['zeta']:.1f}; "
-          + (f"best validation arrival {result['best_validation']:.3f}"
-             if trainer.best >= 0 else "no validation run"))
+          + f"; validation {t['validate_s']:.0f} s; " + rest)
     return result

@@ -132,7 +132,13 @@ class Args:
     threads: int = option(1, "torch CPU threads of the learner (the actor process uses 1)")
     out: str = option(
         "runs/transrl",
-        "output folder: checkpoints/, progress.csv, TensorBoard events, fig3.png")
+        "output folder: checkpoints/, progress.csv, TensorBoard events, fig3.png; one that "
+        "holds an earlier run is refused unless --resume continues it or --overwrite "
+        "replaces it")
+    overwrite: bool = option(
+        False,
+        "start afresh in an --out that holds an earlier run: its progress.csv, checkpoints/, "
+        "tensorboard/ and fig3.png are deleted first (other files stay); not with --resume")
     validate_every: int = option(
         25,
         "every this many updates, fly the deterministic policy on validate_episodes test-mode "
@@ -154,7 +160,8 @@ class Args:
         "checkpoint to continue from: its hyperparameters, weights, optimiser, curriculum and "
         "counters are kept (only total_steps, max_minutes, out, checkpoint_every, device, "
         "threads, progress and tensorboard are taken from these options); episodes go on where "
-        "they were (kinematic mode; physics: they restart)")
+        "they were (kinematic mode; physics: they restart); in the run's own --out, "
+        "progress.csv goes on from the checkpoint's update (later rows are dropped)")
     progress: bool = option(True, "show a tqdm progress bar")
     tensorboard: bool = option(True, "write TensorBoard events to out/tensorboard/")
 
@@ -165,7 +172,7 @@ def scheme(args: Args) -> str:
 
 
 RESUME_OVERRIDES = ("total_steps", "max_minutes", "out", "checkpoint_every", "device",
-                    "threads", "progress", "tensorboard", "resume")
+                    "threads", "progress", "tensorboard", "resume", "overwrite")
 """The options a resumed run takes from the command line; the rest come from the checkpoint."""
 
 _AT_LEAST_1 = ("corridors", "total_steps", "num_worlds", "num_uavs", "rollout_steps", "epochs",
@@ -199,6 +206,9 @@ def check_args(args: Args) -> None:
     if args.init_policy is not None and args.resume is not None:
         raise ValueError("--init-policy and --resume exclude each other (a resumed run "
                          "keeps its own weights)")
+    if args.overwrite and args.resume is not None:
+        raise ValueError("--overwrite and --resume exclude each other (a resumed run goes on "
+                         "in its --out)")
     for name in _AT_LEAST_1:
         if getattr(args, name) < 1:
             raise ValueError(f"{flag(name)} must be >= 1, got {getattr(args, name)}")

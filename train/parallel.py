@@ -22,15 +22,14 @@ both (the learner's first), not within one.
 Messages go through one pipe (learner -> partner: "collect" with the curriculum's zeta,
 "update" with the number of shares; partner -> learner: its rollout's size, episodes and a
 snapshot of its episodes and sampling RNG, then one message per gradient step); gradients
-and weights go through one shared-memory block. The partner ignores Ctrl-C and exits when
-the pipe closes; the learner terminates it at the end and raises ``PartnerDied`` (one
-line) if it dies first.
+and weights go through one shared-memory block. The partner ignores Ctrl-C and SIGTERM (the
+learner finishes the update under way with it, then stops) and exits when the pipe closes;
+the learner kills it at the end and raises ``PartnerDied`` (one line) if it dies first.
 """
 
 from __future__ import annotations
 
 import math
-import signal
 import time
 from multiprocessing import shared_memory
 
@@ -48,6 +47,7 @@ from train.actor import (
     _from_pipe,
     _to_pipe,
     cpu_weights,
+    ignore_stop_signals,
     report,
     transitions,
 )
@@ -253,7 +253,7 @@ def partner_rng(seed: int, update: int) -> np.random.Generator:
 
 def _partner_main(conn, setup: dict) -> None:
     """The partner process: a Collector of rank 1 and its side of every update."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the learner's to handle
+    ignore_stop_signals()
     torch.set_num_threads(1)
     block = None
     try:

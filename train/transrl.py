@@ -17,6 +17,13 @@ log-probabilities of the weights that collected it: ``train/actor.py``); with
 take half of every gradient step, in lockstep, without lag (``train/parallel.py``); with
 ``--sync`` both take turns in this process, as before either existed (bit for bit). The
 network is trained on ``--device``; the actor always runs it on the CPU.
+
+A run's ``--out`` holds one run: a folder with an earlier run's files is refused unless
+``--resume`` continues it (``progress.csv`` goes on from the checkpoint's update) or
+``--overwrite`` replaces it. Ctrl-C or SIGTERM finishes the update under way, writes
+``final.pt`` and ``fig3.png`` and exits with 130 or 143 and one line naming the checkpoint
+(a second one stops at once). After its first and tenth updates a run prints when it
+expects to end.
 """
 
 from __future__ import annotations
@@ -25,7 +32,11 @@ import contextlib
 import copy
 import dataclasses
 import math
+import os
+import shutil
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -59,7 +70,7 @@ from train.actor import (
     training_route,
     transitions,
 )
-from train.logs import STATS, Logger, plot_fig3, summary
+from train.logs import STATS, Logger, expected_end, plot_fig3, summary
 from train.options import (
     RESUME_OVERRIDES,
     Args,
@@ -104,9 +115,10 @@ class Trainer:
         self.resume_point: dict | None = None  # a checkpoint of the last whole update
         self.reset_seed: int | None = None    # restored without episode state: reset with it
         self.updates, self.global_step, self.transitions = 0, 0, 0
-        # seconds: the logger's TIMING, and "spent", the loop's but validation and logging
-        self.time = dict.fromkeys(("collect_s", "update_s", "wait_s", "validate_s", "spent"),
-                                  0.0)
+        # seconds: the logger's TIMING, "spent", the loop's but validation and logging, and
+        # "wall", the loop's whole (what an actor collects alongside)
+        self.time = dict.fromkeys(("collect_s", "update_s", "wait_s", "validate_s", "spent",
+                                   "wall"), 0.0)
         self.best = -1.0  # best validation arrival rate so far
 
     @property
@@ -350,13 +362,93 @@ def ckpt_origin(partner: dict | None) -> str:
 
 
 # ---------------------------------------------------------------------- the loop
+class RunStopped(KeyboardInterrupt):
+    """SIGINT or SIGTERM stopped the run after a whole update, with final.pt and fig3.png
+    written: ``signum`` and ``checkpoint`` say which and where (the message is one line)."""
+
+    def __init__(self, signum: int, checkpoint: Path, updates: int):
+        self.signum, self.checkpoint = signum, checkpoint
+        super().__init__(f"stopped by {signal.Signals(signum).name} after update {updates}: "
+                         f"the run is in {checkpoint}; continue it with --resume {checkpoint}")
+
+
+class StopSignals:
+    """While in use (in the main thread only: signals go there), the first SIGINT or SIGTERM
+    asks the loop to stop after the update it is in (``signum``); a second one interrupts at
+    once (KeyboardInterrupt, no final checkpoint). The earlier handlers come back after."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signum: int | None = None
+        self.previous: dict[int, object] = {}
+
+    def _handle(self, signum: int, frame) -> None:
+        if self.signum is not None:
+            raise KeyboardInterrupt
+        self.signum = signum
+        os.write(2, f"\n{signal.Signals(signum).name}: stopping after this update (again: "
+                    "at once, without a final checkpoint)\n".encode())
+
+    def __enter__(self) -> StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            self.previous = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, handler in self.previous.items():
+            signal.signal(s, handler)
+
+
+EXPECTED_END_AT = (1, 10)
+"""This process's updates after which a run prints its expected end (the first one's rate
+includes the start of the second process; by the tenth it has settled)."""
+
+
+def one_update(trainer: Trainer, logger: Logger, bar: tqdm, out: Path, done: float) -> None:
+    """The loop's body: the next rollout, an update on it, validation when due, the CSV
+    row, the progress bar and the checkpoints due."""
+    args = trainer.args
+    t0 = time.perf_counter()
+    data, collect_s, wait_s = trainer.next_rollout()
+    t1 = time.perf_counter()
+    stats = trainer.update(data, done)
+    trainer.publish()
+    t2 = time.perf_counter()
+    validation = float("nan")
+    if args.validate_every and trainer.updates % args.validate_every == 0:
+        validation = trainer.validate()
+    times = {"collect_s": collect_s, "update_s": t2 - t1, "wait_s": wait_s,
+             "validate_s": time.perf_counter() - t2 if validation >= 0 else 0.0,
+             "spent": t2 - t0}
+    for k, v in times.items():
+        trainer.time[k] += v
+    row = logger.row(trainer, data.episodes, stats, times)
+    row["validation_arrival"] = validation
+    logger.write(row)
+    if validation > trainer.best:
+        trainer.best = validation
+        save_checkpoint(out / "checkpoints" / "best.pt", trainer.checkpoint())
+    bar.update(args.rollout_steps * args.num_worlds)
+    bar.set_postfix(zeta=f"{row['zeta']:.1f}", arrival=f"{row['arrival_rate']:.2f}",
+                    sps=f"{row['env_steps_per_s']:.0f}")
+    if args.checkpoint_every and trainer.updates % args.checkpoint_every == 0:
+        save_checkpoint(out / "checkpoints" / f"update_{trainer.updates:06d}.pt",
+                        trainer.checkpoint())
+
+
 def train(trainer: Trainer, out: Path) -> dict:
-    """Rollout -> update -> log -> checkpoint until total_steps or max_minutes. If the
-    actor or partner process dies, a checkpoint of the last whole update is written and
-    ActorDied (or PartnerDied) names it."""
+    """Rollout -> update -> log -> checkpoint until total_steps or max_minutes, or SIGINT /
+    SIGTERM: then the update under way is finished, final.pt and fig3.png are written and
+    RunStopped names the checkpoint. If the actor or partner process dies, a checkpoint of
+    the last whole update is written and ActorDied (or PartnerDied) names it."""
     args = trainer.args
     start = (trainer.updates, trainer.transitions)  # this process's share is measured
-    logger = Logger(out, args.tensorboard)
+    first_step = trainer.global_step
+    logger = Logger(out, args.tensorboard, trainer.updates, trainer.global_step)
+    if logger.dropped:
+        print(f"note: {logger.path} goes on after update {trainer.updates} (the checkpoint's); "
+              f"its {logger.dropped} later rows were dropped")
     bar = tqdm(total=args.total_steps, initial=trainer.global_step, disable=not args.progress,
                unit="step", dynamic_ncols=True)
     began, deadline = time.perf_counter(), 60.0 * args.max_minutes
@@ -365,48 +457,34 @@ def train(trainer: Trainer, out: Path) -> dict:
         by_time = (time.perf_counter() - began) / deadline if deadline else 0.0
         return max(trainer.global_step / args.total_steps, by_time)
 
-    try:
-        with trainer.running():
-            while (done := progress()) < 1.0:
-                t0 = time.perf_counter()
-                data, collect_s, wait_s = trainer.next_rollout()
-                t1 = time.perf_counter()
-                stats = trainer.update(data, done)
-                trainer.publish()
-                t2 = time.perf_counter()
-                validation = float("nan")
-                if args.validate_every and trainer.updates % args.validate_every == 0:
-                    validation = trainer.validate()
-                times = {"collect_s": collect_s, "update_s": t2 - t1, "wait_s": wait_s,
-                         "validate_s": time.perf_counter() - t2 if validation >= 0 else 0.0,
-                         "spent": t2 - t0}
-                for k, v in times.items():
-                    trainer.time[k] += v
-                row = logger.row(trainer, data.episodes, stats, times)
-                row["validation_arrival"] = validation
-                logger.write(row)
-                if validation > trainer.best:
-                    trainer.best = validation
-                    save_checkpoint(out / "checkpoints" / "best.pt", trainer.checkpoint())
-                bar.update(args.rollout_steps * args.num_worlds)
-                bar.set_postfix(zeta=f"{row['zeta']:.1f}", arrival=f"{row['arrival_rate']:.2f}",
-                                sps=f"{row['env_steps_per_s']:.0f}")
-                if args.checkpoint_every and trainer.updates % args.checkpoint_every == 0:
-                    save_checkpoint(out / "checkpoints" / f"update_{trainer.updates:06d}.pt",
-                                    trainer.checkpoint())
-    except ActorDied as err:
-        payload = trainer.resume_checkpoint()
-        done_updates = payload["counters"]["updates"]
-        path = save_checkpoint(out / "checkpoints" / f"update_{done_updates:06d}.pt", payload)
-        raise type(err)(f"{err} during update {trainer.updates + 1}; the run stopped, "
-                        f"resume with --resume {path}") from None
-    finally:
-        bar.close()
-        logger.close()
-    final = save_checkpoint(out / "checkpoints" / "final.pt", trainer.checkpoint())
-    if logger.path.exists():
-        plot_fig3(logger.path, out / "fig3.png", f"TransRL-{args.corridors}"
-                  if args.scenario is None else f"TransRL, {args.scenario}")
+    with StopSignals() as stop:
+        try:
+            with trainer.running():
+                while stop.signum is None and (done := progress()) < 1.0:
+                    t0 = time.perf_counter()
+                    one_update(trainer, logger, bar, out, done)
+                    trainer.time["wall"] += time.perf_counter() - t0
+                    if trainer.updates - start[0] in EXPECTED_END_AT:
+                        elapsed = time.perf_counter() - began
+                        tqdm.write(expected_end(elapsed, trainer.global_step - first_step,
+                                                args.total_steps - trainer.global_step,
+                                                deadline - elapsed if deadline else None))
+        except ActorDied as err:
+            payload = trainer.resume_checkpoint()
+            done_updates = payload["counters"]["updates"]
+            path = save_checkpoint(out / "checkpoints" / f"update_{done_updates:06d}.pt",
+                                   payload)
+            raise type(err)(f"{err} during update {trainer.updates + 1}; the run stopped, "
+                            f"resume with --resume {path}") from None
+        finally:
+            bar.close()
+            logger.close()
+        final = save_checkpoint(out / "checkpoints" / "final.pt", trainer.checkpoint())
+        if logger.path.exists():
+            plot_fig3(logger.path, out / "fig3.png", f"TransRL-{args.corridors}"
+                      if args.scenario is None else f"TransRL, {args.scenario}")
+    if stop.signum is not None:
+        raise RunStopped(stop.signum, final, trainer.updates)
     return summary(trainer, final, start)
 
 
@@ -449,25 +527,66 @@ def main(args: Args) -> dict:
         env_config = training_env_config(args)
     check_args(args)
     state = initial_state(init, env_config) if init is not None else None
-    torch.set_num_threads(args.threads)
     out = Path(args.out)
-    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    earlier = earlier_run(out)
+    if earlier and args.resume is None and not args.overwrite:
+        raise ValueError(f"--out {out} holds an earlier run ({', '.join(earlier)}): continue it "
+                         f"with --resume {latest_checkpoint(out) or 'CHECKPOINT'}, replace it "
+                         "with --overwrite, or choose another --out")
+    torch.set_num_threads(args.threads)
     trainer = Trainer(args, env_config)
     if ckpt is not None:
         trainer.restore(ckpt)
     elif state is not None:
         trainer.net.load_state_dict(state)
+    if args.overwrite:
+        remove_run(out, earlier)
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     return train(trainer, out)
+
+
+RUN_FILES = ("progress.csv", "checkpoints", "tensorboard", "fig3.png")
+"""What a run writes in its --out: a folder holding any of them (but an empty folder)
+holds a run."""
+
+
+def earlier_run(out: Path) -> list[str]:
+    """The RUN_FILES that `out` holds; ValueError if out is a file."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a folder")
+    return [name for name in RUN_FILES if (out / name).exists()
+            and not ((out / name).is_dir() and not any((out / name).iterdir()))]
+
+
+def latest_checkpoint(out: Path) -> Path | None:
+    """The newest checkpoint of a run folder but best.pt (what --resume would go on from)."""
+    found = [p for p in (out / "checkpoints").glob("*.pt") if p.name != "best.pt"]
+    return max(found, key=lambda p: p.stat().st_mtime) if found else None
+
+
+def remove_run(out: Path, names: list[str]) -> None:
+    """--overwrite: delete an earlier run's files (only those: other files stay)."""
+    for name in names:
+        path = out / name
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
 
 
 def cli_main(argv: list[str] | None = None) -> dict:
     """The command line: a bad option is one ``error:`` line (exit 2), a dead actor or
-    partner process one ``error:`` line naming the checkpoint to resume from (exit 1)."""
+    partner process one ``error:`` line naming the checkpoint to resume from (exit 1),
+    SIGINT or SIGTERM one line naming the final checkpoint (exit 130 or 143: 128 + the
+    signal's number)."""
     try:
         return main(parse_args(argv, description=__doc__.split("\n\n")[0]))
     except ActorDied as err:
         print(f"error: {err}", file=sys.stderr)
         raise SystemExit(1) from None
+    except RunStopped as stopped:
+        print(stopped, file=sys.stderr)
+        raise SystemExit(128 + stopped.signum) from None
 
 
 if __name__ == "__main__":
