@@ -29,8 +29,13 @@ from benchmarl.models import DeepsetsConfig, MlpConfig  # noqa: E402
 import mjcorridor as mjc  # noqa: E402
 from mjcorridor.torchrl import GROUP, flat_dim  # noqa: E402
 from train.benchmarl import (  # noqa: E402
+    EXPORT_FORMAT,
+    PICKLED_FORMAT,
     TASKS,
     BenchMARLPolicy,
+    convert,
+    export_main,
+    export_policy,
     get_task,
     load_policy,
     quiet_config,
@@ -120,15 +125,17 @@ def test_two_iterations_on_cttc_write_a_checkpoint_and_the_policy_flies(tmp_path
     assert len(checkpoints) == 1
     assert exported.exists() and exported.stat().st_size < 2_000_000
     assert exported.with_suffix(".csv").read_text().startswith("iteration,")
+    with pytest.raises(ValueError, match="trust_pickle"):
+        load_policy(checkpoints[0])                      # BenchMARL's checkpoints are pickles
     for source in (exported, checkpoints[0]):
-        policy = load_policy(source)
+        policy = load_policy(source, trust_pickle=True)
         assert isinstance(policy, mjc.Policy)
         result = mjc.evaluate(policy, num_uavs=3, episodes=4, num_worlds=4, seed=1)
         assert result.episodes == 4
         total = (result.arrival_rate + result.collision_rate + result.breach_rate
                  + result.timeout_rate + result.obstacle_rate)
         assert total == pytest.approx(1.0)
-    a, b = load_policy(exported), load_policy(checkpoints[0])
+    a, b = load_policy(exported), load_policy(checkpoints[0], trust_pickle=True)
     obs, _ = mjc.CorridorBatch(2, 6, "cttc", test=True).reset(3)
     np.testing.assert_allclose(a.act(obs), b.act(obs), atol=1e-6)
 
@@ -166,7 +173,67 @@ def test_the_readme_sb3_example_trains_and_evaluates_on_a_tiny_budget(tmp_path):
 
 @pytest.mark.parametrize("name", ["benchmarl-mappo-random4.pt", "benchmarl-ippo-random4.pt"])
 def test_the_shipped_baselines_load_and_fly(name):
-    policy = load_policy(ROOT / "assets" / "policies" / name)
+    path = ROOT / "assets" / "policies" / name
+    assert torch.load(path, weights_only=True)["format"] == EXPORT_FORMAT   # nothing pickled
+    policy = load_policy(path)
     assert policy.n_agents == 5 and policy.observation == "flat"
     result = mjc.evaluate(policy, num_uavs=6, episodes=3, num_worlds=3)
     assert result.num_uavs == 6 and result.episodes == 3
+
+
+def _observations():
+    batch = mjc.CorridorBatch(3, 6, "cttc", test=True)
+    obs, _ = batch.reset(1)
+    for _ in range(8):
+        obs, *_ = batch.step(np.full((3, 6, 3), 0.5))
+    return obs
+
+
+def test_an_exported_policy_file_is_weights_only_and_acts_as_the_experiment(tmp_path):
+    experiment = tiny_experiment(tmp_path, get_task("cttc", num_uavs=5, max_steps=20))
+    path = export_policy(experiment, tmp_path / "policy.pt")
+    assert torch.load(path, weights_only=True)["format"] == EXPORT_FORMAT
+    obs = _observations()
+    expected = BenchMARLPolicy.from_experiment(experiment).act(obs)
+    np.testing.assert_allclose(load_policy(path).act(obs), expected, atol=1e-6)
+
+
+def test_a_pickled_policy_file_loads_only_when_trusted_and_converts_to_the_same_actions(
+        tmp_path, capsys):
+    """The format of the files exported before (v1): BenchMARL's config objects pickled."""
+    experiment = tiny_experiment(tmp_path, get_task("cttc", num_uavs=5, max_steps=20))
+    old = tmp_path / "v1.pt"
+    torch.save({"format": PICKLED_FORMAT, "task": experiment.task.name,
+                "task_config": dict(experiment.task.config),
+                "algorithm_config": experiment.algorithm_config,
+                "model_config": experiment.model_config,
+                "critic_model_config": experiment.critic_model_config, "seed": 0,
+                "share_policy_params": True, "total_frames": 0,
+                "policy": experiment.policy.state_dict()}, old)
+    with pytest.raises(ValueError, match=r"pickled Python objects.*trust_pickle") as err:
+        load_policy(old)
+    assert "\n" not in str(err.value)
+    with pytest.raises(ValueError, match="trust_pickle"):
+        convert(old, tmp_path / "never.pt")
+    assert not (tmp_path / "never.pt").exists()
+    obs = _observations()
+    expected = load_policy(old, trust_pickle=True).act(obs)
+    np.testing.assert_allclose(expected, BenchMARLPolicy.from_experiment(experiment).act(obs),
+                               atol=1e-6)
+    new = tmp_path / "v2.pt"
+    export_main([str(old), str(new), "--trust-pickle"])
+    assert f"policy written to {new}" in capsys.readouterr().out
+    assert torch.load(new, weights_only=True)["format"] == EXPORT_FORMAT
+    np.testing.assert_allclose(load_policy(new).act(obs), expected, atol=1e-6)
+
+
+def test_a_policy_file_naming_a_class_outside_its_lists_is_refused(tmp_path):
+    experiment = tiny_experiment(tmp_path, get_task("cttc", num_uavs=5, max_steps=20))
+    path = export_policy(experiment, tmp_path / "policy.pt")
+    data = torch.load(path, weights_only=True)
+    for field, value in (("activation_class", {"torch.nn class": "functional"}),
+                         ("benchmarl config", "Experiment")):
+        edited = tmp_path / "edited.pt"
+        torch.save({**data, "model_config": {**data["model_config"], field: value}}, edited)
+        with pytest.raises(ValueError, match=r"is not a BenchMARL policy file that loads"):
+            load_policy(edited)

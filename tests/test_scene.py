@@ -464,3 +464,42 @@ def test_unknown_body_is_one_line_error(tmp_path, cttc_file, capsys):
         assert "\n" not in message and "uavs_body" in message and "'hexacopter'" in message
         assert str(cttc_file) in message
     assert cttc_file.read_text() == before           # nothing written
+
+
+MESH_DAMAGE = {
+    "garbage body": lambda header, body: header + b"\nthis is not an OBJ file\n",
+    "a moved vertex": lambda header, body: header + body.replace(b"v ", b"v 9", 1),
+    "a lost triangle": lambda header, body: header + body[:body.rindex(b"\nf ")] + b"\n",
+    "not UTF-8": lambda header, body: header + b"\nv \xff\xfe 0 0\n" + body,
+}
+
+
+@pytest.mark.parametrize("damage", sorted(MESH_DAMAGE))
+def test_a_mesh_damaged_below_its_intact_header_is_refused_in_one_line(cttc_file, capsys,
+                                                                       damage):
+    mesh = cttc_file.parent / "cttc_meshes" / names.mesh_file(1)
+    header, body = mesh.read_bytes().split(b"\n", 1)
+    mesh.write_bytes(MESH_DAMAGE[damage](header, body))
+    with pytest.raises(ValueError) as err:
+        scene.load_route(cttc_file)
+    message = str(err.value)
+    assert "\n" not in message and "corridor_1 is damaged" in message and "regen" in message
+    assert scene_cli(["check", str(cttc_file)]) == 1
+    out, errors = capsys.readouterr()
+    assert "meshes STALE or DAMAGED" in out and "corridor_1 is damaged" in errors
+    assert scene_cli(["regen", str(cttc_file)]) == 0
+    scene.load_route(cttc_file)
+    assert mujoco.MjModel.from_xml_path(str(cttc_file)).nmesh == 4
+
+
+def test_check_into_a_closed_pipe_exits_quietly(cttc_file):
+    """`check FILE | head -1`: the reader is gone before the output is written."""
+    import subprocess
+    import sys
+
+    child = subprocess.Popen([sys.executable, "-m", "mjcorridor.scene", "check",
+                              str(cttc_file)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             cwd=Path(__file__).resolve().parents[1])
+    child.stdout.close()
+    errors = child.stderr.read().decode()
+    assert child.wait() == 141 and errors == "", errors

@@ -7,6 +7,8 @@ adapter that flies a trained BenchMARL policy as a mjcorridor Policy (the [torch
     python -m train.benchmarl --help                  # every option (Hydra)
     python -m train.benchmarl fig6 MAPPO=assets/policies/benchmarl-mappo-random4.pt \\
         --episodes 500 --out results/benchmarl_fig6    # the paper's Fig. 6 protocol
+    python -m train.benchmarl export RUN/checkpoints/checkpoint_72000.pt policy.pt \\
+        --trust-pickle                                 # a checkpoint as a policy file
 
 Any BenchMARL algorithm (continuous actions: mappo, ippo, masac, isac, maddpg, iddpg) and
 model (``model=layers/mlp``, ``model=layers/deepsets`` with ``task.observation=set``) runs;
@@ -29,16 +31,22 @@ Options of this entry point (besides BenchMARL's): ``time_limit`` (minutes; the 
 after the iteration that passes it, writing a checkpoint), ``export`` (write the trained
 policy to this small file at the end; ``load_policy`` reads it), ``threads`` (torch threads,
 default 1).
+
+An exported policy file is weights-only (tensors and plain values: the configs by name,
+torch.nn classes by name), so loading one runs nothing. BenchMARL's own checkpoints (and
+files exported before, format v1) are pickles, which can run any code when loaded: they
+load only with ``trust_pickle=True`` (``--trust-pickle``), and ``export`` converts one into
+a policy file once.
 """
 
 from __future__ import annotations
 
+import contextlib
 import copy
-import pickle
-import struct
+import dataclasses
 import tempfile
 import time
-import zipfile
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -52,9 +60,11 @@ if not hasattr(torchrl.collectors, "SyncDataCollector"):
     # (same arguments); the alias lets it run on the torchrl that supports torch 2.13.
     torchrl.collectors.SyncDataCollector = torchrl.collectors.Collector
 
+import benchmarl.algorithms  # noqa: E402
 import benchmarl.algorithms.ippo  # noqa: E402
 import benchmarl.algorithms.mappo  # noqa: E402
 import benchmarl.environments  # noqa: E402
+import benchmarl.models  # noqa: E402
 from benchmarl.environments.common import Task, TaskClass  # noqa: E402
 from benchmarl.experiment import Callback, Experiment, ExperimentConfig  # noqa: E402
 from benchmarl.utils import _read_yaml_config  # noqa: E402
@@ -68,6 +78,12 @@ from mjcorridor import cli  # noqa: E402
 from mjcorridor.batch import ARRIVED  # noqa: E402
 from mjcorridor.config import EnvConfig  # noqa: E402
 from mjcorridor.torchrl import GROUP, CorridorTorchRLEnv, flat_observation  # noqa: E402
+from mjcorridor.transrl.checkpoint import (  # noqa: E402
+    NotACheckpoint,
+    PickledObjects,
+    read_weights_only,
+    save_checkpoint,
+)
 
 
 class _ClipPPOLoss(ClipPPOLoss):
@@ -89,7 +105,10 @@ for _module in (benchmarl.algorithms.mappo, benchmarl.algorithms.ippo):
 CONF = Path(__file__).with_name("benchmarl_conf")
 ENV_NAME = "mjcorridor"
 OBSERVATIONS = ("flat", "set")
-EXPORT_FORMAT = "mjcorridor-benchmarl-policy-v1"
+EXPORT_FORMAT = "mjcorridor-benchmarl-policy-v2"
+"""The marker of an exported policy file (v1, a pickle of BenchMARL's config objects, is
+read only with trust_pickle)."""
+PICKLED_FORMAT = "mjcorridor-benchmarl-policy-v1"
 
 
 @dataclass
@@ -353,21 +372,75 @@ class BenchMARLPolicy:
         return np.clip(action.astype(np.float64), 0.0, 1.0).reshape(*lead, 3)
 
 
+CONFIG_TAG, NN_TAG = "benchmarl config", "torch.nn class"
+"""Keys that mark, in an exported file, a BenchMARL config (its class name and fields) and
+a torch.nn class (its name): what the file holds instead of the pickled objects."""
+CONFIGS = {cls.__name__: cls for cls in (
+    *benchmarl.algorithms.algorithm_config_registry.values(),
+    *benchmarl.models.model_config_registry.values(), benchmarl.models.SequenceModelConfig)}
+"""The config classes an exported file may name (BenchMARL's algorithms and models)."""
+
+
+def to_plain(value, where: str):
+    """`value` (a BenchMARL config, with torch.nn classes in its fields) as plain values that
+    torch.load(weights_only=True) reads (inverse: ``from_plain``); ValueError naming the
+    field `where` of anything else (a class outside torch.nn, an object)."""
+    if dataclasses.is_dataclass(value) and CONFIGS.get(type(value).__name__) is type(value):
+        return {CONFIG_TAG: type(value).__name__, **{
+            f.name: to_plain(getattr(value, f.name), f"{where}.{f.name}")
+            for f in dataclasses.fields(value)}}
+    if isinstance(value, type) and getattr(torch.nn, value.__name__, None) is value:
+        return {NN_TAG: value.__name__}
+    if isinstance(value, dict):
+        return {k: to_plain(v, f"{where}.{k}") for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return type(value)(to_plain(v, f"{where}[{i}]") for i, v in enumerate(value))
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    raise ValueError(f"{where} is a {type(value).__name__!r}, which a weights-only policy "
+                     "file cannot hold (BenchMARL configs, torch.nn classes and plain values)")
+
+
+def from_plain(value, where: str):
+    """The configs and torch.nn classes that ``to_plain`` wrote, rebuilt (only the classes
+    of CONFIGS and of torch.nn are ever named); ValueError naming the field `where`."""
+    if isinstance(value, dict) and CONFIG_TAG in value:
+        fields = {k: from_plain(v, f"{where}.{k}") for k, v in value.items() if k != CONFIG_TAG}
+        cls = CONFIGS.get(value[CONFIG_TAG])
+        if cls is None:
+            raise ValueError(f"{where} names the config {value[CONFIG_TAG]!r}, which is not "
+                             "one of BenchMARL's")
+        try:
+            return cls(**fields)
+        except TypeError as err:
+            raise ValueError(f"{where}: {err}") from None
+    if isinstance(value, dict) and NN_TAG in value:
+        cls = getattr(torch.nn, str(value[NN_TAG]), None)
+        if not (isinstance(cls, type) and issubclass(cls, torch.nn.Module)):
+            raise ValueError(f"{where} names {value[NN_TAG]!r}, which is no torch.nn module")
+        return cls
+    if isinstance(value, dict):
+        return {k: from_plain(v, f"{where}.{k}") for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return type(value)(from_plain(v, f"{where}[{i}]") for i, v in enumerate(value))
+    return value
+
+
 def export_policy(experiment: Experiment, path: str | Path) -> Path:
-    """Write what ``load_policy`` needs to rebuild the experiment's policy: the task,
-    algorithm and model configs and the policy's weights (no critic, buffers or optimisers)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"format": EXPORT_FORMAT, "task": experiment.task.name,
-                "task_config": dict(experiment.task.config),
-                "algorithm_config": experiment.algorithm_config,
-                "model_config": experiment.model_config,
-                "critic_model_config": experiment.critic_model_config,
-                "seed": experiment.seed, "share_policy_params":
-                    experiment.config.share_policy_params,
-                "total_frames": experiment.total_frames,
-                "policy": experiment.policy.state_dict()}, path)
-    return path
+    """Write what ``load_policy`` needs to rebuild the experiment's policy, weights-only
+    (tensors and plain values, so loading it runs nothing): the task, algorithm and model
+    configs and the policy's weights (no critic, buffers or optimisers)."""
+    return save_checkpoint(path, {
+        "format": EXPORT_FORMAT, "task": experiment.task.name,
+        "task_config": dict(experiment.task.config),
+        "algorithm_config": to_plain(experiment.algorithm_config, "algorithm_config"),
+        "model_config": to_plain(experiment.model_config, "model_config"),
+        "critic_model_config": to_plain(experiment.critic_model_config,
+                                        "critic_model_config"),
+        "seed": experiment.seed,
+        "share_policy_params": experiment.config.share_policy_params,
+        "total_frames": experiment.total_frames,
+        "policy": {k: v.detach().cpu() for k, v in experiment.policy.state_dict().items()}})
 
 
 LOG_COLUMNS = {"frames": "counters_total_frames", "seconds": "timers_total_time",
@@ -409,34 +482,92 @@ def quiet_config(folder: str | Path, **changes) -> ExperimentConfig:
     return config
 
 
-def load_policy(path: str | Path) -> BenchMARLPolicy:
-    """A BenchMARLPolicy from a file written by ``export_policy`` (``export=``), or from a
-    BenchMARL checkpoint (``<run>/checkpoints/checkpoint_<frames>.pt``, its run folder
-    around it)."""
+def _rebuilt(data: dict, folder: str) -> Experiment:
+    """The quiet Experiment (run folder `folder`) of an exported file's contents, configs
+    rebuilt, with its weights loaded."""
+    task = MjCorridorTask[data["task"]].get_task(config=data["task_config"])
+    experiment = Experiment(
+        task=task, algorithm_config=data["algorithm_config"], model_config=data["model_config"],
+        critic_model_config=data["critic_model_config"], seed=data["seed"],
+        config=quiet_config(folder, share_policy_params=data["share_policy_params"]))
     try:
-        data = torch.load(path, map_location="cpu", weights_only=False)
-    except (pickle.UnpicklingError, EOFError, RuntimeError, struct.error, ValueError,
-            KeyError, AttributeError, ModuleNotFoundError, zipfile.BadZipFile) as err:
-        raise ValueError(f"{path} is not a BenchMARL policy file or checkpoint "
-                         f"({type(err).__name__})") from None
-    if isinstance(data, dict) and data.get("format") == EXPORT_FORMAT:
-        task = MjCorridorTask[data["task"]].get_task(config=data["task_config"])
-        with tempfile.TemporaryDirectory() as folder:
-            experiment = Experiment(
-                task=task, algorithm_config=data["algorithm_config"],
-                model_config=data["model_config"],
-                critic_model_config=data["critic_model_config"], seed=data["seed"],
-                config=quiet_config(folder, share_policy_params=data["share_policy_params"]))
-            experiment.policy.load_state_dict(data["policy"])
-            policy = BenchMARLPolicy.from_experiment(experiment)
-            experiment.close()
-        return policy
-    experiment = Experiment.reload_from_file(
+        experiment.policy.load_state_dict(data["policy"])
+    except BaseException:
+        experiment.close()
+        raise
+    return experiment
+
+
+def _exported(path: Path, data: object, folder: str) -> Experiment:
+    """The Experiment of a weights-only file's contents; ValueError naming the file when
+    they are not an exported policy that loads."""
+    if not (isinstance(data, dict) and data.get("format") == EXPORT_FORMAT):
+        raise ValueError(f"{path} is not a BenchMARL policy file or checkpoint (no "
+                         f"{EXPORT_FORMAT} marker)")
+    try:
+        configs = {key: from_plain(data[key], key) for key in (
+            "algorithm_config", "model_config", "critic_model_config")}
+        return _rebuilt({**data, **configs}, folder)
+    except (KeyError, TypeError, ValueError, AttributeError, RuntimeError) as err:
+        why = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise ValueError(f"{path} is not a BenchMARL policy file that loads ({why})") from None
+
+
+def _pickled(path: Path, folder: str) -> Experiment:
+    """The Experiment of a pickled file (trusted by the caller): a v1 export, or a BenchMARL
+    checkpoint with its run folder around it."""
+    data = torch.load(path, map_location="cpu", weights_only=False)
+    if isinstance(data, dict) and data.get("format") == PICKLED_FORMAT:
+        return _rebuilt(data, folder)
+    return Experiment.reload_from_file(
         str(path), experiment_patch=dict(loggers=[], create_json=False, evaluation=False,
                                          render=False))
-    policy = BenchMARLPolicy.from_experiment(experiment)
-    experiment.close()
-    return policy
+
+
+@contextlib.contextmanager
+def opened(path: str | Path, trust_pickle: bool = False) -> Iterator[Experiment]:
+    """The Experiment a policy file (``export_policy``) or, with trust_pickle, a pickled
+    file holds, closed afterwards. Without trust_pickle nothing in the file runs: a pickle
+    (a BenchMARL checkpoint, a v1 export) is refused in one line, like anything that is not
+    a policy file (ValueError naming the file)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"policy file {path} {cli.absent(path)}")
+    try:
+        data, pickled = read_weights_only(path), False
+    except PickledObjects:
+        if not trust_pickle:
+            raise ValueError(
+                f"{path} holds pickled Python objects (a BenchMARL checkpoint, or a policy "
+                "exported before weights-only files), and loading a pickle can run any code: "
+                "pass trust_pickle=True (--trust-pickle) only for a file you trust, or convert "
+                "it once with `python -m train.benchmarl export`") from None
+        data, pickled = None, True
+    except NotACheckpoint as err:
+        raise ValueError(f"{path} is not a BenchMARL policy file or checkpoint "
+                         f"({err.why})") from None
+    with tempfile.TemporaryDirectory() as folder:
+        experiment = _pickled(path, folder) if pickled else _exported(path, data, folder)
+        try:
+            yield experiment
+        finally:
+            experiment.close()
+
+
+def load_policy(path: str | Path, trust_pickle: bool = False) -> BenchMARLPolicy:
+    """A BenchMARLPolicy from a file written by ``export_policy`` (``export=``); with
+    trust_pickle also from a pickled file: a BenchMARL checkpoint
+    (``<run>/checkpoints/checkpoint_<frames>.pt``, its run folder around it) or a v1 export.
+    Anything else is a one-line ValueError (``opened``)."""
+    with opened(path, trust_pickle) as experiment:
+        return BenchMARLPolicy.from_experiment(experiment)
+
+
+def convert(source: str | Path, target: str | Path, trust_pickle: bool = False) -> Path:
+    """Write the weights-only policy file of `source` (a BenchMARL checkpoint or a v1 export:
+    pickles, so trust_pickle is needed) to `target`."""
+    with opened(source, trust_pickle) as experiment:
+        return export_policy(experiment, target)
 
 
 # ---------------------------------------------------------------------- entry point
@@ -488,14 +619,15 @@ FIG6_COLUMNS = ("figure", "model", "route", "num_uavs", "episodes", "seed", "arr
 
 
 def fig6_rows(policies: dict[str, str | Path], episodes: int = 2000, seed: int = 0,
-              uavs=FIG6_UAVS) -> list[dict]:
+              uavs=FIG6_UAVS, trust_pickle: bool = False) -> list[dict]:
     """The paper's Fig. 6 protocol (route cttc, test mode, N = 2..10, deterministic,
-    per-UAV rates, mjc.evaluate) for each {label: exported policy or checkpoint}."""
+    per-UAV rates, mjc.evaluate) for each {label: exported policy file}, or checkpoint
+    (a pickle: with trust_pickle); every file is loaded before any episode runs."""
     import mjcorridor as mjc
 
+    loaded = {label: load_policy(path, trust_pickle) for label, path in policies.items()}
     rows = []
-    for label, path in policies.items():
-        policy = load_policy(path)
+    for label, policy in loaded.items():
         for n in uavs:
             r = mjc.evaluate(policy, route="cttc", num_uavs=n, episodes=episodes, seed=seed)
             rows.append({"figure": 6, "model": label, "route": "cttc", "num_uavs": n,
@@ -536,12 +668,17 @@ def write_fig6(rows: list[dict], out: Path) -> None:
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
 
 
+TRUST_HELP = ("also load pickled files (BenchMARL checkpoints, v1 exports): loading a pickle "
+              "can run any code, so only for files you trust")
+
+
 def fig6_main(argv: list[str]) -> None:
     """python -m train.benchmarl fig6 LABEL=PATH ... [--episodes E] [--out results/X]"""
     parser = cli.ArgumentParser(prog="python -m train.benchmarl fig6",
                                 description=fig6_rows.__doc__)
     parser.add_argument("policies", nargs="+", metavar="LABEL=PATH",
                         help="a label and an exported BenchMARL policy (or checkpoint) file")
+    parser.add_argument("--trust-pickle", action="store_true", help=TRUST_HELP)
     parser.add_argument("--episodes", type=cli.positive_int, default=2000,
                         help="episodes per cell")
     parser.add_argument("--seed", type=int, default=0, help="seed of the episodes")
@@ -557,16 +694,31 @@ def fig6_main(argv: list[str]) -> None:
             parser.error(f"policy file {path} {cli.absent(path)}")
         policies[label] = path
     torch.set_num_threads(1)
-    rows = fig6_rows(policies, args.episodes, args.seed)
+    rows = fig6_rows(policies, args.episodes, args.seed, trust_pickle=args.trust_pickle)
     write_fig6(rows, args.out)
     print(f"written {args.out.with_suffix('.csv')} and {args.out.with_suffix('.md')}")
+
+
+def export_main(argv: list[str]) -> None:
+    """python -m train.benchmarl export SOURCE TARGET --trust-pickle"""
+    parser = cli.ArgumentParser(prog="python -m train.benchmarl export",
+                                description=convert.__doc__)
+    parser.add_argument("source", type=Path,
+                        help="a BenchMARL checkpoint or a v1 export (pickles)")
+    parser.add_argument("target", type=Path, help="the weights-only policy file to write")
+    parser.add_argument("--trust-pickle", action="store_true", help=TRUST_HELP)
+    args = parser.parse_args(argv)
+    print(f"policy written to {convert(args.source, args.target, args.trust_pickle)}")
+
+
+COMMANDS = {"fig6": fig6_main, "export": export_main}
 
 
 def main() -> None:
     import sys
 
-    if sys.argv[1:2] == ["fig6"]:
-        cli.run(fig6_main, sys.argv[2:])
+    if sys.argv[1:2] and sys.argv[1] in COMMANDS:
+        cli.run(COMMANDS[sys.argv[1]], sys.argv[2:])
         return
     if sys.argv[1:] in (["--help"], ["-h"]):    # Hydra's own help needs a config first
         print(__doc__)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 from collections.abc import Sequence
 
@@ -162,9 +163,10 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one command; returns the exit status (check: 1 when the meshes are stale; view:
-    0 once its window is closed). A bad file raises ValueError (one ``error:`` line and exit
-    status 2 under cli.run); view without a display is one ``error:`` line too."""
+    """Run one command; returns the exit status (check: 1 when the meshes are stale or
+    damaged; view: 0 once its window is closed). A bad file raises ValueError (one
+    ``error:`` line and exit status 2 under cli.run); view without a display is one
+    ``error:`` line too."""
     p = parser()
     args = p.parse_args(argv)
     if args.command == "build":
@@ -208,7 +210,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{args.file}: {_what(route)}, "
               f"{_uavs(scene_uavs(args.file), body)}, "
               + (f"{_count(obstacles)}, " if obstacles is not None else "")
-              + ("meshes STALE" if problems else "meshes up to date"))
+              + ("meshes STALE or DAMAGED" if problems else "meshes up to date"))
         print("\n".join(describe(route)))
         if obstacles is not None:
             print("\n".join(describe_obstacles(obstacles)))
@@ -218,5 +220,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+CLOSED_PIPE_STATUS = 141
+"""Exit status when the reader of stdout is gone (128 + SIGPIPE, as a shell reports it)."""
+
+
+def run(argv: Sequence[str] | None = None) -> None:
+    """The command line: main under cli.run, exiting with main's status; a reader that
+    closed its end of the pipe (``check FILE | head -1``) ends it quietly, with
+    CLOSED_PIPE_STATUS and no traceback."""
+    try:
+        try:
+            cli.run(lambda args: sys.exit(main(args)), argv)
+        finally:
+            sys.stdout.flush()        # a closed pipe shows when the last output is written
+    except BrokenPipeError:
+        # Python would flush stdout again at exit and report the same error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        raise SystemExit(CLOSED_PIPE_STATUS) from None
+
+
 if __name__ == "__main__":
-    cli.run(lambda argv: sys.exit(main(argv)))
+    run()

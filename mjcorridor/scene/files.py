@@ -9,7 +9,8 @@ network's scene also holds its graph (``scene.network``: ``corridor_k_entry_disc
 ``corridor_k_exit_disc``, ``network_origins``, ``network_destinations``, ``network_path_q``)
 and reads back as a ``networks.Network`` (``read_layout``, ``load_scene``).
 Each mesh file's first line holds a hash of the parameters it was made from, so a mesh
-left stale by an edit is detected on load (obstacles have no meshes).
+left stale by an edit is detected on load, and its body must be the tube those parameters
+make (a damaged mesh is refused too; obstacles have no meshes).
 """
 
 from __future__ import annotations
@@ -243,7 +244,8 @@ def read_route(path: str | Path, config: EnvConfig | None = None) -> Route:
 
 
 def stale_meshes(path: str | Path, route: Route | Network) -> list[str]:
-    """One message per corridor whose mesh file is missing or made from other parameters."""
+    """One message per corridor whose mesh file is missing, made from other parameters, or
+    damaged (not text, or not the tube of its corridor: ``mesh_damage``)."""
     path = Path(path)
     root = _parse(path)
     compiler = root.find("compiler")
@@ -260,12 +262,56 @@ def stale_meshes(path: str | Path, route: Route | Network) -> list[str]:
         if not mesh_path.is_file():
             problems.append(f"{path}: mesh file {mesh_path} of {name} is missing: {hint}")
             continue
-        with mesh_path.open() as f:
-            first = f.readline().split()
-        if first[2:3] != [params_hash(corridor)]:
+        try:
+            text = mesh_path.read_bytes().decode("utf-8")
+        except UnicodeDecodeError:
+            problems.append(f"{path}: mesh file {mesh_path} of {name} is damaged (not a "
+                            f"text OBJ file): {hint}")
+            continue
+        if text.split("\n", 1)[0].split()[2:3] != [params_hash(corridor)]:
             problems.append(f"{path}: mesh of {name} is stale (its parameters were edited "
                             f"after the mesh was made): {hint}")
+        elif (why := mesh_damage(text, corridor)) is not None:
+            problems.append(f"{path}: mesh file {mesh_path} of {name} is damaged ({why}): "
+                            f"{hint}")
     return problems
+
+
+MESH_TOLERANCE = 1e-5
+"""How far a stored vertex or normal may be from the tube's (the files keep 6 decimals)."""
+
+
+def mesh_damage(text: str, corridor: Corridor) -> str | None:
+    """Why the body of a mesh file's text (after its header line) is not the tube of
+    `corridor` (``tube_mesh``), in a few words; None when it is: the same vertices and
+    normals within MESH_TOLERANCE and the same triangles."""
+    rows: dict[str, list] = {"v": [], "vn": [], "f": []}
+    for number, line in enumerate(text.splitlines()[1:], start=2):
+        tokens = line.split()
+        if not tokens or tokens[0].startswith("#"):
+            continue
+        if tokens[0] not in rows or len(tokens) != 4:
+            return f"line {number} is not a vertex, normal or triangle"
+        try:
+            values = ([float(t) for t in tokens[1:]] if tokens[0] != "f" else
+                      [int(i) for t in tokens[1:] for i in t.split("//")])
+        except ValueError:
+            return f"line {number} holds something other than numbers"
+        if len(values) != (6 if tokens[0] == "f" else 3):
+            return f"line {number} is not a vertex, normal or triangle"
+        rows[tokens[0]].append(values)
+    tube = tube_mesh(corridor)
+    faces = np.repeat(tube.faces + 1, 2, axis=1)          # OBJ: "f v//vn ..." from 1
+    checks = (("vertices", rows["v"], tube.vertices, MESH_TOLERANCE),
+              ("normals", rows["vn"], tube.vertex_normals, MESH_TOLERANCE),
+              ("triangles", rows["f"], faces, 0))
+    for what, stored, expected, tolerance in checks:
+        stored = np.asarray(stored, dtype=float)
+        if stored.shape != expected.shape:
+            return f"{len(stored)} {what}, the tube has {len(expected)}"
+        if not np.allclose(stored, expected, rtol=0, atol=tolerance):
+            return f"its {what} are not the tube's"
+    return None
 
 
 def _load_layout(path: str | Path, config: EnvConfig | None) -> Route | Network:

@@ -20,7 +20,6 @@ from __future__ import annotations
 import dataclasses
 import os
 import pickle
-import struct
 import tempfile
 import warnings
 import zipfile
@@ -50,6 +49,14 @@ class NotACheckpoint(ValueError):
 
     def __reduce__(self):      # it crosses process pools: rebuilt from its two arguments
         return type(self), (self.path, self.why)
+
+
+class PickledObjects(NotACheckpoint):
+    """The file holds pickled Python objects (loading them could run code): never loaded."""
+
+    def __init__(self, path: str | Path,
+                 why: str = "it holds pickled Python objects, which are never loaded"):
+        super().__init__(path, why)
 
 
 def env_config_to_dict(config: EnvConfig) -> dict:
@@ -144,29 +151,60 @@ def save_checkpoint(path: str | Path, payload: dict) -> Path:
     return path
 
 
-def _read(path: Path) -> object:
-    """torch.load with weights_only=True; any failure becomes NotACheckpoint in our words."""
+MSDOS_FOLDER = 0x10
+"""The folder bit of a zip directory entry's external attributes."""
+
+
+def _check_archive(path: Path) -> None:
+    """Refuse a file that is not a whole, undamaged zip archive (what torch.save writes):
+    torch.load reads the records without checking their CRC-32s, so one flipped byte in the
+    tensor data would load as a changed weight. Every record is read and its CRC-32 checked
+    here, and none may be marked a folder (the MS-DOS attribute bit of its directory entry,
+    which torch's reader honours): torch reads such a record as empty, and its tensor would
+    hold whatever memory it was given."""
+    try:
+        archive = zipfile.ZipFile(path)
+    except Exception:   # no zip end record, or a damaged one (BadZipFile, OSError, ...)
+        raise NotACheckpoint(path, "not a torch file, or truncated") from None
+    try:
+        with archive:
+            bad = next((r.filename for r in archive.infolist()
+                        if r.external_attr & MSDOS_FOLDER or r.is_dir()), None)
+            bad = bad or archive.testzip()
+    except Exception:   # a damaged header fails in many ways (zlib, NotImplementedError, ...)
+        bad = "its zip directory"
+    if bad is not None:
+        raise NotACheckpoint(path, f"damaged: {bad} fails its CRC-32 or header check")
+
+
+def read_weights_only(path: str | Path) -> object:
+    """What a torch file holds, read without running anything: its archive checked
+    (``_check_archive``), then torch.load with weights_only=True (tensors and plain values
+    only). Any failure is NotACheckpoint in our words; PickledObjects (one) for a file
+    holding pickled objects, which are not loaded."""
+    path = Path(path)
+    _check_archive(path)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")   # torch warns about pickle protocols of odd files
             return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:
-        why = ("it holds pickled Python objects, which are never loaded"
-               if "Unsupported global" in str(err) else "not a torch file, or damaged")
-        raise NotACheckpoint(path, why) from None
-    except (RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError, KeyError,
-            AttributeError, TypeError, struct.error):
+        if "Unsupported global" in str(err):
+            raise PickledObjects(path) from None
+        raise NotACheckpoint(path, "not a torch file, or damaged") from None
+    except Exception:   # the weights-only unpickler fails on arbitrary bytes in many ways
         raise NotACheckpoint(path, "not a torch file, or truncated") from None
 
 
 def load_checkpoint(path: str | Path, kind: str | None = None) -> dict:
     """The checkpoint dict (tensors on the CPU), checked: NotACheckpoint (a ValueError)
-    naming the file for anything else; `kind` ("training") also requires the training state.
+    naming the file for anything else (a damaged archive too: every record's CRC-32 is
+    checked); `kind` ("training") also requires the training state.
     Version 1 files come back as policy checkpoints."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"checkpoint {str(path)!r} {absent(path)}")
-    ckpt = _read(path)
+    ckpt = read_weights_only(path)
     if not isinstance(ckpt, dict):
         raise NotACheckpoint(path, f"it holds a {type(ckpt).__name__}, not a dict")
     if "format" not in ckpt and all(k in ckpt for k in POLICY_KEYS[:4]):
