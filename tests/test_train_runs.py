@@ -81,6 +81,19 @@ def test_a_folder_without_a_run_is_taken(tmp_path):
 
 
 # ---------------------------------------------------------------------- resuming in place
+def test_a_sweep_run_killed_before_its_first_checkpoint_starts_again(tmp_path):
+    """A sweep's task finds a progress.csv but no checkpoint: it starts the run afresh (and
+    keeps the task's train.log) rather than being refused as a reused --out."""
+    from train.sweep import train_run
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "progress.csv").write_text("update,global_step\n1,64\n")
+    (out / "train.log").write_text("the killed start\n")
+    result = train_run(tiny(out), eval_episodes=0)
+    assert result["steps"] == 2 * STEPS and updates(out) == [1, 2]
+    assert (out / "train.log").read_text().startswith("the killed start\n")
+
+
 def test_resume_in_its_own_folder_continues_progress_without_duplicate_rows(tmp_path,
                                                                              capsys):
     out = tmp_path / "run"

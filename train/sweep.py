@@ -82,7 +82,8 @@ def train_run(args: Args, eval_episodes: int) -> dict:
     torch.set_num_threads(1)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    args = dataclasses.replace(args, resume=resume_point(args))
+    resume = resume_point(args)  # no checkpoint yet: what a killed start left is replaced
+    args = dataclasses.replace(args, resume=resume, overwrite=resume is None)
     start = time.perf_counter()
     with (out / "train.log").open("a") as log, redirect_stdout(log), redirect_stderr(log):
         result = main(args)
