@@ -119,9 +119,20 @@ def test_every_command_taking_a_policy_refuses_hostile_files_in_one_line(tmp_pat
         assert not (out / "r.mp4").exists()
 
 
+def hostile_benchmarl_checkpoint(folder: Path) -> tuple[Path, Path]:
+    """A BenchMARL checkpoint (weights-only itself) in a run folder whose config.pkl, which
+    BenchMARL unpickles to reload it, creates a marker."""
+    marker = folder / "run.marker"
+    (folder / "run" / "checkpoints").mkdir(parents=True)
+    (folder / "run" / "config.pkl").write_bytes(pickle.dumps(Opener(marker)))
+    path = folder / "run" / "checkpoints" / "checkpoint_400.pt"
+    torch.save({"state": {"total_frames": 400}, "loss_agents": {}}, path)
+    return path, marker
+
+
 def test_the_benchmarl_loaders_refuse_hostile_files_without_running_them(tmp_path, capsys):
     benchmarl = pytest.importorskip("train.benchmarl", exc_type=ImportError)
-    for path, marker in hostile_files(tmp_path):
+    for path, marker in [*hostile_files(tmp_path), hostile_benchmarl_checkpoint(tmp_path)]:
         for load in (benchmarl.load_policy,
                      lambda p: benchmarl.convert(p, tmp_path / "out.pt")):
             with pytest.raises(ValueError) as err:

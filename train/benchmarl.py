@@ -33,10 +33,10 @@ policy to this small file at the end; ``load_policy`` reads it), ``threads`` (to
 default 1).
 
 An exported policy file is weights-only (tensors and plain values: the configs by name,
-torch.nn classes by name), so loading one runs nothing. BenchMARL's own checkpoints (and
-files exported before, format v1) are pickles, which can run any code when loaded: they
-load only with ``trust_pickle=True`` (``--trust-pickle``), and ``export`` converts one into
-a policy file once.
+torch.nn classes by name), so loading one runs nothing. BenchMARL's own checkpoints (their
+configs pickled in the run folder, config.pkl) and files exported before (format v1) need
+pickles, which can run any code when loaded: they load only with ``trust_pickle=True``
+(``--trust-pickle``), and ``export`` converts one into a policy file once.
 """
 
 from __future__ import annotations
@@ -498,12 +498,9 @@ def _rebuilt(data: dict, folder: str) -> Experiment:
     return experiment
 
 
-def _exported(path: Path, data: object, folder: str) -> Experiment:
-    """The Experiment of a weights-only file's contents; ValueError naming the file when
-    they are not an exported policy that loads."""
-    if not (isinstance(data, dict) and data.get("format") == EXPORT_FORMAT):
-        raise ValueError(f"{path} is not a BenchMARL policy file or checkpoint (no "
-                         f"{EXPORT_FORMAT} marker)")
+def _exported(path: Path, data: dict, folder: str) -> Experiment:
+    """The Experiment of an exported file's contents; ValueError naming the file when they
+    do not load."""
     try:
         configs = {key: from_plain(data[key], key) for key in (
             "algorithm_config", "model_config", "critic_model_config")}
@@ -513,9 +510,9 @@ def _exported(path: Path, data: object, folder: str) -> Experiment:
         raise ValueError(f"{path} is not a BenchMARL policy file that loads ({why})") from None
 
 
-def _pickled(path: Path, folder: str) -> Experiment:
-    """The Experiment of a pickled file (trusted by the caller): a v1 export, or a BenchMARL
-    checkpoint with its run folder around it."""
+def _trusted(path: Path, folder: str) -> Experiment:
+    """The Experiment of a file that needs pickles (trusted by the caller): a v1 export, or
+    a BenchMARL checkpoint, whose run folder around it holds its configs pickled."""
     data = torch.load(path, map_location="cpu", weights_only=False)
     if isinstance(data, dict) and data.get("format") == PICKLED_FORMAT:
         return _rebuilt(data, folder)
@@ -524,30 +521,47 @@ def _pickled(path: Path, folder: str) -> Experiment:
                                          render=False))
 
 
+def _is_checkpoint(data: object) -> bool:
+    """Whether weights-only contents are a BenchMARL checkpoint (Experiment.state_dict)."""
+    return isinstance(data, dict) and "state" in data and any(
+        str(k).startswith("loss_") for k in data)
+
+
+UNTRUSTED = ("loading a pickle can run any code: pass trust_pickle=True (--trust-pickle) "
+             "only for a file you trust, or convert it once with `python -m train.benchmarl "
+             "export`")
+
+
 @contextlib.contextmanager
 def opened(path: str | Path, trust_pickle: bool = False) -> Iterator[Experiment]:
-    """The Experiment a policy file (``export_policy``) or, with trust_pickle, a pickled
-    file holds, closed afterwards. Without trust_pickle nothing in the file runs: a pickle
-    (a BenchMARL checkpoint, a v1 export) is refused in one line, like anything that is not
-    a policy file (ValueError naming the file)."""
+    """The Experiment a policy file (``export_policy``) or, with trust_pickle, a file that
+    needs pickles holds, closed afterwards. Without trust_pickle nothing in the file runs:
+    a pickle (a v1 export) or a BenchMARL checkpoint (its configs are pickled beside it) is
+    refused in one line, like anything that is not a policy file (ValueError naming the
+    file)."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"policy file {path} {cli.absent(path)}")
     try:
-        data, pickled = read_weights_only(path), False
+        data = read_weights_only(path)
     except PickledObjects:
         if not trust_pickle:
-            raise ValueError(
-                f"{path} holds pickled Python objects (a BenchMARL checkpoint, or a policy "
-                "exported before weights-only files), and loading a pickle can run any code: "
-                "pass trust_pickle=True (--trust-pickle) only for a file you trust, or convert "
-                "it once with `python -m train.benchmarl export`") from None
-        data, pickled = None, True
+            raise ValueError(f"{path} holds pickled Python objects (a policy exported before "
+                             f"weights-only files, or another program's), and {UNTRUSTED}"
+                             ) from None
+        data = None
     except NotACheckpoint as err:
         raise ValueError(f"{path} is not a BenchMARL policy file or checkpoint "
                          f"({err.why})") from None
+    exported = isinstance(data, dict) and data.get("format") == EXPORT_FORMAT
+    if _is_checkpoint(data) and not trust_pickle:
+        raise ValueError(f"{path} is a BenchMARL checkpoint, whose configs are pickled in its "
+                         f"run folder (config.pkl), and {UNTRUSTED}")
+    if not (exported or data is None or _is_checkpoint(data)):
+        raise ValueError(f"{path} is not a BenchMARL policy file or checkpoint (no "
+                         f"{EXPORT_FORMAT} marker)")
     with tempfile.TemporaryDirectory() as folder:
-        experiment = _pickled(path, folder) if pickled else _exported(path, data, folder)
+        experiment = _exported(path, data, folder) if exported else _trusted(path, folder)
         try:
             yield experiment
         finally:
@@ -556,7 +570,7 @@ def opened(path: str | Path, trust_pickle: bool = False) -> Iterator[Experiment]
 
 def load_policy(path: str | Path, trust_pickle: bool = False) -> BenchMARLPolicy:
     """A BenchMARLPolicy from a file written by ``export_policy`` (``export=``); with
-    trust_pickle also from a pickled file: a BenchMARL checkpoint
+    trust_pickle also from a file that needs pickles: a BenchMARL checkpoint
     (``<run>/checkpoints/checkpoint_<frames>.pt``, its run folder around it) or a v1 export.
     Anything else is a one-line ValueError (``opened``)."""
     with opened(path, trust_pickle) as experiment:
@@ -565,7 +579,7 @@ def load_policy(path: str | Path, trust_pickle: bool = False) -> BenchMARLPolicy
 
 def convert(source: str | Path, target: str | Path, trust_pickle: bool = False) -> Path:
     """Write the weights-only policy file of `source` (a BenchMARL checkpoint or a v1 export:
-    pickles, so trust_pickle is needed) to `target`."""
+    they need pickles, so trust_pickle) to `target`."""
     with opened(source, trust_pickle) as experiment:
         return export_policy(experiment, target)
 
@@ -668,8 +682,8 @@ def write_fig6(rows: list[dict], out: Path) -> None:
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
 
 
-TRUST_HELP = ("also load pickled files (BenchMARL checkpoints, v1 exports): loading a pickle "
-              "can run any code, so only for files you trust")
+TRUST_HELP = ("also load files that need pickles (BenchMARL checkpoints, v1 exports): a pickle "
+              "can run any code when loaded, so only for files you trust")
 
 
 def fig6_main(argv: list[str]) -> None:
@@ -704,7 +718,7 @@ def export_main(argv: list[str]) -> None:
     parser = cli.ArgumentParser(prog="python -m train.benchmarl export",
                                 description=convert.__doc__)
     parser.add_argument("source", type=Path,
-                        help="a BenchMARL checkpoint or a v1 export (pickles)")
+                        help="a BenchMARL checkpoint or a v1 export (they need pickles)")
     parser.add_argument("target", type=Path, help="the weights-only policy file to write")
     parser.add_argument("--trust-pickle", action="store_true", help=TRUST_HELP)
     args = parser.parse_args(argv)
