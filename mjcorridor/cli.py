@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -74,15 +75,28 @@ def non_negative_float(text: str) -> float:
     return _number(float, text, 0.0, strict=False)
 
 
+CLOSED_PIPE_STATUS = 141
+"""Exit status when the reader of stdout is gone (128 + SIGPIPE, as a shell reports it)."""
+
+
 def run(main: Callable[..., object], argv: list[str] | None = None) -> None:
-    """Call main(argv); a usage error (USAGE_ERRORS) becomes one ``error:`` line, exit 2."""
+    """Call main(argv); a usage error (USAGE_ERRORS) becomes one ``error:`` line, exit 2; a
+    reader that closed its end of the pipe (``... | head -1``) ends it quietly, with
+    CLOSED_PIPE_STATUS and no traceback."""
     try:
-        main(argv)
-    except USAGE_ERRORS as err:
-        fail(str(err))
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        raise SystemExit(130) from None
+        try:
+            main(argv)
+        except USAGE_ERRORS as err:
+            fail(str(err))
+        except KeyboardInterrupt:
+            print("interrupted", file=sys.stderr)
+            raise SystemExit(130) from None
+        finally:
+            sys.stdout.flush()        # a closed pipe shows when the last output is written
+    except BrokenPipeError:
+        # Python would flush stdout again at exit and report the same error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        raise SystemExit(CLOSED_PIPE_STATUS) from None
 
 
 def absent(path: str | Path) -> str:

@@ -126,3 +126,14 @@ def test_benchmarl_help_explains_without_a_configuration():
     result = run(module("train.benchmarl", "--help"))
     assert result.returncode == 0 and "Traceback" not in result.stderr
     assert "python -m train.benchmarl fig6" in result.stdout
+
+
+def test_output_into_a_closed_pipe_ends_quietly():
+    """`python -m eval.demo ... | head -1`: the reader is gone before the table is written;
+    the tool exits with 141 (128 + SIGPIPE) and no traceback, under cli.run (every command
+    of the project)."""
+    argv = module("eval.demo", "--episodes", "2", "--uavs", "2", "--no-video")
+    child = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT)
+    child.stdout.close()
+    errors = child.stderr.read().decode()
+    assert child.wait(TIMEOUT_S) == 141 and "Traceback" not in errors, errors

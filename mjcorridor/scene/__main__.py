@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import sys
 from collections.abc import Sequence
 
@@ -220,23 +219,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-CLOSED_PIPE_STATUS = 141
-"""Exit status when the reader of stdout is gone (128 + SIGPIPE, as a shell reports it)."""
-
-
 def run(argv: Sequence[str] | None = None) -> None:
-    """The command line: main under cli.run, exiting with main's status; a reader that
-    closed its end of the pipe (``check FILE | head -1``) ends it quietly, with
-    CLOSED_PIPE_STATUS and no traceback."""
-    try:
-        try:
-            cli.run(lambda args: sys.exit(main(args)), argv)
-        finally:
-            sys.stdout.flush()        # a closed pipe shows when the last output is written
-    except BrokenPipeError:
-        # Python would flush stdout again at exit and report the same error
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        raise SystemExit(CLOSED_PIPE_STATUS) from None
+    """The command line: main under cli.run, exiting with main's status."""
+    cli.run(lambda args: sys.exit(main(args)), argv)
 
 
 if __name__ == "__main__":
