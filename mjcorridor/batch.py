@@ -6,6 +6,7 @@ B = 1, and the trainer and evaluator use it directly. State arrays are exposed r
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
 from pathlib import Path
 
@@ -13,6 +14,7 @@ import numpy as np
 
 from .config import MODES, EnvConfig
 from .events import OwnPaths, detect
+from .geometry import CYLINDER, TORUS
 from .kinematics import KinematicBackend, action_to_acceleration
 from .names import (  # noqa: F401  (the status codes are part of the batch's API)
     ARRIVED,
@@ -44,7 +46,14 @@ from .observations import (
     own_state,
     shape_features,
 )
-from .obstacles import OBSTACLE_ARRAYS, ObstacleState, advance, first_hit_substep, place
+from .obstacles import (
+    OBSTACLE_ARRAYS,
+    ObstacleState,
+    advance,
+    checked_state,
+    first_hit_substep,
+    place,
+)
 from .obstacles import draw as draw_obstacles
 from .rewards import TERMS, reward_terms
 from .routes import Local, Measure, PackedRoutes, Route, check_seed, measure, parse_spec
@@ -53,6 +62,84 @@ from .traffic import FlightRecords, Traffic
 
 ROUTE_POOL = 256
 """Routes are drawn this many at a time (one vectorised draw) and handed out on resets."""
+
+# What a batch holds at the peak of a step, for the memory guard of CorridorBatch (the
+# sizes are measured against tracemalloc's peak in tests/test_state_edges.py).
+PAIR_BYTES = 104
+"""Bytes per ordered UAV pair of a world (B N (N - 1) in all) at the peak of a kinematic
+step: the cached pair indices (observations.directed_pairs, three int64 per ordered pair;
+events.pair_indices, two per unordered pair: 32) and the swept pair test of
+events.swept_close_pairs (the two gathered end points of every unordered pair and their
+difference, three (2, 3) float64 each: 72). The observation's pair arrays (the squared
+distances by coordinate, their sum, the argsort) come after it and are smaller."""
+UAV_BYTES = 2048
+"""Bytes per UAV: its state, the caches of its current corridor and its measure, its own
+state, a step's per-UAV temporaries (actions, accelerations, path, events)."""
+TOKEN_BYTES = 160
+"""Bytes per UAV and neighbour token (ObservationConfig.max_neighbors): the picked pairs'
+differences and their rotation (float64), the tokens and the mask."""
+OBSTACLE_PAIR_BYTES = 64
+"""Bytes per UAV and obstacle: the (N, M, B) squared distances of the observation and of
+obstacles.first_hit_substep's prefilter, their masks."""
+SUBSTEP_PAIR_BYTES = 8
+"""Physics mode, bytes per ordered UAV pair and substep: MuJoCo's contact sensor output (a
+float64 per unordered pair) and the (S, B, N, N) contact flags gathered from it."""
+SUBSTEP_UAV_BYTES = 256
+"""Physics mode, bytes per UAV and substep: the rollout's states and sensors."""
+MODEL_PAIR_BYTES = 512
+"""Physics mode, bytes per ordered UAV pair once (not per world): the model's MJCF text and
+MuJoCo's model, which has a contact sensor per unordered pair."""
+FIXED_BYTES = 4 << 20
+"""Bytes a batch needs whatever its size: the route pool (ROUTE_POOL routes, and their
+obstacles) and the rejection draws."""
+
+
+def memory_estimate(num_worlds: int, num_uavs: int, mode: str, config: EnvConfig) -> int:
+    """Bytes a CorridorBatch of `num_worlds` x `num_uavs` needs at the peak of a step (the
+    sum of the sizes above; within a small factor above what tracemalloc measures)."""
+    b, n = int(num_worlds), int(num_uavs)
+    pairs = b * n * (n - 1)
+    total = (FIXED_BYTES + pairs * PAIR_BYTES
+             + b * n * (UAV_BYTES + TOKEN_BYTES * config.observation.max_neighbors
+                        + OBSTACLE_PAIR_BYTES * config.obstacles.count))
+    if mode == "physics":
+        s = config.physics.substeps
+        total += pairs * s * SUBSTEP_PAIR_BYTES + b * n * s * SUBSTEP_UAV_BYTES
+        total += n * (n - 1) * MODEL_PAIR_BYTES
+    return total
+
+
+def available_memory() -> int | None:
+    """Bytes of memory the machine can still give: MemAvailable of /proc/meminfo (Linux:
+    free memory and what the kernel can reclaim), else the free physical pages
+    (os.sysconf); None where neither is known."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _gib(size: int) -> str:
+    return f"{size / 2 ** 30:.3g} GiB"
+
+
+def check_memory(num_worlds: int, num_uavs: int, mode: str, config: EnvConfig) -> None:
+    """ValueError (one line: B, N, the estimate and the memory available) when a batch's
+    ``memory_estimate`` exceeds the machine's ``available_memory`` (the rule: refuse what
+    cannot fit now, before anything is allocated); no check where that is unknown."""
+    need, have = memory_estimate(num_worlds, num_uavs, mode, config), available_memory()
+    if have is not None and need > have:
+        raise ValueError(f"CorridorBatch(num_worlds={num_worlds}, num_uavs={num_uavs}) needs "
+                         f"about {_gib(need)} at the peak of a step (its UAV pairs grow as "
+                         f"N^2 per world), more than the {_gib(have)} of memory available: "
+                         f"use fewer worlds or UAVs")
 
 
 def resolve(route: str | int | Route | None, config: EnvConfig | None, test: bool | None,
@@ -81,14 +168,132 @@ def resolve(route: str | int | Route | None, config: EnvConfig | None, test: boo
     return ("cttc" if route is None else route), (config or EnvConfig()), bool(test)
 
 
-def _check_finite(name: str, array: np.ndarray, rows: np.ndarray, what: str = "uav") -> None:
+POSITION_BOUND = 1e6
+"""Largest coordinate (absolute, paper units) of a position that ``set_state`` and
+``load_state_dict`` take: UAVs, obstacles and corridors (routes span tens to hundreds)."""
+SPEED_BOUND = 10.0
+"""Largest speed that ``set_state`` and ``load_state_dict`` take, in units of Limits.v_max
+(of max(v_max, ObstacleConfig.speed_max) for obstacles): kinematic mode never exceeds v_max
+and a quadrotor overshoots it a little. With both bounds every observation is finite."""
+SIZE_BOUNDS = (1e-6, POSITION_BOUND)
+"""The range of a saved corridor's radius, cylinder length and torus major radius."""
+ROTATION_TOLERANCE = 1e-6
+"""How far a saved rotation may be from orthonormal (and a normal from unit length)."""
+
+
+def _check_finite(name: str, array: np.ndarray, rows: np.ndarray, what: str = "uav",
+                  bound: float = POSITION_BOUND) -> None:
     """ValueError naming the first (world, row) of a (W, M, 3) array with a non-finite
-    entry; rows: the worlds of the W rows."""
-    finite = np.isfinite(array).all(axis=-1)
-    if not finite.all():
-        r, i = map(int, np.argwhere(~finite)[0])
-        raise ValueError(f"{name} must be finite: {what}_{i} in world {int(rows[r])} "
-                         f"has {array[r, i].tolist()}")
+    entry or one beyond +-bound; rows: the worlds of the W rows."""
+    for good, problem in ((np.isfinite(array).all(axis=-1), "be finite"),
+                          ((np.abs(array) <= bound).all(axis=-1),
+                           f"have coordinates within +-{bound:g} (POSITION_BOUND)")):
+        if not good.all():
+            r, i = map(int, np.argwhere(~good)[0])
+            raise ValueError(f"{name} must {problem}: {what}_{i} in world {int(rows[r])} "
+                             f"has {array[r, i].tolist()}")
+
+
+def _check_speeds(name: str, array: np.ndarray, rows: np.ndarray, limit: float) -> None:
+    """ValueError naming the first UAV of finite (W, N, 3) velocities faster than limit."""
+    with np.errstate(over="ignore"):         # an overflow is an infinite speed: too fast
+        fast = np.sqrt(np.sum(array * array, axis=-1)) > limit
+    if fast.any():
+        r, i = map(int, np.argwhere(fast)[0])
+        raise ValueError(f"{name} must be at most {limit:g} long (SPEED_BOUND x v_max): "
+                         f"uav_{i} in world {int(rows[r])} has {array[r, i].tolist()}")
+
+
+def _saved_array(state: dict, name: str, shape: tuple, dtype, integer: bool) -> np.ndarray:
+    """A copy of state[name] as `dtype`, checked to be an integer (or real) array of
+    `shape`, before any cast."""
+    try:
+        value = np.array(state[name])
+    except (TypeError, ValueError):
+        raise ValueError(f"saved batch {name} is not an array") from None
+    if value.dtype.kind not in ("iu" if integer else "fiu"):
+        raise ValueError(f"saved batch {name} must hold {'integers' if integer else 'numbers'}"
+                         f", got dtype {value.dtype}")
+    if value.shape != shape:
+        raise ValueError(f"saved batch {name} has shape {value.shape}, expected {shape}")
+    if integer and value.size and (value.min() < np.iinfo(dtype).min
+                                   or value.max() > np.iinfo(dtype).max):
+        raise ValueError(f"saved batch {name} holds values outside {np.dtype(dtype)}")
+    return value.astype(dtype)
+
+
+def _checked_routes(name: str, arrays, num_worlds: int | None, k: int) -> PackedRoutes:
+    """A PackedRoutes of copies of saved packed arrays (PackedRoutes.arrays) of (B, k)
+    corridors (num_worlds None: any B >= 1, a pool); ValueError (one line) naming the first
+    field and corridor that no route has: a kind other than cylinder or torus, a value not
+    finite, a centre beyond POSITION_BOUND, a rotation or entry frame that is not a rotation,
+    a normal that is not a unit vector, a size outside SIZE_BOUNDS, a torus whose major
+    radius is not above its radius or whose arc pi/2 - mu is not in [1e-6, pi]."""
+    if not isinstance(arrays, dict):
+        raise ValueError(f"{name} must be a dict of packed route arrays, got "
+                         f"{type(arrays).__name__}")
+    for field in PackedRoutes.FIELDS:
+        try:
+            value = np.asarray(arrays[field]) if field in arrays else None
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} array {field!r} is not an array") from None
+        if value is None or value.dtype.kind not in ("iu" if field == "kind" else "fiu"):
+            raise ValueError(f"{name} misses the {'integer' if field == 'kind' else 'real'} "
+                             f"array {field!r}")
+    shape = np.shape(arrays["kind"])
+    if len(shape) != 2 or shape[1] != k or shape[0] < 1 or (num_worlds is not None
+                                                           and shape[0] != num_worlds):
+        raise ValueError(f"{name} array 'kind' has shape {shape}, expected "
+                         f"({'B' if num_worlds is None else num_worlds}, {k})")
+    try:
+        packed = PackedRoutes.from_arrays(arrays)
+    except ValueError as err:
+        raise ValueError(f"{name}: {err}") from None
+    with np.errstate(all="ignore"):       # the finite checks come first, below
+        checks = _route_checks(packed, shape)
+    for field, bad, what in checks:
+        if bad.any():
+            w, c = map(int, np.argwhere(bad)[0])
+            raise ValueError(f"{name} {field} of corridor_{c} in world {w} must be {what}")
+    return packed
+
+
+def _norm(v: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.sum(v * v, axis=-1))
+
+
+def _rotation_error(r: np.ndarray) -> np.ndarray:
+    """Largest entry of |R R^T - I| of (..., 3, 3) matrices."""
+    return np.abs(r @ np.swapaxes(r, -1, -2) - np.eye(3)).max(axis=(-1, -2))
+
+
+def _route_checks(packed: PackedRoutes, shape: tuple) -> tuple:
+    """(field, bad (B, K), what it must be) of `_checked_routes`, in order."""
+    torus = packed.kind == TORUS
+    low, high = SIZE_BOUNDS
+    frame_error = _rotation_error(packed.entry_frame)[:, None] + np.zeros(packed.kind.shape)
+    return (
+        ("kind", (packed.kind != CYLINDER) & ~torus, "0 (cylinder) or 1 (torus)"),
+        *((f, ~np.isfinite(getattr(packed, f)).reshape(shape + (-1,)).all(axis=-1),
+           "finite") for f in PackedRoutes.FIELDS if f not in ("kind", "entry_frame")),
+        ("entry_frame", ~np.isfinite(packed.entry_frame).all(axis=(-1, -2))[:, None]
+         | (frame_error > ROTATION_TOLERANCE) | (np.linalg.det(packed.entry_frame) <= 0)[:, None],
+         "a rotation"),
+        *((f, (np.abs(getattr(packed, f)) > POSITION_BOUND).any(axis=-1),
+           f"within +-{POSITION_BOUND:g}") for f in ("anchor", "entry_center", "exit_center")),
+        ("rotation", (_rotation_error(packed.rotation) > ROTATION_TOLERANCE)
+         | (np.linalg.det(packed.rotation) <= 0), "a rotation"),
+        *((f, np.abs(_norm(getattr(packed, f)) - 1.0) > ROTATION_TOLERANCE, "a unit vector")
+          for f in ("entry_normal", "exit_normal")),
+        ("radius", (packed.radius < low) | (packed.radius > high), f"in [{low:g}, {high:g}]"),
+        ("length", (np.abs(packed.length) > high)
+         | (~torus & (packed.length < low)), f"in [{low:g}, {high:g}] for a cylinder, "
+         f"within +-{high:g} for a torus"),
+        ("major", (np.abs(packed.major) > high) | (torus & (packed.major <= packed.radius)),
+         f"above the radius for a torus and within +-{high:g}"),
+        ("mu", (np.abs(packed.mu) > np.pi) | (torus & ((0.5 * np.pi - packed.mu < 1e-6)
+                                                       | (0.5 * np.pi - packed.mu > np.pi))),
+         "in [-pi/2, pi/2 - 1e-6] for a torus, within +-pi"))
 
 
 def _check_codes(name: str, array: np.ndarray, rows: np.ndarray, high: int, what: str) -> None:
@@ -131,13 +336,16 @@ class CorridorBatch:
                  seed: int | None = None, config: EnvConfig | None = None,
                  test: bool | None = None, difficulty: float = 1.0, auto_reset: bool = False,
                  scene: str | Path | None = None, scenario: str | None = None):
-        if not isinstance(num_worlds, int | np.integer) or num_worlds < 1:
-            raise ValueError(f"num_worlds must be a positive integer, got {num_worlds!r}")
-        if not isinstance(num_uavs, int | np.integer) or num_uavs < 1:
-            raise ValueError(f"num_uavs must be a positive integer, got {num_uavs!r}")
+        for name, value in (("num_worlds", num_worlds), ("num_uavs", num_uavs)):
+            if (isinstance(value, bool) or not isinstance(value, int | np.integer)
+                    or value < 1):
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         route, config, test = resolve(route, config, test, scene, scenario)
+        if not isinstance(config, EnvConfig):
+            raise TypeError(f"config must be an EnvConfig, got {type(config).__name__}")
+        check_memory(num_worlds, num_uavs, mode, config)
         if isinstance(route, str) and (route in LAYOUTS or route.startswith("net-")):
             route = layout_network(route)   # an unknown layout name raises, listing them
         self.config, self.scenario = config, scenario
@@ -217,7 +425,9 @@ class CorridorBatch:
 
     @difficulty.setter
     def difficulty(self, value: float) -> None:
-        if not (0.0 < value <= 1.0):
+        if (isinstance(value, bool) or not isinstance(value, int | float | np.integer
+                                                      | np.floating)
+                or not (0.0 < value <= 1.0)):
             raise ValueError(f"difficulty must be in (0, 1], got {value!r}")
         if self._pool is not None and value != self._difficulty:
             self._pool = None          # routes drawn at the old difficulty are not used
@@ -569,13 +779,16 @@ class CorridorBatch:
 
         worlds: distinct indices of the worlds to set (default: all B); each given array then
         has W = len(worlds) rows, in that order. positions, velocities: (W, N, 3) world frame,
-        finite. corridor_index: (W, N) integers in [0, K) (K corridors per route; on a
-        network, positions on each UAV's own path, below its length). status:
-        (W, N) integers, codes of STATUS_NAMES. obstacle_positions: (W, M, 3) world frame,
-        finite, for a batch with obstacles (a static obstacle's new home point; a mobile one
-        heads from there to its waypoint). An argument left None
-        keeps its current values. Everything is validated before anything is written: a bad
-        argument raises a one-line ValueError naming it, and the batch is left unchanged.
+        real and finite, coordinates within +-POSITION_BOUND, speeds at most SPEED_BOUND
+        v_max (so every observation is finite). corridor_index: (W, N) integers in [0, K)
+        (K corridors per route; on a network, positions on each UAV's own path, below its
+        length). status: (W, N) integers, codes of STATUS_NAMES (under traffic WAITING stays
+        the schedule's, and an ended flight does not fly again). obstacle_positions:
+        (W, M, 3) world frame, finite, within +-POSITION_BOUND, for a batch with obstacles
+        (a static obstacle's new home point; a mobile one heads from there to its
+        waypoint). An argument left None keeps its current values. Everything is validated
+        before anything is written: a bad argument raises a one-line ValueError naming it,
+        and the batch is left unchanged.
 
         The routes, steps, flight_steps and the RNG are kept; the corridors and measures the
         next step and observation read are rebuilt from the new state, and so is the
@@ -608,14 +821,22 @@ class CorridorBatch:
             if value is None:
                 continue
             try:
-                array = np.array(value, dtype=np.float64)
+                array = np.array(value)
             except (TypeError, ValueError):
                 raise ValueError(f"{name} must be a numeric array of shape {shape}") from None
+            if array.dtype.kind not in "fiu":
+                raise ValueError(f"{name} must be a real numeric array of shape {shape}, got "
+                                 f"dtype {array.dtype}")
+            array = array.astype(np.float64)
             if array.shape != shape:
                 raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
             _check_finite(name, array, rows,
-                          "obstacle" if name == "obstacle_positions" else "uav")
+                          "obstacle" if name == "obstacle_positions" else "uav",
+                          np.inf if name == "velocities" else POSITION_BOUND)
             new[name] = array
+        if "velocities" in new:
+            _check_speeds("velocities", new["velocities"], rows,
+                          SPEED_BOUND * self.config.limits.v_max)
         for name, value, high, what in (
                 ("corridor_index", corridor_index, k, f"corridor indices in [0, {k})"),
                 ("status", status, len(STATUS_NAMES),
@@ -645,6 +866,14 @@ class CorridorBatch:
                 raise ValueError(f"status WAITING is the traffic schedule's: uav_{i} in world "
                                  f"{int(rows[r])} {'waits' if was[r, i] else 'does not wait'}"
                                  f" and must keep doing so")
+            revived = (self._traffic is not None) & (self._status[rows] != FLYING) & (
+                new["status"] == FLYING)
+            if revived.any():
+                r, i = map(int, np.argwhere(revived)[0])
+                raise ValueError(f"status FLYING for uav_{i} in world {int(rows[r])}, whose "
+                                 f"flight ended ({STATUS_NAMES[self._status[rows[r], i]]}): "
+                                 f"under traffic a slot flies again only as the schedule's "
+                                 f"next flight")
         if "positions" in new:
             self._pos[rows] = new["positions"]
         if "velocities" in new:
@@ -665,8 +894,14 @@ class CorridorBatch:
 
     # ------------------------------------------------------------------ step
     def check_actions(self, actions: np.ndarray) -> np.ndarray:
-        """Validate (B, N, 3) actions of the flying UAVs; raise ValueError naming the UAV."""
-        actions = np.asarray(actions, dtype=np.float64)
+        """Validate (B, N, 3) actions of the flying UAVs; raise ValueError naming the UAV
+        (TypeError unless they are real numbers: complex, boolean, text or object arrays
+        are refused, not cast). Returns them as float64."""
+        array = np.asarray(actions)
+        if array.dtype.kind not in "fiu":
+            raise TypeError(f"actions must be real numbers (a float or integer array), got "
+                            f"dtype {array.dtype}")
+        actions = array.astype(np.float64, copy=False)
         expected = (self.num_worlds, self.num_uavs, 3)
         if actions.shape != expected:
             raise ValueError(f"actions must have shape {expected}, got {actions.shape}")
@@ -885,9 +1120,24 @@ class CorridorBatch:
                     "graphs": None if self._random_networks is None else [
                         graph_arrays(net) for net in self._world_networks]}}
 
+    _REQUIRED = ("version", "num_worlds", "num_uavs", "num_corridors",
+                 *(name for name, _ in _SAVED), "routes", "pool", "pool_next", "difficulty",
+                 "rng")
+    """The keys of every saved state (obstacles, pool_obstacles, traffic and paths may be
+    absent: states saved before they existed)."""
+
     def load_state_dict(self, state: dict) -> None:
-        """Continue the episodes saved by ``state_dict`` (same mode, sizes and route length:
-        ValueError naming what differs, and nothing changes)."""
+        """Continue the episodes saved by ``state_dict``.
+
+        Everything is checked before anything is written: a state of another mode, size,
+        route length, network or traffic, a missing key, an array of another shape or type,
+        or a value that no episode has (what ``set_state`` refuses, corridors that are not
+        corridors (``_checked_routes``), obstacles, paths, traffic and RNG states that no
+        batch saves) is one ValueError naming it, and nothing changes."""
+        self._write_state(self._checked_state(state))
+
+    def _checked_state(self, state) -> dict:
+        """The validated copies load_state_dict writes, by attribute name."""
         if self.mode != "kinematic":
             raise ValueError("only a kinematic-mode batch can load an episode state")
         if not isinstance(state, dict):
@@ -896,76 +1146,174 @@ class CorridorBatch:
         if state.get("version") != self.STATE_VERSION:
             raise ValueError(f"batch state version {state.get('version')!r} is not "
                              f"{self.STATE_VERSION}")
+        missing = [key for key in self._REQUIRED if key not in state]
+        if missing:
+            raise ValueError(f"saved batch misses the key {missing[0]!r}")
         for name in ("num_worlds", "num_uavs", "num_corridors"):
-            if state[name] != getattr(self, name):
-                raise ValueError(f"saved batch has {name}={state[name]}, this batch "
+            value = state[name]
+            if (isinstance(value, bool) or not isinstance(value, int | np.integer)
+                    or value != getattr(self, name)):
+                raise ValueError(f"saved batch has {name}={value!r}, this batch "
                                  f"{getattr(self, name)}")
-        packed = PackedRoutes.from_arrays(state["routes"])
-        pool = None if state["pool"] is None else PackedRoutes.from_arrays(state["pool"])
-        rng = np.random.default_rng()
-        rng.bit_generator.state = state["rng"]
-        arrays = {attr: np.array(state[name], dtype=getattr(self, attr).dtype)
-                  for name, attr in self._SAVED}
-        for name, attr in self._SAVED:
-            if arrays[attr].shape != getattr(self, attr).shape:
-                raise ValueError(f"saved batch {name} has shape {arrays[attr].shape}, "
-                                 f"expected {getattr(self, attr).shape}")
-        every = np.arange(self.num_worlds)      # the same value checks as set_state's
-        for name, attr in (("positions", "_pos"), ("velocities", "_vel")):
-            _check_finite(f"saved batch {name}", arrays[attr], every)
-        k = self.num_corridors
-        _check_codes("saved batch corridor_index", arrays["_index"], every, k,
+        b, k = self.num_worlds, self.num_corridors
+        new = {attr: _saved_array(state, name, getattr(self, attr).shape,
+                                  getattr(self, attr).dtype, name not in ("positions",
+                                                                          "velocities"))
+               for name, attr in self._SAVED}
+        every = np.arange(b)      # the same value checks as set_state's
+        _check_finite("saved batch positions", new["_pos"], every)
+        _check_finite("saved batch velocities", new["_vel"], every, bound=np.inf)
+        _check_speeds("saved batch velocities", new["_vel"], every,
+                      SPEED_BOUND * self.config.limits.v_max)
+        _check_codes("saved batch corridor_index", new["_index"], every, k,
                      f"corridor indices in [0, {k})")
-        _check_codes("saved batch status", arrays["_status"], every, len(STATUS_NAMES),
+        _check_codes("saved batch status", new["_status"], every, len(STATUS_NAMES),
                      f"status codes in [0, {len(STATUS_NAMES)}) (STATUS_NAMES)")
+        if self._traffic is None and (new["_status"] == WAITING).any():
+            raise ValueError("saved batch status has WAITING slots, but this batch has no "
+                             "traffic (EnvConfig.traffic)")
         for name, attr in (("steps", "_steps"), ("flight_steps", "_flight")):
-            if (arrays[attr] < 0).any():
+            if (new[attr] < 0).any():
                 raise ValueError(f"saved batch {name} must be >= 0")
-        saved = state.get("obstacles")
-        if (saved is None) != (self._obstacles is None):
-            raise ValueError("saved batch and this batch differ in having obstacles")
-        for name in OBSTACLE_ARRAYS if saved is not None else ():
-            if np.shape(saved[name]) != getattr(self._obstacles, name).shape:
-                raise ValueError(f"saved obstacle array {name!r} has shape "
-                                 f"{np.shape(saved[name])}, expected "
-                                 f"{getattr(self._obstacles, name).shape}")
-        paths = state.get("paths")      # (absent from states saved before networks existed)
-        if (paths is None) != (self._own_paths is None):
-            raise ValueError("saved batch and this batch differ in flying a corridor network")
-        if paths is not None and np.shape(paths["corridors"]) != self._own_paths.corridors.shape:
-            raise ValueError(f"saved batch paths have shape {np.shape(paths['corridors'])}, "
-                             f"expected {self._own_paths.corridors.shape}")
-        traffic = state.get("traffic")  # (absent from states saved before traffic existed)
+        new["_packed"] = _checked_routes("saved batch routes", state["routes"], b, k)
+        new["_pool"] = (None if state["pool"] is None
+                        else _checked_routes("saved batch pool", state["pool"], None, k))
+        size = 0 if new["_pool"] is None else len(new["_pool"].kind)
+        pool_next = state["pool_next"]
+        if (isinstance(pool_next, bool) or not isinstance(pool_next, int | np.integer)
+                or pool_next < 0 or (new["_pool"] is not None and pool_next > size)):
+            raise ValueError(f"saved batch pool_next must be an integer in [0, {size}] (the "
+                             f"routes of its pool), got {pool_next!r}")
+        new["_pool_next"] = int(pool_next)
+        difficulty = state["difficulty"]
+        if (isinstance(difficulty, bool)
+                or not isinstance(difficulty, int | float | np.integer | np.floating)
+                or not 0.0 < difficulty <= 1.0):
+            raise ValueError(f"saved batch difficulty must be in (0, 1], got {difficulty!r}")
+        new["_difficulty"] = float(difficulty)
+        new["rng"] = np.random.default_rng()
+        try:
+            new["rng"].bit_generator.state = state["rng"]
+        except (TypeError, ValueError, KeyError, OverflowError):
+            raise ValueError("saved batch rng is not the state of a numpy PCG64 generator "
+                             "(rng.bit_generator.state)") from None
+        new.update(self._checked_obstacles(state, size))
+        new.update(self._checked_paths(state.get("paths"), new))
+        traffic = state.get("traffic")
         if (traffic is None) != (self._traffic is None):
             raise ValueError("saved batch and this batch differ in having traffic "
                              "(EnvConfig.traffic)")
-        if traffic is not None:  # the last check: it writes only once its shapes are right
-            self._traffic.load(traffic)
-        pool_obstacles = None
-        if saved is not None and state.get("pool_obstacles") is not None:
-            saved_pool = state["pool_obstacles"]
-            pool_obstacles = ObstacleState.empty(len(saved_pool["speed"]), self.config.obstacles)
-            for name in OBSTACLE_ARRAYS:
-                getattr(pool_obstacles, name)[...] = saved_pool[name]
-        if self._nets is not None:   # the network table is the one later resets write to
-            self._nets.corridors.copy_rows(packed, np.arange(self.num_worlds),
+        if traffic is not None:
+            new["traffic"] = self._traffic.check(
+                traffic, new["_status"], None if self._nets is None else new["_origin"])
+        return new
+
+    def _checked_obstacles(self, state: dict, pool_size: int) -> dict:
+        saved = state.get("obstacles")
+        if (saved is None) != (self._obstacles is None):
+            raise ValueError("saved batch and this batch differ in having obstacles")
+        if saved is None:
+            return {}
+        cfg, k = self.config.obstacles, self.num_corridors
+        bounds = (POSITION_BOUND, SPEED_BOUND * max(self.config.limits.v_max, cfg.speed_max))
+        out = {"_obstacles": checked_state(saved, cfg, self.num_worlds, k, *bounds,
+                                           "saved batch obstacles"),
+               "_pool_obstacles": None}
+        pool = state.get("pool_obstacles")
+        if pool is not None and pool_size:
+            out["_pool_obstacles"] = checked_state(pool, cfg, pool_size, k, *bounds,
+                                                   "saved batch pool_obstacles")
+        return out
+
+    def _checked_paths(self, paths, new: dict) -> dict:
+        """The saved paths (and, with random networks, each world's network rebuilt from its
+        saved graph over the saved corridor table), checked against the networks."""
+        if (paths is None) != (self._own_paths is None):
+            raise ValueError("saved batch and this batch differ in flying a corridor network")
+        if paths is None:
+            return {}
+        if not isinstance(paths, dict):
+            raise ValueError(f"saved batch paths must be a dict, got {type(paths).__name__}")
+        b, n = self.num_worlds, self.num_uavs
+        shapes = {"path_index": (b, n), "origin": (b, n), "destination": (b, n),
+                  "corridors": self._own_paths.corridors.shape, "length": (b, n)}
+        missing = [key for key in shapes if key not in paths]
+        if missing:
+            raise ValueError(f"saved batch paths miss the array {missing[0]!r}")
+        out = {key: _saved_array(paths, key, shape, np.int64, True)
+               for key, shape in shapes.items()}
+        nets, networks = self._nets, self._world_networks
+        if self._random_networks is not None:
+            nets, networks = self._checked_graphs(paths.get("graphs"), new["_packed"])
+        index = out["path_index"]
+        rows = np.arange(b)[:, None]
+        if ((index < 0) | (index >= nets.num_paths[:, None])).any():
+            w, i = map(int, np.argwhere((index < 0) | (index >= nets.num_paths[:, None]))[0])
+            raise ValueError(f"saved batch paths path_index of uav_{i} in world {w} must be "
+                             f"a path of its network, got {int(index[w, i])}")
+        expected = {"corridors": nets.paths[rows, index],
+                    "length": nets.path_length[rows, index],
+                    "origin": nets.path_origin[rows, index],
+                    "destination": nets.path_destination[rows, index]}
+        for key, value in expected.items():
+            bad = (out[key] != value).reshape(b, n, -1).any(axis=-1)
+            if bad.any():
+                w, i = map(int, np.argwhere(bad)[0])
+                raise ValueError(f"saved batch paths {key} of uav_{i} in world {w} is not "
+                                 f"that of its path {int(index[w, i])}")
+        beyond = new["_index"] >= out["length"]
+        if beyond.any():
+            w, i = map(int, np.argwhere(beyond)[0])
+            raise ValueError(f"saved batch corridor_index must be a position on the UAV's own "
+                             f"path: uav_{i} in world {w} has {int(new['_index'][w, i])}, its "
+                             f"path has {int(out['length'][w, i])} corridors")
+        return {"_path_index": index, "_origin": out["origin"],
+                "_destination": out["destination"],
+                "_own_paths": OwnPaths(out["corridors"], out["length"]),
+                "_nets": nets, "_world_networks": networks}
+
+    def _checked_graphs(self, graphs, packed: PackedRoutes
+                        ) -> tuple[PackedNetworks, list[Network]]:
+        """Random networks: each world's Network from its saved graph and the saved corridor
+        table, packed (the table itself kept as saved, bit for bit)."""
+        b, spec = self.num_worlds, self._random_networks
+        if not isinstance(graphs, list | tuple) or len(graphs) != b:
+            raise ValueError(f"saved batch paths graphs must be a list of {b} network graphs "
+                             f"(networks.graph_arrays)")
+        q, p = self._nets.paths.shape[1:]
+        nets = PackedNetworks(b, spec.corridors, q, p, spec.num_origins)
+        networks = []
+        for w, graph in enumerate(graphs):
+            try:
+                if len(graph["entry_disc"]) != spec.corridors:
+                    raise ValueError(f"it has {len(graph['entry_disc'])} corridors, not "
+                                     f"{spec.corridors}")
+                net = from_graph_arrays(packed, w, graph)
+                if len(net.origins) != spec.num_origins:
+                    raise ValueError(f"it has {len(net.origins)} origins, not "
+                                     f"{spec.num_origins}")
+                nets.set_network(np.array([w]), net)
+            except (KeyError, TypeError, IndexError, AttributeError, ValueError) as err:
+                reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+                raise ValueError(f"saved batch paths graphs[{w}] is not a network of this "
+                                 f"batch: {reason}") from None
+            networks.append(net)
+        nets.corridors.copy_rows(packed, np.arange(b), np.arange(b))
+        return nets, networks
+
+    def _write_state(self, new: dict) -> None:
+        """Write what _checked_state returned (nothing here can fail)."""
+        traffic = new.pop("traffic", None)
+        if self._nets is not None and self._random_networks is None:
+            self._nets.corridors.copy_rows(new["_packed"], np.arange(self.num_worlds),
                                            np.arange(self.num_worlds))
-            packed = self._nets.corridors
-        self._packed, self._pool, self._pool_next = packed, pool, int(state["pool_next"])
-        self._pool_obstacles = pool_obstacles
-        self._difficulty, self.rng = float(state["difficulty"]), rng
-        for attr, value in arrays.items():
+            new["_packed"] = self._nets.corridors   # the table later resets write to
+        elif self._nets is not None:
+            new["_packed"] = new["_nets"].corridors
+        for attr, value in new.items():
             setattr(self, attr, value)
-        if paths is not None:
-            self._path_index[...], self._origin[...] = paths["path_index"], paths["origin"]
-            self._destination[...] = paths["destination"]
-            self._own_paths.corridors[...] = paths["corridors"]
-            self._own_paths.length[...] = paths["length"]
-            if paths.get("graphs") is not None:
-                self._world_networks = [from_graph_arrays(packed, b, graph)
-                                        for b, graph in enumerate(paths["graphs"])]
-        for name in OBSTACLE_ARRAYS if saved is not None else ():
-            getattr(self._obstacles, name)[...] = saved[name]
+        if traffic is not None:
+            self._traffic.load(traffic)
         self._routes = [self._fixed_route] * self.num_worlds
         self._rebuild()
         self._obs = self._observation()

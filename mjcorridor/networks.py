@@ -99,10 +99,10 @@ class Network:
         for k, (a, b) in enumerate(zip(entry, exit_, strict=True)):
             if a == b:
                 raise ValueError(f"corridor_{k} starts and ends at disc_{a}")
-        num_discs = max(entry + exit_) + 1
-        unused = sorted(set(range(num_discs)) - set(entry) - set(exit_))
-        if unused:
-            raise ValueError(f"disc_{unused[0]} is used by no corridor (discs are numbered "
+        num_discs, used = max(entry + exit_) + 1, set(entry + exit_)
+        if len(used) < num_discs:   # (the first gap is below len(used): no range of a huge D)
+            unused = next(d for d in range(num_discs) if d not in used)
+            raise ValueError(f"disc_{unused} is used by no corridor (discs are numbered "
                              f"0..{num_discs - 1})")
         set_ = object.__setattr__
         set_(self, "corridors", corridors)

@@ -105,6 +105,50 @@ class ObstacleState:
             getattr(self, name)[worlds] = getattr(src, name)[src_rows]
 
 
+def checked_state(saved, config: ObstacleConfig, num_worlds: int, num_corridors: int,
+                  position_bound: float, speed_bound: float, name: str) -> ObstacleState:
+    """An ObstacleState holding copies of the arrays a saved batch state holds (`saved`, by
+    OBSTACLE_ARRAYS), for `num_worlds` worlds of `num_corridors` corridors; ValueError (one
+    line, starting with `name`) naming the first array that is missing, of another shape or
+    type, not finite, with a coordinate beyond `position_bound`, a speed below 0 or above
+    `speed_bound`, a static obstacle outside the corridors (a mobile one's corridor is -1)
+    or a box whose low corner is above its high one."""
+    if not isinstance(saved, dict):
+        raise ValueError(f"{name} must be a dict of obstacle arrays, got {type(saved).__name__}")
+    state = ObstacleState.empty(num_worlds, config)
+    for field in OBSTACLE_ARRAYS:
+        into = getattr(state, field)
+        try:
+            value = np.array(saved[field]) if field in saved else None
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} array {field!r} is not an array") from None
+        if value is None or value.shape != into.shape:
+            raise ValueError(f"{name} array {field!r} has shape "
+                             f"{None if value is None else value.shape}, expected {into.shape}")
+        if value.dtype.kind not in ("iu" if field == "corridor" else "fiu"):
+            raise ValueError(f"{name} array {field!r} must hold real numbers, got dtype "
+                             f"{value.dtype}")
+        if not np.isfinite(value).all():
+            raise ValueError(f"{name} array {field!r} must be finite")
+        into[...] = value
+    for field in ("positions", "home", "waypoint", "box_low", "box_high"):
+        if (np.abs(getattr(state, field)) > position_bound).any():
+            raise ValueError(f"{name} array {field!r} has a coordinate beyond "
+                             f"+-{position_bound:g}")
+    if ((state.speed < 0) | (state.speed > speed_bound)).any() or (
+            _length(state.velocities) > speed_bound).any():
+        raise ValueError(f"{name} speeds must be in [0, {speed_bound:g}]")
+    static = state.kinds == STATIC
+    good = np.where(static, (state.corridor >= 0) & (state.corridor < num_corridors),
+                    state.corridor == -1)
+    if not good.all():
+        raise ValueError(f"{name} array 'corridor' must hold a corridor index in [0, "
+                         f"{num_corridors}) for a static obstacle, -1 for a mobile one")
+    if (state.box_low > state.box_high).any():
+        raise ValueError(f"{name} box_low must not be above box_high")
+    return state
+
+
 class ObstacleHits(NamedTuple):
     """UAV-obstacle hits of one step. (B, N) unless noted.
 

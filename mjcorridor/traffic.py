@@ -281,14 +281,67 @@ class Traffic:
     def arrays(self) -> dict[str, np.ndarray]:
         return {name: getattr(self, name).copy() for name in TRAFFIC_ARRAYS}
 
-    def load(self, arrays: dict[str, np.ndarray]) -> None:
-        """Set the arrays saved by ``arrays`` (ValueError naming one of another shape; a state
-        saved before streams existed has none: one stream per world)."""
-        arrays = {"stream": self.stream, **arrays}
+    def check(self, arrays: dict, status: np.ndarray,
+              origin: IntArray | None = None) -> dict[str, np.ndarray]:
+        """Copies of the arrays saved by ``arrays`` (a state saved before streams existed has
+        none: each slot's stream is then that of its world and origin), checked against
+        the slots' saved `status` (B, N) and, on a network, their `origin` (B, N):
+        ValueError (one line) naming the first array of another shape or type, or with a
+        value no schedule gives: steps or numbers below 0, a spawn point outside [0, M), an
+        order that is not a permutation, a slot in another world's stream or another
+        origin's, a WAITING slot that departed or a FLYING one that did not."""
+        if not isinstance(arrays, dict):
+            raise ValueError(f"saved traffic must be a dict of arrays (Traffic.arrays), got "
+                             f"{type(arrays).__name__}")
+        b = self.due.shape[0]
+        streams = np.arange(b)[:, None] * self.origins + (0 if origin is None else origin)
+        arrays = {"stream": np.broadcast_to(streams, self.stream.shape), **arrays}
+        out = {}
         for name in TRAFFIC_ARRAYS:
             ours = getattr(self, name)
-            if np.shape(arrays[name]) != ours.shape:
+            try:
+                value = np.array(arrays[name]) if name in arrays else None
+            except (TypeError, ValueError):
+                raise ValueError(f"saved traffic array {name!r} is not an array") from None
+            if value is None or value.shape != ours.shape:
                 raise ValueError(f"saved traffic array {name!r} has shape "
-                                 f"{np.shape(arrays[name])}, expected {ours.shape}")
+                                 f"{None if value is None else value.shape}, expected "
+                                 f"{ours.shape}")
+            if value.dtype.kind not in ("fiu" if name == "clock" else "iu"):
+                raise ValueError(f"saved traffic array {name!r} must hold "
+                                 f"{'numbers' if name == 'clock' else 'integers'}, got dtype "
+                                 f"{value.dtype}")
+            out[name] = value.astype(ours.dtype)
+        m = self.order.shape[1]
+        world = np.arange(b)[:, None]
+        own_streams = (out["stream"] // self.origins == world) & (out["stream"] >= 0)
+        if origin is not None:
+            own_streams &= out["stream"] % self.origins == origin
+        problems = (
+            ("due", out["due"] < 0, "a step >= 0"),
+            ("queued", out["queued"] < 0, "a step >= 0"),
+            ("departure", out["departure"] < -1, "a step >= 0, or -1 (waiting)"),
+            ("flight", out["flight"] < 0, "a flight number >= 0"),
+            ("point", (out["point"] < 0) | (out["point"] >= m), f"a spawn point in [0, {m})"),
+            ("stream", ~own_streams, "the stream of the slot's world (and origin)"),
+            ("departure", (status == WAITING) & (out["departure"] != -1),
+             "-1 for a WAITING slot"),
+            ("departure", (status == FLYING) & (out["departure"] < 0),
+             "the departure step of a FLYING slot"))
+        for name, bad, what in problems:
+            if bad.any():
+                w, i = map(int, np.argwhere(bad)[0])
+                raise ValueError(f"saved traffic {name} must hold {what}: uav_{i} in world "
+                                 f"{w} has {int(out[name][w, i])}")
+        if (out["issued"] < 0).any() or not (np.isfinite(out["clock"])
+                                             & (out["clock"] >= 0)).all():
+            raise ValueError("saved traffic issued and clock must be >= 0 (and finite)")
+        if not (np.sort(out["order"], axis=1) == np.arange(m)).all():
+            raise ValueError(f"saved traffic order must hold a permutation of the {m} spawn "
+                             f"points per stream")
+        return out
+
+    def load(self, arrays: dict[str, np.ndarray]) -> None:
+        """Set the arrays that ``check`` returned."""
         for name in TRAFFIC_ARRAYS:
             getattr(self, name)[...] = arrays[name]
