@@ -155,9 +155,19 @@ def _corridor(k: int, kind: str, values: dict[str, np.ndarray], uav_radius: floa
         raise ValueError(f"{name}: {err}") from None
 
 
+def _custom(root: ET.Element, tag: str) -> dict[str, str | None]:
+    """The scene's <custom><tag name=... data=...> entries by name (ValueError for one
+    without a name)."""
+    entries = {}
+    for i, e in enumerate(root.iterfind(f"custom/{tag}")):
+        if e.get("name") is None:
+            raise ValueError(f"custom {tag} element {i} has no name attribute")
+        entries[e.get("name")] = e.get("data")
+    return entries
+
+
 def _corridors(root: ET.Element, uav_radius: float) -> list[Corridor]:
-    texts = {e.get("name"): e.get("data") for e in root.iterfind("custom/text")}
-    numerics = {e.get("name"): e.get("data") for e in root.iterfind("custom/numeric")}
+    texts, numerics = _custom(root, "text"), _custom(root, "numeric")
     indices = {int(m.group(1)) for n in (*texts, *numerics)
                if (m := re.fullmatch(rf"{names.CORRIDOR_PREFIX}(\d+)_\w+", n or ""))}
     if not indices:
