@@ -940,11 +940,22 @@ class CorridorBatch:
         accel = np.einsum("...ji,...j->...i", local.rotation,   # standard -> world frame
                           action_to_acceleration(actions, cfg.limits.a_max))
         accel[~flying] = 0.0
-        moved, hit = None, None
+        moved, hit, kept = None, None, None
         if self._obstacles is not None:  # moved first: physics mode puts them into MuJoCo
+            if self.mode == "physics":   # a step MuJoCo refuses must leave them as they were
+                kept = ({name: getattr(self._obstacles, name).copy()
+                         for name in OBSTACLE_ARRAYS}, self.rng.bit_generator.state)
             moved = advance(self._obstacles, self.rng, cfg.limits.dt, self._backend.substeps)
         extra = {} if moved is None or self.mode != "physics" else {"obstacle_path": moved}
-        path, vel, contacts = self._backend.advance(self._pos, self._vel, accel, flying, **extra)
+        try:
+            path, vel, contacts = self._backend.advance(self._pos, self._vel, accel, flying,
+                                                        **extra)
+        except ValueError:
+            if kept is not None:
+                for name, value in kept[0].items():
+                    getattr(self._obstacles, name)[...] = value
+                self.rng.bit_generator.state = kept[1]
+            raise
         if moved is not None:
             hit = first_hit_substep(path, flying, moved,
                                     cfg.limits.d_safe + cfg.obstacles.radius)

@@ -18,6 +18,7 @@ from mjcorridor.batch import ARRIVED, FLYING, OBSTACLE
 from mjcorridor.config import EnvConfig, ObstacleConfig, PhysicsConfig
 from mjcorridor.events import detect
 from mjcorridor.geometry import PartialTorus
+from mjcorridor.obstacles import OBSTACLE_ARRAYS
 from mjcorridor.physics import PARK_DEPTH, PhysicsBackend, parking_spots, uav_model
 from mjcorridor.policies import ScriptedPolicy
 from mjcorridor.routes import PackedRoutes, Route, measure
@@ -616,3 +617,21 @@ def test_forces_beyond_mujocos_largest_control_are_refused(config, message):
     with pytest.raises(ValueError, match=message) as err:
         PhysicsBackend(1, 2, config)
     assert "\n" not in str(err.value)
+
+
+def test_a_refused_step_leaves_the_obstacles_and_the_rng_as_they_were(mujoco_log_in_tmp):
+    """The obstacles move (and draw waypoints) before MuJoCo steps the UAVs: when MuJoCo's
+    step is refused, their positions, waypoints, speeds and the batch's RNG are put back."""
+    config = EnvConfig(physics=PhysicsConfig(drag=STIFF_DRAG),
+                       obstacles=ObstacleConfig(static=1, mobile=2, jitter=0.1))
+    batch = mjc.CorridorBatch(3, 2, "c", mode="physics", seed=0, config=config)
+    batch.reset()
+    push = np.zeros((3, 2, 3))
+    push[1, 0] = [1.0, 0.5, 0.5]
+    obstacles = {name: getattr(batch._obstacles, name).copy() for name in OBSTACLE_ARRAYS}
+    rng = batch.rng.bit_generator.state
+    with pytest.raises(ValueError, match="became unstable"):
+        batch.step(push)
+    for name, value in obstacles.items():
+        np.testing.assert_array_equal(getattr(batch._obstacles, name), value, err_msg=name)
+    assert batch.rng.bit_generator.state == rng
