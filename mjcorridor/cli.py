@@ -29,7 +29,15 @@ def fail(message: str) -> NoReturn:
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """The description (a module docstring) and epilog as written, and each option's default."""
+    """The description (a module docstring) and epilog as written, and each option's default
+    once: not where the help already says what the default is, nor for a default of None
+    (the help says what leaving the option out does)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if "default" in text.lower() or action.default is None:
+            return text
+        return super()._get_help_string(action)
 
 
 class ArgumentParser(argparse.ArgumentParser):

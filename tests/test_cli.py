@@ -5,6 +5,7 @@ would); the cases run in parallel, once per module."""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -137,3 +138,24 @@ def test_output_into_a_closed_pipe_ends_quietly():
     child.stdout.close()
     errors = child.stderr.read().decode()
     assert child.wait(TIMEOUT_S) == 141 and "Traceback" not in errors, errors
+
+
+HELPS = [module(m, "--help") for m in (
+    "eval.demo", "eval.arrival", "eval.capacity", "eval.compare_modes", "train.transrl",
+    "train.sweep", "train.speed", "mjcorridor.bench", "mjcorridor.scene")] + [
+    script(RENDER, "--help")]
+
+
+def test_every_help_says_each_default_once():
+    """An option's default appears once: not "(default: cttc) (default: None)" where the
+    help already says it and the parser's default is None."""
+    def run(argv):
+        return subprocess.run(argv, capture_output=True, text=True, cwd=ROOT,
+                              timeout=TIMEOUT_S)
+    with ThreadPoolExecutor(4) as pool:
+        done = list(pool.map(run, HELPS))
+    doubled = re.compile(r"\(default:[^()]*(?:\([^()]*\)[^()]*)*\)\s*\(default:")
+    for argv, result in zip(HELPS, done, strict=True):
+        assert result.returncode == 0, (argv, result.stderr)
+        text = " ".join(result.stdout.split())
+        assert "(default: None)" not in text and not doubled.search(text), argv[-2]
