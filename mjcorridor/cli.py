@@ -83,14 +83,35 @@ def non_negative_float(text: str) -> float:
     return _number(float, text, 0.0, strict=False)
 
 
+GL_OFFSCREEN = ("egl", "osmesa")
+"""MUJOCO_GL values that render without a display."""
+GL_WINDOW = ("glfw", "glx", "enable", "enabled", "on", "true", "1")
+"""MUJOCO_GL values that draw through a window system (an X or Wayland display)."""
+GL_OFF = ("disable", "disabled", "off", "false", "0")
+"""MUJOCO_GL values that turn MuJoCo's rendering off."""
+
+
+def unknown_gl() -> str | None:
+    """Why the environment's MUJOCO_GL cannot work, if it names no backend MuJoCo knows
+    (MuJoCo would raise at import, deep inside whichever module imports it first)."""
+    chosen = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if chosen and chosen not in (*GL_OFFSCREEN, *GL_WINDOW, *GL_OFF):
+        return (f"MUJOCO_GL={chosen} is not a GL backend MuJoCo knows (use egl or osmesa "
+                f"off-screen, glfw with a display)")
+    return None
+
+
 CLOSED_PIPE_STATUS = 141
 """Exit status when the reader of stdout is gone (128 + SIGPIPE, as a shell reports it)."""
 
 
 def run(main: Callable[..., object], argv: list[str] | None = None) -> None:
-    """Call main(argv); a usage error (USAGE_ERRORS) becomes one ``error:`` line, exit 2; a
+    """Call main(argv); a usage error (USAGE_ERRORS) becomes one ``error:`` line, exit 2 (so
+    does a MUJOCO_GL that names no backend, before anything runs); a
     reader that closed its end of the pipe (``... | head -1``) ends it quietly, with
     CLOSED_PIPE_STATUS and no traceback."""
+    if (why := unknown_gl()) is not None:
+        fail(why)
     try:
         try:
             main(argv)

@@ -62,6 +62,7 @@ from .batch import (
     WAITING,
     CorridorBatch,
 )
+from .cli import GL_OFF, GL_OFFSCREEN, GL_WINDOW, unknown_gl
 from .config import EnvConfig
 from .networks import Network
 from .obstacles import MOBILE, STATIC
@@ -69,7 +70,7 @@ from .policies import Policy
 from .routes import Route
 from .traffic import FlightRecords
 
-GL_BACKENDS = ("egl", "osmesa")
+GL_BACKENDS = GL_OFFSCREEN
 GL_PACKAGES = {"egl": "libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0", "osmesa": "libosmesa6"}
 STATUS_RGBA = {FLYING: (1.0, 0.85, 0.1, 1.0), ARRIVED: (0.2, 0.85, 0.3, 1.0),
                COLLIDED: (0.95, 0.15, 0.1, 1.0), BREACHED: (1.0, 0.45, 0.0, 1.0),
@@ -110,8 +111,9 @@ _PROBE = ("import mujoco; r = mujoco.Renderer(mujoco.MjModel.from_xml_string('<m
           "8, 8); r.render(); r.close()")
 
 
-class GLBackendError(RuntimeError):
-    """No usable OpenGL backend for off-screen rendering."""
+class GLBackendError(RuntimeError, ValueError):
+    """No usable OpenGL backend for off-screen rendering. A ValueError too, like
+    NoDisplayError: the command-line tools print it as one ``error:`` line."""
 
 
 class NoDisplayError(RuntimeError, ValueError):
@@ -139,12 +141,32 @@ def _probe(backend: str) -> str | None:
     return lines[-1] if lines else f"exit status {done.returncode}"
 
 
+def _check_chosen(chosen: str) -> None:
+    """The user's MUJOCO_GL must name a backend MuJoCo knows, have the display it needs,
+    and start a renderer: else GLBackendError, one line naming the real cause."""
+    if (why := unknown_gl()) is not None or chosen in GL_OFF:
+        raise GLBackendError(why or f"MUJOCO_GL={chosen} turns MuJoCo's rendering off")
+    if chosen in GL_WINDOW and not (os.environ.get("DISPLAY")
+                                          or os.environ.get("WAYLAND_DISPLAY")):
+        raise GLBackendError(f"MUJOCO_GL={chosen} draws through a display, and none is set "
+                             f"(DISPLAY is empty): use MUJOCO_GL=egl or osmesa for off-screen "
+                             f"frames")
+    error = _probe(chosen)
+    if error is not None:
+        hint = f"; {_install_hint()}" if chosen in GL_BACKENDS else ""
+        raise GLBackendError(f"MUJOCO_GL={chosen} cannot render ({error}){hint}")
+
+
 @functools.cache
 def gl_backend() -> str:
-    """The GL backend to render with: the user's MUJOCO_GL, else the first of egl, osmesa
-    that works (exported as MUJOCO_GL). Raises GLBackendError naming the packages."""
+    """The GL backend to render with: the user's MUJOCO_GL (checked: known, its display
+    there, a renderer starts), else the first of egl, osmesa that works (exported as
+    MUJOCO_GL). Raises GLBackendError in one line naming the cause (the packages to install
+    when none works). Cheap to call early: the answer is kept."""
     chosen = os.environ.get("MUJOCO_GL", "").strip().lower()
-    if not chosen:
+    if chosen:
+        _check_chosen(chosen)
+    else:
         errors = {}
         for backend in GL_BACKENDS:
             errors[backend] = _probe(backend)

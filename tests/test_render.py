@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 import mjcorridor as mjc
-from eval.render_rollout import main as render_rollout
 from mjcorridor import (
     ARRIVED,
     BREACHED,
@@ -26,6 +25,7 @@ from mjcorridor import (
     CorridorBatch,
     names,
 )
+from mjcorridor.evaluation.render_rollout import main as render_rollout
 from mjcorridor.policies import ScriptedPolicy
 from mjcorridor.render import GL_PACKAGES, STATUS_RGBA, FrameRenderer, replay, rollout
 
@@ -168,6 +168,26 @@ def test_unusable_gl_backend_error_names_the_packages(env):
     out = _run_snippet(**env)
     assert out.startswith("ERROR") and len(out.splitlines()) == 1
     assert GL_PACKAGES["egl"] in out and GL_PACKAGES["osmesa"] in out
+
+
+@pytest.mark.parametrize("backend", ["glx", "glfw"])
+def test_a_window_backend_without_a_display_is_one_line_naming_the_cause(backend):
+    """Not a traceback blaming the EGL packages."""
+    out = _run_snippet(MUJOCO_GL=backend, DISPLAY="")
+    assert out.startswith(f"ERROR MUJOCO_GL={backend} draws through a display, and none")
+    assert len(out.splitlines()) == 1 and "apt-get" not in out
+
+
+def test_an_unknown_gl_backend_is_one_error_line_before_a_command_runs():
+    """MuJoCo raises at import on an unknown MUJOCO_GL, from whichever module imports it
+    first: a command run by cli.run refuses it first, in one line."""
+    env = {**os.environ, "MUJOCO_GL": "foo"}
+    done = subprocess.run([sys.executable, "-m", "mjcorridor.bench", "--help"], env=env,
+                          capture_output=True, text=True, timeout=120,
+                          cwd=Path(__file__).resolve().parents[1])
+    assert done.returncode == 2 and not done.stdout
+    assert done.stderr.strip() == ("error: MUJOCO_GL=foo is not a GL backend MuJoCo knows "
+                                   "(use egl or osmesa off-screen, glfw with a display)")
 
 
 def test_gl_backend_is_chosen_automatically_after_mujoco_was_imported():
