@@ -15,6 +15,7 @@ import numpy as np
 from .config import MODES, EnvConfig
 from .events import OwnPaths, detect
 from .geometry import CYLINDER, TORUS
+from .kernels import CELL_UAV_BYTES, require
 from .kinematics import KinematicBackend, action_to_acceleration
 from .names import (  # noqa: F401  (the status codes are part of the batch's API)
     ARRIVED,
@@ -94,12 +95,17 @@ FIXED_BYTES = 4 << 20
 obstacles) and the rejection draws."""
 
 
-def memory_estimate(num_worlds: int, num_uavs: int, mode: str, config: EnvConfig) -> int:
+def memory_estimate(num_worlds: int, num_uavs: int, mode: str, config: EnvConfig,
+                    backend: str = "numpy") -> int:
     """Bytes a CorridorBatch of `num_worlds` x `num_uavs` needs at the peak of a step (the
-    sum of the sizes above; within a small factor above what tracemalloc measures)."""
+    sum of the sizes above; within a small factor above what tracemalloc measures). With
+    backend "numba" a kinematic step's pair work is the cell lists of mjcorridor.kernels,
+    CELL_UAV_BYTES per UAV, instead of PAIR_BYTES per ordered pair."""
     b, n = int(num_worlds), int(num_uavs)
     pairs = b * n * (n - 1)
-    total = (FIXED_BYTES + pairs * PAIR_BYTES
+    pair_work = (b * n * CELL_UAV_BYTES if backend == "numba" and mode == "kinematic"
+                 else pairs * PAIR_BYTES)
+    total = (FIXED_BYTES + pair_work
              + b * n * (UAV_BYTES + TOKEN_BYTES * config.observation.max_neighbors
                         + OBSTACLE_PAIR_BYTES * config.obstacles.count))
     if mode == "physics":
@@ -130,16 +136,19 @@ def _gib(size: int) -> str:
     return f"{size / 2 ** 30:.3g} GiB"
 
 
-def check_memory(num_worlds: int, num_uavs: int, mode: str, config: EnvConfig) -> None:
+def check_memory(num_worlds: int, num_uavs: int, mode: str, config: EnvConfig,
+                 backend: str = "numpy") -> None:
     """ValueError (one line: B, N, the estimate and the memory available) when a batch's
     ``memory_estimate`` exceeds the machine's ``available_memory`` (the rule: refuse what
     cannot fit now, before anything is allocated); no check where that is unknown."""
-    need, have = memory_estimate(num_worlds, num_uavs, mode, config), available_memory()
+    need = memory_estimate(num_worlds, num_uavs, mode, config, backend)
+    have = available_memory()
     if have is not None and need > have:
+        growth = ("" if backend == "numba" and mode == "kinematic"
+                  else " (its UAV pairs grow as N^2 per world)")
         raise ValueError(f"CorridorBatch(num_worlds={num_worlds}, num_uavs={num_uavs}) needs "
-                         f"about {_gib(need)} at the peak of a step (its UAV pairs grow as "
-                         f"N^2 per world), more than the {_gib(have)} of memory available: "
-                         f"use fewer worlds or UAVs")
+                         f"about {_gib(need)} at the peak of a step{growth}, more than the "
+                         f"{_gib(have)} of memory available: use fewer worlds or UAVs")
 
 
 def resolve(route: str | int | Route | None, config: EnvConfig | None, test: bool | None,
@@ -329,23 +338,30 @@ class CorridorBatch:
     config.traffic (TrafficConfig): when the UAVs depart; waves, poisson or continuous flow
       make slots WAITING until their flight departs (docs/design.md section 14), and every
       step's ``info["flights"]`` then holds the records of the flights that ended in it.
+    backend: "numpy" (the reference) or "numba": the observation neighbours and, in
+      kinematic mode, the swept collision pairs found by the compiled cell lists of
+      ``mjcorridor.kernels`` in O(N) per world instead of from all pairs; the same results
+      (docs/design.md section 16). "numba" needs numba installed (else one ValueError).
     """
 
     def __init__(self, num_worlds: int = 1, num_uavs: int = 5,
                  route: str | int | Route | None = None, mode: str = "kinematic",
                  seed: int | None = None, config: EnvConfig | None = None,
                  test: bool | None = None, difficulty: float = 1.0, auto_reset: bool = False,
-                 scene: str | Path | None = None, scenario: str | None = None):
+                 scene: str | Path | None = None, scenario: str | None = None,
+                 backend: str = "numpy"):
         for name, value in (("num_worlds", num_worlds), ("num_uavs", num_uavs)):
             if (isinstance(value, bool) or not isinstance(value, int | np.integer)
                     or value < 1):
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        require(backend)
+        self.backend = backend
         route, config, test = resolve(route, config, test, scene, scenario)
         if not isinstance(config, EnvConfig):
             raise TypeError(f"config must be an EnvConfig, got {type(config).__name__}")
-        check_memory(num_worlds, num_uavs, mode, config)
+        check_memory(num_worlds, num_uavs, mode, config, backend)
         if isinstance(route, str) and (route in LAYOUTS or route.startswith("net-")):
             route = layout_network(route)   # an unknown layout name raises, listing them
         self.config, self.scenario = config, scenario
@@ -962,7 +978,7 @@ class CorridorBatch:
             if extra:        # MuJoCo's UAV-obstacle contacts count too, as UAV-UAV ones do
                 hit = np.minimum(hit, self._backend.obstacle_hit_substeps())
         events = detect(path, self._index, flying, self._packed, cfg.limits.d_safe, contacts,
-                        local, hit, self._own_paths)
+                        local, hit, self._own_paths, self.backend)
         self._pos = np.where(flying[..., None], path[-1], self._pos)
         self._vel = np.where(flying[..., None], vel, self._vel)
         self._index = events.corridor_index
@@ -1085,7 +1101,8 @@ class CorridorBatch:
             others = Others(self._obstacles.positions, self._obstacles.velocities,
                             self._obstacles.kinds + 1)
         return neighbor_tokens(self._pos, self._vel, self._status == FLYING,
-                               self._local.rotation, cfg.observation, cfg.limits.v_max, others)
+                               self._local.rotation, cfg.observation, cfg.limits.v_max, others,
+                               self.backend)
 
     def _observation(self) -> Observation:
         return Observation(self._own_state(), *self._tokens())

@@ -239,7 +239,7 @@ def settle_collisions(close: BoolArray, end: IntArray, first: IntArray, second: 
 def detect(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
            routes: PackedRoutes, d_safe: float, contacts: BoolArray | None = None,
            local: Local | None = None, obstacle_hit: IntArray | None = None,
-           paths: OwnPaths | None = None) -> StepEvents:
+           paths: OwnPaths | None = None, backend: str = "numpy") -> StepEvents:
     """Events of the UAVs in `flying` along `path` (S+1, B, N, 3).
 
     contacts: optional (S, B, N, N) pair contacts reported by a physics engine per substep;
@@ -250,19 +250,29 @@ def detect(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
     `local` must be given: the corridors it points to).
     A UAV ends at its first event; on the same substep a collision comes before an obstacle
     hit, which comes before a breach or an arrival (docs/design.md section 4).
+    backend: "numba" finds the colliding pairs of a one-substep path without contacts
+    (kinematic mode) with the cell list of ``kernels.swept_pairs`` (the same events, in
+    O(N)); otherwise, and with "numpy", all pairs are tested.
     """
     steps = path.shape[0] - 1
-    first, second = pair_indices(path.shape[2])
-    close = close_on_substeps(path, flying, d_safe, first, second)         # (S, B, P)
-    if contacts is not None:
-        close |= contacts[:, :, first, second]
+    sparse = backend == "numba" and steps == 1 and contacts is None
+    if not sparse:
+        first, second = pair_indices(path.shape[2])
+        close = close_on_substeps(path, flying, d_safe, first, second)     # (S, B, P)
+        if contacts is not None:
+            close |= contacts[:, :, first, second]
     own = own_timelines(path, corridor_index, flying, routes,
                         routes.local(corridor_index) if local is None else local, paths)
     end = own.end
     if obstacle_hit is not None:    # a hit no later than the UAV's own end ends it there
         hits = flying & (obstacle_hit < steps) & (obstacle_hit <= own.end)
         end = np.where(hits, obstacle_hit, own.end)
-    collision, end, counted = settle_collisions(close, end, first, second)
+    if sparse:
+        collision, end, partners, pairs = _settle_sparse(path, flying, d_safe, end)
+    else:
+        collision, end, counted = settle_collisions(close, end, first, second)
+        partners = pair_counts(counted, first, second, flying.shape[1])
+        pairs = counted.sum(axis=-1)
     collided = collision <= steps
     obstacle = np.zeros_like(collided) if obstacle_hit is None else hits & ~collided
     ended_alone = (own.end >= 0) & (own.end < steps) & ~collided & ~obstacle
@@ -270,5 +280,21 @@ def detect(path: FloatArray, corridor_index: IntArray, flying: BoolArray,
     for w, i, at in own.crossings:
         exits[w, i] += at < end[w, i]
     return StepEvents(collided, ended_alone & ~own.arrives, ended_alone & own.arrives,
-                      obstacle, exits, pair_counts(counted, first, second, flying.shape[1]),
-                      counted.sum(axis=-1), corridor_index + exits, own.where)
+                      obstacle, exits, partners, pairs, corridor_index + exits, own.where)
+
+
+def _settle_sparse(path: FloatArray, flying: BoolArray, d_safe: float, end: IntArray
+                   ) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+    """settle_collisions of one substep from the colliding flying pairs that
+    kernels.swept_pairs lists: the collision substep (B, N) (0, or 2 where none), the ends
+    with collisions, the partners (B, N) and the pairs (B,) of each world."""
+    from .kernels import swept_pairs
+    b, n = flying.shape
+    first, second = swept_pairs(np.ascontiguousarray(path[0].reshape(b * n, 3)),
+                                np.ascontiguousarray(path[1].reshape(b * n, 3)),
+                                flying.reshape(-1), b, n, d_safe)
+    partners = (np.bincount(first, minlength=b * n)
+                + np.bincount(second, minlength=b * n)).reshape(b, n)
+    collision = np.where(partners > 0, 0, 2)
+    return (collision, np.minimum(end, collision), partners,
+            np.bincount(first // n, minlength=b))

@@ -231,7 +231,7 @@ class Others(NamedTuple):
 
 def neighbor_tokens(positions: FloatArray, velocities: FloatArray, flying: NDArray[np.bool_],
                     rotation: FloatArray, cfg: ObservationConfig, v_max: float,
-                    others: Others | None = None
+                    others: Others | None = None, backend: str = "numpy"
                     ) -> tuple[NDArray[np.float32], NDArray[np.int8]]:
     """Tokens (B, N, K, token_dim) and mask (B, N, K) of what each flying UAV sees within the
     sensing radius, nearest first, in the observer's standard frame (`rotation`,
@@ -243,30 +243,24 @@ def neighbor_tokens(positions: FloatArray, velocities: FloatArray, flying: NDArr
     selected first; only the observers that see an obstacle then merge the obstacles into
     their selection (`_merge_obstacles`), which gives the same tokens as selecting from
     all candidates at once. With cfg.obstacle_slots = s > 0 the merge is made s tokens
-    wider and then cut to K by `_reserve_obstacles` (the s nearest seen obstacles kept)."""
+    wider and then cut to K by `_reserve_obstacles` (the s nearest seen obstacles kept).
+
+    backend: "numpy" selects the UAV pairs from all of them (``_nearest_numpy``), "numba"
+    with the cell list of ``kernels.nearest_neighbours`` (the same tokens, in O(N))."""
     b, n, _ = positions.shape
-    c = n - 1                                      # UAV candidates per observer
-    m = min(c, cfg.max_neighbors)
-    observer, other, other_uav = directed_pairs(b, n)
+    m = min(n - 1, cfg.max_neighbors)
     # scaled first, so that differences and distances come out in token units
     state = np.concatenate([positions * (1.0 / cfg.sensing_radius), velocities * (1.0 / v_max)],
                            axis=-1).reshape(b * n, 6)
-    # the squared distances of all pairs by coordinate; the 6-wide differences only of the
-    # picked pairs (those of all pairs are the largest temporaries of a step)
-    gap = [x.take(other) - x.take(observer) for x in state[:, :3].T]      # j - i
-    dist2 = (gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]).reshape(b, n, c)
-    seen = (flying[:, :, None] & flying.take(other_uav, axis=1).reshape(b, n, c)
-            & (dist2 < 1.0))
-    order = np.argsort(np.where(seen, dist2, np.inf), axis=-1, kind="stable")[..., :m]
-    pick = (order + (np.arange(b * n) * c).reshape(b, n, 1)).reshape(-1)
-    mask = seen.take(pick)
-    own_row = observer.take(pick)
-    picked = state.take(np.where(mask, other.take(pick), own_row), axis=0)
+    select = _nearest_numba if backend == "numba" else _nearest_numpy
+    near, mask, picked_dist2 = select(state, flying, b, n, m)
+    own_row = np.repeat(np.arange(b * n), m)
+    picked = state.take(near, axis=0)
     picked -= state.take(own_row, axis=0)      # padding pairs the observer with itself: 0
     turned = np.matmul(picked.reshape(b, n, 2 * m, 3),
                        np.ascontiguousarray(np.swapaxes(rotation, -1, -2)))
     del picked                                     # freed before the tokens are allocated
-    picked_dist2 = np.where(mask, dist2.take(pick), 0.0).reshape(b, n, m)
+    picked_dist2 = picked_dist2.reshape(b, n, m)
     obstacles = others is not None and others.positions.shape[1] > 0
     reserve = cfg.obstacle_slots if obstacles else 0
     tokens, full_mask = no_tokens(b, n, cfg, extra=reserve)
@@ -282,6 +276,35 @@ def neighbor_tokens(positions: FloatArray, velocities: FloatArray, flying: NDArr
         if reserve:
             return _reserve_obstacles(tokens, full_mask, placed, reserve)
     return tokens, full_mask
+
+
+def _nearest_numpy(state: FloatArray, flying: NDArray[np.bool_], b: int, n: int, m: int
+                   ) -> tuple[NDArray[np.int64], NDArray[np.bool_], FloatArray]:
+    """The m nearest flying UAVs of each flying observer within the sensing radius, from all
+    pairs: (near (B N m,) rows of the neighbours, the observer's own row as padding; mask
+    (B N m,); their squared distances, 0 for padding). state: (B N, 6) scaled."""
+    c = n - 1                                      # UAV candidates per observer
+    observer, other, other_uav = directed_pairs(b, n)
+    # the squared distances of all pairs by coordinate (the 6-wide differences of all pairs
+    # would be the largest temporaries of a step)
+    gap = [x.take(other) - x.take(observer) for x in state[:, :3].T]      # j - i
+    dist2 = (gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]).reshape(b, n, c)
+    seen = (flying[:, :, None] & flying.take(other_uav, axis=1).reshape(b, n, c)
+            & (dist2 < 1.0))
+    order = np.argsort(np.where(seen, dist2, np.inf), axis=-1, kind="stable")[..., :m]
+    pick = (order + (np.arange(b * n) * c).reshape(b, n, 1)).reshape(-1)
+    mask = seen.take(pick)
+    near = np.where(mask, other.take(pick), observer.take(pick))
+    return near, mask, np.where(mask, dist2.take(pick), 0.0)
+
+
+def _nearest_numba(state: FloatArray, flying: NDArray[np.bool_], b: int, n: int, m: int
+                   ) -> tuple[NDArray[np.int64], NDArray[np.bool_], FloatArray]:
+    """``_nearest_numpy`` by the compiled cell list (the same three arrays)."""
+    from .kernels import nearest_neighbours
+    near, mask, dist2 = nearest_neighbours(np.ascontiguousarray(state[:, :3]),
+                                           flying.reshape(-1), b, n, m)
+    return near.reshape(-1), mask.reshape(-1), dist2.reshape(-1)
 
 
 def _reserve_obstacles(tokens: NDArray[np.float32], full_mask: NDArray[np.int8],

@@ -1,0 +1,113 @@
+"""The compiled backend (mjcorridor.kernels, CorridorBatch(backend="numba")) against the numpy
+reference: every output of every step the same bits, on every kind of scenario."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import mjcorridor as mjc
+from mjcorridor import kernels
+from mjcorridor.batch import COLLIDED, FLYING, memory_estimate
+from mjcorridor.networks import RandomNetworks
+from mjcorridor.scenarios import HTRANSRL
+
+pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
+
+POISSON = mjc.TrafficConfig(schedule="poisson", rate=2.0, continuous=True, horizon=60)
+CASES = {
+    "random routes": dict(route=4),
+    "cttc": dict(route="cttc"),
+    "obstacles": dict(route=4, config=HTRANSRL),
+    "traffic": dict(route="cttc", config=replace(mjc.EnvConfig(), traffic=POISSON)),
+    "network": dict(route="net-diamond"),
+    "network, traffic and obstacles": dict(
+        route="net-merge", config=replace(HTRANSRL, traffic=POISSON)),
+    "random networks": dict(route=RandomNetworks(5, merges=1, splits=1)),
+    "htransrl-l21": dict(scenario="htransrl-l21"),
+}
+
+
+def outputs(batch: mjc.CorridorBatch, steps: int, seed: int, dense: bool) -> list:
+    """Every output of `steps` biased random steps (after a reset; `dense`: the UAVs of each
+    world first packed into a ball a few d_safe wide, so that they see and hit each other)."""
+    obs, _ = batch.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    got = [obs]
+    if dense:
+        b, n = batch.num_worlds, batch.num_uavs
+        centre = batch.positions.mean(axis=1, keepdims=True)
+        spread = batch.config.limits.d_safe * n ** (1 / 3)
+        flying = batch.status == FLYING
+        positions = np.where(flying[..., None], centre + rng.uniform(-spread, spread, (b, n, 3)),
+                             batch.positions)
+        got.append(batch.set_state(positions=positions))
+    for _ in range(steps):
+        actions = rng.random((batch.num_worlds, batch.num_uavs, 3))
+        actions[..., 0] *= 0.3
+        actions[..., 1] *= 0.1
+        obs, rewards, terminated, truncated, info = batch.step(actions)
+        got.append((obs, rewards, terminated, truncated, info))
+    return got
+
+
+def assert_same(want, got, where: str = "") -> None:
+    """Equal structure, equal bits (arrays with their dtypes)."""
+    if isinstance(want, dict):
+        assert sorted(want) == sorted(got), where
+        for key in want:
+            assert_same(want[key], got[key], f"{where}/{key}")
+    elif isinstance(want, tuple | list):
+        assert type(want) is type(got) and len(want) == len(got), where
+        for k, (a, b) in enumerate(zip(want, got, strict=True)):
+            assert_same(a, b, f"{where}[{k}]")
+    elif isinstance(want, np.ndarray):
+        np.testing.assert_array_equal(got, want, err_msg=where, strict=True)
+    else:
+        assert want == got, where
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("n, dense", [(5, False), (6, True), (50, True)])
+def test_the_numba_backend_gives_the_numpy_steps_bit_for_bit(case, n, dense):
+    """Observations, rewards and their terms, terminations, truncations, statuses, flight
+    records and final observations of auto-reset worlds: the same bits and token order, in
+    worlds small enough for all pairs and (N = 50) large enough for the cell lists; packed
+    densely, without traffic, they collide."""
+    options = CASES[case]
+    batches = [mjc.CorridorBatch(3, n, seed=0, auto_reset=True, backend=backend, **options)
+               for backend in kernels.BACKENDS]
+    results = [outputs(batch, 30, 7, dense) for batch in batches]
+    assert_same(*results)
+    collided = sum(int((step[4]["status"] == COLLIDED).sum()) for step in results[0][2:])
+    if dense and not batches[0].config.traffic.staggered:
+        assert collided > 0
+
+
+def test_physics_mode_tokens_are_the_same_with_the_numba_backend():
+    results = [outputs(mjc.CorridorBatch(2, 6, "cttc", mode="physics", seed=0,
+                                         backend=backend), 5, 3, True)
+               for backend in kernels.BACKENDS]
+    assert_same(*results)
+
+
+def test_a_bad_or_missing_backend_is_one_line_and_builds_nothing(monkeypatch):
+    with pytest.raises(ValueError, match=r"^backend must be one of \('numpy', 'numba'\), "
+                                         r"got 'jax'$"):
+        mjc.CorridorBatch(1, 3, backend="jax")
+    monkeypatch.setattr(kernels, "AVAILABLE", False)
+    with pytest.raises(ValueError, match=r"^backend 'numba' needs numba, which is not "
+                                         r"installed \(pip install numba\)"):
+        mjc.CorridorBatch(1, 3, backend="numba")
+    assert mjc.CorridorBatch(1, 3, backend="numpy").backend == "numpy"
+
+
+def test_the_numba_memory_estimate_grows_linearly_in_the_uavs():
+    config = replace(mjc.EnvConfig(), traffic=POISSON)
+    small, large = (memory_estimate(1, n, "kinematic", config, "numba") for n in (1000, 10000))
+    fixed = memory_estimate(1, 0, "kinematic", config, "numba")
+    assert large - fixed == pytest.approx(10 * (small - fixed))
+    assert large < memory_estimate(1, 10000, "kinematic", config) / 50
+    assert large < 2 ** 31                        # N = 10,000 in one world: well under 2 GB
+    assert memory_estimate(1, 100, "physics", config, "numba") == memory_estimate(
+        1, 100, "physics", config)                 # physics mode tests all pairs
