@@ -752,7 +752,8 @@ class CorridorBatch:
         """Start the flights that are due and clear (traffic.Traffic.departing), in `worlds`
         (default all): flying at rest from their spawn points from the next step on. Returns
         their (worlds, slots)."""
-        w, i = self._traffic.departing(self._status, self._pos, self._steps, worlds)
+        w, i = (self._departing(worlds) if self.backend == "numba"
+                else self._traffic.departing(self._status, self._pos, self._steps, worlds))
         if len(w):
             self._status[w, i] = FLYING
             self._vel[w, i] = 0.0
@@ -762,6 +763,23 @@ class CorridorBatch:
             self._backend.launch(w, i, self._pos[w, i])
             self._track((w, i))
         return w, i
+
+    def _departing(self, worlds: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """traffic.Traffic.departing by the compiled cell list of kernels.blocked_departures
+        (the same slots, in O(N) per world)."""
+        from .kernels import blocked_departures
+        traffic, (b, n) = self._traffic, self._status.shape
+        due = (self._status == WAITING) & (traffic.due <= self._steps[:, None])
+        if worlds is not None:
+            due &= np.isin(np.arange(b), worlds)[:, None]
+        w, i = np.nonzero(due)
+        if not len(w):
+            return w, i
+        blocked = blocked_departures(self._pos.reshape(-1, 3), (self._status == FLYING).ravel(),
+                                     due.ravel(), traffic.flight.ravel(), traffic.stream.ravel(),
+                                     b, n, traffic.clearance ** 2)
+        clear = ~blocked.reshape(b, n)[w, i]
+        return w[clear], i[clear]
 
     def _draw_routes(self, worlds: np.ndarray) -> None:
         """New routes for `worlds`, taken from a pool drawn ROUTE_POOL at a time, with their

@@ -278,3 +278,59 @@ def _push(first, second, count, i, j):
     first[count] = i
     second[count] = j
     return first, second, count + 1
+
+
+@_jit
+def blocked_departures(pos, flying, due, flight, stream, num_worlds, num_uavs, clearance2,
+                       grid_from=ALL_PAIRS_BELOW):
+    """(B N,) bool: the due slots whose spawn point is not clear (traffic.Traffic.departing):
+    a flying UAV, or a due flight of the same stream numbered lower, closer than
+    the clearance (its square: clearance2) to it. pos: (B N, 3) (a waiting slot's row is its
+    spawn point); flying, due: (B N,) bool; flight, stream: (B N,) int64."""
+    blocked = np.zeros(num_worlds * num_uavs, dtype=np.bool_)
+    buckets = np.empty(27, dtype=np.int64)
+    scale = 1.0 / (np.sqrt(clearance2) * (1.0 + CELL_SLACK))
+    limit = clearance2
+    for w in range(num_worlds):
+        base = w * num_uavs
+        count = 0
+        for i in range(base, base + num_uavs):
+            count += flying[i] or due[i]
+        if count == 0:
+            continue
+        rows = np.empty(count, dtype=np.int64)
+        count = 0
+        for i in range(base, base + num_uavs):
+            if flying[i] or due[i]:
+                rows[count] = i
+                count += 1
+        grid = count >= grid_from
+        if grid:
+            size = _table_size(count)
+            start, order, cells = _cells(pos, rows, scale, size)
+        for r in range(count):
+            i = rows[r]
+            if not due[i]:
+                continue
+            if grid:
+                found = _around(cells[r], size, buckets)
+                for q in range(found):
+                    for e in range(start[buckets[q]], start[buckets[q] + 1]):
+                        if _blocks(pos, flying, due, flight, stream, rows[order[e]], i, limit):
+                            blocked[i] = True
+            else:
+                for e in range(count):
+                    if _blocks(pos, flying, due, flight, stream, rows[e], i, limit):
+                        blocked[i] = True
+    return blocked
+
+
+@_jit
+def _blocks(pos, flying, due, flight, stream, j, i, limit):
+    """Row j keeps due row i from departing (close, and flying or an earlier flight)."""
+    if not (flying[j] or (due[j] and flight[j] < flight[i] and stream[j] == stream[i])):
+        return False
+    g0 = pos[j, 0] - pos[i, 0]
+    g1 = pos[j, 1] - pos[i, 1]
+    g2 = pos[j, 2] - pos[i, 2]
+    return g0 * g0 + g1 * g1 + g2 * g2 < limit

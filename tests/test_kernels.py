@@ -23,6 +23,8 @@ CASES = {
     "network": dict(route="net-diamond"),
     "network, traffic and obstacles": dict(
         route="net-merge", config=replace(HTRANSRL, traffic=POISSON)),
+    "queues on a network": dict(route="net-merge", config=replace(mjc.EnvConfig(), traffic=replace(
+        POISSON, rate=30.0))),
     "random networks": dict(route=RandomNetworks(5, merges=1, splits=1)),
     "htransrl-l21": dict(scenario="htransrl-l21"),
 }

@@ -1,13 +1,17 @@
 """No pair missed: the cell lists of mjcorridor.kernels against all pairs, on dense random
 states, states on the cells' boundaries and UAVs crossing them in a step at v_max."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
 from mjcorridor import kernels
 from mjcorridor.config import Limits
 from mjcorridor.events import pair_indices, swept_close_pairs
+from mjcorridor.names import FLYING, WAITING
 from mjcorridor.observations import _nearest_numpy
+from mjcorridor.traffic import Traffic
 
 pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
 LIMITS = Limits()
@@ -125,3 +129,33 @@ def test_a_pair_just_inside_the_sensing_radius_astride_a_cell_boundary_is_seen(a
     near, seen, _ = kernels.nearest_neighbours(pos, flying, 1, n, 4, 0)
     assert near[0, 0] == 1 and near[1, 0] == 0 and seen[:2, 0].all()
     np.testing.assert_array_equal(near, numpy_neighbours(pos, flying, 1, n, 4)[0].reshape(n, 4))
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("b, n, origins, box", [(2, 400, 3, 5.0), (1, 3000, 1, 20.0),
+                                                (3, 60, 2, 4.0)])
+def test_blocked_departures_of_the_cell_list_are_those_of_traffic_departing(seed, b, n,
+                                                                            origins, box):
+    """Dense worlds of flying, waiting (due or not) and ended slots in several streams (box:
+    the side in clearances): the cell list lets the same slots depart as
+    traffic.Traffic.departing, the all-pairs reference."""
+    rng = np.random.default_rng(seed)
+    clearance = LIMITS.d_safe + 0.5 * LIMITS.a_max * LIMITS.dt ** 2
+    pos = rng.uniform(0.0, box * clearance, (b, n, 3))
+    status = rng.choice([FLYING, WAITING, 1], size=(b, n), p=[0.3, 0.6, 0.1]).astype(np.int8)
+    steps = rng.integers(0, 20, b)
+    traffic = SimpleNamespace(due=rng.integers(0, 25, (b, n)),
+                              flight=rng.permutation(b * n).reshape(b, n),
+                              stream=np.arange(b)[:, None] * origins
+                              + rng.integers(0, origins, (b, n)),
+                              origins=origins, clearance=clearance)
+    want_w, want_i = Traffic.departing(traffic, status, pos, steps)
+    due = (status == WAITING) & (traffic.due <= steps[:, None])
+    assert 0 < len(want_w) < due.sum()
+    for grid_from in (0, n + 1):
+        blocked = kernels.blocked_departures(pos.reshape(-1, 3), (status == FLYING).ravel(),
+                                             due.ravel(), traffic.flight.ravel(),
+                                             traffic.stream.ravel(), b, n, clearance ** 2,
+                                             grid_from).reshape(b, n)
+        np.testing.assert_array_equal(np.argwhere(due & ~blocked),
+                                      np.stack([want_w, want_i], axis=1))
