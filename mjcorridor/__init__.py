@@ -19,6 +19,7 @@ from .config import (
     ObstacleConfig,
     PhysicsConfig,
     Rewards,
+    SafetyConfig,
     SpawnConfig,
     TrafficConfig,
 )
@@ -36,6 +37,7 @@ from .networks import (
 )
 from .policies import Policy, ScriptedPolicy, load_policy
 from .routes import Route, make_route
+from .safety import SafePolicy, SafetyFilter, SafetyResult
 from .scenarios import SCENARIOS, Scenario, scenario
 
 __version__ = "0.1.0"
@@ -45,7 +47,8 @@ __all__ = [
     "ARRIVED", "BREACHED", "COLLIDED", "FLYING", "OBSTACLE", "SCENARIOS", "STATUS_NAMES",
     "TIMEOUT", "CorridorBatch", "CorridorParallelEnv", "CorridorSampling", "Cylinder",
     "EnvConfig", "EvalResult", "Limits", "ObservationConfig", "ObstacleConfig", "PartialTorus",
-    "PhysicsConfig", "Policy", "Rewards", "Route", "Scenario", "ScriptedPolicy", "SpawnConfig",
+    "PhysicsConfig", "Policy", "Rewards", "Route", "SafePolicy", "SafetyConfig",
+    "SafetyFilter", "SafetyResult", "Scenario", "ScriptedPolicy", "SpawnConfig",
     "TrafficConfig", "WAITING", "evaluate", "load_policy", "make_route", "parallel_env", "scenario",
     "LAYOUTS", "Network", "PackedNetworks", "RandomNetworks", "assign_paths", "make_network",
     "network", "__version__",

@@ -406,12 +406,58 @@ class TrafficConfig:
         return self.rate if self.schedule == "poisson" else None
 
 
+SAFETY_MODES = ("none", "cbf", "rta")
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """The runtime-assurance layer of ``mjcorridor.safety`` (docs/safety.md).
+
+    mode: "none" (actions pass unchanged, the default), "cbf" (the minimal change of the
+      commanded acceleration that meets the barrier constraints) or "rta" (a monitor, a
+      recovery controller and a switch with hysteresis, ASTM F3269 pattern).
+    margin: distance kept beyond d_safe (pairs, obstacles) and inside the wall and the entry
+      plane (length units). gamma: discrete-time barrier rate in (0, 1] (1: only
+      h(x') >= 0; smaller: the barrier may shrink by at most that share per step).
+    brake: share of a_max (in (0, 1]) each barrier assumes for braking.
+    max_pairs, max_obstacles: the nearest flying UAVs and obstacles within the sensing radius
+      that get a constraint (0: none).
+    iterations: most Dykstra sweeps of the QP per step.
+    horizon: steps the RTA monitor looks ahead; hold: clear steps before the RTA switch
+      hands a UAV back to its policy.
+    """
+
+    mode: str = "none"
+    margin: float = 0.05
+    gamma: float = 1.0
+    brake: float = 0.5
+    max_pairs: int = 8
+    max_obstacles: int = 4
+    iterations: int = 300
+    horizon: int = 3
+    hold: int = 3
+
+    def __post_init__(self) -> None:
+        _choice(self, "mode", SAFETY_MODES)
+        _real(self, "margin", sign="non-negative")
+        _real(self, "gamma", "brake", want="a number in (0, 1]")
+        for name in ("gamma", "brake"):
+            if getattr(self, name) > 1:
+                _refuse(self, name, "a number in (0, 1]")
+        _integer(self, "max_pairs", "max_obstacles", low=0, want="a non-negative integer")
+        _integer(self, "iterations", "horizon")
+        _integer(self, "hold", low=0, want="a non-negative integer (steps)")
+
+
 MODES = ("kinematic", "physics")
 
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Everything that defines an environment."""
+    """Everything that defines an environment.
+
+    safety: the safety filter a policy is flown through (SafetyConfig; default: none).
+    """
 
     limits: Limits = field(default_factory=Limits)
     corridors: CorridorSampling = field(default_factory=CorridorSampling)
@@ -421,6 +467,7 @@ class EnvConfig:
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
 
     def __post_init__(self) -> None:
         for f in fields(self):

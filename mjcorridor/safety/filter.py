@@ -1,0 +1,323 @@
+"""The safety filter (CBF form and RTA form) and a wrapper that flies any policy with it.
+
+Both read the batch only through its public, read-only state (positions, velocities,
+status, corridor_index / current_corridor, own_paths, packed_routes, obstacle_positions,
+obstacle_velocities, config) and act on each UAV's world-frame acceleration; what reaches
+the batch are actions again (``kinematics.acceleration_to_action``).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ..batch import FLYING, CorridorBatch
+from ..config import EnvConfig, SafetyConfig
+from ..kinematics import acceleration_to_action, action_to_acceleration
+from ..routes import Local
+from .barriers import (
+    OBSTACLE,
+    PAIR,
+    UNUSED,
+    WALL,
+    Barrier,
+    Rows,
+    entry_barrier,
+    half_space,
+    nearest,
+    relative_barrier,
+    wall_barrier,
+)
+from .qp import TOLERANCE, project, violation
+
+CHANGED = 1e-6
+"""An action counts as changed when its acceleration moved by more than this x a_max."""
+
+
+class SafetyResult(NamedTuple):
+    """What the filter returns, per UAV (B, N): actions (B, N, 3) in [0, 1]; changed (the
+    acceleration moved by more than CHANGED a_max); correction |a_safe - a_nominal| (in
+    acceleration units); infeasible (not every constraint could be met: the lower-priority
+    groups were dropped, docs/safety.md); recovering (RTA form: the recovery controller
+    flew it; always False in the CBF form)."""
+
+    actions: np.ndarray
+    changed: np.ndarray
+    correction: np.ndarray
+    infeasible: np.ndarray
+    recovering: np.ndarray
+
+
+def _next_corridor(batch: CorridorBatch) -> tuple[np.ndarray, np.ndarray]:
+    """(B, N) number of each UAV's next corridor (its own path's on a network) and whether
+    it has one."""
+    index, current = batch.corridor_index, batch.current_corridor
+    paths = batch.own_paths
+    if paths is None:
+        has = index + 1 < batch.packed_routes.num_corridors
+        return np.where(has, current + 1, current), has
+    has = index + 1 < paths.length
+    step = np.minimum(index + 1, paths.corridors.shape[-1] - 1)
+    following = np.take_along_axis(paths.corridors, step[..., None], axis=-1)[..., 0]
+    return np.where(has, following, current), has
+
+
+def _entry(packed, corridor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(B, N, 3) entry-disc centre and normal of each UAV's corridor `corridor` (B, N)."""
+    rows = np.arange(corridor.shape[0])[:, None]
+    return packed.entry_center[rows, corridor], packed.entry_normal[rows, corridor]
+
+
+def barrier_rows(batch: CorridorBatch, safety: SafetyConfig) -> Rows:
+    """All barrier half-spaces of every UAV of the batch's current state: wall, next wall
+    (within a step of the exit disc, when there is a next corridor), entry plane, the
+    `max_obstacles` nearest obstacles and the `max_pairs` nearest flying UAVs within the
+    sensing radius (what the UAV observes)."""
+    cfg = batch.config
+    lim = cfg.limits
+    p, v = np.asarray(batch.positions), np.asarray(batch.velocities)
+    flying = batch.status == FLYING
+    packed = batch.packed_routes
+    here = packed.local(batch.current_corridor)
+    following, has_next = _next_corridor(batch)
+    there = packed.local(following)
+    ahead = np.einsum("...i,...i->...", here.exit_normal, p + v * lim.dt - here.exit_center)
+    near_exit = flying & has_next & (ahead > -lim.v_max * lim.dt)
+    args = (lim.dt, safety.margin, lim.a_max, safety.brake)
+    bars: list[tuple[Barrier, int]] = [
+        (wall_barrier(here, p, v, *args, flying), WALL),
+        (wall_barrier(there, p, v, *args, near_exit), WALL),
+        (entry_barrier(*_entry(packed, batch.current_corridor), p, v, *args, flying), WALL)]
+    radius = cfg.observation.sensing_radius
+    obs_p = np.asarray(batch.obstacle_positions)
+    if obs_p.shape[1] and safety.max_obstacles:
+        obs_v = np.asarray(batch.obstacle_velocities)
+        valid = np.broadcast_to(flying[..., None], flying.shape + obs_p.shape[1:2])
+        pick, real = nearest(p, obs_p, valid, radius, safety.max_obstacles)
+        rows = np.arange(p.shape[0])[:, None, None]
+        bar = relative_barrier(p[:, :, None], v[:, :, None], obs_p[rows, pick],
+                               obs_v[rows, pick], lim.d_safe + cfg.obstacles.radius
+                               + safety.margin, lim.dt, lim.a_max, safety.brake, 1.0, real)
+        bars += [(Barrier(*(f[:, :, j] if isinstance(f, np.ndarray) else f for f in bar)),
+                  OBSTACLE) for j in range(pick.shape[-1])]
+    n = p.shape[1]
+    if n > 1 and safety.max_pairs:
+        valid = flying[:, :, None] & flying[:, None, :] & ~np.eye(n, dtype=bool)
+        pick, real = nearest(p, p, valid, radius, safety.max_pairs)
+        rows = np.arange(p.shape[0])[:, None, None]
+        bar = relative_barrier(p[:, :, None], v[:, :, None], p[rows, pick], v[rows, pick],
+                               lim.d_safe + safety.margin, lim.dt, lim.a_max, safety.brake,
+                               0.5, real)
+        bars += [(Barrier(*(f[:, :, j] if isinstance(f, np.ndarray) else f for f in bar)),
+                  PAIR) for j in range(pick.shape[-1])]
+    parts = [half_space(bar, lim.dt, safety.gamma) for bar, _ in bars]
+    return Rows(np.stack([g for g, _ in parts], axis=2), np.stack([h for _, h in parts], axis=2),
+                np.array([group for _, group in bars]))
+
+
+def solve(a_nom: np.ndarray, rows: Rows, v: np.ndarray, safety: SafetyConfig, a_max: float,
+          v_max: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Safe accelerations of flat rows (R, 3) (rows.g (R, K, 3), rows.h (R, K)) and which rows
+    were infeasible. A row whose nominal acceleration meets every constraint is returned
+    as it is; the others get the QP's minimiser; where that fails, pairs are dropped, then
+    obstacles (the walls and the bounds are kept to the end), and the last attempt's
+    result, inside |a| <= a_max, is flown."""
+    out = a_nom.copy()
+    todo = violation(a_nom, rows.g, rows.h, v, a_max, v_max, dt) > 0.0
+    infeasible = np.zeros(len(a_nom), dtype=bool)
+    h = rows.h.copy()
+    for dropped in (None, PAIR, OBSTACLE):
+        if dropped is not None:
+            h[:, rows.group == dropped] = UNUSED
+        idx = np.flatnonzero(todo)
+        if not len(idx):
+            break
+        a = project(a_nom[idx], rows.g[idx], h[idx] - 0.1 * TOLERANCE, v[idx], a_max, v_max,
+                    dt, safety.iterations)
+        ok = violation(a, rows.g[idx], h[idx], v[idx], a_max, v_max, dt) <= TOLERANCE
+        out[idx] = a
+        todo[idx[ok]] = False
+        infeasible[idx[~ok]] = True
+    norm = np.linalg.norm(out, axis=-1, keepdims=True)
+    return out * np.minimum(1.0, a_max / np.maximum(norm, 1e-300)), infeasible
+
+
+class SafetyFilter:
+    """The runtime-assurance layer of ``config.safety`` (a SafetyConfig) for one batch.
+
+    mode "cbf": every flying UAV's commanded acceleration is replaced by the closest one
+    that meets its barrier constraints (``barrier_rows``) within |a| <= a_max and
+    |v + a dt| <= v_max. mode "rta" (ASTM F3269 pattern): a monitor predicts, for the
+    nominal action, a barrier violation now or a loss of separation or a wall crossing
+    within ``horizon`` steps at constant velocity; a tripped UAV is flown by the recovery
+    controller (brake to a slow speed and re-centre; behind a neighbour near it, stop),
+    itself kept within the barriers, until the monitor has been clear for ``hold`` steps.
+    mode "none": actions pass unchanged. Call ``reset()`` with the batch's reset (RTA keeps
+    a per-UAV switch state; a new flight starts in the policy's hands).
+    """
+
+    def __init__(self, config: EnvConfig | SafetyConfig | None = None):
+        if isinstance(config, EnvConfig):
+            config = config.safety
+        if config is None:
+            config = SafetyConfig(mode="cbf")
+        if not isinstance(config, SafetyConfig):
+            raise TypeError(f"SafetyFilter takes an EnvConfig or a SafetyConfig, got "
+                            f"{type(config).__name__}")
+        self.config = config
+        self._hold: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the RTA switch state (every UAV back with its policy)."""
+        self._hold = None
+
+    def __call__(self, batch: CorridorBatch, actions: np.ndarray) -> SafetyResult:
+        """Safe actions for the batch's current state and `actions` (B, N, 3) in [0, 1]
+        (checked as ``batch.step`` checks them: a bad one raises and changes nothing)."""
+        actions = batch.check_actions(actions)
+        lim = batch.config.limits
+        shape = actions.shape[:2]
+        flying = batch.status == FLYING
+        none = np.zeros(shape, dtype=bool)
+        if self.config.mode == "none":
+            return SafetyResult(actions.copy(), none, np.zeros(shape), none, none)
+        local = batch.packed_routes.local(batch.current_corridor)
+        clean = np.where(flying[..., None], actions, 0.0)
+        a_nom = np.einsum("...ji,...j->...i", local.rotation,
+                          action_to_acceleration(clean, lim.a_max))
+        rows = barrier_rows(batch, self.config)
+        recovering = none
+        wanted = a_nom
+        if self.config.mode == "rta":
+            recovering = self._switch(batch, a_nom, rows, local, flying)
+            wanted = np.where(recovering[..., None], recovery(batch, local), a_nom)
+        v = np.asarray(batch.velocities)
+        sel = flying.ravel()
+        flat = wanted.reshape(-1, 3)
+        safe, bad = solve(flat[sel], Rows(rows.g.reshape(-1, *rows.g.shape[2:])[sel],
+                                          rows.h.reshape(-1, rows.h.shape[-1])[sel],
+                                          rows.group), v.reshape(-1, 3)[sel], self.config,
+                          lim.a_max, lim.v_max, lim.dt)
+        accel = a_nom.copy()
+        accel.reshape(-1, 3)[sel] = safe
+        infeasible = none.copy()
+        infeasible.ravel()[sel] = bad
+        correction = np.linalg.norm(accel - a_nom, axis=-1)
+        changed = correction > CHANGED * lim.a_max
+        std = np.einsum("...ij,...j->...i", local.rotation, accel)
+        out = np.where(changed[..., None], acceleration_to_action(std, lim.a_max), actions)
+        return SafetyResult(out, changed, np.where(changed, correction, 0.0), infeasible,
+                            recovering)
+
+    def _switch(self, batch: CorridorBatch, a_nom: np.ndarray, rows: Rows, local: Local,
+                flying: np.ndarray) -> np.ndarray:
+        """The RTA switch: which UAVs the recovery controller flies this step."""
+        lim, cfg = batch.config.limits, self.config
+        v = np.asarray(batch.velocities)
+        now = violation(a_nom.reshape(-1, 3), rows.g.reshape(-1, *rows.g.shape[2:]),
+                        rows.h.reshape(-1, rows.h.shape[-1]), v.reshape(-1, 3), lim.a_max,
+                        lim.v_max, lim.dt).reshape(flying.shape) > 0.0
+        trip = flying & (now | predicted_loss(batch, a_nom, local, cfg))
+        if self._hold is None or self._hold.shape != flying.shape:
+            self._hold = np.zeros(flying.shape, dtype=np.int64)
+        self._hold = np.where(trip, cfg.hold, np.maximum(self._hold - 1, 0))
+        self._hold[~flying] = 0
+        return self._hold > 0
+
+
+def _ahead_positions(batch: CorridorBatch, a_nom: np.ndarray, steps: int) -> np.ndarray:
+    """(H+1, B, N, 3): positions after the nominal step, then at constant velocity."""
+    lim = batch.config.limits
+    p, v = np.asarray(batch.positions), np.asarray(batch.velocities)
+    v1 = v + a_nom * lim.dt
+    p1 = p + 0.5 * (v + v1) * lim.dt
+    k = np.arange(steps + 1, dtype=float)[:, None, None, None]
+    return p1 + k * v1 * lim.dt
+
+
+def predicted_loss(batch: CorridorBatch, a_nom: np.ndarray, local: Local,
+                   safety: SafetyConfig) -> np.ndarray:
+    """(B, N) the RTA monitor: within `horizon` steps of the nominal action and then constant
+    velocity, a flying pair comes closer than d_safe + margin, an obstacle (at its velocity)
+    closer than d_safe + radius + margin, or the UAV's point leaves its current tube by the
+    margin (cylinder or torus centre circle, ignoring the end planes)."""
+    cfg = batch.config
+    lim = cfg.limits
+    path = _ahead_positions(batch, a_nom, safety.horizon)
+    flying = batch.status == FLYING
+    n = flying.shape[1]
+    pair_ok = flying[:, :, None] & flying[:, None, :] & ~np.eye(n, dtype=bool)
+    gaps = np.linalg.norm(path[:, :, :, None] - path[:, :, None, :], axis=-1).min(axis=0)
+    loss = (pair_ok & (gaps < lim.d_safe + safety.margin)).any(axis=2)
+    obs = np.asarray(batch.obstacle_positions)
+    if obs.shape[1]:
+        k = np.arange(1, safety.horizon + 2, dtype=float)[:, None, None, None]
+        moved = obs[None] + k * np.asarray(batch.obstacle_velocities)[None] * lim.dt
+        near = np.linalg.norm(path[:, :, :, None] - moved[:, :, None], axis=-1).min(axis=0)
+        loss |= (near < lim.d_safe + cfg.obstacles.radius + safety.margin).any(axis=2)
+    wall = np.stack([wall_barrier(local, q, np.zeros_like(q), lim.dt, safety.margin,
+                                  lim.a_max, safety.brake, flying).gap0 for q in path])
+    return flying & (loss | (wall.min(axis=0) < 0.0))
+
+
+def recovery(batch: CorridorBatch, local: Local) -> np.ndarray:
+    """(B, N, 3) the recovery controller's world-frame acceleration: steer the cross-section
+    offset and its rate to zero and the speed along the flow to v_max / 3, or to 0 behind
+    a flying neighbour that is ahead along the flow within 2 d_safe of lateral and 3 d_safe
+    of longitudinal distance (the one behind yields at a merge); clipped to a_max."""
+    lim = batch.config.limits
+    p, v = np.asarray(batch.positions), np.asarray(batch.velocities)
+    wall = wall_barrier(local, p, np.zeros_like(p), lim.dt, 0.0, lim.a_max, 1.0,
+                        batch.status == FLYING)
+    offset = (local.radius - wall.gap0)[..., None] * wall.n        # from the centre line
+    flow = _flow(local, p)
+    along = np.einsum("...i,...i->...", flow, v)
+    lateral_v = v - along[..., None] * flow
+    rel = p[:, None, :, :] - p[:, :, None, :]                      # [b, i, j] = p_j - p_i
+    ahead = np.einsum("bni,bnji->bnj", flow, rel)
+    side = np.linalg.norm(rel - ahead[..., None] * flow[:, :, None], axis=-1)
+    flying = batch.status == FLYING
+    blocked = (flying[:, None, :] & (ahead > 0) & (ahead < 3 * lim.d_safe)
+               & (side < 2 * lim.d_safe)).any(axis=2)
+    target = np.where(blocked, 0.0, lim.v_max / 3.0)
+    a = -0.3 * offset - 0.8 * lateral_v + ((target - along) / lim.dt)[..., None] * flow
+    norm = np.linalg.norm(a, axis=-1, keepdims=True)
+    return a * np.minimum(1.0, lim.a_max / np.maximum(norm, 1e-300))
+
+
+def _flow(local: Local, p: np.ndarray) -> np.ndarray:
+    """(B, N, 3) unit flow direction at p: the cylinder axis, or the torus tangent
+    (counter-clockwise about its axis)."""
+    q = np.einsum("...ij,...j->...i", local.rotation, p - local.anchor)
+    rho = np.maximum(np.hypot(q[..., 0], q[..., 1]), 1e-12)
+    tangent = np.stack([-q[..., 1] / rho, q[..., 0] / rho, np.zeros_like(rho)], axis=-1)
+    axis = np.zeros_like(q)
+    axis[..., 2] = 1.0
+    std = np.where((local.kind == 1)[..., None], tangent, axis)
+    return np.einsum("...ji,...j->...i", local.rotation, std)
+
+
+class SafePolicy:
+    """Any policy (anything with ``act(obs, deterministic)``) flown through a SafetyFilter
+    on one batch: ``act`` takes the batch's whole observation (leading dims (B, N)) and
+    returns the safe actions; ``last`` holds the latest SafetyResult."""
+
+    def __init__(self, policy, batch: CorridorBatch, safety: SafetyConfig | None = None):
+        if not callable(getattr(policy, "act", None)):
+            raise TypeError(f"policy must have act(obs, deterministic), got "
+                            f"{type(policy).__name__}")
+        if not isinstance(batch, CorridorBatch):
+            raise TypeError(f"batch must be a CorridorBatch, got {type(batch).__name__}")
+        self.policy, self.batch = policy, batch
+        self.filter = SafetyFilter(batch.config if safety is None else safety)
+        self.last: SafetyResult | None = None
+
+    def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> np.ndarray:
+        shape = (self.batch.num_worlds, self.batch.num_uavs)
+        lead = np.shape(obs.get("self"))[:2] if isinstance(obs, dict) else None
+        if lead != shape:
+            raise ValueError(f"SafePolicy.act needs the batch's whole observation, leading "
+                             f"dims {shape}, got {lead}")
+        self.last = self.filter(self.batch, self.policy.act(obs, deterministic=deterministic))
+        return self.last.actions
