@@ -15,7 +15,7 @@ import mjcorridor as mjc
 from mjcorridor import names, scene
 from mjcorridor.batch import ARRIVED, FLYING, CorridorBatch
 from mjcorridor.geometry import Cylinder
-from mjcorridor.routes import make_route
+from mjcorridor.routes import Route, make_route
 from mjcorridor.scenarios import scenario
 from mjcorridor.scene.__main__ import main as scene_cli
 
@@ -503,3 +503,24 @@ def test_check_into_a_closed_pipe_exits_quietly(cttc_file):
     child.stdout.close()
     errors = child.stderr.read().decode()
     assert child.wait() == 141 and errors == "", errors
+
+
+def test_a_mesh_stays_up_to_date_where_reading_rounds_otherwise(cttc_file):
+    """The mesh header hashes the parameters' text in the scene file, not the numbers read
+    from it: another CPU normalises the directions read from the file with other last bits
+    (seen with OPENBLAS_CORETYPE=Prescott), and its meshes must still be up to date; an
+    edited parameter text is still stale."""
+    route = scene.read_route(cttc_file)
+    nudged = Route([Cylinder(np.nextafter(c.anchor, np.inf), c.direction, c.radius, c.length)
+                    if isinstance(c, Cylinder) else c for c in route.corridors])
+    assert any(not np.array_equal(a.anchor, b.anchor)
+               for a, b in zip(route.corridors, nudged.corridors, strict=True))
+    assert scene.stale_meshes(cttc_file, nudged) == []
+    text = cttc_file.read_text()
+    field = 'name="corridor_0_length" data="'
+    start = text.index(field) + len(field)
+    value = text[start:text.index('"', start)]
+    cttc_file.write_text(text.replace(field + value, field + value + "0", 1))  # same number
+    assert scene.stale_meshes(cttc_file, route) == [
+        f"{cttc_file}: mesh of corridor_0 is stale (its parameters were edited after the mesh "
+        f"was made): run `python -m mjcorridor.scene regen {cttc_file}`"]

@@ -30,7 +30,7 @@ from ..geometry import Corridor, Cylinder, PartialTorus
 from ..networks import Network
 from ..routes import Route
 from . import network as graph
-from .mjcf import BODY_TEXT, build, corridor_fields, params_hash, tube_mesh
+from .mjcf import BODY_TEXT, build, corridor_fields, params_hash, stored_fields, tube_mesh
 from .obstacles import PARAMS_COMMENT as OBSTACLES_COMMENT
 from .obstacles import SceneObstacles, param_elements, parse_numbers
 from .obstacles import read as read_obstacle_params
@@ -71,11 +71,10 @@ def _write_params(custom: ET.Element, route: Route | Network, body: str,
         custom.append(ET.Comment(graph.PARAMS_COMMENT))
     ET.SubElement(custom, "text", name=BODY_TEXT, data=body)
     for k, corridor in enumerate(route.corridors):
-        kind, fields = corridor_fields(corridor)
+        kind, fields = stored_fields(corridor)
         ET.SubElement(custom, "text", name=names.corridor_field(k, "type"), data=kind)
-        for field, values in fields.items():
-            ET.SubElement(custom, "numeric", name=names.corridor_field(k, field),
-                          data=" ".join(repr(float(x)) for x in values))
+        for field, text in fields.items():
+            ET.SubElement(custom, "numeric", name=names.corridor_field(k, field), data=text)
         for name, values in graph.corridor_elements(network, k) if network is not None else ():
             ET.SubElement(custom, "numeric", name=name, data=" ".join(map(str, values)))
     for name, values in graph.graph_elements(network) if network is not None else ():
@@ -106,7 +105,7 @@ def save(route: Route | Network, num_uavs: int, path: str | Path,
         text = export_obj(tube_mesh(corridor), include_normals=True, include_color=False,
                           include_texture=False, digits=6, header=None)
         (mesh_dir / names.mesh_file(k)).write_text(
-            f"{HASH_TAG}{params_hash(corridor)} {names.corridor(k)}\n{text}")
+            f"{HASH_TAG}{params_hash(*stored_fields(corridor))} {names.corridor(k)}\n{text}")
         mesh = root.find(f"asset/mesh[@name='{names.corridor(k)}']")
         for attribute in ("vertex", "normal", "face"):
             mesh.attrib.pop(attribute, None)
@@ -278,13 +277,22 @@ def stale_meshes(path: str | Path, route: Route | Network) -> list[str]:
             problems.append(f"{path}: mesh file {mesh_path} of {name} is damaged (not a "
                             f"text OBJ file): {hint}")
             continue
-        if text.split("\n", 1)[0].split()[2:3] != [params_hash(corridor)]:
+        if text.split("\n", 1)[0].split()[2:3] != [_stored_hash(root, k, corridor)]:
             problems.append(f"{path}: mesh of {name} is stale (its parameters were edited "
                             f"after the mesh was made): {hint}")
         elif (why := mesh_damage(text, corridor)) is not None:
             problems.append(f"{path}: mesh file {mesh_path} of {name} is damaged ({why}): "
                             f"{hint}")
     return problems
+
+
+def _stored_hash(root: ET.Element, k: int, corridor: Corridor) -> str:
+    """params_hash of corridor k's parameters as the scene file holds them (as text)."""
+    texts, numerics = _custom(root, "text"), _custom(root, "numeric")
+    kind = (texts.get(names.corridor_field(k, "type")) or "").strip()
+    fields = stored_fields(corridor)[1]
+    return params_hash(kind, {f: " ".join((numerics.get(names.corridor_field(k, f)) or "")
+                                          .split()) for f in fields})
 
 
 MESH_TOLERANCE = 1e-5

@@ -54,11 +54,19 @@ def corridor_fields(corridor: Corridor) -> tuple[str, dict[str, np.ndarray]]:
                               "radius": np.array([corridor.radius])}
 
 
-def params_hash(corridor: Corridor) -> str:
-    """A short hash of the stored parameters (what a mesh was generated from)."""
+def stored_fields(corridor: Corridor) -> tuple[str, dict[str, str]]:
+    """(type name, {field: the text of its values}) as a scene file stores them: full
+    precision, repr round-trips."""
     kind, fields = corridor_fields(corridor)
-    text = kind + ";" + ";".join(f"{k}=" + ",".join(repr(float(x)) for x in v)
-                                 for k, v in fields.items())
+    return kind, {k: " ".join(repr(float(x)) for x in v) for k, v in fields.items()}
+
+
+def params_hash(kind: str, fields: dict[str, str]) -> str:
+    """A short hash of a corridor's parameters as the scene file stores them (its type and
+    the text of each field, ``stored_fields``): what its mesh was generated from. The text,
+    not the numbers read from it: reading normalises directions with float arithmetic that
+    rounds differently from one CPU to another, the text is the same everywhere."""
+    text = kind + ";" + ";".join(f"{k}={v}" for k, v in fields.items())
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
