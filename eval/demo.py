@@ -1,83 +1,9 @@
-"""The main job: evaluate the shipped TransRL-4 policy (or the scripted baseline when no
-policy is shipped) on the paper's route cttc, print the per-UAV outcome rates, then
-render one episode headless to an MP4 and a PNG still and print each UAV's outcome.
+"""The main job: `python -m eval.demo` (or `mjcorridor demo`).
 
-    python -m eval.demo [--uavs 7] [--episodes 500] [--policy auto|scripted|PATH.pt]
-"""
+The demo is mjcorridor.evaluation.demo (`--help` lists its options)."""
 
-from __future__ import annotations
-
-import time
-from pathlib import Path
-
-import mjcorridor as mjc
-from eval import render_rollout
 from mjcorridor import cli
-
-ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ROOT / "assets" / "policies" / "transrl-4.pt"
-
-
-def pick_policy(name: str) -> tuple[object, str, str]:
-    """(policy, label, source) for 'auto' (shipped TransRL-4 if present), 'scripted' or a
-    path; source is what eval/render_rollout.py's --policy takes."""
-    if name == "scripted" or (name == "auto" and not SHIPPED.exists()):
-        return mjc.ScriptedPolicy(), "scripted baseline", "scripted"
-    path = SHIPPED if name == "auto" else Path(name)
-    if not path.is_file():
-        raise FileNotFoundError(f"policy file {path} {cli.absent(path)}")
-    label = str(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path)
-    return mjc.load_policy(path), label, str(path)
-
-
-def rates_table(result: mjc.EvalResult) -> str:
-    rows = [("arrival", result.arrival_rate), ("collision", result.collision_rate),
-            ("breach", result.breach_rate), ("timeout", result.timeout_rate)]
-    lines = ["| outcome | per-UAV rate |", "|---|---|"]
-    lines += [f"| {name} | {rate:.3f} |" for name, rate in rows]
-    lines.append(f"| mean travel time (steps) | {result.mean_travel_time:.1f} |")
-    return "\n".join(lines)
-
-
-def main(argv: list[str] | None = None) -> mjc.EvalResult:
-    parser = cli.ArgumentParser(prog="python -m eval.demo", description=__doc__)
-    parser.add_argument("--policy", default="auto",
-                        help="auto (shipped TransRL-4, else scripted), scripted, or a .pt file")
-    parser.add_argument("--route", type=render_rollout.route_arg, default="cttc",
-                        help="route letters, a network layout (net-merge, net-split, "
-                             "net-diamond) or a scene .xml file")
-    parser.add_argument("--uavs", type=cli.positive_int, default=7, help="UAVs per episode")
-    parser.add_argument("--episodes", type=cli.positive_int, default=500,
-                        help="test-mode episodes")
-    parser.add_argument("--mode", choices=mjc.config.MODES, default="kinematic")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--video", type=Path, default=ROOT / "out" / "demo.mp4",
-                        help="where the rendered episode goes (a PNG still is written beside)")
-    parser.add_argument("--size", type=render_rollout.parse_size, default="640x480",
-                        help="video frame size WIDTHxHEIGHT (even, at most 1280x720)")
-    parser.add_argument("--no-video", action="store_true", help="skip rendering")
-    args = parser.parse_args(argv)
-    if not args.no_video:
-        try:
-            cli.writable_file(args.video, "--video", ".mp4")
-        except ValueError as err:
-            parser.error(str(err))
-    policy, label, source = pick_policy(args.policy)
-    scene = args.route if args.route.endswith(".xml") else None
-    start = time.perf_counter()
-    result = mjc.evaluate(policy, route=args.route if scene is None else None,
-                          scene=scene, num_uavs=args.uavs, episodes=args.episodes,
-                          mode=args.mode, seed=args.seed, test=True, progress=True)
-    print(f"\n{label} on {result.route}, {args.uavs} UAVs, {args.episodes} test episodes, "
-          f"{args.mode} mode ({time.perf_counter() - start:.1f} s)\n")
-    print(rates_table(result))
-    if not args.no_video:
-        print(f"\nrendering one episode (seed {args.seed}):")
-        render_rollout.main(["--policy", source, "--route", args.route, "--uavs",
-                             str(args.uavs), "--mode", args.mode, "--seed", str(args.seed),
-                             "--size", "x".join(map(str, args.size)), "--out", str(args.video)])
-    return result
-
+from mjcorridor.evaluation.demo import main
 
 if __name__ == "__main__":
     cli.run(main)

@@ -297,6 +297,8 @@ def env_config_for(policy: Policy, config: EnvConfig | None = None) -> EnvConfig
 
 
 def load_policy(path: str | Path) -> Policy:
-    """Rebuild a trained policy from a checkpoint file (see mjcorridor.transrl)."""
+    """Rebuild a trained policy from a checkpoint file, or from the name of a shipped one
+    ("transrl-4", "transrl-obstacles": mjcorridor.shipped, from any directory); see
+    mjcorridor.transrl."""
     from .transrl import load_policy as load_transrl
     return load_transrl(path)

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from eval import arrival, cells
 from mjcorridor.config import EnvConfig
+from mjcorridor.evaluation import arrival, cells
 
 POLICIES = Path(__file__).resolve().parents[1] / "assets" / "policies"
 

@@ -21,13 +21,13 @@ import pytest
 import torch
 
 from mjcorridor.config import EnvConfig
+from mjcorridor.training.actor import ActorDied, Transitions, transitions
+from mjcorridor.training.options import Args
+from mjcorridor.training.ppo import BEHAVIOUR_CLIP
+from mjcorridor.training.transrl import Trainer, main
 from mjcorridor.transrl import load_checkpoint
 from mjcorridor.transrl.checkpoint import save_checkpoint
 from mjcorridor.transrl.model import TransRLNet, evaluate_actions
-from train.actor import ActorDied, Transitions, transitions
-from train.options import Args
-from train.ppo import BEHAVIOUR_CLIP
-from train.transrl import Trainer, main
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURE = ROOT / "tests" / "data" / "sync_trainer.npz"
@@ -328,7 +328,7 @@ def test_device_cuda_goes_to_the_learner_and_the_actor_stays_on_the_cpu(tmp_path
 
 
 def test_sync_is_an_option_and_a_run_leaves_no_process(tmp_path):
-    from train.options import parse_args
+    from mjcorridor.training.options import parse_args
     assert parse_args(["--sync"]).sync and not parse_args([]).sync
     before = set(children(os.getpid()))
     main(tiny(tmp_path, total_steps=64))

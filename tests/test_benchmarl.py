@@ -14,11 +14,11 @@ import pytest
 
 # train.benchmarl first: it makes BenchMARL 1.5.1 importable on torchrl 0.15 (two aliases)
 if os.environ.get("CI"):
-    importlib.import_module("train.benchmarl")
+    importlib.import_module("mjcorridor.training.benchmarl")
 else:
     pytest.importorskip("stable_baselines3")
     pytest.importorskip("supersuit")
-    pytest.importorskip("train.benchmarl", exc_type=ImportError)
+    pytest.importorskip("mjcorridor.training.benchmarl", exc_type=ImportError)
 
 import torch  # noqa: E402
 from benchmarl.algorithms import MappoConfig  # noqa: E402
@@ -28,7 +28,7 @@ from benchmarl.models import DeepsetsConfig, MlpConfig  # noqa: E402
 
 import mjcorridor as mjc  # noqa: E402
 from mjcorridor.torchrl import GROUP, flat_dim  # noqa: E402
-from train.benchmarl import (  # noqa: E402
+from mjcorridor.training.benchmarl import (  # noqa: E402
     EXPORT_FORMAT,
     PICKLED_FORMAT,
     TASKS,

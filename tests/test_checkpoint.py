@@ -13,6 +13,8 @@ import pytest
 import torch
 
 from mjcorridor.config import EnvConfig, PhysicsConfig
+from mjcorridor.training.options import Args
+from mjcorridor.training.transrl import main
 from mjcorridor.transrl import NotACheckpoint, export_policy, load_checkpoint, load_policy
 from mjcorridor.transrl.checkpoint import (
     FORMAT,
@@ -22,8 +24,6 @@ from mjcorridor.transrl.checkpoint import (
     save_checkpoint,
 )
 from mjcorridor.transrl.model import obs_to_tensors, sample_actions
-from train.options import Args
-from train.transrl import main
 
 ROOT = Path(__file__).parents[1]
 SHIPPED = [ROOT / "assets" / "policies" / f"transrl-{n}.pt" for n in range(1, 5)]

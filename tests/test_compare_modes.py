@@ -9,7 +9,7 @@ import pytest
 import torch
 
 import mjcorridor as mjc
-from eval import compare_modes
+from mjcorridor.evaluation import compare_modes
 from mjcorridor.observations import layout
 from mjcorridor.transrl import ModelConfig, TransRLNet, save_checkpoint
 from mjcorridor.transrl.checkpoint import env_config_to_dict

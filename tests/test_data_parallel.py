@@ -11,13 +11,13 @@ import torch
 from test_async import assert_no_actor_left, assert_resumes_exactly, children
 
 from mjcorridor.config import EnvConfig
+from mjcorridor.training.actor import PART_SEED, Collector, Transitions, transitions
+from mjcorridor.training.options import Args, check_args, parse_args, scheme
+from mjcorridor.training.parallel import Partner, PartnerDied, partner_rng, share_loss
+from mjcorridor.training.transrl import Trainer, main
 from mjcorridor.transrl import load_checkpoint
 from mjcorridor.transrl.checkpoint import save_checkpoint
 from mjcorridor.transrl.model import TransRLNet, evaluate_actions
-from train.actor import PART_SEED, Collector, Transitions, transitions
-from train.options import Args, check_args, parse_args, scheme
-from train.parallel import Partner, PartnerDied, partner_rng, share_loss
-from train.transrl import Trainer, main
 
 
 def tiny(tmp_path, **kw) -> Args:

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from train.ppo import compute_gae
+from mjcorridor.training.ppo import compute_gae
 
 GAMMA, LAM = 0.99, 0.95
 
@@ -93,7 +93,7 @@ def test_inactive_steps_carry_nothing():
 
 def test_real_rollout_matches_the_loop_and_keeps_trajectories_contiguous(tmp_path):
     from mjcorridor.config import EnvConfig, Limits
-    from train.transrl import Args, Trainer
+    from mjcorridor.training.transrl import Args, Trainer
 
     short = EnvConfig(limits=Limits(t_max=12))  # some UAVs are still flying at T_max
     trainer = Trainer(Args(corridors=1, num_worlds=6, num_uavs=4, rollout_steps=60,
@@ -115,8 +115,8 @@ def test_worlds_of_different_n_keep_each_uavs_own_trajectory_for_gae(tmp_path):
     transitions' advantages are GAE over each real UAV's own trajectories, computed world by
     world on its own UAVs only; padding slots never fly and give no transitions."""
     from mjcorridor.config import EnvConfig, Limits
-    from train.actor import transitions
-    from train.transrl import Args, Trainer
+    from mjcorridor.training.actor import transitions
+    from mjcorridor.training.transrl import Args, Trainer
 
     short = EnvConfig(limits=Limits(t_max=12))  # some UAVs are still flying at T_max
     trainer = Trainer(Args(corridors=1, num_worlds=6, uav_mix="2,3,5", rollout_steps=60,

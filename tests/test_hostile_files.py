@@ -19,9 +19,9 @@ import pytest
 import torch
 
 import mjcorridor as mjc
-from eval import arrival as arrival_cli
-from eval import capacity, compare_modes, demo, render_rollout
 from mjcorridor import cli
+from mjcorridor.evaluation import arrival as arrival_cli
+from mjcorridor.evaluation import capacity, compare_modes, demo, render_rollout
 from mjcorridor.transrl import NotACheckpoint, export_policy, load_checkpoint, load_policy
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -131,7 +131,7 @@ def hostile_benchmarl_checkpoint(folder: Path) -> tuple[Path, Path]:
 
 
 def test_the_benchmarl_loaders_refuse_hostile_files_without_running_them(tmp_path, capsys):
-    benchmarl = pytest.importorskip("train.benchmarl", exc_type=ImportError)
+    benchmarl = pytest.importorskip("mjcorridor.training.benchmarl", exc_type=ImportError)
     for path, marker in [*hostile_files(tmp_path), hostile_benchmarl_checkpoint(tmp_path)]:
         for load in (benchmarl.load_policy,
                      lambda p: benchmarl.convert(p, tmp_path / "out.pt")):

@@ -73,7 +73,7 @@ def test_the_graph_sees_the_imports_it_should():
     assert "mjcorridor.spawn" in graph["mjcorridor.batch"]            # module level
     assert "mjcorridor.scene" in graph["mjcorridor.batch"]            # inside a function
     assert "mjcorridor.names" in graph["mjcorridor.scene.mjcf"]       # from .. import names
-    assert "eval.ray_backend" in graph["eval.arrival"]
+    assert "mjcorridor.evaluation.ray_backend" in graph["mjcorridor.evaluation.arrival"]
 
 
 def test_cycle_finder_finds_a_planted_cycle():

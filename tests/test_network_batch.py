@@ -303,9 +303,9 @@ def test_random_networks_refuse_too_few_corridors_in_one_line():
 
 
 def test_a_tiny_training_on_random_networks_writes_a_policy_that_flies_net_diamond(tmp_path):
+    from mjcorridor.training.options import Args
+    from mjcorridor.training.transrl import main
     from mjcorridor.transrl import load_checkpoint, load_policy
-    from train.options import Args
-    from train.transrl import main
 
     result = main(Args(scenario="net-train", uav_mix="2,4", num_worlds=4, rollout_steps=16,
                        minibatch_size=64, total_steps=4 * 16 * 2, validate_every=1,

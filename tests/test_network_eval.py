@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import mjcorridor as mjc
-from eval import arrival
+from mjcorridor import shipped
 from mjcorridor.batch import ARRIVED, COLLIDED, FLYING
 from mjcorridor.evaluate import (
     JUNCTION_REACH,
@@ -17,6 +17,7 @@ from mjcorridor.evaluate import (
     pair_results,
     run_episodes,
 )
+from mjcorridor.evaluation import arrival
 from mjcorridor.networks import Network
 
 COAST = [0.0, 0.5, 0.5]          # zero acceleration
@@ -169,7 +170,7 @@ def test_junction_conflicts_take_the_nearest_junction_and_count_only_collisions(
 
 
 def test_network_plan_refuses_a_layout_that_does_not_fit_with_a_note():
-    policies = arrival.POLICY_DIR
+    policies = shipped.policy_dir()
     cells, notes = arrival.network_plan(
         {"scripted": "scripted", "TransRL-4": str(policies / "transrl-4.pt"),
          "TransRL-obstacles": str(policies / "transrl-obstacles.pt")}, None, 0)

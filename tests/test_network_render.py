@@ -10,8 +10,8 @@ import pytest
 from test_viewer import _child, xvfb  # noqa: F401 (xvfb: the X server fixture)
 
 import mjcorridor as mjc
-from eval.render_rollout import main as render_rollout
 from mjcorridor import ARRIVED, COLLIDED, FLYING, STATUS_NAMES, TIMEOUT, WAITING, names
+from mjcorridor.evaluation.render_rollout import main as render_rollout
 from mjcorridor.networks import network
 from mjcorridor.policies import ScriptedPolicy
 from mjcorridor.render import (

@@ -469,9 +469,9 @@ def test_tiny_quadrotor_training_run_from_the_shipped_policy_writes_a_checkpoint
 
     import torch
 
+    from mjcorridor.training.options import Args
+    from mjcorridor.training.transrl import main
     from mjcorridor.transrl import load_checkpoint, load_policy
-    from train.options import Args
-    from train.transrl import main
 
     shipped = Path(__file__).resolve().parents[1] / "assets" / "policies" / "transrl-4.pt"
     args = Args(corridors=1, mode="physics", physics="quadrotor", init_policy=str(shipped),

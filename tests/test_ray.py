@@ -12,12 +12,12 @@ import torch
 
 ray = pytest.importorskip("ray", reason="needs the [distributed] extra")
 
-from eval import arrival, ray_backend  # noqa: E402
-from eval.ray_backend import LOCAL, TASK_OPTIONS, cluster, gather  # noqa: E402
 from mjcorridor.config import EnvConfig  # noqa: E402
+from mjcorridor.evaluation import arrival, ray_backend  # noqa: E402
+from mjcorridor.evaluation.ray_backend import LOCAL, TASK_OPTIONS, cluster, gather  # noqa: E402
+from mjcorridor.training.transrl import Args, Trainer, main  # noqa: E402
 from mjcorridor.transrl import TransRLPolicy, load_checkpoint, load_policy  # noqa: E402
 from mjcorridor.transrl.checkpoint import save_checkpoint  # noqa: E402
-from train.transrl import Args, Trainer, main  # noqa: E402
 
 pytestmark = pytest.mark.ray
 
@@ -157,7 +157,7 @@ def seed(row: dict) -> int:
 
 
 def test_training_sweep_summarises_every_run_and_skips_finished_ones(tmp_path, monkeypatch):
-    from train import sweep as training
+    from mjcorridor.training import sweep as training
 
     out = tmp_path / "sweep"
     rows = training.cli_main(["--seeds", "0", "1", "--corridors", "1", "--out", str(out), *TINY])

@@ -1,9 +1,9 @@
-"""train.speed: the side-by-side benchmark of the trainer schemes runs each scheme's real
-trainer, sums a pair, and names a run that fails."""
+"""mjcorridor.training.speed (python -m train.speed): the side-by-side benchmark of the
+trainer schemes runs each scheme's real trainer, sums a pair, and names a run that fails."""
 
 import pytest
 
-from train import speed
+from mjcorridor.training import speed
 
 
 def test_the_table_gives_medians_and_ratios_to_sync():
@@ -16,7 +16,7 @@ def test_the_table_gives_medians_and_ratios_to_sync():
 
 def test_each_scheme_is_its_own_trainer_options():
     cmd = speed.command("actor", 4096, 3, "out", ["--num-worlds", "8"])
-    assert cmd[1:3] == ["-m", "train.transrl"]
+    assert cmd[1:4] == ["-m", "mjcorridor", "train"]
     assert cmd[cmd.index("--total-steps") + 1] == "4096" and cmd[cmd.index("--seed") + 1] == "3"
     assert cmd[cmd.index("--parallel") + 1] == "actor" and cmd[-2:] == ["--num-worlds", "8"]
     assert "--sync" in speed.command("sync-pair", 1, 0, "o", [])
@@ -39,7 +39,7 @@ def test_a_run_that_fails_is_one_error_line(capsys):
                     "--train-options", "--lr x"])
     err = capsys.readouterr().err.strip().splitlines()
     assert exit_.value.code == 1 and len(err) == 1
-    assert err[0].startswith("error: -m train.transrl --corridors ... exited with status 2: "
+    assert err[0].startswith("error: -m mjcorridor train --corridors ... exited with status 2: "
                              "error: argument --lr")
 
 

@@ -12,9 +12,9 @@ from mjcorridor.batch import ARRIVED, FLYING, TIMEOUT, WAITING
 from mjcorridor.config import Limits, SpawnConfig
 from mjcorridor.evaluate import FlowResult, flow_metrics
 from mjcorridor.traffic import FlightRecords, Traffic
+from mjcorridor.training.ppo import compute_gae
 from tests.data.machine import machine, within_rounding
 from tests.data.make_together_fixture import CASES, run
-from train.ppo import compute_gae
 
 DATA = Path(__file__).parent / "data" / "together_episodes.npz"
 GAMMA, LAM = 0.99, 0.95

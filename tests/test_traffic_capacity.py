@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-from eval import capacity
-from eval.capacity import Settings, bisection, capacities, grid_bracket, grid_walk
+from mjcorridor.evaluation import capacity
+from mjcorridor.evaluation.capacity import Settings, bisection, capacities, grid_bracket, grid_walk
 
 SETTINGS = Settings(worlds=2, horizon=100, warmup=10, cooldown=30, uavs=None, seed=0,
                     target=0.99, max_delay=10.0, resolution=0.01, beyond=2)
@@ -157,7 +157,7 @@ def test_route_letters_are_the_route_alone_with_the_policys_own_observation():
 @pytest.mark.ray
 def test_ray_sweep_gives_the_same_cells_as_local_processes(tmp_path):
     pytest.importorskip("ray", reason="needs the [distributed] extra")
-    from eval.ray_backend import LOCAL, cluster
+    from mjcorridor.evaluation.ray_backend import LOCAL, cluster
     sweep(tmp_path / "local")
     with cluster(LOCAL, 2):
         sweep(tmp_path / "ray", "--ray")

@@ -10,8 +10,8 @@ import mjcorridor as mjc
 from mjcorridor.batch import FLYING, WAITING
 from mjcorridor.policies import env_config_for
 from mjcorridor.render import flight_trail
-from train.options import Args, check_args, traffic_config
-from train.transrl import main as train_main
+from mjcorridor.training.options import Args, check_args, traffic_config
+from mjcorridor.training.transrl import main as train_main
 
 
 def tiny_args(out, **extra) -> Args:
@@ -102,7 +102,7 @@ def test_waiting_uavs_are_not_drawn():
 
 @pytest.mark.gl
 def test_render_rollout_shows_a_stream(tmp_path, capsys):
-    from eval.render_rollout import main as render_rollout
+    from mjcorridor.evaluation.render_rollout import main as render_rollout
     result = render_rollout(["--traffic", "poisson", "--rate", "0.5", "--max-steps", "60",
                              "--size", "160x120", "--out", str(tmp_path / "flow.mp4"),
                              "--quiet"])
@@ -115,7 +115,7 @@ def test_render_rollout_shows_a_stream(tmp_path, capsys):
 
 
 def test_render_rollout_refuses_a_bad_rate(capsys):
-    from eval.render_rollout import parse_args
+    from mjcorridor.evaluation.render_rollout import parse_args
     with pytest.raises(SystemExit):
         parse_args(["--traffic", "poisson", "--rate", "-1"])
     assert "error: argument --rate" in capsys.readouterr().err
@@ -129,14 +129,14 @@ def test_render_rollout_refuses_a_bad_rate(capsys):
 ])
 def test_render_rollout_refuses_a_stream_option_of_another_schedule(argv, message, capsys):
     """An option that the schedule would ignore is refused, not dropped without a word."""
-    from eval.render_rollout import parse_args
+    from mjcorridor.evaluation.render_rollout import parse_args
     with pytest.raises(SystemExit):
         parse_args([*argv, "--out", "x.mp4"])
     assert message in capsys.readouterr().err
 
 
 def test_render_rollout_stream_options_default_per_schedule():
-    from eval.render_rollout import parse_args
+    from mjcorridor.evaluation.render_rollout import parse_args
     waves = parse_args(["--traffic", "waves", "--wave-size", "2"])
     assert (waves.wave_size, waves.wave_interval, waves.rate) == (2, 10, 0.3)
     poisson = parse_args(["--traffic", "poisson", "--rate", "0.5"])

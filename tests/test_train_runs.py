@@ -18,10 +18,10 @@ from types import SimpleNamespace
 import pytest
 
 import mjcorridor
+from mjcorridor.training.logs import expected_end, summary
+from mjcorridor.training.options import Args, check_args
+from mjcorridor.training.transrl import main
 from mjcorridor.transrl import load_checkpoint
-from train.logs import expected_end, summary
-from train.options import Args, check_args
-from train.transrl import main
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = 4 * 16  # env steps of one update of the tiny runs
@@ -84,7 +84,7 @@ def test_a_folder_without_a_run_is_taken(tmp_path):
 def test_a_sweep_run_killed_before_its_first_checkpoint_starts_again(tmp_path):
     """A sweep's task finds a progress.csv but no checkpoint: it starts the run afresh (and
     keeps the task's train.log) rather than being refused as a reused --out."""
-    from train.sweep import train_run
+    from mjcorridor.training.sweep import train_run
     out = tmp_path / "run"
     out.mkdir()
     (out / "progress.csv").write_text("update,global_step\n1,64\n")

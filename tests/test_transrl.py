@@ -10,6 +10,9 @@ import torch
 from mjcorridor.batch import CorridorBatch
 from mjcorridor.config import EnvConfig, ObservationConfig
 from mjcorridor.observations import SELF_DIM, TOKEN_DIM, layout
+from mjcorridor.training.options import Args, parse_args
+from mjcorridor.training.ppo import Curriculum
+from mjcorridor.training.transrl import Trainer, main
 from mjcorridor.transrl import (
     TransRLNet,
     TransRLPolicy,
@@ -18,9 +21,6 @@ from mjcorridor.transrl import (
     load_policy,
 )
 from mjcorridor.transrl.model import beta_mode, evaluate_actions, obs_to_tensors
-from train.options import Args, parse_args
-from train.ppo import Curriculum
-from train.transrl import Trainer, main
 
 
 def random_inputs(m: int = 32, k: int = 6, seed: int = 0):
@@ -250,7 +250,7 @@ def test_a_mixed_batch_steps_each_group_as_its_own_corridor_batch():
     seed + g), stepped with the same actions: equal observations, rewards and ends, and the
     padding slots stay empty."""
     from mjcorridor.scenarios import scenario
-    from train.actor import PADDING, MixedBatch
+    from mjcorridor.training.actor import PADDING, MixedBatch
 
     config = scenario("htransrl-train").config
     common = {"route": 2, "mode": "kinematic", "config": config, "test": False,
@@ -293,7 +293,7 @@ def test_a_mixed_batch_steps_each_group_as_its_own_corridor_batch():
 
 
 def test_uav_mix_splits_the_worlds_evenly_and_bad_mixes_are_named():
-    from train.options import check_args, uav_counts
+    from mjcorridor.training.options import check_args, uav_counts
 
     assert uav_counts(Args(num_worlds=7, uav_mix="6,36")) == [6] * 4 + [36] * 3
     assert uav_counts(Args(num_worlds=3, num_uavs=4)) == [4, 4, 4]

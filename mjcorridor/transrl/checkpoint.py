@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .. import shipped
 from ..cli import absent
 from ..config import EnvConfig
 from ..observations import check_layout, layout, token_dim
@@ -252,11 +253,14 @@ def initial_state(ckpt: dict, env_config: EnvConfig) -> dict[str, torch.Tensor]:
 
 def load_policy(path: str | Path, env_config: EnvConfig | None = None,
                 device: str = "cpu") -> TransRLPolicy:
-    """Rebuild a TransRL policy from a checkpoint alone.
+    """Rebuild a TransRL policy from a checkpoint alone: a file, or the name of a shipped
+    policy ("transrl-4", from any directory: mjcorridor.shipped; an unknown name is a
+    ValueError listing the shipped ones).
 
     env_config: if given, the checkpoint's observation layout must match it (ValueError
     naming the field otherwise). The policy's ``env_config`` is the one it was trained with.
     """
+    path = shipped.resolve(path)
     ckpt = load_checkpoint(path)
     try:
         trained = env_config_from_dict(ckpt["env_config"])

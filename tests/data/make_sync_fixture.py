@@ -35,9 +35,9 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from mjcorridor.config import EnvConfig  # noqa: E402
+from mjcorridor.training.options import Args  # noqa: E402
+from mjcorridor.training.transrl import Trainer, main  # noqa: E402
 from mjcorridor.transrl.checkpoint import load_checkpoint  # noqa: E402
-from train.options import Args  # noqa: E402
-from train.transrl import Trainer, main  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "tests" / "data"))
 from machine import machine  # noqa: E402

@@ -24,7 +24,8 @@ try:
 except ImportError:  # the optional [distributed] extra
     cli.fail("--ray needs Ray: pip install -e '.[distributed]'")
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
+"""The folder holding the mjcorridor package (a checkout, or site-packages)."""
 LOCAL = "local"  # Ray's own name for "start a new cluster on this machine"
 # A task is rerun this many times when its worker process or node dies (system failure),
 # and when it raises one of RETRY_EXCEPTIONS (transient: I/O, memory); any other exception
@@ -54,7 +55,7 @@ def check_reachable(address: str, timeout: float = 5.0) -> None:
 def cluster(address: str, num_cpus: int) -> Iterator[None]:
     """Connect to the Ray cluster at address (auto, or the head node's host:port), or start
     a local one with num_cpus CPUs when address is LOCAL; shut Ray down on exit if this call
-    initialised it. Workers import this repository from ROOT (every node needs it at that
+    initialised it. Workers import mjcorridor from ROOT (every node needs it at that
     path: a shared disk or the same image). An already initialised Ray (e.g. a test's
     cluster) is used as it is."""
     if ray.is_initialized():

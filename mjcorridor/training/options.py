@@ -294,6 +294,6 @@ def add_arguments(parser: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -
 
 def parse_args(argv: list[str] | None = None, description: str | None = None) -> Args:
     """Args from the command line (a bad value: one ``error:`` line and exit 2)."""
-    parser = cli.ArgumentParser(prog="python -m train.transrl", description=description)
+    parser = cli.ArgumentParser(prog="mjcorridor train", description=description)
     add_arguments(parser)
     return Args(**vars(parser.parse_args(argv)))

@@ -39,14 +39,14 @@ from mjcorridor.batch import ARRIVED, FLYING, STATUS_NAMES, CorridorBatch
 from mjcorridor.config import EnvConfig
 from mjcorridor.rewards import TERMS
 from mjcorridor.scenarios import scenario
+from mjcorridor.training.options import Args, uav_counts
+from mjcorridor.training.ppo import Curriculum, compute_gae
 from mjcorridor.transrl.model import (
     ModelConfig,
     TransRLNet,
     obs_to_tensors,
     sample_actions,
 )
-from train.options import Args, uav_counts
-from train.ppo import Curriculum, compute_gae
 
 
 @dataclass

@@ -37,8 +37,7 @@ import numpy as np
 import torch
 
 from mjcorridor.config import EnvConfig
-from mjcorridor.transrl.model import ModelConfig, TransRLNet
-from train.actor import (
+from mjcorridor.training.actor import (
     PART_SEED,
     ActorDied,
     Collector,
@@ -51,9 +50,10 @@ from train.actor import (
     report,
     transitions,
 )
-from train.logs import STATS
-from train.options import Args
-from train.ppo import clipped_terms
+from mjcorridor.training.logs import STATS
+from mjcorridor.training.options import Args
+from mjcorridor.training.ppo import clipped_terms
+from mjcorridor.transrl.model import ModelConfig, TransRLNet
 
 PARTNER = 1
 """The partner's rank (the learner is rank 0)."""

@@ -1,4 +1,4 @@
-"""Tables (CSV, Markdown) and plots (PNG) of the arrival-rate sweeps of eval/arrival.py."""
+"""Tables (CSV, Markdown) and plots (PNG) of the arrival-rate sweeps of arrival.py."""
 
 from __future__ import annotations
 
@@ -190,7 +190,7 @@ def htransrl_markdown(table: list[dict], notes: tuple[str, ...] = ()) -> str:
     rates; notes (models not run, and why) under the title."""
     lines = [f"{HTRANSRL_TITLE}, per-UAV rates, deterministic policies. Reference rows: "
              "HTransRL's published numbers (Yu, Li, Ansari, Sun, IEEE Trans. Mobile "
-             "Computing 2025; eval/htransrl_reference.csv).", ""]
+             "Computing 2025; mjcorridor/evaluation/htransrl_reference.csv).", ""]
     if notes:
         lines += [f"- {note}" for note in notes] + [""]
     for column, title, digits in HTRANSRL_PIVOTS:

@@ -8,7 +8,7 @@ file's bytes, the scenario or env config): a rerun recomputes a cell whose finge
 differs (the policy file or the scenario changed since), so a table never mixes results
 of an old policy with a new one. Rows written before fingerprints existed are kept, and
 counted. Cells run in worker processes (``run_local``) or as Ray tasks (``run_ray``, helpers in
-eval/ray_backend.py); only this process writes files.
+mjcorridor/evaluation/ray_backend.py); only this process writes files.
 """
 
 from __future__ import annotations
@@ -107,7 +107,7 @@ def run_ray(fn: Callable, calls: Mapping[Hashable, tuple],
     """The same as Ray tasks on the cluster at `address` (LOCAL: a new one with `workers`
     CPUs). Returns None, or a one-line error naming the calls that failed (the results of
     all the others are delivered)."""
-    from eval.ray_backend import cluster, failure_message, run_tasks
+    from mjcorridor.evaluation.ray_backend import cluster, failure_message, run_tasks
 
     with cluster(address, workers):
         failed = run_tasks(fn, calls, on_result, desc, unit)

@@ -1,0 +1,75 @@
+"""``mjcorridor evaluate``: one policy on one route, scenario or corridor network, the
+paper's protocol (mjcorridor.evaluate: deterministic, test mode, per-UAV rates).
+
+    mjcorridor evaluate --policy transrl-4 --route cttc --uavs 5 --episodes 200
+    mjcorridor evaluate --policy runs/transrl-4/checkpoints/best.pt --network net-diamond
+    mjcorridor evaluate --policy transrl-obstacles --scenario htransrl-l20 --uavs 12
+
+--policy is 'scripted' (the baseline controller), a shipped policy's name (transrl-4,
+transrl-obstacles, ...: mjcorridor.shipped) or a checkpoint file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import mjcorridor as mjc
+from mjcorridor import cli, shipped
+from mjcorridor.config import MODES, SCHEDULES
+from mjcorridor.networks import LAYOUTS
+from mjcorridor.policies import env_config_for
+from mjcorridor.scenarios import SCENARIOS
+
+OUTCOMES = ("arrival", "collision", "breach", "timeout")
+
+
+def parser() -> cli.ArgumentParser:
+    p = cli.ArgumentParser(prog="mjcorridor evaluate", description=__doc__)
+    p.add_argument("--policy", default="scripted",
+                   help="'scripted', a shipped policy's name or a checkpoint PATH.pt")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--route", help="route letters (cttc) or a corridor count "
+                                       "(random routes); leaving out all three: cttc")
+    where.add_argument("--scenario", choices=sorted(SCENARIOS), help="a named scenario")
+    where.add_argument("--network", choices=LAYOUTS, help="a corridor network layout")
+    p.add_argument("--uavs", type=cli.positive_int, default=5, help="UAVs per episode")
+    p.add_argument("--episodes", type=cli.positive_int, default=500, help="test episodes")
+    p.add_argument("--mode", choices=MODES, default="kinematic")
+    p.add_argument("--traffic", choices=SCHEDULES, default="together",
+                   help="departure schedule of each episode's UAVs (TrafficConfig)")
+    p.add_argument("--seed", type=int, default=0, help="evaluation seed")
+    return p
+
+
+def load(name: str) -> mjc.Policy:
+    """The policy that --policy names (ValueError/FileNotFoundError: one line)."""
+    return mjc.ScriptedPolicy() if name == "scripted" else mjc.load_policy(shipped.existing(name))
+
+
+def rates_table(result: mjc.EvalResult) -> str:
+    """The outcome rates per UAV and the mean travel time as a Markdown table."""
+    lines = ["| outcome | per-UAV rate |", "|---|---|"]
+    lines += [f"| {name} | {getattr(result, f'{name}_rate'):.3f} |" for name in OUTCOMES]
+    lines.append(f"| mean travel time (steps) | {result.mean_travel_time:.1f} |")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> mjc.EvalResult:
+    """Parse, evaluate, print the table; returns the EvalResult."""
+    args = parser().parse_args(argv)
+    policy = load(args.policy)
+    config = None
+    if args.traffic != "together":
+        config = dataclasses.replace(env_config_for(policy),
+                                     traffic=mjc.TrafficConfig(schedule=args.traffic))
+    route = args.network or args.route
+    if route is not None and route.isdigit():
+        route = int(route)
+    result = mjc.evaluate(policy, route=route, scenario=args.scenario, num_uavs=args.uavs,
+                          episodes=args.episodes, mode=args.mode, seed=args.seed,
+                          config=config)
+    print(f"{args.policy} on {result.route}, {args.uavs} UAVs, {args.episodes} episodes, "
+          f"{args.mode} mode, traffic {args.traffic}, seed {args.seed}\n")
+    print(rates_table(result))
+    return result
