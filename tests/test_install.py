@@ -147,3 +147,24 @@ def test_an_unknown_policy_name_lists_the_shipped_ones(venv, elsewhere):
     lines = result.stderr.strip().splitlines()
     assert result.returncode == 2 and len(lines) == 1
     assert "transrl-9" in lines[0] and "transrl-4" in lines[0] and "transrl-obstacles" in lines[0]
+
+
+def test_load_policy_finds_a_shipped_name_from_any_directory(monkeypatch, tmp_path):
+    import mjcorridor as mjc
+
+    monkeypatch.chdir(tmp_path)
+    assert mjc.load_policy("transrl-4").layout == mjc.load_policy("TransRL-4").layout
+    with pytest.raises(ValueError, match=r"unknown policy 'transrl-9'.*transrl-4.*"
+                                         r"transrl-obstacles"):
+        mjc.load_policy("transrl-9")
+    with pytest.raises(ValueError, match="does not exist"):
+        mjc.load_policy("runs/missing.pt")                  # a path stays a path
+
+
+def test_a_benchmarl_run_has_a_time_limit_by_default():
+    """The README's first BenchMARL command (BenchMARL's 500 iterations, hours on 2 cores)
+    stops after the configured minutes unless told otherwise."""
+    yaml = pytest.importorskip("yaml")
+    conf = ROOT / "mjcorridor" / "training" / "benchmarl_conf" / "config.yaml"
+    limit = yaml.safe_load(conf.read_text())["time_limit"]
+    assert isinstance(limit, int | float) and 0 < limit <= 60
