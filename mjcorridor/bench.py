@@ -1,15 +1,20 @@
 """Throughput of the full CorridorBatch step (dynamics + events + observations + rewards).
 
-    python -m mjcorridor.bench [--mode kinematic|physics|both] [--steps N] [--repeats N]
-        [--preset default|ideal|realistic]
+    python -m mjcorridor.bench [--mode kinematic|physics|both|scaling] [--steps N]
+        [--repeats N] [--preset default|ideal|realistic] [--backend numpy|numba|both]
+        [--quick]
 
 Prints UAV-steps per second (B * N per env step) with random actions, median of repeats.
-Worlds auto-reset, so resets are included.
+Worlds auto-reset, so resets are included. --backend both (numba installed) prints the
+numpy reference and the compiled backend (CorridorBatch(backend="numba")) side by side,
+with their ratio (numba / numpy) per row. --quick is a smoke run: 3 steps, 1 repeat, the
+scaling rows up to N = 300.
 
 Kinematic mode (default 200 steps, 5 repeats), B in {1, 64, 256} worlds and N in {5, 10}
 UAVs on random 4-corridor routes, then with HTransRL's 4 static + 3 mobile obstacles
 (B = 256, N = 5) and the htransrl-l21 scenario (B = 64, N = 12 and 36), single-threaded,
-timed in CPU seconds of the measuring process (it is single-threaded, so that is its wall
+timed in CPU seconds of the measuring process after one untimed step (which loads the
+compiled kernels from numba's cache) (it is single-threaded, so that is its wall
 time on an idle core, without the noise of other jobs on a shared machine). Each (B, N)
 runs in a fresh process: the C allocator's state left by earlier runs (how much freed
 memory it keeps) changes the speed by up to 20%, and a fresh process is what a new
@@ -20,6 +25,12 @@ B in {1, 64} and N in {5, 10}, timed in wall time: MuJoCo steps the worlds on al
 cpus (``mujoco.rollout`` threads). Then one row of quadrotors (``PhysicsConfig.quadrotor()``,
 the flight controller at every substep) at B = 64, N = 5, unless --preset quadrotor already
 gave the whole table of them.
+
+Scaling (--mode scaling), B = 1 world of N = 36 ... 10,000 UAVs in continuous Poisson
+traffic (N / 50 departures per step) on a long route (8 cylinders of radius 10, 40 to 80
+long): SCALING_WARMUP untimed steps launch the flights, then the timed steps, each (N,
+backend) in a fresh process, with its peak RSS (MB). The numpy path compares all pairs
+(memory and time grow as N^2): it runs up to N = NUMPY_SCALING_MAX.
 """
 
 from __future__ import annotations
@@ -28,6 +39,7 @@ import argparse
 import dataclasses
 import multiprocessing
 import os
+import resource
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -35,44 +47,100 @@ import numpy as np
 
 from . import cli
 from .batch import CorridorBatch
-from .config import EnvConfig, PhysicsConfig
+from .config import CorridorSampling, EnvConfig, PhysicsConfig, TrafficConfig
+from .kernels import AVAILABLE
 from .scenarios import HTRANSRL
 
 PRESETS = {"default": PhysicsConfig, "ideal": PhysicsConfig.ideal,
            "realistic": PhysicsConfig.realistic, "quadrotor": PhysicsConfig.quadrotor}
 QUADROTOR_ROW = (64, 5)
 """(B, N) of the physics table's quadrotor row."""
-MODES = ("kinematic", "physics", "both")
-DEFAULTS = {"kinematic": (200, 5), "physics": (50, 3)}
+MODES = ("kinematic", "physics", "both", "scaling")
+DEFAULTS = {"kinematic": (200, 5), "physics": (50, 3), "scaling": (20, 3)}
 """Per mode: (steps per timed run, timed runs) when --steps / --repeats are not given."""
+QUICK = (3, 1)
+"""(steps, repeats) of --quick."""
+SCALING_N = (36, 100, 300, 1000, 3000, 10000)
+QUICK_SCALING_N = (36, 300)
+NUMPY_SCALING_MAX = 3000
+SCALING_WARMUP = 60
+SCALING_ROUTE = "c" * 8
+SCALING_CONFIG = dataclasses.replace(
+    EnvConfig(), corridors=CorridorSampling(radius=10.0, l_min=40.0, dl=40.0, major_min=40.0,
+                                            major_max=80.0))
+
+
+def scaling_config(num_uavs: int) -> EnvConfig:
+    """The scaling rows' config: continuous Poisson traffic of N / 50 departures per step."""
+    return dataclasses.replace(SCALING_CONFIG, traffic=TrafficConfig(
+        schedule="poisson", rate=num_uavs / 50, continuous=True, horizon=10 ** 6))
 
 
 def throughput(num_worlds: int, num_uavs: int, steps: int, repeats: int, mode: str = "kinematic",
                route: str | int = 4, seed: int = 0, config: EnvConfig | None = None,
-               clock=time.perf_counter, scenario: str | None = None) -> float:
+               clock=time.perf_counter, scenario: str | None = None, backend: str = "numpy",
+               warmup: int = 0) -> float:
     """Median UAV-steps/s (B * N per env step) of `steps` random-action steps over
-    `repeats` timed runs, timed with `clock` (wall time by default). scenario: a named
-    scenario instead of route and config."""
+    `repeats` timed runs, timed with `clock` (wall time by default), after `warmup`
+    untimed steps. scenario: a named scenario instead of route and config. backend: the
+    CorridorBatch backend."""
     if scenario is not None:
         batch = CorridorBatch(num_worlds, num_uavs, mode=mode, seed=seed, auto_reset=True,
-                              scenario=scenario)
+                              scenario=scenario, backend=backend)
     else:
         batch = CorridorBatch(num_worlds, num_uavs, route, mode, seed=seed, config=config,
-                              auto_reset=True)
+                              auto_reset=True, backend=backend)
     batch.reset()
     rng = np.random.default_rng(seed)
-    actions = rng.random((repeats, steps, num_worlds, num_uavs, 3))
-    # Random actions breach within a few steps; bias thrust along the flow so that episodes
-    # last long enough for the step, not the reset, to dominate as in training.
-    actions[..., 0] *= 0.3
-    actions[..., 1] *= 0.1
+
+    def actions() -> np.ndarray:
+        # Random actions breach within a few steps; bias thrust along the flow so that
+        # episodes last long enough for the step, not the reset, to dominate as in training.
+        a = rng.random((num_worlds, num_uavs, 3))
+        a[..., 0] *= 0.3
+        a[..., 1] *= 0.1
+        return a
+
+    for _ in range(warmup):
+        batch.step(actions())
     rates = []
-    for r in range(repeats):
+    for _ in range(repeats):
+        drawn = [actions() for _ in range(steps)]
         start = clock()
-        for t in range(steps):
-            batch.step(actions[r, t])
+        for a in drawn:
+            batch.step(a)
         rates.append(num_worlds * num_uavs * steps / (clock() - start))
     return float(np.median(rates))
+
+
+def _measured(**options) -> tuple[float, float]:
+    """throughput(**options) and this process's peak RSS in MB (run in a fresh process)."""
+    rate = throughput(**options)
+    return rate, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def _fresh(**options) -> tuple[float, float]:
+    """_measured in a fresh process (spawned: no state of earlier rows)."""
+    spawn = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(1, mp_context=spawn) as fresh:
+        return fresh.submit(_measured, **options).result()
+
+
+def backends(choice: str) -> tuple[str, ...]:
+    """The backends of --backend `choice` (both: numpy, then numba)."""
+    return ("numpy", "numba") if choice == "both" else (choice,)
+
+
+def _cells(rates: list[float]) -> str:
+    """The rate columns of a row: one rate, or numpy, numba and their ratio."""
+    if len(rates) == 1:
+        return f"{rates[0]:>14,.0f}"
+    return f"{rates[0]:>12,.0f} {rates[1]:>12,.0f} {rates[1] / rates[0]:>6.2f}x"
+
+
+def _header(choice: str) -> str:
+    return (f"{'UAV-steps/s':>14}" if choice != "both"
+            else f"{'numpy':>12} {'numba':>12} {'ratio':>7}")
 
 
 KINEMATIC_ROWS = (
@@ -84,38 +152,61 @@ KINEMATIC_ROWS = (
 without obstacles, the same with HTransRL's obstacles, and the HTransRL level-21 scenario."""
 
 
-def bench_kinematic(steps: int, repeats: int) -> None:
-    """Print the kinematic table: CPU time, each row in a fresh process."""
+def bench_kinematic(steps: int, repeats: int, choice: str = "numpy") -> None:
+    """Print the kinematic table: CPU time, each row (and backend) in a fresh process."""
     print(f"kinematic mode, random actions, {steps} steps x {repeats} repeats, "
           f"{os.cpu_count()} cpus visible, 1 thread used, CPU time, a fresh process per row")
-    print(f"{'setting':<27} {'B':>5} {'N':>4} {'UAV-steps/s':>14}")
-    spawn = multiprocessing.get_context("spawn")
+    print(f"{'setting':<27} {'B':>5} {'N':>4} {_header(choice)}")
     for label, b, n, options in KINEMATIC_ROWS:
-        with ProcessPoolExecutor(1, mp_context=spawn) as fresh:
-            rate = fresh.submit(throughput, b, n, steps, repeats, clock=time.process_time,
-                                **options).result()
-        print(f"{label:<27} {b:>5} {n:>4} {rate:>14,.0f}", flush=True)
+        rates = [_fresh(num_worlds=b, num_uavs=n, steps=steps, repeats=repeats,
+                        clock=time.process_time, backend=backend, warmup=1, **options)[0]
+                 for backend in backends(choice)]
+        print(f"{label:<27} {b:>5} {n:>4} {_cells(rates)}", flush=True)
 
 
-def bench_physics(steps: int, repeats: int, preset: str) -> None:
+def bench_scaling(steps: int, repeats: int, choice: str, sizes: tuple[int, ...]) -> None:
+    """Print the scaling table: B = 1, N growing, CPU time and peak RSS per fresh process."""
+    print(f"scaling, B = 1, continuous Poisson traffic (N / 50 per step) on {SCALING_ROUTE!r} "
+          f"(radius 10), {SCALING_WARMUP} steps untimed, then {steps} steps x {repeats} "
+          f"repeats, CPU time; numpy up to N = {NUMPY_SCALING_MAX:,}")
+    columns = backends(choice)
+    print(f"{'N':>6} {_header(choice)} " + " ".join(f"{b + ' MB':>9}" for b in columns))
+    for n in sizes:
+        done = [_fresh(num_worlds=1, num_uavs=n, steps=steps, repeats=repeats,
+                       route=SCALING_ROUTE, config=scaling_config(n), clock=time.process_time,
+                       backend=backend, warmup=SCALING_WARMUP)
+                if backend == "numba" or n <= NUMPY_SCALING_MAX else None
+                for backend in columns]
+        if all(d is not None for d in done):
+            rates = _cells([d[0] for d in done])
+        else:
+            rates = f"{'-':>12} {done[-1][0]:>12,.0f} {'-':>7}"
+        memory = " ".join(f"{'-' if d is None else f'{d[1]:,.0f}':>9}" for d in done)
+        print(f"{n:>6} {rates} {memory}", flush=True)
+
+
+def bench_physics(steps: int, repeats: int, preset: str, choice: str = "numpy") -> None:
     """Print the physics table: wall time, in this process."""
     physics = PRESETS[preset]()
     config = dataclasses.replace(EnvConfig(), physics=physics)
     print(f"physics mode ({preset}: {physics.body}, {physics.integrator}, {physics.substeps} x "
           f"{physics.timestep:g}), random actions, {steps} steps x {repeats} repeats, "
           f"{os.cpu_count()} cpus visible, wall time")
-    print(f"{'B':>5} {'N':>4} {'UAV-steps/s':>14}")
+    print(f"{'B':>5} {'N':>4} {_header(choice)}")
     for b in (1, 64):
         for n in (5, 10):
-            rate = throughput(b, n, steps, repeats, "physics", config=config)
-            print(f"{b:>5} {n:>4} {rate:>14,.0f}", flush=True)
+            rates = [throughput(b, n, steps, repeats, "physics", config=config, backend=backend,
+                                warmup=1)
+                     for backend in backends(choice)]
+            print(f"{b:>5} {n:>4} {_cells(rates)}", flush=True)
     if preset != "quadrotor":
         quad = PhysicsConfig.quadrotor()
         b, n = QUADROTOR_ROW
-        rate = throughput(b, n, steps, repeats, "physics",
-                          config=dataclasses.replace(EnvConfig(), physics=quad))
-        print(f"{b:>5} {n:>4} {rate:>14,.0f}  quadrotor ({quad.integrator}, {quad.substeps} x "
-              f"{quad.timestep:g}, controller every substep)", flush=True)
+        rates = [throughput(b, n, steps, repeats, "physics", backend=backend, warmup=1,
+                            config=dataclasses.replace(EnvConfig(), physics=quad))
+                 for backend in backends(choice)]
+        print(f"{b:>5} {n:>4} {_cells(rates)}  quadrotor ({quad.integrator}, {quad.substeps} "
+              f"x {quad.timestep:g}, controller every substep)", flush=True)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -128,16 +219,25 @@ def main(argv: list[str] | None = None) -> None:
                              "3 physics)")
     parser.add_argument("--preset", choices=sorted(PRESETS), default="default",
                         help="PhysicsConfig preset of physics mode")
+    parser.add_argument("--backend", choices=("numpy", "numba", "both"), default="numpy",
+                        help="CorridorBatch backend(s); both: side by side with ratios")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"smoke run: {QUICK[0]} steps, {QUICK[1]} repeat, scaling up to "
+                             f"N = {QUICK_SCALING_N[-1]}")
     args = parser.parse_args(argv)
-    for mode in ("kinematic", "physics"):
-        if args.mode not in (mode, "both"):
-            continue
-        steps = getattr(args, "steps", DEFAULTS[mode][0])
-        repeats = getattr(args, "repeats", DEFAULTS[mode][1])
+    if args.backend != "numpy" and not AVAILABLE:
+        parser.error(f"--backend {args.backend} needs numba, which is not installed")
+    for mode in ("kinematic", "physics") if args.mode == "both" else (args.mode,):
+        steps, repeats = QUICK if args.quick else DEFAULTS[mode]
+        steps = getattr(args, "steps", steps)
+        repeats = getattr(args, "repeats", repeats)
         if mode == "kinematic":
-            bench_kinematic(steps, repeats)
+            bench_kinematic(steps, repeats, args.backend)
+        elif mode == "physics":
+            bench_physics(steps, repeats, args.preset, args.backend)
         else:
-            bench_physics(steps, repeats, args.preset)
+            bench_scaling(steps, repeats, args.backend,
+                          QUICK_SCALING_N if args.quick else SCALING_N)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,8 @@
 """The compiled backend (mjcorridor.kernels, CorridorBatch(backend="numba")) against the numpy
 reference: every output of every step the same bits, on every kind of scenario."""
 
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -113,3 +115,21 @@ def test_the_numba_memory_estimate_grows_linearly_in_the_uavs():
     assert large < 2 ** 31                        # N = 10,000 in one world: well under 2 GB
     assert memory_estimate(1, 100, "physics", config, "numba") == memory_estimate(
         1, 100, "physics", config)                 # physics mode tests all pairs
+
+
+def test_the_bench_quick_run_prints_both_backends_side_by_side():
+    """`python -m mjcorridor.bench --quick --backend both --mode scaling`: a row per N with
+    both rates, their ratio and both peak RSS figures."""
+    done = subprocess.run([sys.executable, "-m", "mjcorridor.bench", "--quick", "--backend",
+                           "both", "--mode", "scaling"], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    assert lines[1].split() == ["N", "numpy", "numba", "ratio", "numpy", "MB", "numba", "MB"]
+    rows = [line.split() for line in lines[2:]]
+    assert [int(r[0]) for r in rows] == [36, 300]
+    for _, numpy_rate, numba_rate, ratio, *memory in rows:
+        rates = [float(numpy_rate.replace(",", "")), float(numba_rate.replace(",", ""))]
+        assert min(rates) > 0
+        assert float(ratio.rstrip("x")) == pytest.approx(rates[1] / rates[0], abs=0.01)
+        assert all(float(m.replace(",", "")) > 0 for m in memory)
