@@ -14,11 +14,13 @@ origin-destination pair (``pairs``) and the collisions at each merge and split d
 
 from __future__ import annotations
 
+import sys
 from dataclasses import asdict, dataclass
 
 import numpy as np
 from tqdm.auto import tqdm
 
+from . import shipped
 from .batch import (
     ARRIVED,
     BREACHED,
@@ -31,7 +33,7 @@ from .batch import (
     resolve,
 )
 from .config import EnvConfig
-from .networks import Network
+from .networks import LAYOUTS, Network
 from .policies import Policy, env_config_for
 from .routes import Route, check_seed
 from .traffic import FlightRecords
@@ -334,11 +336,35 @@ def run_episodes(policy: Policy, batch: CorridorBatch,
     return batch.status.copy(), batch.flight_steps.copy(), FlightRecords.concatenate(flights)
 
 
+def place(route: str | int | Route | Network | None) -> str:
+    """How a message names a route: ``route cttc``, ``network net-diamond``."""
+    if isinstance(route, Network):
+        return "a corridor network"
+    if isinstance(route, str) and route in LAYOUTS:
+        return f"network {route}"
+    return f"route {route.spec if isinstance(route, Route) else route or 'cttc'}"
+
+
+def fitted_config(policy: Policy, config: EnvConfig | None, name: str | None,
+                  where: str) -> EnvConfig:
+    """env_config_for(policy, config), its layout refusal naming the policy (`name`, else
+    its class), `where` it was to fly (a scenario, scene or route) and the shipped
+    policies whose layout fits."""
+    try:
+        return env_config_for(policy, config)
+    except ValueError as err:
+        fit = shipped.fitting(config) if config is not None else ()
+        label = name or type(policy).__name__
+        raise ValueError(f"policy {label} does not fit {where}: {err}; shipped policies "
+                         f"that fit: {', '.join(fit) or 'none'}") from None
+
+
 def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: int = 5,
              episodes: int = 2000, mode: str = "kinematic", seed: int = 0,
              test: bool | None = None, config: EnvConfig | None = None, num_worlds: int = 250,
-             scene=None, progress: bool = False, scenario: str | None = None,
-             warmup: int = 0, cooldown: int = 0) -> EvalResult | FlowResult:
+             scene=None, progress: bool | None = None, scenario: str | None = None,
+             warmup: int = 0, cooldown: int = 0, name: str | None = None
+             ) -> EvalResult | FlowResult:
     """Evaluate `policy` (a Policy: anything with ``act(obs, deterministic)``) over `episodes`
     episodes: an EvalResult, or with continuous traffic (config.traffic.continuous) a
     FlowResult of `episodes` worlds each run for the horizon, measuring the flights
@@ -354,7 +380,11 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
     a trained policy must fit its observation layout.
 
     Episodes run in chunks of `num_worlds` worlds; chunk c is seeded from
-    SeedSequence(seed) so results do not depend on the machine.
+    SeedSequence(seed) so results do not depend on the machine. progress: a bar of the
+    episodes done (tqdm, on stderr); None: shown when stderr is a terminal and the episodes
+    take more than one chunk. name: how a refusal names the policy (default its class): a
+    trained policy whose observation layout does not fit the env is a ValueError naming
+    it, the scenario or route, the field that differs and the shipped policies that fit.
     """
     if not callable(getattr(policy, "act", None)):
         raise TypeError(f"policy must have act(obs, deterministic) (a Policy, e.g. "
@@ -368,7 +398,8 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
     check_seed(seed, "evaluate")
     if scenario is not None:
         route, config, test = resolve(route, config, test, scene, scenario)
-    config = env_config_for(policy, config)
+    config = fitted_config(policy, config, name, f"scenario {scenario}" if scenario else (
+        f"scene {scene}" if scene is not None else place(route)))
     if config.traffic.continuous:
         check_window(config.traffic.horizon, warmup, cooldown)
     route = "cttc" if route is None and scene is None else route
@@ -377,8 +408,11 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
     seeds = np.random.SeedSequence(seed).generate_state(len(chunks))
     statuses, flights, records, ends = [], [], [], []
     batches: dict[int, CorridorBatch] = {}
-    for size, chunk_seed in tqdm(list(zip(chunks, seeds, strict=True)), disable=not progress,
-                                 desc=f"eval N={num_uavs}", unit="chunk"):
+    if progress is None:
+        progress = sys.stderr.isatty() and len(chunks) > 1
+    bar = tqdm(total=episodes, disable=not progress, desc=f"eval N={num_uavs}",
+               unit="episode")
+    for size, chunk_seed in zip(chunks, seeds, strict=True):
         if size not in batches:
             batches[size] = CorridorBatch(size, num_uavs, route, mode, config=config, test=test,
                                           scene=scene)
@@ -390,6 +424,8 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
         if batch.network is not None:     # who flew where, and where the collided ones stopped
             ends.append((batch.origins.copy(), batch.destinations.copy(),
                          batch.positions.copy()))
+        bar.update(size)
+    bar.close()
     network = batches[chunks[0]].network
     label = scenario or (str(scene) if scene is not None else (
         route.spec if isinstance(route, Route) else "network" if isinstance(route, Network)

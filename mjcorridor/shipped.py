@@ -2,12 +2,14 @@
 
 The files are ``assets/policies/*.pt`` of the repository; an installed wheel carries them as
 package data in ``mjcorridor/_policies/`` (pyproject.toml maps the one folder to the other),
-so a name works in a checkout and after ``pip install .`` alike. Imports nothing but
-pathlib.
+so a name works in a checkout and after ``pip install .`` alike. ``fitting(config)`` reads
+each file's observation layout to name the shipped policies that fly an env; everything
+else imports nothing but pathlib.
 """
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent
@@ -62,3 +64,42 @@ def existing(policy: str | Path) -> Path:
         why = "is a directory, not a file" if path.is_dir() else "does not exist"
         raise FileNotFoundError(f"policy file {path} {why}")
     return path
+
+
+@functools.cache
+def _layout(path: Path, stamp: tuple[int, int]) -> dict | None:
+    """(stamp, the file's mtime and size, is in the cache key: a rewritten file is read
+    again)"""
+    from .transrl.checkpoint import load_checkpoint
+
+    try:
+        return load_checkpoint(path)["layout"]
+    except ValueError:          # not a TransRL checkpoint (a BenchMARL policy file)
+        return None
+
+
+def layouts() -> dict[str, dict]:
+    """{name: observation layout} of the shipped TransRL policies, read from their files."""
+    found = {}
+    for name in names():
+        path = policy_dir() / f"{name}{SUFFIX}"
+        info = path.stat()
+        layout = _layout(path, (info.st_mtime_ns, info.st_size))
+        if layout is not None:
+            found[name] = layout
+    return found
+
+
+def fitting(config) -> tuple[str, ...]:
+    """The shipped TransRL policies whose observation layout fits `config` (an EnvConfig):
+    those that fly its env as they were trained."""
+    from .observations import check_layout
+
+    fit = []
+    for name, layout in layouts().items():
+        try:
+            check_layout(layout, config)
+        except ValueError:
+            continue
+        fit.append(name)
+    return tuple(fit)

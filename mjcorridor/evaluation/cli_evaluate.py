@@ -6,7 +6,10 @@ paper's protocol (mjcorridor.evaluate: deterministic, test mode, per-UAV rates).
     mjcorridor evaluate --policy transrl-obstacles --scenario htransrl-l20 --uavs 12
 
 --policy is 'scripted' (the baseline controller), a shipped policy's name (transrl-4,
-transrl-obstacles, ...: mjcorridor.shipped) or a checkpoint file.
+transrl-obstacles, ...: mjcorridor.shipped) or a checkpoint file. The table gives each
+per-UAV rate with its count of the N x episodes UAVs and its 95% Wilson interval
+(mjcorridor.evaluation.intervals); on a network also the arrival per origin-destination
+pair. A bar shows the episodes done when stderr is a terminal (--no-progress: none).
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from collections.abc import Sequence
 import mjcorridor as mjc
 from mjcorridor import cli, shipped
 from mjcorridor.config import MODES, SCHEDULES
+from mjcorridor.evaluation import intervals
 from mjcorridor.networks import LAYOUTS
 from mjcorridor.policies import env_config_for
 from mjcorridor.scenarios import SCENARIOS
@@ -39,6 +43,8 @@ def parser() -> cli.ArgumentParser:
     p.add_argument("--traffic", choices=SCHEDULES, default="together",
                    help="departure schedule of each episode's UAVs (TrafficConfig)")
     p.add_argument("--seed", type=int, default=0, help="evaluation seed")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (there is none when stderr is not a terminal)")
     return p
 
 
@@ -47,11 +53,30 @@ def load(name: str) -> mjc.Policy:
     return mjc.ScriptedPolicy() if name == "scripted" else mjc.load_policy(shipped.existing(name))
 
 
-def rates_table(result: mjc.EvalResult) -> str:
-    """The outcome rates per UAV and the mean travel time as a Markdown table."""
-    lines = ["| outcome | per-UAV rate |", "|---|---|"]
-    lines += [f"| {name} | {getattr(result, f'{name}_rate'):.3f} |" for name in OUTCOMES]
-    lines.append(f"| mean travel time (steps) | {result.mean_travel_time:.1f} |")
+def rates_table(result: mjc.EvalResult, obstacles: bool = False) -> str:
+    """The outcome rates per UAV, each with its count and 95% Wilson interval, and the mean
+    travel time as a Markdown table (obstacle hits: a row where the env has obstacles)."""
+    uavs = result.num_uavs * result.episodes
+    lines = ["| outcome | per-UAV rate | UAVs | 95% interval |", "|---|---|---|---|"]
+    for name in OUTCOMES[:1] + (("obstacle",) if obstacles else ()) + OUTCOMES[1:]:
+        rate = getattr(result, f"{name}_rate")
+        low, high = intervals.rate_interval(rate, uavs)
+        lines.append(f"| {name} | {rate:.3f} | {intervals.count_of(rate, uavs)} of {uavs} | "
+                     f"[{low:.3f}, {high:.3f}] |")
+    lines.append(f"| mean travel time (steps) | {result.mean_travel_time:.1f} | arrived | |")
+    return "\n".join(lines)
+
+
+def pairs_table(result: mjc.EvalResult) -> str:
+    """A network's arrival per origin-destination pair, with counts and intervals."""
+    lines = ["| origin -> destination | arrival | UAVs | 95% interval |", "|---|---|---|---|"]
+    for pair in result.pairs:
+        if not pair.uavs:
+            lines.append(f"| {pair.label} | - | 0 | |")
+            continue
+        low, high = intervals.wilson(pair.arrived, pair.uavs)
+        lines.append(f"| {pair.label} | {pair.arrival_rate:.3f} | {pair.arrived} of "
+                     f"{pair.uavs} | [{low:.3f}, {high:.3f}] |")
     return "\n".join(lines)
 
 
@@ -68,8 +93,13 @@ def main(argv: Sequence[str] | None = None) -> mjc.EvalResult:
         route = int(route)
     result = mjc.evaluate(policy, route=route, scenario=args.scenario, num_uavs=args.uavs,
                           episodes=args.episodes, mode=args.mode, seed=args.seed,
-                          config=config)
+                          config=config, progress=False if args.no_progress else None,
+                          name=args.policy)
+    flown = config or (mjc.scenario(args.scenario).config if args.scenario
+                       else env_config_for(policy))
     print(f"{args.policy} on {result.route}, {args.uavs} UAVs, {args.episodes} episodes, "
           f"{args.mode} mode, traffic {args.traffic}, seed {args.seed}\n")
-    print(rates_table(result))
+    print(rates_table(result, obstacles=flown.obstacles.count > 0))
+    if result.pairs:
+        print("\n" + pairs_table(result))
     return result
