@@ -6,7 +6,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .kernels import ALL_PAIRS_BELOW, CELL_SLACK
+ALL_PAIRS_BELOW = 48
+"""Worlds with fewer flying UAVs than this test all pairs instead of building a cell list."""
+CELL_SLACK = 1e-6
+"""Cells are this much (relative) wider than the search radius: a pair within the radius
+is then in adjacent cells whatever the rounding of the cell coordinates."""
 
 _jit = njit(cache=True, nogil=True)
 

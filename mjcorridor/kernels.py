@@ -1,12 +1,14 @@
-"""Compiled pair kernels of the kinematic step (docs/design.md section 16): the observation
-neighbours and the swept collision pairs, found in O(N) per world with a cell list.
+"""Compiled pair kernels of the step (docs/design.md section 16): the observation
+neighbours, the swept collision pairs and the traffic departures' clearance, found in O(N)
+per world with a cell list.
 
 The numpy step compares every pair of UAVs of a world (its arrays grow as N^2); these
 kernels hash each flying UAV into a uniform grid of cells at least as wide as the search
 radius, so that a pair within that radius lies in adjacent cells, and test only the UAVs of
 the 27 cells around each UAV. The arithmetic of each pair test is that of the numpy step,
 operation for operation, so the results are the same bits. Worlds with fewer than
-ALL_PAIRS_BELOW flying UAVs skip the grid and test all their pairs (the same result, cheaper).
+cell_lists.ALL_PAIRS_BELOW flying UAVs skip the grid and test all their pairs (the same
+result, cheaper).
 
 The kernels are compiled by numba in mjcorridor.cell_lists (``@njit(cache=True)``: the
 machine code is cached in ``__pycache__`` next to it, which git ignores), imported at their
@@ -22,11 +24,6 @@ AVAILABLE = find_spec("numba") is not None
 """Whether numba is installed (the "numba" backend needs it)."""
 BACKENDS = ("numpy", "numba")
 """The step backends: the numpy reference and its compiled kernels."""
-ALL_PAIRS_BELOW = 48
-"""Worlds with fewer UAVs than this test all pairs instead of building a cell list."""
-CELL_SLACK = 1e-6
-"""Cells are this much (relative) wider than the search radius: a pair within the radius
-is then in adjacent cells whatever the rounding of the cell coordinates."""
 CELL_UAV_BYTES = 96
 """Bytes per UAV of a kernel's cell list and outputs (memory_estimate's O(N) pair term)."""
 
@@ -40,24 +37,19 @@ def require(backend: str) -> None:
                          "(pip install numba), or use backend='numpy'")
 
 
-def nearest_neighbours(pos, flying, num_worlds, num_uavs, m, grid_from=ALL_PAIRS_BELOW):
-    """The m nearest other flying UAVs within distance 1 of each flying UAV (cell_lists:
-    (near, seen, dist2), each (B N, m)); see cell_lists.nearest_neighbours."""
+def nearest_neighbours(*args):
+    """cell_lists.nearest_neighbours(*args): each flying UAV's m nearest flying UAVs."""
     from .cell_lists import nearest_neighbours as kernel
-    return kernel(pos, flying, num_worlds, num_uavs, m, grid_from)
+    return kernel(*args)
 
 
-def swept_pairs(start, end, flying, num_worlds, num_uavs, d_safe, grid_from=ALL_PAIRS_BELOW):
-    """The flying pairs whose straight segments come closer than d_safe (first, second);
-    see cell_lists.swept_pairs."""
+def swept_pairs(*args):
+    """cell_lists.swept_pairs(*args): the flying pairs that come within d_safe."""
     from .cell_lists import swept_pairs as kernel
-    return kernel(start, end, flying, num_worlds, num_uavs, d_safe, grid_from)
+    return kernel(*args)
 
 
-def blocked_departures(pos, flying, due, flight, stream, num_worlds, num_uavs, clearance2,
-                       grid_from=ALL_PAIRS_BELOW):
-    """(B N,) the due slots whose spawn point is not clear; see
-    cell_lists.blocked_departures."""
+def blocked_departures(*args):
+    """cell_lists.blocked_departures(*args): the due slots whose spawn point is not clear."""
     from .cell_lists import blocked_departures as kernel
-    return kernel(pos, flying, due, flight, stream, num_worlds, num_uavs, clearance2,
-                  grid_from)
+    return kernel(*args)

@@ -13,7 +13,7 @@ from mjcorridor.names import FLYING, WAITING
 from mjcorridor.observations import _nearest_numpy
 from mjcorridor.traffic import Traffic
 
-pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
+cell_lists = pytest.importorskip("mjcorridor.cell_lists", reason="numba is not installed")
 LIMITS = Limits()
 STEP = LIMITS.v_max * LIMITS.dt
 """The longest move of a kinematic step."""
@@ -67,7 +67,7 @@ def test_pairs_that_meet_mid_step_across_cell_boundaries_are_found(seed):
     not. Every pair alone in its world, with 60 idle UAVs far away to make a grid."""
     rng = np.random.default_rng(seed)
     d_safe, n = LIMITS.d_safe, 62
-    width = (d_safe + 2 * STEP) * (1 + kernels.CELL_SLACK)
+    width = (d_safe + 2 * STEP) * (1 + cell_lists.CELL_SLACK)
     gaps = np.array([1 - 1e-9, 1 - 1e-3, 0.5, 1 + 1e-6, 1.01]) * (d_safe + 2 * STEP)
     b = len(gaps)
     start = np.zeros((b, n, 3))
@@ -103,7 +103,7 @@ def test_neighbours_of_the_cell_list_are_those_of_all_pairs(seed, b, n, box, m):
     rng = np.random.default_rng(seed)
     pos = rng.uniform(0.0, box, (b * n, 3))
     on_boundary = rng.random(b * n) < 0.2
-    pos[on_boundary] = np.round(pos[on_boundary]) * (1 + kernels.CELL_SLACK)
+    pos[on_boundary] = np.round(pos[on_boundary]) * (1 + cell_lists.CELL_SLACK)
     twins = rng.integers(0, b * n, 20)
     pos[twins] = np.round(pos[twins] * 4) / 4          # some at equal distances
     flying = rng.random(b * n) > 0.1
