@@ -14,7 +14,7 @@ from mjcorridor.batch import COLLIDED, FLYING, memory_estimate
 from mjcorridor.networks import RandomNetworks
 from mjcorridor.scenarios import HTRANSRL
 
-pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
+needs_numba = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
 
 POISSON = mjc.TrafficConfig(schedule="poisson", rate=2.0, continuous=True, horizon=60)
 CASES = {
@@ -71,6 +71,7 @@ def assert_same(want, got, where: str = "") -> None:
         assert want == got, where
 
 
+@needs_numba
 @pytest.mark.parametrize("case", sorted(CASES))
 @pytest.mark.parametrize("n, dense", [(5, False), (6, True), (50, True)])
 def test_the_numba_backend_gives_the_numpy_steps_bit_for_bit(case, n, dense):
@@ -88,6 +89,7 @@ def test_the_numba_backend_gives_the_numpy_steps_bit_for_bit(case, n, dense):
         assert collided > 0
 
 
+@needs_numba
 def test_physics_mode_tokens_are_the_same_with_the_numba_backend():
     results = [outputs(mjc.CorridorBatch(2, 6, "cttc", mode="physics", seed=0,
                                          backend=backend), 5, 3, True)
@@ -117,6 +119,7 @@ def test_the_numba_memory_estimate_grows_linearly_in_the_uavs():
         1, 100, "physics", config)                 # physics mode tests all pairs
 
 
+@needs_numba
 def test_the_bench_quick_run_prints_both_backends_side_by_side():
     """`python -m mjcorridor.bench --quick --backend both --mode scaling`: a row per N with
     both rates, their ratio and both peak RSS figures."""
