@@ -320,6 +320,10 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return view
 
 
+SAFETY_INFO = ("changed", "correction", "infeasible", "recovering")
+"""The safety filter's per-UAV results that a step's info["safety"] holds."""
+
+
 class CorridorBatch:
     """B independent worlds with N UAVs each.
 
@@ -432,6 +436,10 @@ class CorridorBatch:
         check_seed(seed, "CorridorBatch")
         self.rng = np.random.default_rng(seed)
         self._obs: Observation | None = None
+        self._safety = None          # config.safety's filter, flown inside step
+        if self.config.safety.mode != "none":
+            from .safety import SafetyFilter  # (it reads the batch: imported on demand)
+            self._safety = SafetyFilter(self.config)
         self._rebuild()
 
     @property
@@ -628,6 +636,8 @@ class CorridorBatch:
         if len(rows):
             self._reset_worlds(rows)
             self._obs = self._observation()
+            if self._safety is not None:
+                self._safety.reset()
         return self._obs.as_dict(), {"status": self.status}
 
     def _reset_worlds(self, worlds: np.ndarray) -> None:
@@ -963,11 +973,18 @@ class CorridorBatch:
         With traffic (config.traffic other than together without continuous flow),
         "flights" holds the traffic.FlightRecords of the flights that ended in this step,
         and "status" the slots after the step's queueing and departures (docs/design.md
-        section 14); terminations and truncations are per flight.
+        section 14); terminations and truncations are per flight. With a safety filter
+        (config.safety, docs/safety.md) the actions flown are its safe ones, and
+        "safety" holds, per UAV (B, N), what it did: "changed", "correction",
+        "infeasible", "recovering" (safety.SafetyResult).
         """
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
         actions = self.check_actions(actions)
+        safety = None
+        if self._safety is not None:     # the filtered actions are the ones flown
+            safety = self._safety(self, actions)
+            actions = safety.actions
         cfg = self.config
         flying = self._status == FLYING
         local = self._local
@@ -1030,6 +1047,8 @@ class CorridorBatch:
             flights = self._traffic_step(terminated | truncated, censored, done, own)
         info = {"reward_terms": terms, "status": self.status.copy(), "active": flying,
                 "done_worlds": done}
+        if safety is not None:
+            info["safety"] = {k: getattr(safety, k) for k in SAFETY_INFO}
         if traffic is not None:
             info["flights"] = flights
         if self.auto_reset and done.any():

@@ -38,6 +38,10 @@ class CorridorParallelEnv(ParallelEnv):
     recycled into new flights) is a feature of CorridorBatch, the trainer and the evaluator,
     and is refused here.
 
+    Safety (``config.safety``, docs/safety.md): with a filter, each step flies its safe
+    actions and ``infos[agent]`` also holds ``safety_changed``, ``safety_correction``,
+    ``safety_infeasible`` and ``safety_recovering``.
+
     Rendering draws what the MP4s of eval/render_rollout.py show (UAV colours by
     ``color_by``: render.COLOR_BY, None = by destination on a corridor network
     (``route="net-merge"``), by status on a route; the last render.TRAIL_STEPS steps as
@@ -199,6 +203,9 @@ class CorridorParallelEnv(ParallelEnv):
         infos = {a: {"status": STATUS_NAMES[status[self._index[a]]],
                      "reward_terms": {k: float(v[0, self._index[a]]) for k, v in terms.items()}}
                  for a in acting}
+        for a, agent_info in infos.items():   # the safety filter's intervention, if any
+            for k, v in info.get("safety", {}).items():
+                agent_info[f"safety_{k}"] = v[0, self._index[a]].item()
         self.agents = [a for a in acting if live[self._index[a]]]
         if self.render_mode is not None:
             self._remember()

@@ -267,3 +267,43 @@ def test_envconfig_safety_defaults_to_none_and_is_checked():
     assert mjc.EnvConfig().safety.mode == "none"
     with pytest.raises(ValueError, match="EnvConfig.safety"):
         mjc.EnvConfig(safety="cbf")
+
+
+@pytest.mark.parametrize("mode", ["cbf", "rta"])
+def test_a_batch_with_a_safety_config_flies_the_filtered_actions(mode):
+    """EnvConfig.safety inside the step: the batch flies what the filter returns (the same
+    trajectory as stepping with the filter's actions by hand) and reports it in info."""
+    config = mjc.EnvConfig(safety=mjc.SafetyConfig(mode=mode))
+    filtered = mjc.CorridorBatch(4, 5, "cttc", seed=2, config=config)
+    by_hand = mjc.CorridorBatch(4, 5, "cttc", seed=2)
+    filtered.reset()
+    by_hand.reset()
+    guard = SafetyFilter(config)
+    rng = np.random.default_rng(0)
+    changed = 0
+    for _ in range(25):
+        actions = rng.random((4, 5, 3))
+        safe = guard(by_hand, actions)
+        _, _, _, _, info = filtered.step(actions)
+        by_hand.step(safe.actions)
+        np.testing.assert_array_equal(filtered.positions, by_hand.positions)
+        assert sorted(info["safety"]) == ["changed", "correction", "infeasible", "recovering"]
+        np.testing.assert_array_equal(info["safety"]["changed"], safe.changed)
+        changed += int(info["safety"]["changed"].sum())
+    assert changed > 0
+
+
+def test_the_pettingzoo_env_reports_the_filters_interventions():
+    config = mjc.EnvConfig(safety=mjc.SafetyConfig(mode="cbf"))
+    env = mjc.parallel_env(route="cttc", num_uavs=4, config=config)
+    env.reset(seed=1)
+    seen = set()
+    for _ in range(10):
+        if not env.agents:
+            break
+        _, _, _, _, infos = env.step({a: np.array([1.0, 0.5, 0.0]) for a in env.agents})
+        for agent_info in infos.values():
+            assert {"safety_changed", "safety_correction", "safety_infeasible",
+                    "safety_recovering"} <= set(agent_info)
+            seen.add(agent_info["safety_changed"])
+    assert True in seen
