@@ -5,7 +5,8 @@
 #   bash run.sh test [ARGS]   the test suite (pytest ARGS)
 # Both create or reuse the virtual environment .venv (override with MJC_VENV) and install
 # what is missing: torch 2.13.0 (CPU) first, then this package with its [dev] extra (the
-# tests also take the [distributed] extra: Ray, and [torchrl]: TorchRL, BenchMARL, SB3).
+# tests also take the [distributed] extra: Ray, [torchrl]: TorchRL, BenchMARL, SB3, and
+# [fast]: numba for the compiled backend).
 # As root on Debian they also apt-get install what is missing of headless GL and, for test,
 # of a virtual X server (xvfb, libglx-mesa0) for the tests of MuJoCo's viewer window.
 # Each stage that installs something says so on stderr, with roughly how long it takes
@@ -50,6 +51,6 @@ cmd=${1:-}
 [ $# -gt 0 ] && shift
 case "$cmd" in
   demo) ensure_gl; ensure_python dev; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m eval.demo "$@" ;;
-  test) ensure_gl $DISPLAY_TEST_PKGS; ensure_python dev,distributed,torchrl; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m pytest "$@" ;;
+  test) ensure_gl $DISPLAY_TEST_PKGS; ensure_python dev,distributed,torchrl,fast; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m pytest "$@" ;;
   *) echo "usage: bash run.sh demo|test [ARGS]" >&2; exit 2 ;;
 esac
