@@ -4,7 +4,6 @@ example on a tiny budget (the [torchrl] extra; CI installs it, so nothing skips 
 
 import importlib
 import os
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -138,37 +137,6 @@ def test_two_iterations_on_cttc_write_a_checkpoint_and_the_policy_flies(tmp_path
     a, b = load_policy(exported), load_policy(checkpoints[0], trust_pickle=True)
     obs, _ = mjc.CorridorBatch(2, 6, "cttc", test=True).reset(3)
     np.testing.assert_allclose(a.act(obs), b.act(obs), atol=1e-6)
-
-
-def readme_block(heading: str) -> str:
-    """The first python code block after `heading` in the README."""
-    text = (ROOT / "README.md").read_text()
-    start = text.index(heading)
-    match = re.search(r"```python\n(.*?)```", text[start:], re.DOTALL)
-    assert match, f"no python block after {heading!r}"
-    return match.group(1)
-
-
-@pytest.mark.slow
-def test_the_readme_sb3_example_trains_and_evaluates_on_a_tiny_budget(tmp_path):
-    code = readme_block("### PettingZoo with SuperSuit and Stable-Baselines3")
-    assert re.search(r"^TIMESTEPS, EPISODES = ", code, re.MULTILINE)
-    code = re.sub(r"^TIMESTEPS, EPISODES = .*$", "TIMESTEPS, EPISODES = 256, 2", code,
-                  flags=re.MULTILINE)
-    assert "n_steps=256, batch_size=256" in code
-    code = code.replace("n_steps=256, batch_size=256", "n_steps=16, batch_size=80")
-    code = code.replace("mjc.evaluate(SB3Policy(),",
-                        "mjc.evaluate(SB3Policy(), num_worlds=2, config=SHORT,")
-    preamble = ("import dataclasses, mjcorridor\n"
-                "SHORT = dataclasses.replace(mjcorridor.EnvConfig(), limits=dataclasses.replace("
-                "mjcorridor.EnvConfig().limits, t_max=50))\n")
-    script = tmp_path / "sb3_example.py"
-    script.write_text(preamble + code)
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    out = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
-                         text=True, timeout=600, env=env)
-    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-3000:]
-    assert "EvalResult(route='cttc', num_uavs=5, episodes=2" in out.stdout
 
 
 @pytest.mark.parametrize("name", ["benchmarl-mappo-random4.pt", "benchmarl-ippo-random4.pt"])

@@ -16,6 +16,7 @@ import re
 import shutil
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -59,6 +60,8 @@ SHRINK = {
     "docs/howto/compare-modes.md": [("--episodes 200 --out", "--episodes 2 --num-worlds 2 --out"),
                                     ("--episodes 100 --scenario", "--episodes 2 --scenario")],
     "docs/howto/watch.md": [
+        ("--size 1280x720 --out out/cttc-physics.mp4",
+         "--size 64x48 --max-steps 3 --out out/cttc-physics.mp4"),
         ("--uavs 7 --out out/cttc.mp4",
          "--uavs 3 --size 64x48 --max-steps 3 --out out/cttc.mp4"),
                             ("--camera tracking --out out/quadrotors.mp4",
@@ -175,28 +178,37 @@ def _bash_lines(code: str) -> list[str]:
     return [line for line in lines if line and not line.startswith("#")]
 
 
-@pytest.mark.slow
-def test_every_runnable_block_runs_and_leaves_the_tracked_files_alone(tmp_path):
-    copy = _copy_of_the_tree(tmp_path / "repo")
+def _run_page(page: Path, copy: Path) -> list[str]:
+    """Run a page's blocks in order in `copy` (its python blocks as one program, then each
+    bash line); the failures, one message each."""
+    name = rel(page)
     failures = []
-    for page in PAGES:
-        name = rel(page)
-        runnable = [b for b in blocks(page) if b["lang"] in RUN and b["why"] is None]
-        python = "\n".join(_shrunk(name, b["code"]) for b in runnable if b["lang"] == "python")
-        if python:
-            out = subprocess.run([sys.executable, "-c", python], cwd=copy, env=_env(),
+    runnable = [b for b in blocks(page) if b["lang"] in RUN and b["why"] is None]
+    python = "\n".join(_shrunk(name, b["code"]) for b in runnable if b["lang"] == "python")
+    if python:
+        out = subprocess.run([sys.executable, "-c", python], cwd=copy, env=_env(),
+                             capture_output=True, text=True, timeout=600)
+        if out.returncode:
+            failures.append(f"{name} (python): {out.stderr.strip()[-800:]}")
+    for b in runnable:
+        if b["lang"] != "bash":
+            continue
+        for line in _bash_lines(_shrunk(name, b["code"])):
+            line = re.sub(r"^nice -n \d+ ", "", line)
+            out = subprocess.run(["bash", "-c", line], cwd=copy, env=_env(),
                                  capture_output=True, text=True, timeout=600)
             if out.returncode:
-                failures.append(f"{name} (python): {out.stderr.strip()[-800:]}")
-        for b in runnable:
-            if b["lang"] != "bash":
-                continue
-            for line in _bash_lines(_shrunk(name, b["code"])):
-                line = re.sub(r"^nice -n \d+ ", "", line)
-                out = subprocess.run(["bash", "-c", line], cwd=copy, env=_env(),
-                                     capture_output=True, text=True, timeout=600)
-                if out.returncode:
-                    failures.append(f"{name}: {line}\n{out.stderr.strip()[-800:]}")
+                failures.append(f"{name}: {line}\n{out.stderr.strip()[-800:]}")
+    return failures
+
+
+@pytest.mark.slow
+def test_every_runnable_block_runs_and_leaves_the_tracked_files_alone(tmp_path):
+    """Pages run two at a time (a page's own blocks in order: later ones may read what
+    earlier ones wrote)."""
+    copy = _copy_of_the_tree(tmp_path / "repo")
+    with ThreadPoolExecutor(2) as pool:
+        failures = [f for page in pool.map(lambda p: _run_page(p, copy), PAGES) for f in page]
     status = subprocess.run(["git", "status", "--porcelain"], cwd=copy, capture_output=True,
                             text=True, check=True).stdout
     assert not failures, "\n\n".join(failures)
