@@ -26,6 +26,8 @@ COMMANDS = {
     "capacity": ("mjcorridor.evaluation.capacity", "main", "a corridor's capacity sweep"),
     "compare": ("mjcorridor.evaluation.compare_modes", "main",
                 "kinematic against physics mode, one policy"),
+    "tables": ("mjcorridor.evaluation.retable", "main",
+               "rewrite result folders' tables from their CSVs, with the 95% intervals"),
     "render": ("mjcorridor.evaluation.render_rollout", "main",
                "render one rollout to an MP4 and a PNG still"),
     "train": ("mjcorridor.training.transrl", "cli_main", "train TransRL"),

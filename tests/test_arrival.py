@@ -155,3 +155,61 @@ def test_htransrl_figure_is_reproducible_and_resumes(tmp_path, monkeypatch, caps
     run_htransrl(tmp_path / "a", "--models", "scripted")
     assert [c.key + ".json" for c in ran] == [cells[1].name]
     assert (tmp_path / "a" / "htransrl.csv").read_text() == first
+
+
+def test_a_policy_given_as_label_path_adds_its_rows_to_the_figure(tmp_path):
+    """eval.arrival --policy LABEL=PATH: the checkpoint's cells under LABEL, beside the
+    models asked for (the issue: --policies DIR quietly gave a scripted-only table)."""
+    run(tmp_path, "--figures", "6", "--episodes", "1", "--policy",
+        f"mine={POLICIES / 'transrl-4.pt'}")
+    rows = list(csv.DictReader((tmp_path / "fig6.csv").open()))
+    assert sorted({r["model"] for r in rows}) == ["mine", "scripted"]
+    assert [int(r["num_uavs"]) for r in rows if r["model"] == "mine"] == list(range(2, 11))
+    assert "| mine | " in (tmp_path / "fig6.md").read_text()
+
+
+@pytest.mark.parametrize("value, why", [("mine", "expected LABEL=PATH"),
+                                        ("my_run=transrl-4", "letters, digits"),
+                                        ("mine=transrl-9", "unknown policy 'transrl-9'")])
+def test_a_bad_policy_option_is_one_usage_line(tmp_path, capsys, value, why):
+    with pytest.raises(SystemExit) as exit_:
+        run(tmp_path, "--policy", value)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_.value.code == 2 and why in err[-1]
+    assert not (tmp_path / "cells").exists()                       # nothing ran
+
+
+def test_a_policy_label_that_is_taken_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="the label 'scripted' is taken"):
+        run(tmp_path, "--policy", "scripted=transrl-4")
+
+
+def test_a_policies_folder_without_policy_files_is_refused(tmp_path, capsys):
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "best.pt").write_bytes(b"x")
+    with pytest.raises(SystemExit):
+        run(tmp_path / "out", "--policies", str(tmp_path / "checkpoints"))
+    assert "--policy LABEL=PATH" in capsys.readouterr().err
+
+
+def test_the_figure_tables_give_the_episodes_and_a_wilson_interval_per_cell(tmp_path):
+    from mjcorridor.evaluation import intervals
+
+    run(tmp_path)
+    md = (tmp_path / "fig6.md").read_text()
+    assert "3 episodes per cell" in md and "95% Wilson interval" in md
+    rows = list(csv.DictReader((tmp_path / "fig6.csv").open()))
+    for r in rows:
+        n = int(r["num_uavs"]) * int(r["episodes"])
+        k = intervals.count_of(float(r["arrival_rate"]), n)
+        assert (float(r["arrival_rate_low"]), float(r["arrival_rate_high"])) == \
+            pytest.approx(intervals.wilson(k, n))
+        assert intervals.text(r["arrival_rate"], n) in md
+
+
+def test_the_default_output_is_under_out_not_the_shipped_results(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    out = arrival.main(["--figures", "5", "--episodes", "1", "--models", "scripted",
+                        "--workers", "1"])
+    assert out == Path("out") / "figures" and (tmp_path / out / "fig5.md").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]

@@ -1,7 +1,12 @@
 """``mjcorridor evaluate``: counts and 95% Wilson intervals, progress only where asked, and a
 layout refusal that says which shipped policy would fit; the Wilson interval itself."""
 
+import csv
+import os
+import shutil
+import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from hypothesis import given
@@ -9,7 +14,7 @@ from hypothesis import strategies as st
 
 import mjcorridor as mjc
 from mjcorridor import shipped
-from mjcorridor.evaluation import cli_evaluate, intervals
+from mjcorridor.evaluation import cli_evaluate, intervals, retable
 
 
 def table_rows(text: str) -> dict[str, list[str]]:
@@ -97,3 +102,92 @@ def test_the_shipped_registry_reads_each_policys_layout_from_its_file():
     assert "transrl-obstacles" in fit and "transrl-4" not in fit
     for name in fit:
         assert mjc.load_policy(name).layout == layouts[name]
+
+
+RESULTS = Path(__file__).resolve().parents[1] / "results"
+
+
+def test_the_shipped_tables_are_rebuilt_from_their_csvs_without_running_an_episode(
+        tmp_path, monkeypatch):
+    """mjcorridor tables: each cell's interval from the counts its CSV row holds (rate x N x
+    episodes); the rates written before are kept as they were, text for text."""
+    for name in ("fig6.csv", "fig6.md", "htransrl.csv", "htransrl.md"):
+        shutil.copy(RESULTS / name, tmp_path / name)
+    for part in ("networks", "capacity"):
+        shutil.copytree(RESULTS / part, tmp_path / part, ignore=shutil.ignore_patterns("cells"))
+    shutil.copytree(RESULTS / "compare" / "transrl-4-n5", tmp_path / "compare")
+    before = list(csv.DictReader((tmp_path / "fig6.csv").open()))
+
+    def no_episodes(*args, **kwargs):
+        raise AssertionError("an episode ran")
+
+    monkeypatch.setattr(mjc, "evaluate", no_episodes)
+    retable.main([str(tmp_path), str(tmp_path / "networks"), str(tmp_path / "capacity"),
+                  str(tmp_path / "compare")])
+    after = list(csv.DictReader((tmp_path / "fig6.csv").open()))
+    assert [{k: r[k] for k in before[0]} for r in after] == before
+    fig6 = (tmp_path / "fig6.md").read_text()
+    assert "2000 episodes per cell" in fig6
+    scripted = next(r for r in after if r["model"] == "scripted" and r["num_uavs"] == "10")
+    assert intervals.text(scripted["arrival_rate"], 10 * 2000) in fig6
+    assert "(reference) | 0.93 | 0.94 |" in fig6                      # published: no interval
+    htransrl = (tmp_path / "htransrl.md").read_text()
+    assert "300 episodes per cell" in htransrl and "| HTransRL-T (reference) | 0.971 |" in htransrl
+    networks = (tmp_path / "networks" / "networks.md").read_text()
+    assert "- TransRL-4: refused on net-diamond-obstacles" in networks     # the note is kept
+    pairs = [r for r in csv.DictReader((tmp_path / "networks" / "networks.csv").open())
+             if r["pair"] != "all" and int(r["uavs"])]
+    assert pairs and all(float(r["arrival_rate_low"]) <= float(r["arrival_rate"])
+                         <= float(r["arrival_rate_high"]) for r in pairs)
+    cap = list(csv.DictReader((tmp_path / "capacity" / "capacity.csv").open()))
+    assert all(float(r["arrival_rate_low"]) <= float(r["arrival_rate"]) for r in cap)
+    assert "| flights |" in (tmp_path / "capacity" / "capacity.md").read_text()
+    compare = list(csv.DictReader((tmp_path / "compare" / "compare.csv").open()))
+    assert {r["num_uavs"] for r in compare} == {"5"}                  # from compare.md's title
+    for r in compare:                # no obstacles on cttc: the UAVs of no other outcome, 0
+        assert float(r["obstacle_rate"]) == pytest.approx(0.0, abs=1e-12)
+    assert "| 200 | 1000 |" in (tmp_path / "compare" / "compare.md").read_text()
+
+
+def test_a_folder_without_tables_is_refused_and_left_as_it_was(tmp_path):
+    (tmp_path / "notes.txt").write_text("x")
+    with pytest.raises(ValueError, match="holds no table CSV"):
+        retable.main([str(tmp_path)])
+    assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
+
+
+COMMANDS = (
+    ["demo", "--episodes", "2", "--uavs", "2", "--size", "64x48"],
+    ["evaluate", "--episodes", "2", "--uavs", "2"],
+    ["figures", "--figures", "6", "--episodes", "1", "--models", "scripted", "--workers", "1"],
+    ["capacity", "--worlds", "1", "--horizon", "60", "--warmup", "0", "--cooldown", "20",
+     "--rates", "0.1", "--resolution", "0.1", "--workers", "1"],
+    ["compare", "--episodes", "1", "--num-worlds", "1", "--divergence-worlds", "1",
+     "--preset", "ideal"],
+    ["render", "--uavs", "2", "--max-steps", "3", "--size", "64x48", "--quiet"],
+    ["scene", "build"],
+)
+"""Every command that writes files, at small sizes, with its default outputs."""
+
+
+@pytest.mark.slow
+def test_no_command_overwrites_a_tracked_file_by_default(tmp_path):
+    """In a clean clone, every command with its default output: git status stays empty
+    (out/ and runs/ are git-ignored); the outputs are there."""
+    clone = tmp_path / "clone"
+    subprocess.run(["git", "clone", "-q", str(RESULTS.parent), str(clone)], check=True)
+    script = ("import sys\nfrom mjcorridor.commands import main\n"
+              f"for argv in {[list(c) for c in COMMANDS]!r}:\n"
+              "    try:\n        main(argv)\n    except SystemExit as e:\n"
+              "        assert not e.code, (argv, e.code)\n")
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    done = subprocess.run([sys.executable, "-c", script], cwd=clone, env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    status = subprocess.run(["git", "status", "--porcelain", "--ignored=no"], cwd=clone,
+                            capture_output=True, text=True, check=True).stdout
+    assert status == ""
+    written = {p.relative_to(clone).as_posix() for p in (clone / "out").rglob("*.*")}
+    assert {"out/demo.mp4", "out/rollout.mp4", "out/figures/fig6.md",
+            "out/capacity/capacity.md", "out/compare/compare.md",
+            "out/scenes/cttc.xml"} <= written

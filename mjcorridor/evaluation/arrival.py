@@ -1,8 +1,15 @@
 """The paper's evaluation protocol (section IV.B, docs/design.md section 8) as tables and plots.
 
+    python -m eval.arrival --figures 6 --episodes 200 --policy mine=runs/t4/checkpoints/best.pt
     python -m eval.arrival --figures 4 5 6 --episodes 2000 --out results
     python -m eval.arrival --figures htransrl --out results
     python -m eval.arrival --figures networks --out results/networks
+
+The default --out is out/figures (git-ignored); the shipped tables are regenerated with an
+explicit --out results (results/networks for the networks figure).
+--policy LABEL=PATH (repeatable; PATH a checkpoint file or a shipped policy's name) adds a
+row under LABEL to every figure asked for, beside the models of --models (default: all
+found); on the htransrl and networks figures only where its observation layout fits.
 
 Fig. 4: each TransRL-n on random test routes of n corridors, N = 2..10 UAVs.
 Fig. 5: N = 5 on random test routes of 1..4 corridors, every model.
@@ -105,6 +112,37 @@ def available_models(policy_dir: Path, wanted: list[str] | None) -> dict[str, st
     return models
 
 
+def policy_arg(text: str) -> tuple[str, str]:
+    """argparse type of --policy LABEL=PATH: (label, checkpoint path); PATH may be a shipped
+    policy's name. The label names the rows and the cell files: letters, digits, '.', '-',
+    '+' only (no '_': it separates the parts of a cell's key)."""
+    import argparse
+    import re
+
+    label, sep, source = text.partition("=")
+    if not sep or not label or not source:
+        raise argparse.ArgumentTypeError(f"expected LABEL=PATH, got {text!r}")
+    if not re.fullmatch(r"[A-Za-z0-9.+-]+", label):
+        raise argparse.ArgumentTypeError(f"label {label!r}: letters, digits, '.', '-' and "
+                                         "'+' only")
+    try:
+        return label, str(shipped.existing(source))
+    except (ValueError, FileNotFoundError) as err:
+        raise argparse.ArgumentTypeError(f"{label}: {err}") from None
+
+
+def with_policies(models: dict[str, str], extra: list[tuple[str, str]]) -> dict[str, str]:
+    """`models` and the --policy LABEL=PATH rows (ValueError for a label given twice or
+    already a model's)."""
+    out = dict(models)
+    for label, source in extra:
+        if label in out or label == "scripted":
+            raise ValueError(f"--policy {label}=...: the label {label!r} is taken (use "
+                             "another one)")
+        out[label] = source
+    return out
+
+
 def fitting_models(models: dict[str, str], scenarios: list[str]) -> tuple[dict[str, str],
                                                                          list[str]]:
     """The models whose observation layout fits every scenario in `scenarios` (the scripted
@@ -147,7 +185,8 @@ def plan(figures: list, models: dict[str, str], episodes: int | None, seed: int
         if model in (OBSTACLE_MODEL, NETWORK_MODEL):
             continue
         episodes_paper = episodes or DEFAULT_EPISODES
-        trained_on = int(model.split("-")[1]) if model.startswith("TransRL-") else None
+        trained_on = (int(model.split("-")[1]) if model.startswith("TransRL-")
+                      and model.split("-")[1].isdigit() else None)
         if 4 in figures:
             for n in ([trained_on] if trained_on else CORRIDOR_COUNTS):
                 cells += [Cell(4, model, str(n), u, episodes_paper, seed) for u in UAV_COUNTS]
@@ -243,16 +282,18 @@ def run_cell(cell: Cell, source: str) -> dict:
         spec, config, test = network_setup(None if source == "scripted" else policy,
                                            cell.scenario)
         result = mjc.evaluate(policy, route=spec, num_uavs=cell.num_uavs, config=config,
-                              test=test, episodes=cell.episodes, seed=cell.seed)
+                              test=test, episodes=cell.episodes, seed=cell.seed,
+                              progress=False)
         return {**asdict(cell), **{k: v for k, v in result.as_dict().items() if k.endswith(
             ("rate", "time"))}, **network_fields(result)}
     if cell.scenario:
         result = mjc.evaluate(_POLICIES[key], scenario=cell.scenario, num_uavs=cell.num_uavs,
-                              episodes=cell.episodes, seed=cell.seed)
+                              episodes=cell.episodes, seed=cell.seed, progress=False)
     else:
         route = int(cell.route) if cell.route.isdigit() else cell.route
         result = mjc.evaluate(_POLICIES[key], route=route, num_uavs=cell.num_uavs,
-                              episodes=cell.episodes, seed=cell.seed, test=True)
+                              episodes=cell.episodes, seed=cell.seed, test=True,
+                              progress=False)
     return {**asdict(cell), **{k: v for k, v in result.as_dict().items() if k.endswith(
         ("rate", "time"))}}
 
@@ -298,16 +339,27 @@ def main(argv: list[str] | None = None) -> Path:
                              "those found)")
     parser.add_argument("--policies", type=Path, default=shipped.policy_dir(),
                         help="folder holding transrl-{1,2,3,4}.pt, transrl-obstacles.pt, "
-                             "transrl-networks.pt")
+                             "transrl-networks.pt (your own checkpoint: --policy)")
+    parser.add_argument("--policy", type=policy_arg, action="append", default=[],
+                        metavar="LABEL=PATH",
+                        help="add the checkpoint PATH (or a shipped policy's name) as a row "
+                             "labelled LABEL to every figure (repeatable)")
     add_parallel_options(parser)
-    parser.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+    parser.add_argument("--out", type=Path, default=Path("out") / "figures",
+                        help="output folder (the shipped tables: --out results, and "
+                             "results/networks for the networks figure)")
     args = parser.parse_args(argv)
     if not args.policies.is_dir():
         parser.error(f"--policies {args.policies} is not a folder")
+    found = available_models(args.policies, None)
+    if args.policies != shipped.policy_dir() and len(found) == 1:
+        parser.error(f"--policies {args.policies} holds none of transrl-{{1,2,3,4}}.pt, "
+                     "transrl-obstacles.pt, transrl-networks.pt (for a checkpoint of your "
+                     "own: --policy LABEL=PATH)")
     if args.ray is not None:
         from mjcorridor.evaluation import ray_backend  # noqa: F401  (no Ray: one error line, before any work)
     figures = [int(f) if f.isdigit() else f for f in args.figures]
-    models = available_models(args.policies, args.models)
+    models = with_policies(available_models(args.policies, args.models), args.policy)
     planned = plan([f for f in figures if f not in (HTRANSRL, NETWORKS)], models, args.episodes,
                  args.seed)
     notes: dict[str, list[str]] = {}
@@ -315,7 +367,9 @@ def main(argv: list[str] | None = None) -> Path:
         fit, notes[HTRANSRL] = fitting_models(models, list(HTRANSRL_LEVELS.values()))
         planned += plan([HTRANSRL], fit, args.episodes, args.seed)
     if NETWORKS in figures:
-        chosen = models if args.models else {m: models[m] for m in NETWORK_MODELS if m in models}
+        own = {label for label, _ in args.policy}
+        chosen = models if args.models else {m: s for m, s in models.items()
+                                             if m in NETWORK_MODELS or m in own}
         more, notes[NETWORKS] = network_plan(chosen, args.episodes, args.seed)
         planned += more
     for note in (n for figure_notes in notes.values() for n in figure_notes):

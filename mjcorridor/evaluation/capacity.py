@@ -53,7 +53,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from mjcorridor import cli, shipped
-from mjcorridor.evaluation import cells
+from mjcorridor.evaluation import cells, intervals
 
 RATES = (0.1, 0.2, 0.4, 0.6, 0.8, 1.0, 1.3, 1.6, 2.0)
 """Default inflow grid (departures per step per world)."""
@@ -189,7 +189,7 @@ def run_cell(cell: Cell) -> dict:
     policy, spec, config, test = flow_setup(cell.source, cell.route, cell.rate, cell.horizon)
     result = mjc.evaluate(policy, route=spec, num_uavs=cell.uavs, episodes=cell.worlds,
                           seed=cell.seed, test=test, config=config, num_worlds=cell.worlds,
-                          warmup=cell.warmup, cooldown=cell.cooldown)
+                          warmup=cell.warmup, cooldown=cell.cooldown, progress=False)
     flow = result.as_dict()
     return {**asdict(cell), **{k: flow[k] for k in COLUMNS}}
 
@@ -295,13 +295,6 @@ def write_outputs(rows: list[dict], found: dict, settings: Settings, out: Path,
     keep = {(p, r) for p, r in found}
     rows = sorted((r for r in rows if (r["policy"], r["route"]) in keep),
                   key=lambda r: (r["route"], r["policy"], r["rate"]))
-    fields = ["policy", "route", "rate", "uavs", "worlds", "horizon", "warmup", "cooldown",
-              "seed", *COLUMNS, "passes"]
-    with (out / "capacity.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
-        w.writeheader()
-        for r in rows:
-            w.writerow({**r, "passes": settings.passes(r)})
     summary = []
     for (policy, route), (lo, hi, converged) in sorted(found.items(), key=lambda x: x[0][::-1]):
         base = found.get(("scripted", route))
@@ -317,8 +310,26 @@ def write_outputs(rows: list[dict], found: dict, settings: Settings, out: Path,
         w = csv.DictWriter(f, fieldnames=list(summary[0]) if summary else ["route"])
         w.writeheader()
         w.writerows(summary)
-    (out / "capacity.md").write_text(markdown(rows, summary, settings, notes))
+    write_tables(rows, summary, settings, out, notes)
     plot(rows, summary, out / "capacity.png", settings)
+
+
+CSV_FIELDS = ("policy", "route", "rate", "uavs", "worlds", "horizon", "warmup", "cooldown",
+              "seed", *COLUMNS, "passes", "arrival_rate_low", "arrival_rate_high")
+"""capacity.csv: every cell, with the 95% Wilson interval of its arrival rate over its
+measured flights."""
+
+
+def write_tables(rows: list[dict], summary: list[dict], settings: Settings, out: Path,
+                 notes: list[str]) -> None:
+    """capacity.csv (every cell) and capacity.md (the capacities, then every cell)."""
+    with (out / "capacity.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CSV_FIELDS, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({**r, "passes": settings.passes(r),
+                        **(intervals.columns(r, int(r["measured"])) if r["measured"] else {})})
+    (out / "capacity.md").write_text(markdown(rows, summary, settings, notes))
 
 
 def capacity_text(s: dict) -> str:
@@ -343,7 +354,8 @@ def markdown(rows: list[dict], summary: list[dict], settings: Settings,
         + ", deterministic policies, test-mode routes. An inflow passes when at least "
         f"{s.target:g} of the measured flights arrive and their mean delay is at most "
         f"{s.max_delay:g} steps; capacity = the largest passing inflow, by bisection to "
-        f"{s.resolution:g} per step.", "",
+        f"{s.resolution:g} per step. Flights: those measured in a cell; in brackets the 95% "
+        "Wilson interval of the arrival rate over them.", "",
         "## Capacities", "",
         "| route | policy | capacity (per step) | first failing rate | x scripted |",
         "|---|---|---|---|---|"]
@@ -353,14 +365,15 @@ def markdown(rows: list[dict], summary: list[dict], settings: Settings,
         lines.append(f"| {r['route']} | {r['policy']} | {capacity_text(r)} | {hi} | {ratio} |")
     lines += [""] + [f"- {note}" for note in notes] + ([""] if notes else [])
     lines += ["## Every cell", "",
-              "| route | policy | R | slots | arrival | collision | breach | obstacle | "
-              "unfinished | achieved R | throughput /100 | delay mean / p95 | slot-bound | "
+              "| route | policy | R | slots | flights | arrival | collision | breach | obstacle "
+              "| unfinished | achieved R | throughput /100 | delay mean / p95 | slot-bound | "
               "travel | passes |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(
-            f"| {r['route']} | {r['policy']} | {r['rate']:.4g} | {r['uavs']} | "
-            f"{r['arrival_rate']:.4f} | {r['collision_rate']:.4f} | {r['breach_rate']:.4f} | "
+            f"| {r['route']} | {r['policy']} | {r['rate']:.4g} | {r['uavs']} | {r['measured']} | "
+            f"{intervals.text(r['arrival_rate'], int(r['measured']), 4) or '-'} | "
+            f"{r['collision_rate']:.4f} | {r['breach_rate']:.4f} | "
             f"{r['obstacle_rate']:.4f} | {r['unfinished_rate']:.4f} | "
             f"{r['achieved_inflow']:.3f} | {r['throughput']:.1f} | "
             f"{r['mean_delay']:.1f} / {r['p95_delay']:.0f} | {r['slot_bound']:.3f} | "
@@ -468,8 +481,8 @@ def main(argv: list[str] | None = None) -> dict:
                         help="slots per world, or auto: sized to each inflow")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed of every cell")
     cells.add_parallel_options(parser)
-    parser.add_argument("--out", type=Path, default=Path("results") / "capacity",
-                        help="output folder")
+    parser.add_argument("--out", type=Path, default=Path("out") / "capacity",
+                        help="output folder (the shipped tables: --out results/capacity)")
     args = parser.parse_args(argv)
     if not 0.0 < args.target <= 1.0:
         parser.error(f"--target must be in (0, 1], got {args.target}")

@@ -2,14 +2,16 @@
 
     python -m eval.compare_modes [--policy PATH.pt] [--preset ideal realistic quadrotor]
         [--episodes 200] [--route cttc | --scenario htransrl-l21] [--num-uavs 5] [--seed 0]
-        [--out results/compare]
+        [--out out/compare]
 
 Outcome rates: `mjcorridor.evaluate` runs the policy (deterministic) for the same episodes
 (same seeds, so the same routes and spawns) in kinematic mode and in physics mode with
 each PhysicsConfig preset (``quadrotor``: Crazyflie class quadrotors on four rotors, flown
 by ``mjcorridor.control``'s flight controller from the same acceleration commands).
 Written to OUT/compare.md and OUT/compare.csv: per-UAV arrival, collision, breach,
-obstacle-hit and timeout rates and the mean travel time (env steps) of arrived UAVs.
+obstacle-hit and timeout rates and the mean travel time (env steps) of arrived UAVs, with
+the episodes and UAVs (N x episodes) of each row and the 95% Wilson interval of its
+arrival rate (intervals.py).
 
 Trajectory divergence: the policy flies the same --divergence-worlds worlds (same seed,
 so the same initial state) once in each mode, each mode in its own closed loop (the
@@ -34,6 +36,7 @@ from tqdm.auto import tqdm
 
 import mjcorridor as mjc
 from mjcorridor import cli, shipped
+from mjcorridor.evaluation import intervals
 from mjcorridor.routes import parse_spec
 from mjcorridor.scenarios import scenario
 
@@ -47,7 +50,8 @@ PRESETS: dict[str, Callable[[], mjc.PhysicsConfig]] = {
     "default": mjc.PhysicsConfig,
 }
 RATE_COLUMNS = ("mode", "preset", "episodes", "arrival_rate", "collision_rate", "breach_rate",
-                "obstacle_rate", "timeout_rate", "mean_travel_time")
+                "obstacle_rate", "timeout_rate", "mean_travel_time", "num_uavs",
+                "arrival_rate_low", "arrival_rate_high")
 DIVERGENCE_COLUMNS = ("preset", "step", "flying_in_both", "mean_distance", "max_distance")
 
 
@@ -74,9 +78,11 @@ def rates(policy, setup: Setup, preset: str | None, episodes: int, num_worlds: i
     """One row of the rate table (see RATE_COLUMNS)."""
     mode, config = mode_config(setup, preset)
     result = mjc.evaluate(policy, setup.route, setup.num_uavs, episodes, mode, setup.seed,
-                          setup.test, config=config, num_worlds=min(num_worlds, episodes))
-    return {"mode": mode, "preset": preset or "", "episodes": episodes,
-            **{k: getattr(result, k) for k in RATE_COLUMNS[3:]}}
+                          setup.test, config=config, num_worlds=min(num_worlds, episodes),
+                          progress=False)
+    row = {"mode": mode, "preset": preset or "", "episodes": episodes,
+           **{k: getattr(result, k) for k in RATE_COLUMNS[3:10]}}
+    return {**row, **intervals.columns(row, setup.num_uavs * episodes)}
 
 
 def trajectory(policy, setup: Setup, preset: str | None, worlds: int
@@ -116,10 +122,15 @@ def divergence(first: tuple[np.ndarray, np.ndarray], second: tuple[np.ndarray, n
 
 
 def markdown(rows: list[dict], title: str) -> str:
-    lines = [f"{title}\n", "| mode | preset | arrival | collision | breach | obstacle | "
-             "timeout | mean travel time (steps) |", "|---|---|---|---|---|---|---|---|"]
+    """The rate table under `title`: a row per mode and preset, its episodes and UAVs, the
+    arrival rate with its 95% Wilson interval in brackets."""
+    lines = [f"{title}\n", "| mode | preset | episodes | UAVs | arrival [95% interval] | "
+             "collision | breach | obstacle | timeout | mean travel time (steps) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['mode']} | {r['preset'] or '-'} | {r['arrival_rate']:.3f} | "
+        trials = int(r["num_uavs"]) * int(r["episodes"])
+        lines.append(f"| {r['mode']} | {r['preset'] or '-'} | {r['episodes']} | {trials} | "
+                     f"{intervals.text(r['arrival_rate'], trials)} | "
                      f"{r['collision_rate']:.3f} | {r['breach_rate']:.3f} | "
                      f"{r['obstacle_rate']:.3f} | {r['timeout_rate']:.3f} | "
                      f"{r['mean_travel_time']:.1f} |")
@@ -180,8 +191,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="episodes run at once (a batch of worlds) for the rate table")
     parser.add_argument("--divergence-worlds", type=cli.positive_int, default=32,
                         help="worlds (episodes) flown in both modes for the divergence plot")
-    parser.add_argument("--out", type=Path, default=Path("results") / "compare",
-                        help="output folder")
+    parser.add_argument("--out", type=Path, default=Path("out") / "compare",
+                        help="output folder (the shipped tables: --out results/compare)")
     args = parser.parse_args(argv)
     if args.policy is not None:
         try:

@@ -1,6 +1,7 @@
 """The main job: evaluate the shipped TransRL-4 policy (or the scripted baseline when no
 policy is shipped) on the paper's route cttc, print the per-UAV outcome rates, then
-render one episode headless to an MP4 and a PNG still and print each UAV's outcome.
+render one episode headless to an MP4 and a PNG still (out/demo.mp4, .png) and print each
+UAV's outcome; the rates come with their counts and 95% Wilson intervals.
 
     python -m eval.demo [--uavs 7] [--episodes 500] [--policy auto|scripted|PATH.pt]
 """
@@ -12,7 +13,8 @@ from pathlib import Path
 
 import mjcorridor as mjc
 from mjcorridor import cli, shipped
-from mjcorridor.evaluation import render_rollout
+from mjcorridor.evaluation import cli_evaluate, render_rollout
+from mjcorridor.render import gl_backend
 
 SHIPPED = "transrl-4"
 """The shipped policy that --policy auto flies (mjcorridor.shipped)."""
@@ -26,15 +28,6 @@ def pick_policy(name: str) -> tuple[object, str, str]:
     path = shipped.existing(SHIPPED if name == "auto" else name)
     label = f"shipped {path.stem}" if path.parent == shipped.policy_dir() else str(path)
     return mjc.load_policy(path), label, str(path)
-
-
-def rates_table(result: mjc.EvalResult) -> str:
-    rows = [("arrival", result.arrival_rate), ("collision", result.collision_rate),
-            ("breach", result.breach_rate), ("timeout", result.timeout_rate)]
-    lines = ["| outcome | per-UAV rate |", "|---|---|"]
-    lines += [f"| {name} | {rate:.3f} |" for name, rate in rows]
-    lines.append(f"| mean travel time (steps) | {result.mean_travel_time:.1f} |")
-    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> mjc.EvalResult:
@@ -61,15 +54,17 @@ def main(argv: list[str] | None = None) -> mjc.EvalResult:
             cli.writable_file(args.video, "--video", ".mp4")
         except ValueError as err:
             parser.error(str(err))
+    if not args.no_video:
+        gl_backend()       # a GL backend that cannot work: one line, before the episodes
     policy, label, source = pick_policy(args.policy)
     scene = args.route if args.route.endswith(".xml") else None
     start = time.perf_counter()
     result = mjc.evaluate(policy, route=args.route if scene is None else None,
                           scene=scene, num_uavs=args.uavs, episodes=args.episodes,
-                          mode=args.mode, seed=args.seed, test=True, progress=True)
+                          mode=args.mode, seed=args.seed, test=True)
     print(f"\n{label} on {result.route}, {args.uavs} UAVs, {args.episodes} test episodes, "
           f"{args.mode} mode ({time.perf_counter() - start:.1f} s)\n")
-    print(rates_table(result))
+    print(cli_evaluate.rates_table(result))
     if not args.no_video:
         print(f"\nrendering one episode (seed {args.seed}):")
         render_rollout.main(["--policy", source, "--route", args.route, "--uavs",

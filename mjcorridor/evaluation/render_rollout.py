@@ -1,6 +1,6 @@
 """Render one rollout of a policy to an MP4 (H.264) and a PNG still, headless.
 
-    python eval/render_rollout.py --policy scripted --route cttc --uavs 6 --out cttc.mp4
+    python eval/render_rollout.py --policy scripted --route cttc --uavs 6 --out out/cttc.mp4
     python eval/render_rollout.py --policy assets/policies/transrl-4.pt \\
         --route assets/scenes/cttc.xml --mode physics --camera tracking --size 1280x720
     python eval/render_rollout.py --scenario htransrl-l20 --uavs 9 --out l20.mp4
@@ -39,12 +39,14 @@ from tqdm import tqdm
 import mjcorridor as mjc
 from mjcorridor import cli, names, shipped
 from mjcorridor.config import MODES, PHYSICS_PRESETS, SCHEDULES
+from mjcorridor.evaluate import fitted_config, place
 from mjcorridor.networks import LAYOUTS, Network
 from mjcorridor.policies import env_config_for
 from mjcorridor.render import (
     COLOR_BY,
     FrameRenderer,
     Recording,
+    gl_backend,
     legend,
     path_legend,
     recorded_frame,
@@ -165,7 +167,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                         "(default; a scenario sets its own)")
     p.add_argument("--stochastic", action="store_true",
                    help="sample actions instead of the deterministic Beta mode")
-    p.add_argument("--out", type=Path, default=Path("rollout.mp4"), help="MP4 path")
+    p.add_argument("--out", type=Path, default=Path("out") / "rollout.mp4",
+                   help="MP4 path (default under out/, git-ignored)")
     p.add_argument("--still", type=Path, default=None,
                    help="PNG of the middle frame (default: the MP4 path with .png)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -279,13 +282,18 @@ def flight_summary(flights) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> RenderedRollout:
+    """Check the GL backend (GLBackendError, one line, before any simulation), roll out,
+    render; returns what was written."""
     args = parse_args(argv)
+    gl_backend()
     policy = make_policy(args.policy)
     batch = make_batch(args, env_config_for(policy))
     if args.policy == "scripted":
         policy = make_policy(args.policy, batch.config)
     else:   # a scenario's or scene's obstacles may change the observation layout
-        env_config_for(policy, batch.config)
+        where = (f"scenario {args.scenario}" if args.scenario else
+                 f"scene {args.route}" if args.route.endswith(".xml") else place(args.route))
+        fitted_config(policy, batch.config, Path(args.policy).stem, where)
     recording = rollout(batch, policy, seed=args.seed, max_steps=args.max_steps,
                         deterministic=not args.stochastic, progress=not args.quiet)
     still_path = args.still or args.out.with_suffix(".png")

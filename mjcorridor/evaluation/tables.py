@@ -1,4 +1,10 @@
-"""Tables (CSV, Markdown) and plots (PNG) of the arrival-rate sweeps of arrival.py."""
+"""Tables (CSV, Markdown) and plots (PNG) of the arrival-rate sweeps of arrival.py.
+
+Every table gives each cell's episode count and, for the arrival rate of our cells, its 95%
+Wilson interval over the cell's N x episodes UAVs (intervals.py), in brackets in Markdown
+and as ``arrival_rate_low`` / ``arrival_rate_high`` in the CSVs; the published reference
+rows have none (their counts are not published). ``write_figures(..., plots=False)``
+rewrites the tables alone, as ``mjcorridor tables`` does from the CSVs."""
 
 from __future__ import annotations
 
@@ -9,6 +15,7 @@ from pathlib import Path
 import matplotlib
 
 from mjcorridor.evaluate import JUNCTION_REACH
+from mjcorridor.evaluation import intervals
 from mjcorridor.networks import RADIUS
 
 matplotlib.use("Agg")
@@ -24,7 +31,8 @@ REFERENCE_FIG6 = {
 REFERENCE_UAVS = tuple(range(2, 10))
 
 COLUMNS = ("figure", "model", "route", "num_uavs", "episodes", "seed", "arrival_rate",
-           "collision_rate", "breach_rate", "timeout_rate", "mean_travel_time")
+           "collision_rate", "breach_rate", "timeout_rate", "mean_travel_time",
+           "arrival_rate_low", "arrival_rate_high")
 TITLES = {4: "Fig. 4: TransRL-n on n-corridor test routes",
           5: "Fig. 5: N = 5 UAVs, 1..4 corridors",
           6: "Fig. 6: route cttc"}
@@ -38,7 +46,7 @@ HTRANSRL_REFERENCE_MODELS = ("HTransRL-T", "HD-F", "DS-F")
 """The published models shown beside ours."""
 HTRANSRL_COLUMNS = ("model", "source", "level", "scenario", "route", "num_uavs", "episodes",
                     "seed", "arrival_rate", "obstacle_rate", "collision_rate", "breach_rate",
-                    "timeout_rate", "mean_travel_time")
+                    "timeout_rate", "mean_travel_time", "arrival_rate_low", "arrival_rate_high")
 HTRANSRL_TITLE = ("HTransRL protocol: levels 20 (cttcttc) and 21 (cttcttcttc), 4 static + 3 "
                   "mobile obstacles, test mode")
 
@@ -48,34 +56,42 @@ NETWORK_SCENARIOS = ("net-merge", "net-split", "net-diamond", "net-diamond-obsta
 NETWORK_COLUMNS = ("model", "scenario", "layout", "num_uavs", "episodes", "seed", "pair",
                    "uavs", "arrival_rate", "collision_rate", "breach_rate", "obstacle_rate",
                    "timeout_rate", "mean_travel_time", "merge_conflicts", "split_conflicts",
-                   "conflict_rate")
+                   "conflict_rate", "arrival_rate_low", "arrival_rate_high")
 """networks.csv: per cell one row of pair "all" (every UAV; the junction conflicts), then
 one row per origin-destination pair ("disc_<o> -> disc_<d>"; conflicts left blank)."""
 NETWORK_TITLE = ("Corridor networks: net-merge, net-split, net-diamond (no obstacles) and "
                  "net-diamond-obstacles (4 static + 3 mobile)")
 
 
-def series(rows: list[dict], figure: int) -> dict[str, dict[int, float]]:
-    """{row label: {x: arrival rate}}; x is N (figs 4, 6) or the corridor count (fig 5)."""
-    out: dict[str, dict[int, float]] = {}
+def uavs(row: dict) -> int:
+    """The UAVs a cell's rates count: N x episodes."""
+    return int(row["num_uavs"]) * int(row["episodes"])
+
+
+def series(rows: list[dict], figure: int, value=lambda r: float(r["arrival_rate"])
+           ) -> dict[str, dict[int, object]]:
+    """{row label: {x: value(row)}} (default the arrival rate); x is N (figs 4, 6) or the
+    corridor count (fig 5)."""
+    out: dict[str, dict[int, object]] = {}
     for r in rows:
         if r["figure"] != figure:
             continue
         label = r["model"] if figure != 4 or r["model"] != "scripted" else (
             f"scripted ({r['route']} corridors)")
         x = int(r["route"]) if figure == 5 else int(r["num_uavs"])
-        out.setdefault(label, {})[x] = float(r["arrival_rate"])
+        out.setdefault(label, {})[x] = value(r)
     return dict(sorted(out.items()))
 
 
-def markdown(table: dict[str, dict[int, float]], figure: int) -> str:
+def markdown(table: dict[str, dict[int, str]], figure: int) -> str:
+    """The model x N (fig 5: x corridors) pivot of `table`'s cell texts, then the reference
+    rows (fig 6)."""
     xs = sorted({x for row in table.values() for x in row})
     head = "corridors" if figure == 5 else "N"
     lines = [f"| model \\ {head} | " + " | ".join(map(str, xs)) + " |",
              "|---|" + "---|" * len(xs)]
     for label, row in table.items():
-        lines.append(f"| {label} | " + " | ".join(f"{row[x]:.3f}" if x in row else ""
-                                                  for x in xs) + " |")
+        lines.append(f"| {label} | " + " | ".join(row.get(x, "") for x in xs) + " |")
     if figure == 6:
         for label, values in REFERENCE_FIG6.items():
             ref = dict(zip(REFERENCE_UAVS, values, strict=True))
@@ -121,28 +137,39 @@ def write_csv(path: Path, columns: tuple[str, ...] | list[str], rows: list[dict]
         writer.writerows(rows)
 
 
+def episode_text(rows: list[dict]) -> str:
+    """``2000 episodes per cell`` (or the counts found) and what the brackets hold."""
+    counts = sorted({int(r["episodes"]) for r in rows})
+    return (f"{'/'.join(map(str, counts)) or 'no'} episodes per cell; in brackets the 95% "
+            "Wilson interval over the cell's N x episodes UAVs")
+
+
 def write_figures(rows: list[dict], figures: list[int | str], out: Path,
-                  notes: Mapping[str, tuple[str, ...]] | None = None) -> None:
+                  notes: Mapping[str, tuple[str, ...]] | None = None,
+                  plots: bool = True) -> None:
     """Write OUT/fig{k}.csv (every cell, long form), .md (pivot) and .png for each figure
     (and OUT/htransrl.csv, .md, .png for "htransrl", see write_htransrl, and
     OUT/networks.* for "networks", see write_networks; notes: per figure name, the models
-    its sweep skipped or refused, and why)."""
+    its sweep skipped or refused, and why; plots False: the tables only)."""
     out.mkdir(parents=True, exist_ok=True)
     notes = notes or {}
     for figure in figures:
         if figure == HTRANSRL:
-            write_htransrl(rows, out, notes.get(HTRANSRL, ()))
+            write_htransrl(rows, out, notes.get(HTRANSRL, ()), plots)
             continue
         if figure == NETWORKS:
-            write_networks(rows, out, notes.get(NETWORKS, ()))
+            write_networks(rows, out, notes.get(NETWORKS, ()), plots)
             continue
-        mine = sorted((r for r in rows if r["figure"] == figure),
+        mine = sorted(({**r, **intervals.columns(r, uavs(r))} for r in rows
+                       if r["figure"] == figure),
                       key=lambda r: (r["model"], str(r["route"]), int(r["num_uavs"])))
         write_csv(out / f"fig{figure}.csv", COLUMNS, mine)
-        table = series(mine, figure)
-        (out / f"fig{figure}.md").write_text(f"{TITLES[figure]}, per-UAV arrival rate\n\n"
-                                             + markdown(table, figure))
-        plot(table, figure, out / f"fig{figure}.png")
+        texts = series(mine, figure, lambda r: intervals.text(r["arrival_rate"], uavs(r)))
+        (out / f"fig{figure}.md").write_text(
+            f"{TITLES[figure]}, per-UAV arrival rate, {episode_text(mine)}\n\n"
+            + markdown(texts, figure))
+        if plots:
+            plot(series(mine, figure), figure, out / f"fig{figure}.png")
 
 
 def htransrl_reference(path: Path = HTRANSRL_REFERENCE,
@@ -171,13 +198,21 @@ def htransrl_reference(path: Path = HTRANSRL_REFERENCE,
 def htransrl_rows(rows: list[dict]) -> list[dict]:
     """Our cells of the htransrl figure in HTRANSRL_COLUMNS form, by model, level and N."""
     level_of = {name: level for level, name in HTRANSRL_LEVELS.items()}
-    mine = [{**r, "source": "this repository", "level": level_of[r["scenario"]]}
-            for r in rows if r["figure"] == HTRANSRL]
+    mine = [{**r, "source": "this repository", "level": level_of[r["scenario"]],
+             **intervals.columns(r, uavs(r))} for r in rows if r["figure"] == HTRANSRL]
     return sorted(mine, key=lambda r: (r["model"], r["level"], int(r["num_uavs"])))
 
 
 def _rate(value: object, digits: int = 3) -> str:
     return "" if value == "" or value is None else f"{float(value):.{digits}f}"
+
+
+def _arrival(row: dict) -> str:
+    """A row's arrival rate, with its interval where the row is ours (a reference row of
+    published rates has no counts)."""
+    if row.get("source", "").startswith("HTransRL"):
+        return _rate(row["arrival_rate"])
+    return intervals.text(row["arrival_rate"], uavs(row))
 
 
 HTRANSRL_PIVOTS = (("arrival_rate", "Arrival rate", 3),
@@ -188,7 +223,9 @@ HTRANSRL_PIVOTS = (("arrival_rate", "Arrival rate", 3),
 def htransrl_markdown(table: list[dict], notes: tuple[str, ...] = ()) -> str:
     """The arrival and travel-time pivots (model x N) of each level, then every cell's
     rates; notes (models not run, and why) under the title."""
-    lines = [f"{HTRANSRL_TITLE}, per-UAV rates, deterministic policies. Reference rows: "
+    ours = [r for r in table if not r["source"].startswith("HTransRL")]
+    lines = [f"{HTRANSRL_TITLE}, per-UAV rates, deterministic policies, "
+             f"{episode_text(ours)} (arrival). Reference rows: "
              "HTransRL's published numbers (Yu, Li, Ansari, Sun, IEEE Trans. Mobile "
              "Computing 2025; mjcorridor/evaluation/htransrl_reference.csv).", ""]
     if notes:
@@ -202,18 +239,19 @@ def htransrl_markdown(table: list[dict], notes: tuple[str, ...] = ()) -> str:
                       "| model \\ N | " + " | ".join(map(str, xs)) + " |",
                       "|---|" + "---|" * len(xs)]
             for label in dict.fromkeys(r["model"] for r in cells):
-                row = {int(r["num_uavs"]): r[column] for r in cells if r["model"] == label}
-                lines.append(f"| {label} | "
-                             + " | ".join(_rate(row.get(x), digits) for x in xs) + " |")
+                row = {int(r["num_uavs"]): (_arrival(r) if column == "arrival_rate"
+                                            else _rate(r[column], digits))
+                       for r in cells if r["model"] == label}
+                lines.append(f"| {label} | " + " | ".join(row.get(x, "") for x in xs) + " |")
             lines.append("")
     lines += ["## Every cell", "",
               "| model | level | N | episodes | arrival | obstacle | collision | breach | "
               "timeout | travel time |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in table:
         lines.append(f"| {r['model']} | {r['level']} | {r['num_uavs']} | {r['episodes']} | "
-                     + " | ".join(_rate(r[k]) for k in ("arrival_rate", "obstacle_rate",
-                                                        "collision_rate", "breach_rate",
-                                                        "timeout_rate"))
+                     f"{_arrival(r)} | "
+                     + " | ".join(_rate(r[k]) for k in ("obstacle_rate", "collision_rate",
+                                                        "breach_rate", "timeout_rate"))
                      + f" | {_rate(r['mean_travel_time'], 1)} |")
     return "\n".join(lines) + "\n"
 
@@ -246,13 +284,15 @@ def htransrl_plot(table: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def write_htransrl(rows: list[dict], out: Path, notes: tuple[str, ...] = ()) -> None:
+def write_htransrl(rows: list[dict], out: Path, notes: tuple[str, ...] = (),
+                   plots: bool = True) -> None:
     """OUT/htransrl.csv (our cells, then the reference rows), .md (with the notes) and
     .png."""
     table = htransrl_rows(rows) + htransrl_reference()
     write_csv(out / f"{HTRANSRL}.csv", HTRANSRL_COLUMNS, table)
     (out / f"{HTRANSRL}.md").write_text(htransrl_markdown(table, notes))
-    htransrl_plot(table, out / f"{HTRANSRL}.png")
+    if plots:
+        htransrl_plot(table, out / f"{HTRANSRL}.png")
 
 
 def _model_order(model: str) -> tuple[bool, str]:
@@ -271,12 +311,20 @@ def network_rows(rows: list[dict]) -> list[dict]:
     for r in cells:
         head = {k: r[k] for k in ("model", "scenario", "num_uavs", "episodes", "seed")}
         head["layout"] = r["route"]
-        table.append({**head, "pair": "all", "uavs": int(r["num_uavs"]) * int(r["episodes"]),
-                      **{k: r[k] for k in NETWORK_COLUMNS[8:]}})
+        table.append({**head, "pair": "all", "uavs": uavs(r),
+                      **{k: r[k] for k in NETWORK_COLUMNS[8:17]},
+                      **intervals.columns(r, uavs(r))})
         table += [{**head, "pair": p["label"], **{k: p[k] for k in NETWORK_COLUMNS[7:14]},
-                   "merge_conflicts": "", "split_conflicts": "", "conflict_rate": ""}
+                   "merge_conflicts": "", "split_conflicts": "", "conflict_rate": "",
+                   **(intervals.columns(p, int(p["uavs"])) if int(p["uavs"]) else {})}
                   for p in r["pairs"]]
     return table
+
+
+def _pair_arrival(row: dict) -> str:
+    """The arrival rate of a networks.csv row (a cell, or one of its pairs) with its
+    interval over the row's UAVs ("-" for a pair no UAV was assigned)."""
+    return intervals.text(row["arrival_rate"], int(row["uavs"])) if int(row["uavs"]) else "-"
 
 
 def network_markdown(table: list[dict], notes: tuple[str, ...] = ()) -> str:
@@ -287,7 +335,8 @@ def network_markdown(table: list[dict], notes: tuple[str, ...] = ()) -> str:
     lines = [f"{NETWORK_TITLE}, per-UAV rates at the episode's end, deterministic policies. "
              f"Junction conflicts: UAVs that collided within {JUNCTION_REACH:g} disc radii "
              f"({JUNCTION_REACH * RADIUS:g} at r = {RADIUS:g}) of a merge or split disc centre "
-             "(mjcorridor.evaluate.JUNCTION_REACH).", ""]
+             f"(mjcorridor.evaluate.JUNCTION_REACH). Arrival: {episode_text(overall)} "
+             "(of a pair: over its UAVs).", ""]
     if notes:
         lines += [f"- {note}" for note in notes] + [""]
     for name in dict.fromkeys(r["scenario"] for r in overall):
@@ -297,8 +346,8 @@ def network_markdown(table: list[dict], notes: tuple[str, ...] = ()) -> str:
                   "| model \\ N | " + " | ".join(map(str, xs)) + " |",
                   "|---|" + "---|" * len(xs)]
         for label in dict.fromkeys(r["model"] for r in cells):
-            row = {int(r["num_uavs"]): r["arrival_rate"] for r in cells if r["model"] == label}
-            lines.append(f"| {label} | " + " | ".join(_rate(row.get(x)) for x in xs) + " |")
+            row = {int(r["num_uavs"]): _pair_arrival(r) for r in cells if r["model"] == label}
+            lines.append(f"| {label} | " + " | ".join(row.get(x, "") for x in xs) + " |")
         lines.append("")
     lines += ["## Every cell", "",
               "| model | scenario | N | episodes | arrival | collision | breach | obstacle | "
@@ -308,12 +357,12 @@ def network_markdown(table: list[dict], notes: tuple[str, ...] = ()) -> str:
         pairs = [p for p in table if p["pair"] != "all" and all(
             p[k] == r[k] for k in ("model", "scenario", "num_uavs", "episodes", "seed"))]
         lines.append(f"| {r['model']} | {r['scenario']} | {r['num_uavs']} | {r['episodes']} | "
-                     + " | ".join(_rate(r[k]) for k in ("arrival_rate", "collision_rate",
-                                                        "breach_rate", "obstacle_rate",
-                                                        "timeout_rate"))
+                     f"{_pair_arrival(r)} | "
+                     + " | ".join(_rate(r[k]) for k in ("collision_rate", "breach_rate",
+                                                        "obstacle_rate", "timeout_rate"))
                      + f" | {_rate(r['mean_travel_time'], 1)} | {r['merge_conflicts']} | "
                      f"{r['split_conflicts']} | "
-                     + "; ".join(f"{p['pair']}: {_rate(p['arrival_rate'])}" for p in pairs)
+                     + "; ".join(f"{p['pair']}: {_pair_arrival(p)}" for p in pairs)
                      + " |")
     return "\n".join(lines) + "\n"
 
@@ -345,9 +394,11 @@ def network_plot(table: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def write_networks(rows: list[dict], out: Path, notes: tuple[str, ...] = ()) -> None:
+def write_networks(rows: list[dict], out: Path, notes: tuple[str, ...] = (),
+                   plots: bool = True) -> None:
     """OUT/networks.csv (NETWORK_COLUMNS), .md (with the notes) and .png."""
     table = network_rows(rows)
     write_csv(out / f"{NETWORKS}.csv", NETWORK_COLUMNS, table)
     (out / f"{NETWORKS}.md").write_text(network_markdown(table, notes))
-    network_plot(table, out / f"{NETWORKS}.png")
+    if plots:
+        network_plot(table, out / f"{NETWORKS}.png")

@@ -146,7 +146,10 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--test", action="store_true",
                    help="test-mode route: quarter tori and the longest cylinders "
                         "(a scenario sets its own)")
-    b.add_argument("--out", required=True, help="XML path; meshes go to <stem>_meshes/ beside it")
+    b.add_argument("--out", default=None,
+                   help="XML path; meshes go to <stem>_meshes/ beside it (default "
+                        "out/scenes/<route or scenario>.xml: the shipped scenes under "
+                        "assets/scenes/ are rewritten only when named)")
     c = sub.add_parser("check", help="validate a scene file and print its route or network")
     c.add_argument("file")
     r = sub.add_parser("regen", help="rebuild a scene's meshes, discs and cameras from its "
@@ -183,7 +186,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                test=args.test)
         uavs = args.uavs or uavs
         config = dataclasses.replace(config, physics=PhysicsConfig(body=args.body))
-        path = save(route, uavs, args.out, config, obstacles=obstacles)
+        out = args.out or f"out/scenes/{args.scenario or args.route or 'cttc'}.xml"
+        path = save(route, uavs, out, config, obstacles=obstacles)
         what = (f"{len(route)} corridors, route '{route.spec}'" if isinstance(route, Route)
                 else _what(route))
         print(f"wrote {path} ({what}, {_uavs(uavs, args.body)}"
