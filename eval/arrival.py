@@ -1,5 +1,5 @@
-"""The paper's figures: `python -m eval.arrival --figures 4 5 6 --out results` (or
-`mjcorridor figures`).
+"""The paper's figures: `python -m eval.arrival --figures 6 --policy mine=PATH.pt` (or
+`mjcorridor figures`), written to out/figures; `--out results` rewrites the shipped ones.
 
 The sweep is mjcorridor.evaluation.arrival (`--help` lists its options)."""
 
