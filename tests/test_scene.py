@@ -508,8 +508,8 @@ def test_check_into_a_closed_pipe_exits_quietly(cttc_file):
 def test_a_mesh_stays_up_to_date_where_reading_rounds_otherwise(cttc_file):
     """The mesh header hashes the parameters' text in the scene file, not the numbers read
     from it: another CPU normalises the directions read from the file with other last bits
-    (seen with OPENBLAS_CORETYPE=Prescott), and its meshes must still be up to date; an
-    edited parameter text is still stale."""
+    (seen with OPENBLAS_CORETYPE=Prescott), and its meshes must still be up to date; a
+    number spelt otherwise is the same number, an edited one is stale."""
     route = scene.read_route(cttc_file)
     nudged = Route([Cylinder(np.nextafter(c.anchor, np.inf), c.direction, c.radius, c.length)
                     if isinstance(c, Cylinder) else c for c in route.corridors])
@@ -521,6 +521,8 @@ def test_a_mesh_stays_up_to_date_where_reading_rounds_otherwise(cttc_file):
     start = text.index(field) + len(field)
     value = text[start:text.index('"', start)]
     cttc_file.write_text(text.replace(field + value, field + value + "0", 1))  # same number
+    assert scene.stale_meshes(cttc_file, route) == []
+    cttc_file.write_text(text.replace(field + value, field + value + "1", 1))
     assert scene.stale_meshes(cttc_file, route) == [
         f"{cttc_file}: mesh of corridor_0 is stale (its parameters were edited after the mesh "
         f"was made): run `python -m mjcorridor.scene regen {cttc_file}`"]

@@ -286,13 +286,23 @@ def stale_meshes(path: str | Path, route: Route | Network) -> list[str]:
     return problems
 
 
+def _canonical(token: str) -> str:
+    """A number of the file as ``stored_fields`` writes it ("2" and "2.0" alike: decimal
+    text to float rounds correctly on every CPU, and repr gives it back exactly)."""
+    try:
+        return repr(float(token))
+    except ValueError:
+        return token
+
+
 def _stored_hash(root: ET.Element, k: int, corridor: Corridor) -> str:
-    """params_hash of corridor k's parameters as the scene file holds them (as text)."""
+    """params_hash of corridor k's parameters as the scene file holds them: their text,
+    each number in its canonical spelling (``_canonical``)."""
     texts, numerics = _custom(root, "text"), _custom(root, "numeric")
     kind = (texts.get(names.corridor_field(k, "type")) or "").strip()
     fields = stored_fields(corridor)[1]
-    return params_hash(kind, {f: " ".join((numerics.get(names.corridor_field(k, f)) or "")
-                                          .split()) for f in fields})
+    return params_hash(kind, {f: " ".join(map(_canonical, (numerics.get(
+        names.corridor_field(k, f)) or "").split())) for f in fields})
 
 
 MESH_TOLERANCE = 1e-5
