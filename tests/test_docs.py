@@ -52,6 +52,10 @@ SHRINK = {
                                ("--episodes 500 --out", "--episodes 2 --out"),
                                ("--episodes 200 --out out/fig6-mine",
                                 "--episodes 2 --out out/fig6-mine"),
+                               ("--uavs 5 --episodes 200 --no-progress",
+                                "--uavs 5 --episodes 2 --no-progress"),
+                               ("--uavs 12 --episodes 50 --no-progress",
+                                "--uavs 12 --episodes 2 --no-progress"),
                                ("--episodes 100 --no-video", "--episodes 2 --no-video")],
     "docs/howto/train.md": [("--max-minutes 2 --out runs/try\n",
                              "--total-steps 512 --num-worlds 4 --out runs/try\n"),
@@ -94,7 +98,6 @@ SHRINK = {
     "docs/howto/capacity.md": [("--policies scripted --out out/capacity",
                                 "--policies scripted --rates 0.1 --worlds 2 --horizon 40 "
                                 "--warmup 5 --cooldown 10 --out out/capacity")],
-    "docs/design.md": [("assets/scenes/cttc.xml", "out/cttc.xml")],
 }
 
 

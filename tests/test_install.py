@@ -97,7 +97,7 @@ def elsewhere(tmp_path) -> Path:
 def rates(table: str) -> dict[str, float]:
     """{outcome: rate} from the rows of an outcome table."""
     rows = [line.strip("|").split("|") for line in table.splitlines() if line.startswith("| ")]
-    return {name.strip(): float(value) for name, value in rows
+    return {name.strip(): float(value) for name, value, *_ in rows
             if name.strip() in ("arrival", "collision", "breach", "timeout")}
 
 

@@ -6,7 +6,7 @@ adapter that flies a trained BenchMARL policy as a mjcorridor Policy (the [torch
         export=assets/policies/benchmarl-ippo-random4.pt
     python -m train.benchmarl --help                  # every option (Hydra)
     python -m train.benchmarl fig6 MAPPO=assets/policies/benchmarl-mappo-random4.pt \\
-        --episodes 500 --out results/benchmarl_fig6    # the paper's Fig. 6 protocol
+        --episodes 500 --out out/benchmarl_fig6        # the paper's Fig. 6 protocol
     python -m train.benchmarl export RUN/checkpoints/checkpoint_72000.pt policy.pt \\
         --trust-pickle                                 # a checkpoint as a policy file
 
@@ -701,7 +701,7 @@ def fig6_main(argv: list[str]) -> None:
     parser.add_argument("--episodes", type=cli.positive_int, default=2000,
                         help="episodes per cell")
     parser.add_argument("--seed", type=int, default=0, help="seed of the episodes")
-    parser.add_argument("--out", type=Path, default=Path("results/benchmarl_fig6"),
+    parser.add_argument("--out", type=Path, default=Path("out") / "benchmarl_fig6",
                         help="output path without suffix (.csv and .md are written)")
     args = parser.parse_args(argv)
     policies = {}

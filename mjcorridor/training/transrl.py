@@ -293,8 +293,8 @@ class Trainer:
         policy = TransRLPolicy(self.net, self.device)
         return evaluate(policy, route=training_route(a)[0], num_uavs=max(uav_counts(a)),
                         episodes=a.validate_episodes, mode=a.mode, seed=a.seed, test=True,
-                        config=self.env_config,
-                        num_worlds=min(a.validate_episodes, 250)).arrival_rate
+                        config=self.env_config, num_worlds=min(a.validate_episodes, 250),
+                        progress=False).arrival_rate
 
     # ------------------------------------------------------------------ checkpoints
     def checkpoint(self) -> dict:
