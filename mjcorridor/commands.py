@@ -67,6 +67,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     if name not in COMMANDS:
         cli.fail(f"unknown command {name!r}: use one of {', '.join(COMMANDS)} "
                  "(see mjcorridor --help)")
+    if (why := cli.unknown_gl()) is not None:    # before a module imports mujoco, which
+        cli.fail(why)                            # would raise on it with a traceback
     module, function, _ = COMMANDS[name]
     target = getattr(importlib.import_module(module), function)
     if name == "view":

@@ -178,13 +178,16 @@ def test_a_window_backend_without_a_display_is_one_line_naming_the_cause(backend
     assert len(out.splitlines()) == 1 and "apt-get" not in out
 
 
-def test_an_unknown_gl_backend_is_one_error_line_before_a_command_runs():
+@pytest.mark.parametrize("argv", [["-m", "mjcorridor.bench", "--help"],
+                                  ["-m", "mjcorridor", "scene", "check", "assets/scenes/c.xml"]],
+                         ids=["bench", "mjcorridor-scene"])
+def test_an_unknown_gl_backend_is_one_error_line_before_a_command_runs(argv):
     """MuJoCo raises at import on an unknown MUJOCO_GL, from whichever module imports it
-    first: a command run by cli.run refuses it first, in one line."""
+    first: a command refuses it first, in one line (the scene commands import MuJoCo as
+    they load: the `mjcorridor` command checks before it imports them)."""
     env = {**os.environ, "MUJOCO_GL": "foo"}
-    done = subprocess.run([sys.executable, "-m", "mjcorridor.bench", "--help"], env=env,
-                          capture_output=True, text=True, timeout=120,
-                          cwd=Path(__file__).resolve().parents[1])
+    done = subprocess.run([sys.executable, *argv], env=env, capture_output=True, text=True,
+                          timeout=120, cwd=Path(__file__).resolve().parents[1])
     assert done.returncode == 2 and not done.stdout
     assert done.stderr.strip() == ("error: MUJOCO_GL=foo is not a GL backend MuJoCo knows "
                                    "(use egl or osmesa off-screen, glfw with a display)")
