@@ -68,14 +68,15 @@ def existing(policy: str | Path) -> Path:
 
 @functools.cache
 def _layout(path: Path, stamp: tuple[int, int]) -> dict | None:
-    """(stamp, the file's mtime and size, is in the cache key: a rewritten file is read
-    again)"""
-    from .transrl.checkpoint import load_checkpoint
+    """The observation layout a shipped TransRL file records, None for another kind (a
+    BenchMARL policy file). Read weights-only, as every shipped file is; the checkpoint
+    loader's checks are not needed for the package's own files, and it resolves names
+    here (imports flow one way). (stamp, the file's mtime and size, is in the cache key: a
+    rewritten file is read again.)"""
+    import torch
 
-    try:
-        return load_checkpoint(path)["layout"]
-    except ValueError:          # not a TransRL checkpoint (a BenchMARL policy file)
-        return None
+    saved = torch.load(path, map_location="cpu", weights_only=True)
+    return saved.get("layout") if isinstance(saved, dict) else None
 
 
 def layouts() -> dict[str, dict]:

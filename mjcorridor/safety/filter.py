@@ -8,11 +8,11 @@ the batch are actions again (``kinematics.acceleration_to_action``).
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from ..batch import FLYING, CorridorBatch
+from .. import names
 from ..config import EnvConfig, SafetyConfig
 from ..kinematics import acceleration_to_action, action_to_acceleration
 from ..routes import Local
@@ -30,6 +30,29 @@ from .barriers import (
     wall_barrier,
 )
 from .qp import TOLERANCE, project, violation
+
+FLYING = names.FLYING
+
+
+class CorridorBatch(Protocol):
+    """What the filter reads of a ``mjcorridor.CorridorBatch``: its read-only accessors
+    (the filter is flown inside the batch's step, so it names the interface, not the
+    class: imports flow one way)."""
+
+    config: EnvConfig
+    num_worlds: int
+    num_uavs: int
+    status: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    corridor_index: np.ndarray
+    current_corridor: np.ndarray
+    packed_routes: object
+    own_paths: object
+    obstacle_positions: np.ndarray
+    obstacle_velocities: np.ndarray
+
+    def check_actions(self, actions: np.ndarray) -> np.ndarray: ...
 
 CHANGED = 1e-6
 """An action counts as changed when its acceleration moved by more than this x a_max."""
@@ -307,7 +330,8 @@ class SafePolicy:
         if not callable(getattr(policy, "act", None)):
             raise TypeError(f"policy must have act(obs, deterministic), got "
                             f"{type(policy).__name__}")
-        if not isinstance(batch, CorridorBatch):
+        if not all(hasattr(type(batch), name) for name in ("check_actions", "packed_routes",
+                                                            "status", "velocities")):
             raise TypeError(f"batch must be a CorridorBatch, got {type(batch).__name__}")
         self.policy, self.batch = policy, batch
         self.filter = SafetyFilter(batch.config if safety is None else safety)
