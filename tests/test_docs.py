@@ -207,10 +207,10 @@ def _run_page(page: Path, copy: Path) -> list[str]:
 
 @pytest.mark.slow
 def test_every_runnable_block_runs_and_leaves_the_tracked_files_alone(tmp_path):
-    """Pages run two at a time (a page's own blocks in order: later ones may read what
+    """Pages run three at a time (a page's own blocks in order: later ones may read what
     earlier ones wrote)."""
     copy = _copy_of_the_tree(tmp_path / "repo")
-    with ThreadPoolExecutor(2) as pool:
+    with ThreadPoolExecutor(3) as pool:   # a command's start waits on the disk, not the CPU
         failures = [f for page in pool.map(lambda p: _run_page(p, copy), PAGES) for f in page]
     status = subprocess.run(["git", "status", "--porcelain"], cwd=copy, capture_output=True,
                             text=True, check=True).stdout
