@@ -64,6 +64,21 @@ def _around(cell, size, buckets):
 
 
 @_jit
+def _flying_rows(flying, base, num_uavs):
+    """The rows base .. base + num_uavs - 1 (one world) whose UAV flies, in order."""
+    count = 0
+    for i in range(base, base + num_uavs):
+        count += flying[i]
+    rows = np.empty(count, dtype=np.int64)
+    count = 0
+    for i in range(base, base + num_uavs):
+        if flying[i]:
+            rows[count] = i
+            count += 1
+    return rows
+
+
+@_jit
 def _table_size(count):
     size = 1
     while size < 2 * count:
@@ -122,15 +137,8 @@ def nearest_neighbours(pos, flying, num_worlds, num_uavs, m, grid_from=ALL_PAIRS
                 near[i, s] = i
         if m == 0:
             continue
-        count = 0
-        for i in range(base, base + num_uavs):
-            count += flying[i]
-        rows = np.empty(count, dtype=np.int64)
-        count = 0
-        for i in range(base, base + num_uavs):
-            if flying[i]:
-                rows[count] = i
-                count += 1
+        rows = _flying_rows(flying, base, num_uavs)
+        count = len(rows)
         grid = count >= grid_from
         if grid:
             size = _table_size(count)
@@ -193,20 +201,13 @@ def swept_pairs(start, end, flying, num_worlds, num_uavs, d_safe, grid_from=ALL_
     d_safe2 = d_safe * d_safe
     for w in range(num_worlds):
         base = w * num_uavs
-        count = 0
+        rows = _flying_rows(flying, base, num_uavs)
+        count = len(rows)
         reach = 0.0
-        for i in range(base, base + num_uavs):
-            if flying[i]:
-                count += 1
-                move = np.sqrt((end[i, 0] - start[i, 0]) ** 2 + (end[i, 1] - start[i, 1]) ** 2
-                               + (end[i, 2] - start[i, 2]) ** 2)
-                reach = max(reach, move)
-        rows = np.empty(count, dtype=np.int64)
-        count = 0
-        for i in range(base, base + num_uavs):
-            if flying[i]:
-                rows[count] = i
-                count += 1
+        for i in rows:
+            move = np.sqrt((end[i, 0] - start[i, 0]) ** 2 + (end[i, 1] - start[i, 1]) ** 2
+                           + (end[i, 2] - start[i, 2]) ** 2)
+            reach = max(reach, move)
         grid = count >= grid_from
         if grid:
             size = _table_size(count)
