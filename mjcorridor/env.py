@@ -173,14 +173,15 @@ class CorridorParallelEnv(ParallelEnv):
                             f"{type(actions).__name__}")
         for a in actions:
             self._known(a)
-        ended = [a for a in actions if a not in self.agents]
+        live = set(self.agents)
+        ended = [a for a in actions if a not in live]
         if ended:
             raise ValueError(f"agent {ended[0]!r} has ended and takes no action")
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"no action for live agent {missing[0]!r}")
         status = self.batch.status[0]
-        revived = [a for a in self.possible_agents if a not in self.agents
+        revived = [a for a in self.possible_agents if a not in live
                    and status[self._index[a]] == FLYING]
         if revived:
             raise ValueError(f"{revived[0]} flies again after it ended (env.batch.set_state or "
@@ -287,10 +288,15 @@ def _action_row(agent: str, action) -> np.ndarray:
     if action is None or isinstance(action, str | bytes | Mapping):
         raise TypeError(f"action of {agent} must be 3 numbers, got {type(action).__name__}")
     try:
-        row = np.asarray(action, dtype=np.float64)
+        row = np.asarray(action)
+        real = row.dtype.kind not in "cb"      # complex or boolean: refused, not cast
+        if real:
+            row = row.astype(np.float64)
     except (TypeError, ValueError):
         raise TypeError(f"action of {agent} must be 3 numbers, got "
                         f"{type(action).__name__}") from None
+    if not real:
+        raise TypeError(f"action of {agent} must be 3 real numbers, got dtype {row.dtype}")
     if row.shape != (3,):
         raise ValueError(f"action of {agent} must have shape (3,), got {row.shape}")
     return row

@@ -59,6 +59,20 @@ def test_an_action_that_is_not_numbers_is_one_type_error_naming_the_agent(action
     assert_unchanged(before, env)
 
 
+@pytest.mark.parametrize("action", [[0.5 + 1j, 0.5, 0.5], np.array([True, False, True])],
+                         ids=["complex", "boolean"])
+def test_a_complex_or_boolean_action_is_refused_not_cast(action):
+    """numpy would cast them to floats (complex with only a ComplexWarning): refused, as the
+    batch's step refuses them."""
+    env = started()
+    before = snapshot(env)
+    actions = hover(env)
+    actions["uav_1"] = action
+    with pytest.raises(TypeError, match="^action of uav_1 must be 3 real numbers, got dtype "):
+        env.step(actions)
+    assert_unchanged(before, env)
+
+
 @pytest.mark.parametrize("name", [0, ("uav_0",), "UAV_0", "uav_3", None])
 def test_unknown_agent_names_of_any_type_are_one_value_error(name):
     env = started()
