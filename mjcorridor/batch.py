@@ -57,7 +57,16 @@ from .obstacles import (
 )
 from .obstacles import draw as draw_obstacles
 from .rewards import TERMS, reward_terms
-from .routes import Local, Measure, PackedRoutes, Route, check_seed, measure, parse_spec
+from .routes import (
+    Local,
+    Measure,
+    PackedRoutes,
+    Route,
+    check_seed,
+    measure,
+    parse_spec,
+    saved_array,
+)
 from .spawn import check_capacity, spawn_positions
 from .traffic import FlightRecords, Traffic
 
@@ -213,18 +222,21 @@ def _check_speeds(name: str, array: np.ndarray, rows: np.ndarray, limit: float) 
                          f"uav_{i} in world {int(rows[r])} has {array[r, i].tolist()}")
 
 
+def _check_on_path(name: str, index: np.ndarray, length: np.ndarray, rows: np.ndarray
+                   ) -> None:
+    """ValueError naming the first UAV whose (W, N) corridor index is not a position on its
+    own path (below its length); rows: the worlds of the W rows."""
+    beyond = index >= length
+    if beyond.any():
+        r, i = map(int, np.argwhere(beyond)[0])
+        raise ValueError(f"{name} must be a position on the UAV's own path: uav_{i} in world "
+                         f"{int(rows[r])} has {int(index[r, i])}, its path has "
+                         f"{int(length[r, i])} corridors")
+
+
 def _saved_array(state: dict, name: str, shape: tuple, dtype, integer: bool) -> np.ndarray:
-    """A copy of state[name] as `dtype`, checked to be an integer (or real) array of
-    `shape`, before any cast."""
-    try:
-        value = np.array(state[name])
-    except (TypeError, ValueError):
-        raise ValueError(f"saved batch {name} is not an array") from None
-    if value.dtype.kind not in ("iu" if integer else "fiu"):
-        raise ValueError(f"saved batch {name} must hold {'integers' if integer else 'numbers'}"
-                         f", got dtype {value.dtype}")
-    if value.shape != shape:
-        raise ValueError(f"saved batch {name} has shape {value.shape}, expected {shape}")
+    """routes.saved_array of a saved batch's array, as `dtype` (integers within its range)."""
+    value = saved_array(state, name, f"saved batch {name}", shape, integer)
     if integer and value.size and (value.min() < np.iinfo(dtype).min
                                    or value.max() > np.iinfo(dtype).max):
         raise ValueError(f"saved batch {name} holds values outside {np.dtype(dtype)}")
@@ -895,14 +907,8 @@ class CorridorBatch:
             _check_codes(name, array, rows, high, what)
             new[name] = array
         if "corridor_index" in new and self._own_paths is not None:
-            length = self._own_paths.length[rows]
-            bad = new["corridor_index"] >= length
-            if bad.any():
-                r, i = map(int, np.argwhere(bad)[0])
-                raise ValueError(f"corridor_index must be a position on the UAV's own path: "
-                                 f"uav_{i} in world {int(rows[r])} has "
-                                 f"{int(new['corridor_index'][r, i])}, its path has "
-                                 f"{int(length[r, i])} corridors")
+            _check_on_path("corridor_index", new["corridor_index"],
+                           self._own_paths.length[rows], rows)
         if "status" in new:
             was, now = self._status[rows] == WAITING, new["status"] == WAITING
             if (was != now).any():
@@ -1326,12 +1332,8 @@ class CorridorBatch:
                 w, i = map(int, np.argwhere(bad)[0])
                 raise ValueError(f"saved batch paths {key} of uav_{i} in world {w} is not "
                                  f"that of its path {int(index[w, i])}")
-        beyond = new["_index"] >= out["length"]
-        if beyond.any():
-            w, i = map(int, np.argwhere(beyond)[0])
-            raise ValueError(f"saved batch corridor_index must be a position on the UAV's own "
-                             f"path: uav_{i} in world {w} has {int(new['_index'][w, i])}, its "
-                             f"path has {int(out['length'][w, i])} corridors")
+        _check_on_path("saved batch corridor_index", new["_index"], out["length"],
+                       np.arange(b))
         return {"_path_index": index, "_origin": out["origin"],
                 "_destination": out["destination"],
                 "_own_paths": OwnPaths(out["corridors"], out["length"]),

@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from .config import ObstacleConfig
 from .geometry import TORUS, FloatArray, dot
-from .routes import PackedRoutes
+from .routes import PackedRoutes, saved_array
 
 STATIC, MOBILE = 0, 1
 OBSTACLE_KINDS = ("static", "mobile")
@@ -118,16 +118,8 @@ def checked_state(saved, config: ObstacleConfig, num_worlds: int, num_corridors:
     state = ObstacleState.empty(num_worlds, config)
     for field in OBSTACLE_ARRAYS:
         into = getattr(state, field)
-        try:
-            value = np.array(saved[field]) if field in saved else None
-        except (TypeError, ValueError):
-            raise ValueError(f"{name} array {field!r} is not an array") from None
-        if value is None or value.shape != into.shape:
-            raise ValueError(f"{name} array {field!r} has shape "
-                             f"{None if value is None else value.shape}, expected {into.shape}")
-        if value.dtype.kind not in ("iu" if field == "corridor" else "fiu"):
-            raise ValueError(f"{name} array {field!r} must hold real numbers, got dtype "
-                             f"{value.dtype}")
+        value = saved_array(saved, field, f"{name} array {field!r}", into.shape,
+                            field == "corridor")
         if not np.isfinite(value).all():
             raise ValueError(f"{name} array {field!r} must be finite")
         into[...] = value

@@ -103,6 +103,24 @@ def check_seed(seed, caller: str) -> None:
         raise ValueError(f"{caller}: seed must be a non-negative integer or None, got {seed}")
 
 
+def saved_array(saved: dict, key: str, label: str, shape: tuple, integer: bool
+                ) -> np.ndarray:
+    """A copy of saved[key] (a saved state's array) as numpy made it, checked to be there,
+    of `shape` and of integers (or real numbers); ValueError (one line, starting with
+    `label`) otherwise. The caller casts it and checks its values."""
+    try:
+        value = np.array(saved[key]) if key in saved else None
+    except (TypeError, ValueError):
+        raise ValueError(f"{label} is not an array") from None
+    if value is None or value.shape != shape:
+        raise ValueError(f"{label} has shape {None if value is None else value.shape}, "
+                         f"expected {shape}")
+    if value.dtype.kind not in ("iu" if integer else "fiu"):
+        raise ValueError(f"{label} must hold {'integers' if integer else 'real numbers'}, got "
+                         f"dtype {value.dtype}")
+    return value
+
+
 def make_route(spec: str | int, *, rng: np.random.Generator, difficulty: float = 1.0,
                test: bool = False, sampling: CorridorSampling | None = None) -> Route:
     """Draw one route (see `draw_routes` for the sampling)."""

@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 
 from .config import Limits, SpawnConfig, TrafficConfig
 from .names import FLYING, WAITING
+from .routes import saved_array
 from .spawn import spawn_offsets
 
 IntArray = NDArray[np.int64]
@@ -299,19 +300,8 @@ class Traffic:
         out = {}
         for name in TRAFFIC_ARRAYS:
             ours = getattr(self, name)
-            try:
-                value = np.array(arrays[name]) if name in arrays else None
-            except (TypeError, ValueError):
-                raise ValueError(f"saved traffic array {name!r} is not an array") from None
-            if value is None or value.shape != ours.shape:
-                raise ValueError(f"saved traffic array {name!r} has shape "
-                                 f"{None if value is None else value.shape}, expected "
-                                 f"{ours.shape}")
-            if value.dtype.kind not in ("fiu" if name == "clock" else "iu"):
-                raise ValueError(f"saved traffic array {name!r} must hold "
-                                 f"{'numbers' if name == 'clock' else 'integers'}, got dtype "
-                                 f"{value.dtype}")
-            out[name] = value.astype(ours.dtype)
+            out[name] = saved_array(arrays, name, f"saved traffic array {name!r}", ours.shape,
+                                    name != "clock").astype(ours.dtype)
         m = self.order.shape[1]
         world = np.arange(b)[:, None]
         own_streams = (out["stream"] // self.origins == world) & (out["stream"] >= 0)
