@@ -354,10 +354,12 @@ class CorridorBatch:
     config.traffic (TrafficConfig): when the UAVs depart; waves, poisson or continuous flow
       make slots WAITING until their flight departs (docs/design.md section 14), and every
       step's ``info["flights"]`` then holds the records of the flights that ended in it.
-    backend: "numpy" (the reference) or "numba": the observation neighbours and, in
-      kinematic mode, the swept collision pairs found by the compiled cell lists of
-      ``mjcorridor.kernels`` in O(N) per world instead of from all pairs; the same results
-      (docs/design.md section 16). "numba" needs numba installed (else one ValueError).
+    backend: "numpy" (the reference) or "numba" (default: config.backend, EnvConfig's;
+      one given here replaces it in the batch's config): the observation neighbours found
+      by the compiled cell lists of ``mjcorridor.kernels`` in O(N) per world instead of
+      from all pairs, and in kinematic mode the whole step but the observation compiled
+      (``mjcorridor.step_kernels``); the same results (docs/design.md section 16). "numba"
+      needs numba installed (else one ValueError).
     """
 
     def __init__(self, num_worlds: int = 1, num_uavs: int = 5,
@@ -365,18 +367,22 @@ class CorridorBatch:
                  seed: int | None = None, config: EnvConfig | None = None,
                  test: bool | None = None, difficulty: float = 1.0, auto_reset: bool = False,
                  scene: str | Path | None = None, scenario: str | None = None,
-                 backend: str = "numpy"):
+                 backend: str | None = None):
         for name, value in (("num_worlds", num_worlds), ("num_uavs", num_uavs)):
             if (isinstance(value, bool) or not isinstance(value, int | np.integer)
                     or value < 1):
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        require(backend)
-        self.backend = backend
         route, config, test = resolve(route, config, test, scene, scenario)
         if not isinstance(config, EnvConfig):
             raise TypeError(f"config must be an EnvConfig, got {type(config).__name__}")
+        if backend is None:
+            backend = config.backend
+        require(backend)
+        if backend != config.backend:
+            config = replace(config, backend=backend)
+        self.backend = backend
         check_memory(num_worlds, num_uavs, mode, config, backend)
         if isinstance(route, str) and (route in LAYOUTS or route.startswith("net-")):
             route = layout_network(route)   # an unknown layout name raises, listing them

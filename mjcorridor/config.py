@@ -180,6 +180,15 @@ class ObservationConfig:
             _refuse(self, "obstacle_slots", within)
         _flag(self, "lookahead", "token_types")
 
+    @classmethod
+    def unified(cls) -> ObservationConfig:
+        """The one layout that flies every scenario (docs/design.md section 5): 10 tokens, of
+        which the 3 nearest obstacles within the radius keep theirs, type flags on (UAV,
+        static, mobile), lookahead on. The HTransRL scenarios' observation and the mixture
+        trainer's; a policy of it flies the scenarios without obstacles in it too
+        (``policies.env_config_for``)."""
+        return cls(max_neighbors=10, obstacle_slots=3, token_types=True)
+
 
 @dataclass(frozen=True)
 class SpawnConfig:
@@ -450,6 +459,9 @@ class SafetyConfig:
 
 
 MODES = ("kinematic", "physics")
+BACKENDS = ("numpy", "numba")
+"""The step backends: the numpy reference and its compiled kernels (docs/design.md
+section 16)."""
 
 
 @dataclass(frozen=True)
@@ -457,6 +469,9 @@ class EnvConfig:
     """Everything that defines an environment.
 
     safety: the safety filter a policy is flown through (SafetyConfig; default: none).
+    backend: how CorridorBatch steps, one of BACKENDS: "numpy" (the reference) or "numba"
+      (compiled kernels, the same results; needs numba installed: docs/design.md section
+      16). The envs, evaluate() and the trainer build their batches with it.
     """
 
     limits: Limits = field(default_factory=Limits)
@@ -468,9 +483,13 @@ class EnvConfig:
     obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    backend: str = "numpy"
 
     def __post_init__(self) -> None:
+        _choice(self, "backend", BACKENDS)
         for f in fields(self):
+            if f.name == "backend":
+                continue
             section = getattr(self, f.name)
             if not isinstance(section, f.default_factory):
                 _refuse(self, f.name, f"a {f.default_factory.__name__}")

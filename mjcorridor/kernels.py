@@ -20,10 +20,10 @@ from __future__ import annotations
 
 from importlib.util import find_spec
 
+from .config import BACKENDS
+
 AVAILABLE = find_spec("numba") is not None
 """Whether numba is installed (the "numba" backend needs it)."""
-BACKENDS = ("numpy", "numba")
-"""The step backends: the numpy reference and its compiled kernels."""
 CELL_UAV_BYTES = 96
 """Bytes per UAV of a kernel's cell list and outputs (memory_estimate's O(N) pair term)."""
 

@@ -13,6 +13,7 @@ from mjcorridor import kernels
 from mjcorridor.batch import COLLIDED, FLYING, memory_estimate
 from mjcorridor.networks import RandomNetworks
 from mjcorridor.scenarios import HTRANSRL
+from mjcorridor.transrl.checkpoint import env_config_from_dict, env_config_to_dict
 
 needs_numba = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
 
@@ -106,6 +107,43 @@ def test_a_bad_or_missing_backend_is_one_line_and_builds_nothing(monkeypatch):
                                          r"installed \(pip install numba\)"):
         mjc.CorridorBatch(1, 3, backend="numba")
     assert mjc.CorridorBatch(1, 3, backend="numpy").backend == "numpy"
+
+
+def test_the_config_backend_is_one_of_the_backends_in_one_line():
+    with pytest.raises(ValueError, match=r"^EnvConfig.backend must be one of numpy, numba, "
+                                         r"got 'jax'$"):
+        mjc.EnvConfig(backend="jax")
+    assert mjc.EnvConfig().backend == "numpy"
+    config = mjc.EnvConfig(backend="numba")
+    assert env_config_from_dict(env_config_to_dict(config)) == config
+    older = {k: v for k, v in env_config_to_dict(config).items() if k != "backend"}
+    assert env_config_from_dict(older).backend == "numpy"      # saved before the field
+
+
+@needs_numba
+def test_every_door_flies_the_config_backend(monkeypatch):
+    """The PettingZoo and TorchRL envs and evaluate() build their batches with
+    EnvConfig.backend; CorridorBatch's own backend argument replaces it."""
+    evaluation = sys.modules["mjcorridor.evaluate"]  # (the package's name is the function)
+    from mjcorridor.torchrl import CorridorTorchRLEnv
+    config = mjc.EnvConfig(backend="numba")
+    assert mjc.CorridorParallelEnv(config=config).batch.backend == "numba"
+    assert CorridorTorchRLEnv(2, 3, config=config).batch.backend == "numba"
+    batch = mjc.CorridorBatch(1, 3, config=config, backend="numpy")
+    assert (batch.backend, batch.config.backend) == ("numpy", "numpy")
+    built = []
+
+    class Recorded(mjc.CorridorBatch):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            built.append(self.backend)
+
+    monkeypatch.setattr(evaluation, "CorridorBatch", Recorded)
+    results = [evaluation.evaluate(mjc.ScriptedPolicy(), num_uavs=3, episodes=2, num_worlds=2,
+                                   config=replace(config, backend=backend))
+               for backend in kernels.BACKENDS]
+    assert built == list(kernels.BACKENDS)
+    assert results[0] == results[1]
 
 
 def test_the_numba_memory_estimate_grows_linearly_in_the_uavs():

@@ -74,6 +74,9 @@ def env_config_from_dict(data: dict) -> EnvConfig:
         raise ValueError(f"env_config has an unknown section {unknown[0]!r}")
     sections = {}
     for section in dataclasses.fields(EnvConfig):
+        if section.default_factory is dataclasses.MISSING:   # a plain value: the backend
+            sections.update({section.name: data[section.name]} if section.name in data else {})
+            continue
         default = section.default_factory()
         values = dict(data.get(section.name, {}))
         names = {f.name for f in dataclasses.fields(default)}
