@@ -23,24 +23,32 @@ What is counted, over the *UAV-steps* (a UAV that flew in a step: ``info["active
   surface (an obstacle hit: below d_safe). ``min_pair``, ``min_wall``, ``min_obstacle``:
   the smallest over the run (inf: none measured); ``world_min_*`` the smallest per world
   (one episode each: their distribution); ``first_violation``: per world, the first step
-  (counted from 1) whose pair or obstacle separation fell below d_safe or wall below 0
-  (-1: none).
+  (counted from 1) in which a UAV collided, hit an obstacle or breached (the step's status,
+  or with traffic its flight records), or whose pair or obstacle separation fell below
+  d_safe or wall below 0 (-1: none). The events are checked along the step's path, the
+  separations only at its end, so an episode's minimum can lie above the threshold of the
+  event that ended it.
+- **time to first violation**, summarised by ``first_violation_summary``: an episode without
+  one is censored at its last step (``steps``); the median is the Kaplan-Meier estimate
+  (NaN when fewer than half the episodes had a violation by then), beside the median over
+  the episodes that had one and their count.
+
+``SafetyMetrics.concatenate`` joins the metrics of several batches (chunks of a run);
+``plot_cdf`` draws the per-episode minima's CDFs.
 
 The pair search is all pairs of a world (numpy) or the compiled cell list of
 ``kernels.nearest_neighbours`` (backend "numba"): the same squared distances, bit for bit.
 """
 
-# COORDINATION NOTE (capacity engineer, h3, 09:40 UTC): this file did not exist when I
-# checked; I created it with the create command a minute after you did and so overwrote
-# your version by accident (it was untracked, git has no copy). Sorry. Please re-add what
-# you need: extend this API rather than replace it (capacity.py uses SafetyMetrics,
-# separations, nearest_pair_distance, RESULT_KEYS); delete this note when you have read it.
-
 from __future__ import annotations
 
 import numpy as np
 
+from mjcorridor.names import BREACHED, COLLIDED, OBSTACLE
 from mjcorridor.routes import measure
+
+VIOLATIONS = (COLLIDED, BREACHED, OBSTACLE)
+"""The status codes of a safety violation (a collision, a breach, an obstacle hit)."""
 
 SEPARATIONS = ("pair", "wall", "obstacle")
 """The separations measured, in the order of the result's min_* and world_min_* keys."""
@@ -120,6 +128,11 @@ class SafetyMetrics:
             self.world_min[name] = np.minimum(self.world_min[name], sep[name].min(axis=1))
         violated = ((sep["pair"] < self.d_safe) | (sep["obstacle"] < self.d_safe)
                     | (sep["wall"] < 0.0)).any(axis=1)
+        if "flights" in info:   # continuous flow refills an ended slot inside the step
+            rec = info["flights"]
+            violated[rec.world[np.isin(rec.outcome, VIOLATIONS) & (rec.departure >= 0)]] = True
+        else:
+            violated |= (active & np.isin(info["status"], VIOLATIONS)).any(axis=1)
         first = violated & (self.first_violation < 0)
         self.first_violation[first] = self.steps[first]
 
@@ -140,3 +153,74 @@ class SafetyMetrics:
             out[f"world_min_{name}"] = self.world_min[name].copy()
         out["first_violation"] = self.first_violation.copy()
         return out
+
+    @classmethod
+    def concatenate(cls, parts: list[SafetyMetrics]) -> SafetyMetrics:
+        """One SafetyMetrics of the worlds of all `parts` (in order): counts summed,
+        per-world arrays joined."""
+        if not parts:
+            raise ValueError("SafetyMetrics.concatenate needs at least one part")
+        out = cls.__new__(cls)
+        out.d_safe = parts[0].d_safe
+        for name in ("uav_steps", "changed", "correction", "infeasible", "recovering"):
+            setattr(out, name, sum(getattr(p, name) for p in parts))
+        out.world_min = {name: np.concatenate([p.world_min[name] for p in parts])
+                         for name in SEPARATIONS}
+        out.first_violation = np.concatenate([p.first_violation for p in parts])
+        out.steps = np.concatenate([p.steps for p in parts])
+        return out
+
+
+def kaplan_meier_median(times: np.ndarray, observed: np.ndarray) -> float:
+    """The Kaplan-Meier median of event `times` (E,), `observed` (E,) marking the events
+    (the others are censored at their time); NaN when the survival never falls to 1/2."""
+    survival = 1.0
+    for t in np.unique(times[observed]):
+        survival *= 1.0 - np.sum(observed & (times == t)) / np.sum(times >= t)
+        if survival <= 0.5:
+            return float(t)
+    return float("nan")
+
+
+FIRST_VIOLATION_KEYS = ("violation_episodes", "first_violation_median",
+                        "first_violation_observed")
+"""first_violation_summary's keys."""
+
+
+def first_violation_summary(metrics: SafetyMetrics) -> dict[str, float | int]:
+    """Time to first violation over the episodes (worlds) of `metrics`: how many had one,
+    the Kaplan-Meier median step (episodes without one censored at their last step; NaN:
+    not reached) and the median step over the episodes that had one (NaN: none did)."""
+    seen = metrics.first_violation >= 0
+    times = np.where(seen, metrics.first_violation, metrics.steps)
+    return {"violation_episodes": int(seen.sum()),
+            "first_violation_median": kaplan_meier_median(times, seen),
+            "first_violation_observed": (float(np.median(times[seen])) if seen.any()
+                                         else float("nan"))}
+
+
+def plot_cdf(runs: dict[str, dict], path, d_safe: float) -> None:
+    """One panel per separation: the empirical CDF of each run's per-episode minima
+    (label -> a ``result()``; infinite minima, none measured, left out), with the threshold
+    marked (d_safe; the wall at 0); a PNG at `path`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(SEPARATIONS), figsize=(13, 3.8))
+    for ax, name in zip(axes, SEPARATIONS, strict=True):
+        for label, result in runs.items():
+            values = np.sort(result[f"world_min_{name}"])
+            values = values[np.isfinite(values)]
+            if len(values):
+                ax.step(values, np.arange(1, len(values) + 1) / len(values), where="post",
+                        label=label)
+        ax.axvline(0.0 if name == "wall" else d_safe, color="k", lw=0.8, ls="--")
+        ax.set_xlabel(f"episode's minimum {name} separation")
+        ax.set_ylabel("share of episodes")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
