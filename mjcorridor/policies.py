@@ -286,10 +286,17 @@ def env_config_for(policy: Policy, config: EnvConfig | None = None) -> EnvConfig
     """The EnvConfig to fly `policy` in: `config` if given, else the config the policy was
     trained with (a loaded checkpoint knows it) with the default traffic (a policy trained
     on a stream flies the paper's episodes unless `config` asks for traffic), else the
-    defaults. A trained policy whose observation layout differs from the config's is
-    refused (ValueError naming the field)."""
+    defaults. A trained policy flies a `config` without obstacles in its own observation
+    settings (what it sees there is its own choice: the token budget, type flags and
+    scales it was trained with replace the config's); a config with obstacles keeps its
+    observation (its token budget and obstacle slots), and a trained policy whose layout
+    differs from it is refused (ValueError naming the field). So a policy of
+    ``ObservationConfig.unified()`` flies every scenario (docs/design.md section 5)."""
     trained = getattr(policy, "env_config", None)
-    config = config or (replace(trained, traffic=TrafficConfig()) if trained else EnvConfig())
+    if config is None:
+        config = replace(trained, traffic=TrafficConfig()) if trained else EnvConfig()
+    elif trained is not None and not config.obstacles.count:
+        config = replace(config, observation=trained.observation)
     trained = getattr(policy, "layout", None)
     if trained is not None:
         check_layout(trained, config)

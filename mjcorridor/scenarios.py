@@ -39,8 +39,10 @@ HTRANSRL_OBSTACLES = ObstacleConfig(static=4, mobile=3, radius=0.0, jitter=0.003
 """4 static points jittering about +-0.005 per axis per step (a std of 0.003) and 3 mobile
 points between waypoints of the route's box enlarged by 10, speed U(0.5, 2.0)."""
 
-HTRANSRL_OBSERVATION = ObservationConfig(max_neighbors=10, obstacle_slots=3, token_types=True)
-"""Sensing radius 6.0 (HTransRL's test value; it trains with 6.75, one policy here keeps one
+HTRANSRL_OBSERVATION = ObservationConfig.unified()
+"""``ObservationConfig.unified()``, the one layout a policy flies every scenario in (the
+scenarios without obstacles take a trained policy's own observation: policies.env_config_for).
+Sensing radius 6.0 (HTransRL's test value; it trains with 6.75, one policy here keeps one
 layout), a token budget of 10 for dense scenes, of which the 3 nearest obstacles within
 the radius always get theirs (HTransRL observes every obstacle within it; with the nearest
 first, 36 UAVs fill the budget and an obstacle is seen only within about 2), token type
@@ -55,6 +57,11 @@ HTRANSRL_SOURCE = ("HTransRL (Yu, Li, Ansari, Sun, IEEE Trans. Mobile Computing 
 NETWORK_SOURCE = ("this repository's named layouts (mjcorridor/networks.py, docs/design.md "
                   "section 13): r = 2, lanes of 20, quarter tori of R = 7.5; TransRL Table I "
                   "otherwise")
+
+NET_CITY = replace(HTRANSRL, obstacles=replace(HTRANSRL_OBSTACLES, static=12, mobile=6))
+"""HTransRL level 21's obstacle densities on net-city: static obstacles per unit of
+corridor length (4 on its 151.8; net-city's 448.5 -> 11.8) and mobile ones per unit of the
+box they roam (3 in its mean 281,900; net-city's box 577,500 -> 6.1)."""
 
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     Scenario("paper", "cttc", EnvConfig(), True, 5,
@@ -82,6 +89,12 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
              "net-diamond with HTransRL's obstacles: 4 static (in its corridors) + 3 mobile "
              "(in the box of all of them), typed tokens, a token budget of 10; the networks "
              "policy goal is 36 UAVs", f"{NETWORK_SOURCE}; obstacles: {HTRANSRL_SOURCE}"),
+    Scenario("net-city", "net-city", NET_CITY, True, 40,
+             "corridor network net-city: 29 corridors on two altitude layers, 4 origins -> 3 "
+             "destinations (12 pairs, 21 paths), three merges in sequence, a diamond, three "
+             "torus ramps; HTransRL's obstacles scaled to its size (12 static + 6 mobile), "
+             "typed tokens, a token budget of 10; never trained on",
+             f"{NETWORK_SOURCE}; obstacles: {HTRANSRL_SOURCE}, scaled (NET_CITY)"),
     Scenario("net-train", RandomNetworks(8, merges=1, splits=1), HTRANSRL, False, 12,
              "random corridor networks for training: 8 corridors, one merge and one split "
              "(2 origins, 2 destinations, up to 4 paths), drawn per world and episode with "

@@ -239,8 +239,12 @@ def test_a_tiny_htransrl_train_run_flies_level_20_and_refuses_an_env_without_obs
     untyped = EnvConfig(observation=ObservationConfig(max_neighbors=10))
     with pytest.raises(ValueError, match="trained with token_fields=.*'type'"):
         load_policy(result["checkpoint"], env_config=untyped)
-    with pytest.raises(ValueError, match="token_fields"):
-        mjc.evaluate(policy, route="cttc", num_uavs=3, episodes=1, config=untyped)
+    # evaluate flies it there in its own observation settings (no obstacles need them)
+    assert mjc.evaluate(policy, route="cttc", num_uavs=3, episodes=1, config=untyped,
+                        num_worlds=1).episodes == 1
+    with pytest.raises(ValueError, match="max_neighbors=10, the env has 6"):    # obstacles
+        mjc.evaluate(policy, route="cttc", num_uavs=3, episodes=1,
+                     config=dataclasses.replace(level20, observation=ObservationConfig()))
     with pytest.raises(ValueError, match="trained with max_neighbors=10, the env has 6"):
         load_policy(result["checkpoint"], env_config=EnvConfig())
 
