@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from .config import MODES, EnvConfig
-from .events import OwnPaths, detect
+from .events import OwnPaths, StepEvents, detect
 from .geometry import CYLINDER, TORUS
-from .kernels import CELL_UAV_BYTES, require
+from .kernels import CELL_UAV_BYTES, kinematic_step, require
 from .kinematics import KinematicBackend, action_to_acceleration
 from .names import (  # noqa: F401  (the status codes are part of the batch's API)
     ARRIVED,
@@ -454,6 +454,20 @@ class CorridorBatch:
         check_seed(seed, "CorridorBatch")
         self.rng = np.random.default_rng(seed)
         self._obs: Observation | None = None
+        # the compiled step is that of KinematicBackend (not of a backend standing in for it)
+        self._compiled = backend == "numba" and type(self._backend) is KinematicBackend
+        if self._compiled:           # kernels.kinematic_step's fixed arguments
+            cfg = self.config
+            self._no_obstacles = np.zeros((b, 0, 3))
+            self._no_paths = np.zeros((b, n, 0), dtype=np.int64)
+            self._last = np.full((b, n), self.num_corridors - 1, dtype=np.int64)
+            limits = cfg.limits
+            self._step_constants = (
+                cfg.limits.d_safe + cfg.obstacles.radius,
+                np.array([limits.a_max, limits.dt, limits.v_max, limits.d_safe], dtype=float),
+                np.array([getattr(cfg.rewards, name) for name in TERMS], dtype=float))
+            self._integer_terms = [name for name in TERMS
+                                   if isinstance(getattr(cfg.rewards, name), int)]
         self._safety = None          # config.safety's filter, flown inside step
         if self.config.safety.mode != "none":
             from .safety import SafetyFilter  # (it reads the batch: imported on demand)
@@ -999,38 +1013,17 @@ class CorridorBatch:
             actions = safety.actions
         cfg = self.config
         flying = self._status == FLYING
-        local = self._local
-        accel = np.einsum("...ji,...j->...i", local.rotation,   # standard -> world frame
-                          action_to_acceleration(actions, cfg.limits.a_max))
-        accel[~flying] = 0.0
-        moved, hit, kept = None, None, None
+        moved, kept = None, None
         if self._obstacles is not None:  # moved first: physics mode puts them into MuJoCo
             if self.mode == "physics":   # a step MuJoCo refuses must leave them as they were
                 kept = ({name: getattr(self._obstacles, name).copy()
                          for name in OBSTACLE_ARRAYS}, self.rng.bit_generator.state)
             moved = advance(self._obstacles, self.rng, cfg.limits.dt, self._backend.substeps)
-        extra = {} if moved is None or self.mode != "physics" else {"obstacle_path": moved}
-        try:
-            path, vel, contacts = self._backend.advance(self._pos, self._vel, accel, flying,
-                                                        **extra)
-        except ValueError:
-            if kept is not None:
-                for name, value in kept[0].items():
-                    getattr(self._obstacles, name)[...] = value
-                self.rng.bit_generator.state = kept[1]
-            raise
-        if moved is not None:
-            hit = first_hit_substep(path, flying, moved,
-                                    cfg.limits.d_safe + cfg.obstacles.radius)
-            if extra:        # MuJoCo's UAV-obstacle contacts count too, as UAV-UAV ones do
-                hit = np.minimum(hit, self._backend.obstacle_hit_substeps())
-        events = detect(path, self._index, flying, self._packed, cfg.limits.d_safe, contacts,
-                        local, hit, self._own_paths, self.backend)
-        self._pos = np.where(flying[..., None], path[-1], self._pos)
-        self._vel = np.where(flying[..., None], vel, self._vel)
-        self._index = events.corridor_index
-        self._where = events.where
-        self._track(np.nonzero(events.exits))
+        if self._compiled:
+            events, terms = self._compiled_step(actions, flying, moved)
+        else:
+            events = self._numpy_step(actions, flying, moved, kept)
+            terms = reward_terms(events, flying, cfg.rewards)
         traffic = self._traffic
         live_world = (flying.any(axis=1) if traffic is None
                       else traffic.running(self._status, self._steps))
@@ -1047,7 +1040,6 @@ class CorridorBatch:
             truncated, censored = traffic.truncated(self._status, self._steps, self._flight)
             never = truncated & (self._status == WAITING)
         self._status[truncated] = TIMEOUT
-        terms = reward_terms(events, flying, cfg.rewards)
         rewards = sum(terms[name] for name in TERMS)
         self._backend.park(self._status != FLYING)
         own = self._own_state()
@@ -1074,6 +1066,64 @@ class CorridorBatch:
             own[worlds] = self._own_state(worlds)
         self._obs = Observation(own, *self._tokens())
         return self._obs.as_dict(), rewards, terminated, truncated, info
+
+    def _numpy_step(self, actions: np.ndarray, flying: np.ndarray, moved: np.ndarray | None,
+                    kept: tuple | None) -> StepEvents:
+        """The reference step from the actions to the events (numpy, either mode): the
+        backend's path, the obstacle hits, events.detect; updates positions, velocities,
+        corridor indices and the corridor caches. kept: the obstacles' state and RNG state
+        before `moved`, restored if MuJoCo refuses the step."""
+        cfg = self.config
+        local = self._local
+        accel = np.einsum("...ji,...j->...i", local.rotation,   # standard -> world frame
+                          action_to_acceleration(actions, cfg.limits.a_max))
+        accel[~flying] = 0.0
+        hit = None
+        extra = {} if moved is None or self.mode != "physics" else {"obstacle_path": moved}
+        try:
+            path, vel, contacts = self._backend.advance(self._pos, self._vel, accel, flying,
+                                                        **extra)
+        except ValueError:
+            if kept is not None:
+                for name, value in kept[0].items():
+                    getattr(self._obstacles, name)[...] = value
+                self.rng.bit_generator.state = kept[1]
+            raise
+        if moved is not None:
+            hit = first_hit_substep(path, flying, moved,
+                                    cfg.limits.d_safe + cfg.obstacles.radius)
+            if extra:        # MuJoCo's UAV-obstacle contacts count too, as UAV-UAV ones do
+                hit = np.minimum(hit, self._backend.obstacle_hit_substeps())
+        events = detect(path, self._index, flying, self._packed, cfg.limits.d_safe, contacts,
+                        local, hit, self._own_paths, self.backend)
+        self._pos = np.where(flying[..., None], path[-1], self._pos)
+        self._vel = np.where(flying[..., None], vel, self._vel)
+        self._index = events.corridor_index
+        self._where = events.where
+        self._track(np.nonzero(events.exits))
+        return events
+
+    def _compiled_step(self, actions: np.ndarray, flying: np.ndarray, moved: np.ndarray | None
+                       ) -> tuple[StepEvents, dict[str, np.ndarray]]:
+        """What _numpy_step and rewards.reward_terms give, in one call of the compiled
+        kernels.kinematic_step (kinematic mode, backend "numba"): the events and the reward
+        terms, the state and corridor caches updated (the events' `where` is the measure
+        after the exits' corridor changes, which is what the caches hold)."""
+        start, end = (self._no_obstacles, self._no_obstacles) if moved is None else moved
+        paths = self._own_paths
+        out = kinematic_step(
+            np.ascontiguousarray(actions), self._pos, self._vel, flying, self._index,
+            tuple(self._local), tuple(getattr(self._packed, f) for f in Local._fields),
+            self._no_paths if paths is None else paths.corridors,
+            self._last if paths is None else paths.length - 1, start, end,
+            *self._step_constants)
+        self._pos, self._vel, self._index = out[:3]
+        self._where = Measure(*out[3:7])
+        events = StepEvents(*out[7:14], self._index, self._where)
+        terms = dict(zip(TERMS, out[14], strict=True))
+        for name in self._integer_terms:   # an int coefficient gives numpy's integer term
+            terms[name] = terms[name].astype(np.int64)
+        return events, terms
 
     def _traffic_step(self, ended: np.ndarray, censored: np.ndarray, done: np.ndarray,
                       own: np.ndarray) -> FlightRecords:

@@ -1,6 +1,6 @@
-"""Compiled pair kernels of the step (docs/design.md section 16): the observation
-neighbours, the swept collision pairs and the traffic departures' clearance, found in O(N)
-per world with a cell list.
+"""Compiled kernels of the step (docs/design.md section 16): the observation neighbours,
+the swept collision pairs and the traffic departures' clearance, found in O(N) per world
+with a cell list, and the kinematic step from the actions to the reward terms in one call.
 
 The numpy step compares every pair of UAVs of a world (its arrays grow as N^2); these
 kernels hash each flying UAV into a uniform grid of cells at least as wide as the search
@@ -10,10 +10,11 @@ operation for operation, so the results are the same bits. Worlds with fewer tha
 cell_lists.ALL_PAIRS_BELOW flying UAVs skip the grid and test all their pairs (the same
 result, cheaper).
 
-The kernels are compiled by numba in mjcorridor.cell_lists (``@njit(cache=True)``: the
-machine code is cached in ``__pycache__`` next to it, which git ignores), imported at their
-first call; the functions here hand on to them. Without numba ``AVAILABLE`` is False and
-``require()`` raises one line; the numpy backend needs none of this.
+The kernels are compiled by numba in mjcorridor.cell_lists and mjcorridor.step_kernels
+(``@njit(cache=True)``: the machine code is cached in ``__pycache__`` next to them, which git
+ignores), imported at their first call; the functions here hand on to them. Without numba
+``AVAILABLE`` is False and ``require()`` raises one line; the numpy backend needs none of
+this.
 """
 
 from __future__ import annotations
@@ -52,4 +53,11 @@ def swept_pairs(*args):
 def blocked_departures(*args):
     """cell_lists.blocked_departures(*args): the due slots whose spawn point is not clear."""
     from .cell_lists import blocked_departures as kernel
+    return kernel(*args)
+
+
+def kinematic_step(*args):
+    """step_kernels.kinematic_step(*args): a kinematic env step of every world, from the
+    actions to the reward terms."""
+    from .step_kernels import kinematic_step as kernel
     return kernel(*args)
