@@ -273,22 +273,25 @@ LANE = _SAMPLING.l_min + _SAMPLING.dl
 MAJOR = 0.5 * (_SAMPLING.major_min + _SAMPLING.major_max)
 """Major radius R of the layouts' quarter tori: the middle of the sampled range, 7.5."""
 HEIGHT = _SAMPLING.altitude
-"""Every layout lies in the horizontal plane z = 12, flowing towards +x overall."""
+"""The layouts lie in the horizontal plane z = 12 (net-city also at UPPER above it),
+flowing towards +x overall."""
 
 _UP, _DOWN = (0.0, 0.0, 1.0), (0.0, 0.0, -1.0)
 
 
-def _lane(entry: tuple[float, float], direction: tuple[float, float]) -> Cylinder:
-    """A horizontal lane of length LANE from the disc centred at (x, y, HEIGHT)."""
+def _lane(entry: tuple[float, float], direction: tuple[float, float],
+          z: float = HEIGHT) -> Cylinder:
+    """A horizontal lane of length LANE from the disc centred at (x, y, z)."""
     (x, y), (dx, dy) = entry, direction
-    return Cylinder((x + 0.5 * LANE * dx, y + 0.5 * LANE * dy, HEIGHT), (dx, dy, 0.0),
+    return Cylinder((x + 0.5 * LANE * dx, y + 0.5 * LANE * dy, z), (dx, dy, 0.0),
                     RADIUS, LANE)
 
 
 def _turn(anchor: tuple[float, float], axis: tuple[float, float, float],
-          begin: tuple[float, float], end: tuple[float, float]) -> PartialTorus:
+          begin: tuple[float, float], end: tuple[float, float],
+          z: float = HEIGHT) -> PartialTorus:
     """A horizontal quarter torus about the vertical `axis` (up: left turn, down: right)."""
-    return PartialTorus((*anchor, HEIGHT), axis, (*begin, HEIGHT), (*end, HEIGHT), RADIUS)
+    return PartialTorus((*anchor, z), axis, (*begin, z), (*end, z), RADIUS)
 
 
 def _net_merge() -> Network:
@@ -333,25 +336,102 @@ def _net_diamond() -> Network:
     (4R+L, 0) to (4R+2L, 0). Discs: 0 the origin, 1 the split, 2-5 the north branch's,
     6-9 the south branch's, 10 the merge, 11 the destination.
     """
-    r_, l_ = MAJOR, LANE
-    corridors: list[Corridor] = [_lane((-l_, 0.0), (1.0, 0.0))]
-    for s in (1.0, -1.0):            # north, then its mirror image
-        left, right = (_UP, _DOWN) if s > 0 else (_DOWN, _UP)
-        corridors += [_turn((0.0, s * r_), left, (0.0, 0.0), (r_, s * r_)),
-                      _turn((2 * r_, s * r_), right, (r_, s * r_), (2 * r_, s * 2 * r_)),
-                      _lane((2 * r_, s * 2 * r_), (1.0, 0.0)),
-                      _turn((2 * r_ + l_, s * r_), right, (2 * r_ + l_, s * 2 * r_),
-                            (3 * r_ + l_, s * r_)),
-                      _turn((4 * r_ + l_, s * r_), left, (3 * r_ + l_, s * r_),
-                            (4 * r_ + l_, 0.0))]
-    corridors.append(_lane((4 * r_ + l_, 0.0), (1.0, 0.0)))
+    corridors = [_lane((-LANE, 0.0), (1.0, 0.0)), *_diamond(0.0, HEIGHT),
+                 _lane((4 * MAJOR + LANE, 0.0), (1.0, 0.0))]
     return Network(tuple(corridors), entry_disc=(0, 1, 2, 3, 4, 5, 1, 6, 7, 8, 9, 10),
                    exit_disc=(1, 2, 3, 4, 5, 10, 6, 7, 8, 9, 10, 11))
 
 
-LAYOUTS = {"net-merge": _net_merge, "net-split": _net_split, "net-diamond": _net_diamond}
-"""The named layouts' builders (r = 2, lanes of 20, quarter tori of R = 7.5, at z = 12);
-each docstring gives the geometry in (x, y), with R = MAJOR and L = LANE."""
+def _diamond(x: float, z: float) -> list[Corridor]:
+    """net-diamond's two branches from the split disc (x, 0, z) to the merge disc
+    (x + 4R + L, 0, z): the north one (five corridors), then its mirror image in y = 0."""
+    r_, l_ = MAJOR, LANE
+    out: list[Corridor] = []
+    for s in (1.0, -1.0):            # north, then its mirror image
+        left, right = (_UP, _DOWN) if s > 0 else (_DOWN, _UP)
+        out += [_turn((x + 0.0, s * r_), left, (x + 0.0, 0.0), (x + r_, s * r_), z),
+                _turn((x + 2 * r_, s * r_), right, (x + r_, s * r_), (x + 2 * r_, s * 2 * r_), z),
+                _lane((x + 2 * r_, s * 2 * r_), (1.0, 0.0), z),
+                _turn((x + 2 * r_ + l_, s * r_), right, (x + 2 * r_ + l_, s * 2 * r_),
+                      (x + 3 * r_ + l_, s * r_), z),
+                _turn((x + 4 * r_ + l_, s * r_), left, (x + 3 * r_ + l_, s * r_),
+                      (x + 4 * r_ + l_, 0.0), z)]
+    return out
+
+
+def _ramp(begin: tuple[float, float, float], direction: tuple[float, float],
+          rise: float) -> list[PartialTorus]:
+    """Two quarter tori in the vertical plane of the horizontal `direction`: from the disc
+    at `begin` (flow along it) up (`rise` +1) or down (-1) by 2R, flowing along it again
+    2R further on; the flow is vertical at the disc between them."""
+    d, up = np.array([*direction, 0.0]), np.array([0.0, 0.0, rise])
+    side = cross(np.array(_UP), d)                   # horizontal, left of the flow
+    axis = rise * side + 0.0                         # (+ 0.0: no -0 in a scene file)
+    start = np.array(begin)
+    middle = start + MAJOR * (d + up)
+    return [PartialTorus(start + MAJOR * up, -axis + 0.0, start, middle, RADIUS),
+            PartialTorus(middle + MAJOR * d, axis, middle, middle + MAJOR * (d + up), RADIUS)]
+
+
+UPPER = HEIGHT + 2 * MAJOR
+"""net-city's upper altitude layer, z = 27: one ramp (two quarter tori) above z = 12."""
+
+
+def _net_city() -> Network:
+    """A two-layer city: four origins merge in turn onto an upper trunk, which passes a
+    diamond and splits to three destinations; 29 corridors, 12 origin-destination pairs
+    with 21 paths (those through the diamond have two).
+
+    The trunk flows +x along y = 0 on the upper layer z = U = 27 (Z = 12 below, U = Z + 2R):
+    origin A's lane from (0, 0, U) to the merge disc M1 (20, 0, U); origin B's lane from
+    (-15, 0, Z) to (5, 0, Z) and a ramp up into M1; a lane to M2 (40, 0, U), where origin C's
+    lane, from (40-R, L+R, U) flowing -y, turns left onto the trunk; a lane to the split S1
+    (60, 0, U), net-diamond's two branches (out by 2R = 15 either side) to the merge J
+    (110, 0, U), a lane to M3 (130, 0, U), which origin D's lane from (95, 0, Z) to
+    (115, 0, Z) and a ramp up also reach; a lane to the split S2 (150, 0, U). From S2:
+    destination 1 a lane on to (170, 0, U), destination 2 a ramp down and a lane from
+    (165, 0, Z) to (185, 0, Z), destination 3 a right turn onto -y and a lane from
+    (150+R, -R, U) to (150+R, -R-L, U). So B's paths cross three merges in sequence. Discs
+    are numbered in order of first use by the corridors (entry before exit).
+    """
+    r_, l_, z, u = MAJOR, LANE, HEIGHT, UPPER
+    east = (1.0, 0.0)
+    corridors: list[Corridor] = [
+        _lane((0.0, 0.0), east, u),                                        # A
+        _lane((5.0 - l_, 0.0), east, z), *_ramp((5.0, 0.0, z), east, 1.0),  # B
+        _lane((20.0, 0.0), east, u),
+        _lane((40.0 - r_, r_ + l_), (0.0, -1.0), u),                       # C
+        _turn((40.0, r_), _UP, (40.0 - r_, r_), (40.0, 0.0), u),
+        _lane((40.0, 0.0), east, u),
+        *_diamond(60.0, u),
+        _lane((60.0 + 4 * r_ + l_, 0.0), east, u),
+        _lane((115.0 - l_, 0.0), east, z), *_ramp((115.0, 0.0, z), east, 1.0),  # D
+        _lane((130.0, 0.0), east, u),
+        _lane((150.0, 0.0), east, u),                                      # to 1
+        *_ramp((150.0, 0.0, u), east, -1.0), _lane((150.0 + 2 * r_, 0.0), east, z),  # to 2
+        _turn((150.0, -r_), _DOWN, (150.0, 0.0), (150.0 + r_, -r_), u),     # to 3
+        _lane((150.0 + r_, -r_), (0.0, -1.0), u)]
+    return _numbered(corridors)
+
+
+def _numbered(corridors: list[Corridor]) -> Network:
+    """The network of `corridors` whose discs are where their ends meet: disc numbers in
+    order of first use (each corridor's entry before its exit), ends matched by centre
+    (rounded to 1e-9; Network checks the normals)."""
+    discs: dict[tuple[float, ...], int] = {}
+
+    def disc(center: FloatArray) -> int:
+        return discs.setdefault(tuple(np.round(center, 9).tolist()), len(discs))
+
+    ends = [(disc(c.entry_center), disc(c.exit_center)) for c in corridors]
+    return Network(tuple(corridors), tuple(a for a, _ in ends), tuple(b for _, b in ends))
+
+
+LAYOUTS = {"net-merge": _net_merge, "net-split": _net_split, "net-diamond": _net_diamond,
+           "net-city": _net_city}
+"""The named layouts' builders (r = 2, lanes of 20, quarter tori of R = 7.5, at z = 12, and
+net-city's upper layer at z = 27); each docstring gives the geometry, with R = MAJOR and
+L = LANE."""
 
 
 def network(name: str) -> Network:
