@@ -436,7 +436,10 @@ class CorridorBatch:
         self._index = np.zeros((b, n), dtype=np.int64)
         self._steps = np.zeros(b, dtype=np.int64)
         self._flight = np.zeros((b, n), dtype=np.int64)
-        if mode == "physics":
+        if not self.config.weather.calm:  # turbulence and gusts: mjcorridor/weather.py
+            from .weather import weather_backend
+            self._backend = weather_backend(self.config, b, mode)
+        elif mode == "physics":
             from .physics import PhysicsBackend
             self._backend = PhysicsBackend(b, n, self.config)
         else:
@@ -673,6 +676,8 @@ class CorridorBatch:
         return self._obs.as_dict(), {"status": self.status}
 
     def _reset_worlds(self, worlds: np.ndarray) -> None:
+        if self._safety is not None:     # a new episode starts in the policies' hands
+            self._safety.reset(worlds)
         if self._nets is not None:
             self._assign_paths(worlds)
         elif self._fixed_route is not None:

@@ -95,6 +95,21 @@ class Limits:
         _real(self, "dt", "v_max", "a_max", "d_safe")
         _integer(self, "t_max", want="an integer >= 1 (steps)")
 
+    @classmethod
+    def delivery(cls) -> Limits:
+        """The SI regime of a small delivery multirotor (m, s): v_max 15 m/s, a_max 4 m/s^2
+        (a tilt of 22 degrees at constant altitude), d_safe 3 m (the paper's 0.4 times
+        DELIVERY_SCALE), dt 0.5 s (finer than the paper's 1) and t_max 1000 steps (500 s).
+        ``EnvConfig.delivery`` scales the corridors, spawn grid and observation with it."""
+        return cls(dt=0.5, v_max=15.0, a_max=4.0, d_safe=0.4 * DELIVERY_SCALE, t_max=1000)
+
+
+DELIVERY_SCALE = 7.5
+"""Length ratio of the SI delivery regime to the paper's units: lengths scale as v_max^2 /
+a_max (the distance to stop from full speed), 15^2 / 4 = 56.25 m against 1.5^2 / 0.3 = 7.5."""
+DELIVERY_SPEED_SCALE = 10.0
+"""Speed ratio of the same: v_max 15 m/s against the paper's 1.5."""
+
 
 @dataclass(frozen=True)
 class CorridorSampling:
@@ -220,6 +235,15 @@ QUADROTOR_DEFAULTS = {"timestep": 0.04, "substeps": 25, "integrator": "RK4", "ma
 airframe of ``control.Airframe.crazyflie`` (27 g, thrust-to-weight 2.25: 0.149 N per rotor,
 0.02 s motor lag; sources in mjcorridor/control.py) flown by its controller at 25 Hz, once
 per RK4 substep of 0.04 (stable up to 0.05, see ``physics.check_timing``)."""
+DELIVERY_QUADROTOR = {"timestep": 0.02, "substeps": 25, "integrator": "RK4", "mass": 1.52,
+                      "lag": 0.025, "max_thrust": 5.84e-6 * 1100.0**2}
+"""A heavier airframe, the PX4 SITL Iris quadrotor (PX4 sitl_gazebo models/iris/iris.sdf):
+1.5 kg body and four 5 g rotors; per rotor thrust motorConstant * maxRotVelocity^2 = 5.84e-6
+* 1100^2 = 7.07 N (thrust-to-weight 1.90); motor time constant 0.025 s (the sdf's
+timeConstantDown; up is 0.0125). Flown at 50 Hz, 25 RK4 substeps per env step of
+Limits.delivery(). The physics backend scales the Crazyflie's inertia to the mass
+(``control.Airframe.crazyflie``): the Iris's inertia (0.029, 0.029, 0.055) kg m^2 and arms
+are not modelled, so its attitude responds as fast as a Crazyflie's."""
 POINT_DEFAULTS = {"timestep": 0.05, "substeps": 20, "integrator": "RK4", "mass": 1.0,
                   "lag": 0.0, "max_thrust": None}
 
@@ -308,6 +332,14 @@ class PhysicsConfig:
     def quadrotor(cls) -> PhysicsConfig:
         """Crazyflie 2 class quadrotors (QUADROTOR_DEFAULTS) in still air without drag."""
         return cls(body="quadrotor")
+
+    @classmethod
+    def delivery(cls, body: str = "quadrotor") -> PhysicsConfig:
+        """Physics for Limits.delivery() (env step 0.5 s): the DELIVERY_QUADROTOR airframe,
+        or a point body of the same mass in 20 RK4 substeps of 0.025 s."""
+        if body == "quadrotor":
+            return cls(body="quadrotor", **DELIVERY_QUADROTOR)
+        return cls(body=body, timestep=0.025, substeps=20, mass=DELIVERY_QUADROTOR["mass"])
 
     @classmethod
     def preset(cls, name: str) -> PhysicsConfig:
@@ -458,6 +490,60 @@ class SafetyConfig:
         _integer(self, "hold", low=0, want="a non-negative integer (steps)")
 
 
+INTENSITIES = ("none", "light", "moderate", "severe")
+"""Dryden turbulence intensities of ``WeatherConfig`` (MIL-F-8785C low altitude: the wind
+speed at 20 ft is 15, 30 and 45 knots for light, moderate and severe)."""
+LOW_ALTITUDE = (3.048, 304.8)
+"""m: the heights (10 to 1000 ft) where MIL-F-8785C's low-altitude model holds."""
+
+
+@dataclass(frozen=True)
+class WeatherConfig:
+    """Turbulence and gusts (``mjcorridor.weather``, docs/weather.md), in m, s and m/s.
+
+    The constant wind stays ``PhysicsConfig.wind`` (the medium of MuJoCo); it also sets the
+    speed at which the frozen turbulence passes (V = max(|wind|, airspeed_floor)) and the
+    direction of its longitudinal axis u. Kinematic mode flies the turbulence and gusts as a
+    velocity disturbance; physics mode does not fly them yet (refused).
+    intensity: Dryden turbulence, one of INTENSITIES ("none": no turbulence).
+    altitude: height above ground (m) of the scale lengths and intensities, within
+      LOW_ALTITUDE (the paper's corridors fly at CorridorSampling.altitude = 12).
+    airspeed_floor: the smallest V (m/s) of the shaping filters: with the UAVs hovering and no
+      mean wind the frozen field would not change at all (docs/weather.md).
+    gust_rate: mean onsets of discrete 1-cosine gusts per second in a world without a gust
+      (0 = none). gust_amplitude: peak gust speed V_m (m/s). gust_length: distance d_m (m)
+      of frozen air from a gust's onset to its peak; it falls off over another d_m.
+    seed: the weather's own seed: world b's e-th episode draws from SeedSequence(seed,
+      spawn_key=(b, e)), whatever the batch's seed, its worlds and its threads.
+    """
+
+    intensity: str = "none"
+    altitude: float = 12.0
+    airspeed_floor: float = 5.0
+    gust_rate: float = 0.0
+    gust_amplitude: float = 2.0
+    gust_length: float = 10.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        _choice(self, "intensity", INTENSITIES)
+        low, high = LOW_ALTITUDE
+        height = f"a height in [{low}, {high}] m (10 to 1000 ft)"
+        _real(self, "altitude", want=height)
+        if not low <= self.altitude <= high:
+            _refuse(self, "altitude", height)
+        _real(self, "airspeed_floor", want="a positive speed (m/s)")
+        _real(self, "gust_rate", sign="non-negative", want="a non-negative rate (per second)")
+        _real(self, "gust_amplitude", sign="non-negative", want="a non-negative speed (m/s)")
+        _real(self, "gust_length", want="a positive length (m)")
+        _integer(self, "seed", low=0, want="an integer >= 0")
+
+    @property
+    def calm(self) -> bool:
+        """No turbulence and no gusts: the simulator runs exactly as without weather."""
+        return self.intensity == "none" and (self.gust_rate == 0 or self.gust_amplitude == 0)
+
+
 MODES = ("kinematic", "physics")
 BACKENDS = ("numpy", "numba")
 """The step backends: the numpy reference and its compiled kernels (docs/design.md
@@ -469,6 +555,7 @@ class EnvConfig:
     """Everything that defines an environment.
 
     safety: the safety filter a policy is flown through (SafetyConfig; default: none).
+    weather: turbulence and gusts (WeatherConfig; default: calm).
     backend: how CorridorBatch steps, one of BACKENDS: "numpy" (the reference) or "numba"
       (compiled kernels, the same results; needs numba installed: docs/design.md section
       16). The envs, evaluate() and the trainer build their batches with it.
@@ -483,7 +570,35 @@ class EnvConfig:
     obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    weather: WeatherConfig = field(default_factory=WeatherConfig)
     backend: str = "numpy"
+
+    @classmethod
+    def delivery(cls, body: str = "point", **sections) -> EnvConfig:
+        """The SI regime of a small delivery multirotor (Limits.delivery()): every length of
+        the default config times DELIVERY_SCALE (corridor radius 15 m, lengths 37.5 to 150
+        m, tori of 37.5 to 75 m, first entry disc at 90 m, spawn pitch 4.5 m, sensing radius
+        45 m and the observation's divisors), obstacle speeds times DELIVERY_SPEED_SCALE, and
+        PhysicsConfig.delivery(body), and a calm WeatherConfig at the corridors' 90 m.
+        `sections` replace whole sections (``weather=replace(c.weather, ...)``)."""
+        k = DELIVERY_SCALE
+
+        def scaled(section, *names: str, factor: float = k):
+            return replace(section, **{n: getattr(section, n) * factor for n in names})
+
+        base = dict(
+            limits=Limits.delivery(),
+            corridors=scaled(CorridorSampling(), "radius", "l_min", "dl", "major_min",
+                             "major_max", "altitude"),
+            observation=scaled(ObservationConfig(), "sensing_radius", "position_scale",
+                               "radius_scale", "major_scale", "length_scale"),
+            spawn=scaled(SpawnConfig(), "spacing", "margin", "depth", "layer_gap"),
+            physics=PhysicsConfig.delivery(body),
+            obstacles=scaled(scaled(ObstacleConfig(), "radius", "clearance", "jitter",
+                                    "margin"),
+                             "speed_min", "speed_max", factor=DELIVERY_SPEED_SCALE),
+            weather=WeatherConfig(altitude=CorridorSampling().altitude * k))
+        return cls(**{**base, **sections})
 
     def __post_init__(self) -> None:
         _choice(self, "backend", BACKENDS)

@@ -1,0 +1,274 @@
+"""Weather of the worlds: Dryden turbulence and discrete 1-cosine gusts (docs/weather.md).
+
+Models after MIL-F-8785C (and MIL-HDBK-1797), low altitude, in m, s and m/s:
+
+- Dryden turbulence: the components u (longitudinal: along the horizontal mean wind, world
+  x without one), v (lateral, horizontal) and w (vertical, up) are white noise through the
+  shaping filters H_u(s) = sigma_u sqrt(2 L_u / (pi V)) / (1 + T_u s) and H_v(s) = sigma_v
+  sqrt(L_v / (pi V)) (1 + sqrt(3) T_v s) / (1 + T_v s)^2 (w alike), T = L / V. Each filter
+  is discretised exactly (``DrydenFilter``): its sampled state is a Gauss-Markov chain whose
+  transition is the filter's matrix exponential and whose noise covariance is the integral
+  of the impulse response, so the samples have the Dryden statistics at any step length.
+- Gusts: "1-cosine" pulses V_m / 2 (1 - cos(pi x / d_m)) over the frozen distance x in
+  [0, 2 d_m] (rising to V_m at d_m, the specification's ramp, then its mirror image so that
+  a gust ends), in a random direction, with onsets a Poisson process of ``gust_rate`` per
+  second while no gust blows.
+
+One field per world, the same at every UAV of the world: the scale lengths (L_w = h, L_u =
+L_v of 80 to 260 m at 12 to 90 m above ground) exceed the distances between UAVs that can
+interact (d_safe, the sensing radius), so neighbours meet the same air; independent streams
+per UAV would decorrelate the air of UAVs a few metres apart and overstate the relative
+disturbance that makes collisions. The field is frozen turbulence carried past the UAVs at
+V = max(|mean wind|, airspeed_floor) (Taylor's hypothesis with the world's air moving, not
+the UAVs: one field per world has one V). Without the floor, hovering UAVs in calm mean
+wind would meet an air that never changes (T = L / V infinite); the floor stands for the
+eddies' own decay and the UAVs' motion through the air.
+
+Draws: world b's e-th episode (counted by ``reset``) takes its normals from its own
+generator, PCG64 of SeedSequence(WeatherConfig.seed, spawn_key=(b, e)), in blocks of
+BLOCK steps, so they are bitwise the same whatever the number of worlds, the other worlds'
+resets and threads, and the same air comes back in the same world and episode under any
+policy (paired comparisons).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .config import EnvConfig, WeatherConfig
+from .geometry import FloatArray
+from .kinematics import KinematicBackend
+
+FOOT = 0.3048
+"""m per international foot."""
+KNOT = 1852.0 / 3600.0
+"""m/s per knot."""
+W20_KNOTS = {"none": 0.0, "light": 15.0, "moderate": 30.0, "severe": 45.0}
+"""Wind speed at 20 ft (knots) of each intensity, MIL-F-8785C low altitude."""
+BLOCK = 64
+"""Steps of draws a world's generator makes at a time."""
+DRAWS = 9
+"""Draws per world and step: 5 normals driving the filters (u: 1, v: 2, w: 2), 1 standard
+exponential (a gust's onset) and 3 normals (its direction)."""
+STATES = 5
+"""Filter states per world: u (1), v (2), w (2)."""
+
+
+def dryden_scales(altitude: float, intensity: str) -> tuple[FloatArray, FloatArray]:
+    """Scale lengths L (m) and intensities sigma (m/s) of (u, v, w) at `altitude` (m),
+    MIL-F-8785C low altitude: L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2, sigma_w =
+    0.1 W20, sigma_u = sigma_v = sigma_w / (0.177 + 0.000823 h)^0.4 (h in feet)."""
+    h = altitude / FOOT
+    base = 0.177 + 0.000823 * h
+    lengths = np.array([h / base**1.2, h / base**1.2, h]) * FOOT
+    sigma_w = 0.1 * W20_KNOTS[intensity] * KNOT
+    return lengths, np.array([sigma_w / base**0.4, sigma_w / base**0.4, sigma_w])
+
+
+def dryden_psd(omega: FloatArray, length: float, sigma: float, airspeed: float,
+               longitudinal: bool) -> FloatArray:
+    """One-sided PSD (m^2/s^2 per rad/s, integrating to sigma^2 over omega in [0, inf)) of the
+    u component (longitudinal) or of v and w: sigma^2 (2 L / (pi V)) / (1 + (L omega / V)^2),
+    or sigma^2 (L / (pi V)) (1 + 3 (L omega / V)^2) / (1 + (L omega / V)^2)^2."""
+    x2 = (length * np.asarray(omega) / airspeed) ** 2
+    scale = sigma**2 * length / (math.pi * airspeed)
+    return 2 * scale / (1 + x2) if longitudinal else scale * (1 + 3 * x2) / (1 + x2) ** 2
+
+
+def gust_profile(x: FloatArray, amplitude: float, length: float) -> FloatArray:
+    """Gust speed at frozen distance x (m) from its onset: V_m / 2 (1 - cos(pi x / d_m)) for
+    x in [0, 2 d_m] (V_m at d_m), 0 elsewhere."""
+    x = np.asarray(x, dtype=float)
+    inside = (x >= 0) & (x <= 2 * length)
+    return np.where(inside, 0.5 * amplitude * (1 - np.cos(np.pi * x / length)), 0.0)
+
+
+def _lower_gamma(n: int, x: float) -> float:
+    """1 - e^-x sum_{k<=n} x^k / k! (the regularised lower incomplete gamma P(n+1, x)),
+    without the cancellation of that difference for small x."""
+    if x > 1.0:
+        return 1.0 - math.exp(-x) * sum(x**k / math.factorial(k) for k in range(n + 1))
+    term, total = x ** (n + 1) / math.factorial(n + 1), 0.0
+    for k in range(n + 2, n + 40):     # x <= 1: the terms fall faster than 1 / k!
+        total += term
+        term *= x / k
+    return math.exp(-x) * total
+
+
+class DrydenFilter:
+    """The exact discretisation of the three shaping filters for step `dt` (s) at airspeed V.
+
+    State (5,) per world: u's first-order lag and the cascade of two lags of v and of w
+    ((1 + sqrt(3) T s) / (1 + T s)^2 = sqrt(3) / (1 + T s) + (1 - sqrt(3)) / (1 + T s)^2),
+    each driven by unit white noise (E[n(t) n(t')] = pi delta(t - t'), the density that gives
+    |H|^2 as the one-sided PSD of the output) and scaled by sqrt(T / pi), so that with
+    h = dt / T the states need only h: x' = transition x + noise_factor n, n ~ N(0, I_5).
+    transition: the filters' matrix exponential over dt, exp(-h) [[1, 0], [h, 1]] per
+    cascade. noise: the covariance of the impulse response integrated over dt.
+    stationary: the states' covariance at equilibrium (noise over an infinite step).
+    output (3, 5): (u, v, w) = output @ state.
+    """
+
+    def __init__(self, lengths: FloatArray, sigmas: FloatArray, airspeed: float, dt: float):
+        self.transition = np.zeros((STATES, STATES))
+        self.noise = np.zeros((STATES, STATES))
+        self.stationary = np.zeros((STATES, STATES))
+        self.output = np.zeros((3, STATES))
+        h_u = dt * airspeed / lengths[0]
+        self.transition[0, 0] = math.exp(-h_u)
+        self.noise[0, 0] = -math.expm1(-2 * h_u) / 2
+        self.stationary[0, 0] = 0.5
+        self.output[0, 0] = sigmas[0] * math.sqrt(2.0)
+        root3 = math.sqrt(3.0)
+        for axis, first in ((1, 1), (2, 3)):
+            h = dt * airspeed / lengths[axis]
+            block = slice(first, first + 2)
+            self.transition[block, block] = math.exp(-h) * np.array([[1.0, 0.0], [h, 1.0]])
+            # integrals of s^k e^(-2 s) over [0, h]: k! / 2^(k+1) P(k+1, 2h)
+            i0, i1, i2 = (math.factorial(k) / 2 ** (k + 1) * _lower_gamma(k, 2 * h)
+                          for k in range(3))
+            self.noise[block, block] = [[i0, i1], [i1, i2]]
+            self.stationary[block, block] = [[0.5, 0.25], [0.25, 0.25]]
+            self.output[axis, block] = sigmas[axis] * np.array([root3, 1.0 - root3])
+        self.noise_factor = np.linalg.cholesky(self.noise)
+        self.stationary_factor = np.linalg.cholesky(self.stationary)
+
+
+def turbulence_axes(wind: tuple[float, float, float]) -> FloatArray:
+    """Rows: the world-frame unit vectors of u (along the horizontal mean wind, world x
+    without one), v (horizontal, w x u) and w (up)."""
+    u = np.array([wind[0], wind[1], 0.0])
+    norm = float(np.hypot(u[0], u[1]))
+    u = u / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
+    up = np.array([0.0, 0.0, 1.0])
+    return np.stack([u, np.cross(up, u), up])
+
+
+class WeatherState:
+    """The turbulence and gusts of B worlds, advanced one step of `dt` (s) at a time.
+
+    velocity (B, 3): the air's velocity (m/s, world frame, about the mean wind) at each
+    world's current time. gust_onset (B,): the time (s, since the world's reset) of the
+    world's latest gust onset (NaN: none yet); gust_direction (B, 3): its unit direction.
+    A world starts (``reset``) with the filters drawn from their stationary distribution
+    and no gust.
+    """
+
+    def __init__(self, config: WeatherConfig, wind: tuple[float, float, float], dt: float,
+                 num_worlds: int):
+        if isinstance(num_worlds, bool) or not isinstance(num_worlds, int) or num_worlds < 1:
+            raise ValueError(f"WeatherState: num_worlds must be an integer >= 1, got "
+                             f"{num_worlds!r}")
+        if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
+            raise ValueError(f"WeatherState: dt must be a positive number of seconds, got {dt!r}")
+        self.config, self.dt, self.num_worlds = config, float(dt), num_worlds
+        self.airspeed = max(math.hypot(*wind), config.airspeed_floor)
+        lengths, sigmas = dryden_scales(config.altitude, config.intensity)
+        self.filter = DrydenFilter(lengths, sigmas, self.airspeed, self.dt)
+        self.axes = turbulence_axes(wind)
+        self.gust_duration = 2 * config.gust_length / self.airspeed
+        b = num_worlds
+        self.episodes = np.zeros(b, dtype=np.int64)
+        self.time = np.zeros(b)
+        self.state = np.zeros((b, STATES))
+        self.gust_onset = np.full(b, np.nan)
+        self.gust_direction = np.zeros((b, 3))
+        self.velocity = np.zeros((b, 3))
+        self._draws = np.zeros((b, BLOCK, DRAWS))
+        self._cursor = np.full(b, -1, dtype=np.int64)   # -1: never reset
+        self._generators: list[np.random.Generator | None] = [None] * b
+
+    def reset(self, worlds: np.ndarray | None = None) -> None:
+        """Start the next episode of each of `worlds` (default: all): its own generator,
+        the filters drawn from their stationary distribution, no gust, time 0."""
+        rows = np.arange(self.num_worlds) if worlds is None else np.asarray(worlds)
+        for b in rows.tolist():
+            key = np.random.SeedSequence(self.config.seed, spawn_key=(b, int(self.episodes[b])))
+            rng = np.random.Generator(np.random.PCG64(key))
+            self.state[b] = self.filter.stationary_factor @ rng.standard_normal(STATES)
+            self._generators[b] = rng
+            self._refill(b)
+        self.episodes[rows] += 1
+        self.time[rows] = 0.0
+        self.gust_onset[rows] = np.nan
+        self.gust_direction[rows] = 0.0
+        self.velocity[rows] = self._velocity(rows)
+
+    def _refill(self, b: int) -> None:
+        rng = self._generators[b]
+        self._draws[b, :, :STATES] = rng.standard_normal((BLOCK, STATES))
+        self._draws[b, :, STATES] = rng.standard_exponential(BLOCK)
+        self._draws[b, :, STATES + 1:] = rng.standard_normal((BLOCK, 3))
+        self._cursor[b] = 0
+
+    def step(self) -> FloatArray:
+        """Advance every world by dt; returns the new ``velocity`` (B, 3)."""
+        if (self._cursor < 0).any():
+            raise RuntimeError("WeatherState: call reset() for every world before step()")
+        for b in np.flatnonzero(self._cursor == BLOCK).tolist():
+            self._refill(b)
+        draws = self._draws[np.arange(self.num_worlds), self._cursor]      # (B, DRAWS)
+        self._cursor += 1
+        f = self.filter
+        self.state = self.state @ f.transition.T + draws[:, :STATES] @ f.noise_factor.T
+        start, end = self.time, self.time + self.dt
+        cfg = self.config
+        if cfg.gust_rate > 0 and cfg.gust_amplitude > 0:
+            # the world is free of a gust from the end of its last one (memoryless onsets)
+            free = np.fmax(start, self.gust_onset + self.gust_duration)
+            onset = free + draws[:, STATES] / cfg.gust_rate
+            new = onset < end
+            direction = draws[new, STATES + 1:]
+            self.gust_direction[new] = direction / np.linalg.norm(direction, axis=1,
+                                                                  keepdims=True)
+            self.gust_onset[new] = onset[new]
+        self.time = end
+        self.velocity = self._velocity(np.arange(self.num_worlds))
+        return self.velocity
+
+    def _velocity(self, rows: np.ndarray) -> FloatArray:
+        air = self.state[rows] @ self.filter.output.T @ self.axes              # (rows, 3)
+        onset = self.gust_onset[rows]
+        blowing = np.isfinite(onset)
+        if blowing.any():
+            x = np.where(blowing, self.airspeed * (self.time[rows] - onset), -1.0)
+            speed = gust_profile(x, self.config.gust_amplitude, self.config.gust_length)
+            air = air + speed[:, None] * self.gust_direction[rows]
+        return air
+
+
+class WeatherKinematicBackend(KinematicBackend):
+    """Kinematic backend under weather: a UAV's velocity is relative to the air, which
+    carries it by the world's air velocity averaged over the step's ends (the trapezoid of
+    the integrator): c' = c + ((v + v') / 2 + (w_k + w_k+1) / 2) dt. Each reset world
+    starts its next weather episode."""
+
+    def __init__(self, config: EnvConfig, num_worlds: int):
+        super().__init__(config.limits)
+        self.weather = WeatherState(config.weather, config.physics.wind, config.limits.dt,
+                                    num_worlds)
+
+    def reset_worlds(self, worlds: np.ndarray, positions: FloatArray,
+                     velocities: FloatArray) -> None:
+        self.weather.reset(worlds)
+
+    def advance(self, positions: FloatArray, velocities: FloatArray, accel: FloatArray,
+                flying: np.ndarray) -> tuple[FloatArray, FloatArray, None]:
+        """As KinematicBackend.advance, the flying UAVs displaced by the air."""
+        before = self.weather.velocity
+        drift = 0.5 * (before + self.weather.step()) * self.limits.dt           # (B, 3)
+        path, v1, contacts = super().advance(positions, velocities, accel, flying)
+        path[1] = np.where(flying[..., None], path[1] + drift[:, None, :], path[1])
+        return path, v1, contacts
+
+
+def weather_backend(config: EnvConfig, num_worlds: int, mode: str) -> WeatherKinematicBackend:
+    """The backend of a CorridorBatch whose config.weather is not calm (one-line ValueError
+    in physics mode, which does not fly the weather yet)."""
+    if mode != "kinematic":
+        raise ValueError("EnvConfig.weather: turbulence and gusts are flown in kinematic mode "
+                         "only (physics mode has the constant PhysicsConfig.wind); use "
+                         "WeatherConfig() there")
+    return WeatherKinematicBackend(config, num_worlds)

@@ -1,0 +1,422 @@
+"""Weather (mjcorridor/weather.py, docs/weather.md): Dryden turbulence after MIL-F-8785C low
+altitude, exactly discretised; 1-cosine gusts; seeded per world and episode; the kinematic
+disturbance; the SI delivery regime's presets."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from mjcorridor.batch import FLYING, CorridorBatch
+from mjcorridor.config import (
+    DELIVERY_SCALE,
+    EnvConfig,
+    Limits,
+    PhysicsConfig,
+    WeatherConfig,
+)
+from mjcorridor.control import MAX_COLLECTIVE
+from mjcorridor.kinematics import KinematicBackend
+from mjcorridor.weather import (
+    BLOCK,
+    KNOT,
+    STATES,
+    DrydenFilter,
+    WeatherKinematicBackend,
+    WeatherState,
+    dryden_psd,
+    dryden_scales,
+    gust_profile,
+)
+
+FOOT = 0.3048
+
+
+def series(config, steps, worlds=1, dt=1.0, wind=(0.0, 0.0, 0.0)):
+    """(steps + 1, worlds, 3) air velocities of fresh worlds, from the reset on."""
+    state = WeatherState(config, wind, dt, worlds)
+    state.reset()
+    return np.array([state.velocity.copy()] + [state.step().copy() for _ in range(steps)])
+
+
+# ---------------------------------------------------------------- the Dryden model itself
+
+def test_scale_lengths_and_intensities_follow_the_low_altitude_formulas():
+    lengths, sigmas = dryden_scales(50 * FOOT, "moderate")
+    base = 0.177 + 0.000823 * 50
+    np.testing.assert_allclose(lengths / FOOT, [50 / base**1.2, 50 / base**1.2, 50])
+    np.testing.assert_allclose(sigmas, np.array([1 / base**0.4, 1 / base**0.4, 1]) * 3 * KNOT)
+    # at 1000 ft the low-altitude model is isotropic: L = h and one sigma for u, v and w
+    lengths, sigmas = dryden_scales(1000 * FOOT, "severe")
+    np.testing.assert_allclose(lengths, 1000 * FOOT, rtol=1e-12)
+    np.testing.assert_allclose(sigmas, 4.5 * KNOT, rtol=1e-12)
+    assert np.all(dryden_scales(12.0, "none")[1] == 0)
+    light, severe = dryden_scales(12.0, "light")[1], dryden_scales(12.0, "severe")[1]
+    np.testing.assert_allclose(severe, 3 * light)            # W20: 15 against 45 knots
+
+
+@pytest.mark.parametrize("longitudinal", [True, False])
+def test_the_one_sided_psd_integrates_to_sigma_squared(longitudinal):
+    length, sigma, airspeed = 78.0, 1.4, 5.0
+    t = np.linspace(0.0, math.pi / 2, 400001)[1:-1]     # omega = (V / L) tan t, all of [0, inf)
+    omega = airspeed / length * np.tan(t)
+    integrand = dryden_psd(omega, length, sigma, airspeed, longitudinal) * (
+        airspeed / length / np.cos(t) ** 2)
+    assert np.sum(integrand) * (t[1] - t[0]) == pytest.approx(sigma**2, rel=1e-4)
+
+
+def expm(matrix):
+    """A plain matrix exponential (scaling and squaring of a long Taylor series)."""
+    squarings = max(0, int(math.ceil(math.log2(max(np.abs(matrix).sum(), 1e-300)))) + 4)
+    small = matrix / 2**squarings
+    result, term = np.eye(len(matrix)), np.eye(len(matrix))
+    for k in range(1, 30):
+        term = term @ small / k
+        result = result + term
+    for _ in range(squarings):
+        result = result @ result
+    return result
+
+
+def continuous_model(lengths, airspeed):
+    """(A, b) of the filter states in physical time: dx = A x dt + b dW (unit Wiener W per
+    component), the states of DrydenFilter (each lag's state scaled by sqrt(T / pi))."""
+    a, b = np.zeros((STATES, STATES)), np.zeros((STATES, 3))
+    for axis, rows in ((0, [0]), (1, [1, 2]), (2, [3, 4])):
+        t = lengths[axis] / airspeed
+        first = rows[0]
+        a[first, first] = -1 / t
+        if len(rows) == 2:
+            a[first + 1, first], a[first + 1, first + 1] = 1 / t, -1 / t
+        b[first, axis] = 1 / math.sqrt(t)
+    return a, b
+
+
+@pytest.mark.parametrize("dt", [1e-4, 0.02, 0.5, 1.0, 60.0])
+def test_the_discretisation_is_the_exact_one(dt):
+    """Transition = the matrix exponential of the continuous filters; noise = the integral of
+    e^(A s) b b^T e^(A^T s) over the step (quadrature); the stationary covariance is kept by a
+    step; and the outputs' variances are sigma^2 and their PSDs |C (j w - A)^-1 b|^2 / pi the
+    Dryden ones."""
+    lengths, sigmas = dryden_scales(30.0, "moderate")
+    airspeed = 6.0
+    f = DrydenFilter(lengths, sigmas, airspeed, dt)
+    a, b = continuous_model(lengths, airspeed)
+    np.testing.assert_allclose(f.transition, expm(a * dt), rtol=1e-10, atol=1e-14)
+    points = 2001                                     # Simpson's rule over [0, dt]
+    step, power, values = expm(a * dt / (points - 1)), np.eye(STATES), []
+    for _ in range(points):
+        values.append(power @ b @ b.T @ power.T)
+        power = power @ step
+    weights = np.ones(points)
+    weights[1:-1:2], weights[2:-1:2] = 4, 2
+    noise = np.tensordot(weights * dt / (3 * (points - 1)), np.array(values), axes=1)
+    np.testing.assert_allclose(f.noise, noise, rtol=1e-6, atol=1e-12 * np.abs(noise).max())
+    np.testing.assert_allclose(f.transition @ f.stationary @ f.transition.T + f.noise,
+                               f.stationary, atol=1e-14)
+    np.testing.assert_allclose(np.diag(f.output @ f.stationary @ f.output.T), sigmas**2)
+    omega = np.geomspace(1e-3, 1e2, 50)
+    for axis in range(3):
+        gain = np.array([f.output[axis] @ np.linalg.solve(1j * w * np.eye(STATES) - a,
+                                                          b[:, axis]) for w in omega])
+        np.testing.assert_allclose(np.abs(gain) ** 2 / math.pi,
+                                   dryden_psd(omega, lengths[axis], sigmas[axis], airspeed,
+                                              axis == 0), rtol=1e-10)
+
+
+def welch(x, dt, segment):
+    """One-sided PSD per rad/s of the columns of x (time along axis 0; no detrending: the
+    process has zero mean), Hann windows overlapping by half, averaged over segments and
+    columns. Returns (omega, psd)."""
+    window = np.hanning(segment)
+    starts = range(0, len(x) - segment + 1, segment // 2)
+    spectra = [np.abs(np.fft.rfft(window[:, None] * x[s:s + segment], axis=0)) ** 2
+               for s in starts]
+    psd = np.mean(spectra, axis=(0, 2)) * dt / (math.pi * np.sum(window**2))
+    return 2 * math.pi * np.fft.rfftfreq(segment, dt), psd
+
+
+def sampled_psd(omega, length, sigma, airspeed, longitudinal, dt, folds=400):
+    """The PSD of the continuous process sampled every dt: the Dryden PSD folded (aliased)
+    into [0, pi / dt]."""
+    k = np.arange(-folds, folds + 1)[:, None] * 2 * math.pi / dt
+    return dryden_psd(np.abs(omega + k), length, sigma, airspeed, longitudinal).sum(axis=0)
+
+
+PSD_CASES = [(WeatherConfig(intensity="light", altitude=12.0), (0.0, 0.0, 0.0), 1.0),
+             (WeatherConfig(intensity="severe", altitude=90.0), (6.0, 8.0, 0.0), 0.5)]
+PSD_TOLERANCE = 0.06
+"""Largest relative error allowed in a band of 8 frequency bins: the estimate averages 128
+worlds x 15 segments, so one bin's relative standard deviation is about 2.5% and a band's
+about 1%."""
+
+
+@pytest.mark.parametrize("config, wind, dt", PSD_CASES)
+def test_the_sampled_series_has_the_dryden_psd(config, wind, dt):
+    """Welch's PSD of u, v and w (in the axes along and across the mean wind) matches the
+    Dryden PSD sampled every dt, bin bands from the third bin to the Nyquist frequency."""
+    segment, worlds = 512, 128
+    air = series(config, 8 * segment - 1, worlds, dt, wind)          # (4096, worlds, 3)
+    state = WeatherState(config, wind, dt, 1)
+    uvw = air @ state.axes.T                                         # world -> (u, v, w)
+    lengths, sigmas = dryden_scales(config.altitude, config.intensity)
+    for axis in range(3):
+        omega, psd = welch(uvw[:, :, axis], dt, segment)
+        want = sampled_psd(omega, lengths[axis], sigmas[axis], state.airspeed, axis == 0, dt)
+        bands = slice(2, 2 + 8 * ((len(omega) - 3) // 8))
+        ratio = (psd[bands].reshape(-1, 8).mean(axis=1) / want[bands].reshape(-1, 8).mean(axis=1))
+        assert np.abs(ratio - 1).max() < PSD_TOLERANCE, (axis, ratio.round(3))
+        assert np.var(uvw[:, :, axis]) == pytest.approx(sigmas[axis] ** 2, rel=0.1)
+
+
+def test_the_airspeed_is_the_mean_wind_with_a_floor_and_u_lies_along_it():
+    state = WeatherState(WeatherConfig(intensity="light"), (3.0, 4.0, 0.0), 1.0, 1)
+    assert state.airspeed == 5.0
+    assert WeatherState(WeatherConfig(intensity="light", airspeed_floor=7.0), (3.0, 4.0, 0.0),
+                        1.0, 1).airspeed == 7.0
+    assert WeatherState(WeatherConfig(intensity="light"), (0.0, 12.0, 0.0), 1.0, 1
+                        ).airspeed == 12.0
+    np.testing.assert_allclose(state.axes, [[0.6, 0.8, 0], [-0.8, 0.6, 0], [0, 0, 1]])
+    np.testing.assert_allclose(state.axes @ state.axes.T, np.eye(3), atol=1e-15)
+    assert np.linalg.det(state.axes) == pytest.approx(1.0)
+
+
+# ----------------------------------------------------------------------------- gusts
+
+def test_the_one_cosine_gust_rises_to_its_amplitude_at_d_m_and_falls_back():
+    amplitude, length = 3.0, 20.0
+    x = np.linspace(-5.0, 45.0, 5001)
+    speed = gust_profile(x, amplitude, length)
+    assert speed[x < 0].max() == 0 and speed[x > 2 * length].max() == 0
+    assert gust_profile(length, amplitude, length) == pytest.approx(amplitude)
+    assert gust_profile(length / 2, amplitude, length) == pytest.approx(amplitude / 2)
+    rise = (x >= 0) & (x <= length)
+    assert np.all(np.diff(speed[rise]) >= 0)
+    np.testing.assert_allclose(gust_profile(2 * length - x[rise], amplitude, length),
+                               speed[rise], atol=1e-12)              # symmetric about d_m
+    assert gust_profile(1e-3, amplitude, length) < 1e-7              # smooth onset (x^2)
+
+
+def test_gusts_blow_the_profile_along_their_direction_at_the_configured_rate():
+    config = WeatherConfig(gust_rate=0.05, gust_amplitude=3.0, gust_length=20.0)
+    worlds, steps, dt = 8, 10000, 0.5
+    state = WeatherState(config, (0.0, 0.0, 0.0), dt, worlds)
+    state.reset()
+    air, onset, direction = [], [], []
+    for _ in range(steps):
+        air.append(state.step().copy())
+        onset.append(state.gust_onset.copy())
+        direction.append(state.gust_direction.copy())
+    air, onset, direction = np.array(air), np.array(onset), np.array(direction)
+    time = dt * np.arange(1, steps + 1)[:, None]
+    x = np.where(np.isfinite(onset), state.airspeed * (time - onset), -1.0)
+    want = gust_profile(x, 3.0, 20.0)[..., None] * direction
+    np.testing.assert_allclose(air, want, atol=1e-12)
+    assert np.abs(air).max() == pytest.approx(3.0, abs=0.05)
+    blowing = np.isfinite(onset)
+    np.testing.assert_allclose(np.linalg.norm(direction[blowing], axis=1), 1.0)
+    # onsets only while no gust blows: a Poisson count over the gust-free time
+    starts = [np.unique(onset[blowing[:, b], b]) for b in range(worlds)]
+    count = sum(len(s) for s in starts)
+    free = worlds * steps * dt - count * state.gust_duration
+    expected = config.gust_rate * free
+    assert abs(count - expected) < 5 * math.sqrt(expected), (count, expected)
+    assert min(np.diff(s).min() for s in starts) >= state.gust_duration  # one at a time
+
+
+# ------------------------------------------------------------------ seeds and draws
+
+def reference_series(config, wind, dt, world, episode, steps):
+    """A plain loop for one world: its generator, its draws in blocks, the filters and gusts
+    updated component by component."""
+    state = WeatherState(config, wind, dt, 1)       # for the matrices and constants only
+    f = state.filter
+    rng = np.random.Generator(np.random.PCG64(
+        np.random.SeedSequence(config.seed, spawn_key=(world, episode))))
+    initial = rng.standard_normal(STATES)
+    x = [sum(f.stationary_factor[i, j] * initial[j] for j in range(STATES))
+         for i in range(STATES)]
+    onset, direction, time, out = math.nan, [0.0, 0.0, 0.0], 0.0, []
+    for k in range(steps + 1):
+        if k:
+            if (k - 1) % BLOCK == 0:
+                normals = rng.standard_normal((BLOCK, STATES))
+                waits = rng.standard_exponential(BLOCK)
+                turns = rng.standard_normal((BLOCK, 3))
+            n, wait, turn = normals[(k - 1) % BLOCK], waits[(k - 1) % BLOCK], turns[(k - 1) % BLOCK]
+            x = [sum(f.transition[i, j] * x[j] + f.noise_factor[i, j] * n[j]
+                     for j in range(STATES)) for i in range(STATES)]
+            if config.gust_rate > 0:
+                free = time if math.isnan(onset) else max(time, onset + state.gust_duration)
+                if free + wait / config.gust_rate < time + dt:
+                    onset = free + wait / config.gust_rate
+                    norm = math.sqrt(sum(c * c for c in turn))
+                    direction = [c / norm for c in turn]
+            time += dt
+        uvw = [sum(f.output[i, j] * x[j] for j in range(STATES)) for i in range(3)]
+        air = [sum(uvw[i] * state.axes[i, c] for i in range(3)) for c in range(3)]
+        if not math.isnan(onset):
+            speed = float(gust_profile(state.airspeed * (time - onset), config.gust_amplitude,
+                                       config.gust_length))
+            air = [a + speed * d for a, d in zip(air, direction, strict=True)]
+        out.append(air)
+    return np.array(out)
+
+
+GUSTY = WeatherConfig(intensity="moderate", gust_rate=0.2, gust_amplitude=4.0,
+                      gust_length=15.0, seed=7)
+
+
+def test_the_vectorised_worlds_match_a_plain_loop_per_world():
+    air = series(GUSTY, 150, worlds=3, dt=0.5, wind=(2.0, -1.0, 0.0))
+    for b in range(3):
+        np.testing.assert_allclose(air[:, b], reference_series(GUSTY, (2.0, -1.0, 0.0), 0.5,
+                                                               b, 0, 150), rtol=1e-12,
+                                   atol=1e-12)
+
+
+def test_a_worlds_draws_depend_only_on_the_seed_its_index_and_its_episode():
+    wide, narrow = series(GUSTY, 200, worlds=7), series(GUSTY, 200, worlds=3)
+    np.testing.assert_array_equal(wide[:, :3], narrow)               # bitwise, whatever B
+    np.testing.assert_array_equal(series(GUSTY, 200, worlds=3), narrow)   # and run to run
+    assert not np.array_equal(series(replace(GUSTY, seed=8), 200, worlds=3), narrow)
+    assert not np.array_equal(narrow[:, 0], narrow[:, 1])
+    state = WeatherState(GUSTY, (0.0, 0.0, 0.0), 1.0, 3)
+    state.reset()
+    kept = []
+    for k in range(200):
+        if k == 50:
+            state.reset(np.array([1]))                               # world 1: episode 1
+        kept.append(state.step().copy())
+    kept = np.array(kept)
+    np.testing.assert_array_equal(kept[:, [0, 2]], narrow[1:, [0, 2]])
+    episode1 = reference_series(GUSTY, (0.0, 0.0, 0.0), 1.0, 1, 1, 150)
+    np.testing.assert_allclose(kept[50:, 1], episode1[1:], rtol=1e-12, atol=1e-12)
+
+
+def test_step_before_reset_is_refused():
+    state = WeatherState(GUSTY, (0.0, 0.0, 0.0), 1.0, 2)
+    with pytest.raises(RuntimeError, match="reset"):
+        state.step()
+
+
+# ---------------------------------------------------- the kinematic mode's disturbance
+
+def test_calm_weather_leaves_the_kinematic_step_as_it_was():
+    gustless = EnvConfig(weather=WeatherConfig(gust_rate=0.5, gust_amplitude=0.0))
+    assert gustless.weather.calm
+    for config in (EnvConfig(), gustless):
+        batch = CorridorBatch(2, 4, "cttc", seed=3, config=config)
+        assert type(batch._backend) is KinematicBackend
+    windy = CorridorBatch(2, 4, "cttc", seed=3, config=EnvConfig(weather=GUSTY))
+    assert isinstance(windy._backend, WeatherKinematicBackend)
+
+
+def test_the_air_carries_each_flying_uav_by_its_worlds_mean_air_velocity():
+    """One step with the same actions, with and without weather: positions differ by
+    (w_k + w_k+1) / 2 dt per world (UAV by UAV), velocities (relative to the air) not."""
+    config = EnvConfig(weather=GUSTY)
+    calm = CorridorBatch(3, 5, "cttc", seed=11)
+    windy = CorridorBatch(3, 5, "cttc", seed=11, config=config)
+    calm.reset()
+    windy.reset()
+    weather = windy._backend.weather
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        before = weather.velocity.copy()
+        start = windy.positions.copy()
+        flying = windy.status == FLYING
+        actions = rng.random((3, 5, 3))
+        calm.set_state(positions=start, velocities=windy.velocities)
+        calm.step(actions)
+        windy.step(actions)
+        after = weather.velocity
+        for b in range(3):
+            for i in range(5):
+                if flying[b, i]:
+                    drift = 0.5 * (before[b] + after[b]) * config.limits.dt
+                    np.testing.assert_allclose(windy.positions[b, i],
+                                               calm.positions[b, i] + drift, atol=1e-12)
+                    np.testing.assert_allclose(windy.velocities[b, i], calm.velocities[b, i])
+
+
+def test_each_reset_starts_the_worlds_next_weather_episode():
+    batch = CorridorBatch(2, 3, "cttc", seed=0, config=EnvConfig(weather=GUSTY))
+    batch.reset()
+    weather = batch._backend.weather
+    first = weather.velocity.copy()
+    np.testing.assert_array_equal(weather.episodes, [1, 1])
+    batch.reset(worlds=np.array([1]))
+    np.testing.assert_array_equal(weather.episodes, [1, 2])
+    np.testing.assert_array_equal(weather.velocity[0], first[0])
+    assert not np.array_equal(weather.velocity[1], first[1])
+
+
+def test_physics_mode_refuses_turbulence_in_one_line():
+    with pytest.raises(ValueError, match="kinematic mode only") as caught:
+        CorridorBatch(1, 2, "cttc", mode="physics",
+                      config=EnvConfig(weather=WeatherConfig(intensity="light")))
+    assert "\n" not in str(caught.value)
+
+
+# ------------------------------------------------------------------- configuration
+
+@pytest.mark.parametrize("name, value", [
+    ("intensity", "strong"), ("intensity", None), ("altitude", 2.0), ("altitude", 400.0),
+    ("altitude", float("nan")), ("airspeed_floor", 0.0), ("airspeed_floor", "5"),
+    ("gust_rate", -0.1), ("gust_rate", float("inf")), ("gust_amplitude", -1.0),
+    ("gust_length", 0.0), ("gust_length", True), ("seed", -1), ("seed", 1.5),
+    ("seed", True)])
+def test_a_bad_weather_field_is_one_value_error_line_naming_it(name, value):
+    with pytest.raises(ValueError, match=f"^WeatherConfig.{name} must be ") as caught:
+        WeatherConfig(**{name: value})
+    assert "\n" not in str(caught.value)
+
+
+def test_the_env_config_refuses_a_weather_that_is_not_a_weather_config():
+    with pytest.raises(ValueError, match="^EnvConfig.weather must be a WeatherConfig"):
+        EnvConfig(weather="light")
+
+
+@pytest.mark.parametrize("name, value", [("num_worlds", 0), ("num_worlds", True),
+                                         ("dt", 0.0), ("dt", float("nan"))])
+def test_a_bad_weather_state_argument_is_one_line(name, value):
+    kwargs = {"config": GUSTY, "wind": (0.0, 0.0, 0.0), "dt": 1.0, "num_worlds": 2,
+              name: value}
+    with pytest.raises(ValueError, match=f"^WeatherState: {name} must be"):
+        WeatherState(**kwargs)
+
+
+# ------------------------------------------------------------------ the SI regime
+
+def test_the_delivery_regime_scales_the_papers_lengths_to_its_limits():
+    paper, si = EnvConfig(), EnvConfig.delivery()
+    assert si.limits == Limits.delivery()
+    assert (si.limits.v_max, si.limits.a_max) == (15.0, 4.0)
+    assert si.limits.dt <= paper.limits.dt
+    # lengths scale as the stopping distance v_max^2 / a_max
+    stop = si.limits.v_max**2 / si.limits.a_max
+    assert stop / (paper.limits.v_max**2 / paper.limits.a_max) == pytest.approx(DELIVERY_SCALE)
+    for section, name in [("limits", "d_safe"), ("corridors", "radius"), ("spawn", "spacing"),
+                          ("observation", "sensing_radius"), ("corridors", "altitude")]:
+        assert getattr(getattr(si, section), name) == pytest.approx(
+            DELIVERY_SCALE * getattr(getattr(paper, section), name))
+    assert si.weather.altitude == si.corridors.altitude == 90.0
+
+
+def test_the_delivery_airframes_fit_the_regime():
+    """The heavier quadrotor lifts itself, holds a_max at constant altitude within the
+    controller's thrust and tilt limits (22 degrees, 1.08 weights of thrust), and its
+    substeps pass the physics backend's timing check; the point body's substeps too."""
+    from mjcorridor.physics import check_timing
+
+    limits, quad = Limits.delivery(), PhysicsConfig.delivery()
+    assert quad.body == "quadrotor" and quad.mass > 50 * PhysicsConfig.quadrotor().mass
+    weight = quad.mass * 9.81
+    assert 4 * quad.max_thrust / weight == pytest.approx(1.90, abs=0.01)
+    tilt = math.degrees(math.atan2(limits.a_max, 9.81))
+    assert 20 < tilt < quad.max_tilt
+    assert quad.mass * math.hypot(9.81, limits.a_max) < MAX_COLLECTIVE * 4 * quad.max_thrust
+    for physics in (quad, PhysicsConfig.delivery("point")):
+        check_timing(physics, limits)
