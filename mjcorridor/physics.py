@@ -73,6 +73,7 @@ import functools
 import math
 import os
 import weakref
+from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
 import numpy as np
@@ -411,6 +412,8 @@ class PhysicsBackend:
         b, n, s, m = num_worlds, num_uavs, self.substeps, self.model
         threads = min(physics.threads or os.cpu_count() or 1, b)
         self._nthread = threads if threads > 1 else 0
+        self.quadrotor = physics.body == "quadrotor"
+        self._compiled = self.quadrotor and config.backend == "numba"
         self._pool = self._new_pool()
         self._data = [mujoco.MjData(m) for _ in range(max(threads, 1))]
         self._models = [m] * b
@@ -420,7 +423,6 @@ class PhysicsBackend:
         qpos = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)
         qvel = qpos + m.nq
         act = qvel + m.nv
-        self.quadrotor = physics.body == "quadrotor"
         if self.quadrotor:
             self.airframe = airframe(physics)
             self._controller = FlightController(self.airframe)
@@ -449,13 +451,36 @@ class PhysicsBackend:
             self._step_control = np.zeros((b, 1, self._control.shape[-1]))
         self._uav_cols = np.concatenate(per_uav, axis=1)  # (N, C) every state entry of UAV i
         self._pairs = np.triu_indices(n, 1)
+        if self._compiled:
+            self._setup_compiled_flight()
 
     def _new_pool(self) -> rollout.Rollout:
+        """The rollout thread pool and, for compiled flight, the threads that fly all
+        worlds but the first range (the calling thread flies that one)."""
         pool = rollout.Rollout(nthread=self._nthread)
         if self._nthread:
             _POOLS.add(pool)
+        self._workers = (ThreadPoolExecutor(self._nthread - 1, "mjcorridor-flight")
+                         if self._compiled and self._nthread else None)
         self._pid = os.getpid()
         return pool
+
+    def _setup_compiled_flight(self) -> None:
+        """What ``flight.fly_worlds`` reads (the numba backend's quadrotors): MuJoCo's C
+        functions, each thread's MjData and its arrays, a range of worlds per thread."""
+        from . import flight
+
+        b, n = self._state.shape[0], self._pos_cols.shape[0]
+        self._mujoco_c = flight.mujoco_functions()
+        self._flight_constants = flight.constants(self._controller)
+        self._views = [(d.ctrl, d.mocap_pos, d.sensordata, d.qacc_warmstart, d.warning.number)
+                       for d in self._data]
+        self._columns = (self._pos_cols, self._vel_cols, self._quat_cols, self._omega_cols)
+        self._ranges = np.linspace(0, b, len(self._data) + 1).round().astype(int)
+        self._thrusts = np.empty((b, n, 4))
+        self._no_obstacles = np.empty((self.substeps + 1, b, 0, 3))
+        # written by a step and swapped in only once it is stable
+        self._spare = (np.empty_like(self._trajectory), np.empty_like(self._sensors))
 
     @property
     def qpos(self) -> FloatArray:
@@ -551,6 +576,9 @@ class PhysicsBackend:
         """Quadrotors: the flight controller sets the rotor thrusts from the state at the
         start of every substep (one rollout call of one MuJoCo step each), tracking the
         kinematic path of the command accel from the state at the start of the env step."""
+        if self._compiled:
+            self._fly_compiled(accel, obstacle_path)
+            return
         b, s, h = accel.shape[0], self.substeps, self.physics.timestep
         nu, control, ctl = self.model.nu, self._step_control, self._controller
         state = self._state
@@ -580,6 +608,38 @@ class PhysicsBackend:
         self._trajectory[:] = np.moveaxis(self._substates[:, :, 0], 0, 1)
         self._sensors[:] = np.moveaxis(self._subsensors[:, :, 0], 0, 1)
         self._state[:] = state
+
+    def _fly_compiled(self, accel: FloatArray, obstacle_path: FloatArray | None) -> None:
+        """`_fly` of the numba backend, the same bits: ``flight.fly_worlds`` flies each
+        thread's range of worlds through all S substeps (one dispatch per env step, where
+        a rollout call per substep costs more in thread wake-ups than it gains: measured).
+        The substeps are then checked one by one as `_fly` checks them."""
+        from .flight import fly_worlds
+
+        path = (np.ascontiguousarray(obstacle_path, dtype=float) if self.num_obstacles
+                else self._no_obstacles)
+        accel = np.ascontiguousarray(accel, dtype=float)
+        state, (trajectory, sensors) = self._state, self._spare
+
+        def fly(t: int) -> None:
+            fly_worlds(self._mujoco_c, self.model._address, self._data[t]._address,
+                       self._views[t], int(STATE), state, accel, path, self._columns,
+                       self._flight_constants, self.physics.timestep, trajectory, sensors,
+                       self._thrusts, self._ranges[t], self._ranges[t + 1])
+
+        others = [self._workers.submit(fly, t) for t in range(1, len(self._data))]
+        fly(0)
+        for other in others:
+            other.result()
+        clock = state[:, CLOCK]
+        for k in range(self.substeps):
+            self._check_stable(clock, trajectory[:, k:k + 1], k)
+            clock = trajectory[:, k, CLOCK]
+        self._spare = self._trajectory, self._sensors
+        self._trajectory, self._sensors = trajectory, sensors
+        nu = self.model.nu
+        self._step_control[:, 0, :nu] = self._thrusts.reshape(-1, nu)
+        self._state[:] = trajectory[:, -1]
 
     def _check_stable(self, clock: FloatArray, states: FloatArray, first: int = 0) -> None:
         """Raise ValueError naming the first world that MuJoCo reset or stopped in the states

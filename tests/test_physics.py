@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import mjcorridor as mjc
+from mjcorridor import kernels
 from mjcorridor.batch import ARRIVED, FLYING, OBSTACLE
 from mjcorridor.config import EnvConfig, ObstacleConfig, PhysicsConfig
 from mjcorridor.events import detect
@@ -330,13 +331,19 @@ def _run_in_fork(child, timeout_s=30.0) -> int:
     return -1
 
 
-def test_forked_children_can_drop_and_step_inherited_batches():
-    """A forked worker (ProcessPoolExecutor) has none of the parent's rollout threads:
-    collecting an inherited batch must not wait for them, and stepping one makes a new pool."""
+@pytest.mark.parametrize("config", [
+    EnvConfig(),
+    pytest.param(EnvConfig(physics=PhysicsConfig.quadrotor(), backend="numba"),
+                 marks=pytest.mark.skipif(not kernels.AVAILABLE, reason="numba")),
+], ids=["point", "compiled-quadrotor"])
+def test_forked_children_can_drop_and_step_inherited_batches(config):
+    """A forked worker (ProcessPoolExecutor) has none of the parent's rollout threads (nor
+    the compiled flight's): collecting an inherited batch must not wait for them, and
+    stepping one makes new ones."""
     assert (os.cpu_count() or 1) > 1, "needs a rollout thread pool"
-    garbage = [mjc.CorridorBatch(3, 3, "c", mode="physics", seed=0)]
+    garbage = [mjc.CorridorBatch(3, 3, "c", mode="physics", seed=0, config=config)]
     garbage.append(garbage)                      # a cycle: only the child's gc frees it
-    kept = mjc.CorridorBatch(3, 3, "c", mode="physics", seed=0)
+    kept = mjc.CorridorBatch(3, 3, "c", mode="physics", seed=0, config=config)
     kept.reset()
     del garbage
 

@@ -12,7 +12,7 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 import mjcorridor as mjc
-from mjcorridor import names
+from mjcorridor import kernels, names
 from mjcorridor.batch import FLYING
 from mjcorridor.config import GRAVITY, EnvConfig, PhysicsConfig
 from mjcorridor.control import (
@@ -495,3 +495,121 @@ def test_tiny_quadrotor_training_run_from_the_shipped_policy_writes_a_checkpoint
         with pytest.raises(ValueError, match=message) as err:
             main(dataclasses.replace(args, **bad))
         assert "\n" not in str(err.value)
+
+
+# ------------------------------------------------------------------ compiled flight (numba)
+
+needs_numba = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
+
+
+def random_controller_inputs(rng, count):
+    """States from hover to wild (tilted up to upside down, fast spins, commands far beyond
+    the thrust and tilt limits), as FlightController.__call__ takes them."""
+    quat = rng.normal(size=(count, 4))
+    quat[: count // 2, 0] += 4.0                   # half of them near level
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    scale = rng.choice([0.1, 1.0, 10.0], size=(count, 1))
+    return [scale * rng.normal(size=(count, 3)), scale * rng.normal(size=(count, 3)), quat,
+            scale * rng.normal(size=(count, 3)), scale * rng.normal(size=(count, 3)),
+            scale * rng.normal(size=(count, 3)), scale * rng.normal(size=(count, 3))]
+
+
+@needs_numba
+@pytest.mark.parametrize("max_tilt", [30.0, 10.0])
+def test_compiled_controller_gives_the_numpy_controllers_bits(max_tilt):
+    """flight.rotor_thrusts does FlightController's arithmetic operation for operation: the
+    same bits on every branch (tilt cap, lift limits, mixer saturation, rotors at 0 and at
+    max_thrust)."""
+    from mjcorridor import flight
+
+    ctl = controller(max_tilt=math.radians(max_tilt))
+    args = random_controller_inputs(np.random.default_rng(7), 4000)
+    want = ctl(*args)
+    got = flight.rotor_thrusts(flight.constants(ctl), *args)
+    np.testing.assert_array_equal(got, want)
+    top = ctl.airframe.max_thrust
+    # the sample reaches every branch
+    f = ctl.thrust_vector(args[4] + 4.0 * (args[6] - args[1]) + 4.0 * (args[5] - args[0]))
+    assert (np.hypot(f[:, 0], f[:, 1]) >= f[:, 2] * math.tan(ctl.airframe.max_tilt)
+            * (1 - 1e-12)).any()
+    lift = 4 * top * np.array([0.1, 0.85])
+    assert (f[:, 2] == lift[0]).any() and (f[:, 2] == lift[1]).any()
+    assert (want == 0.0).any() and (want == top).any()
+    assert ((want > 0.0) & (want < top)).all(axis=1).any()
+
+
+def flown(backend_name, steps=12, threads=0, obstacles=0, **physics):
+    """Every output of a quadrotor batch of 5 worlds of 4 UAVs on cttc (auto-reset, random
+    actions) and the MuJoCo state, trajectories, sensors and rotor thrusts of each step."""
+    config = EnvConfig(physics=dataclasses.replace(QUAD, threads=threads, **physics),
+                       obstacles=mjc.ObstacleConfig(static=obstacles, mobile=obstacles),
+                       backend=backend_name)
+    batch = mjc.CorridorBatch(5, 4, "cttc", mode="physics", seed=3, auto_reset=True,
+                              config=config)
+    obs, _ = batch.reset()
+    rng, record = np.random.default_rng(5), [(obs,)]
+    be = batch._backend
+    for _ in range(steps):
+        obs, rewards, term, trunc, info = batch.step(rng.uniform(size=(5, 4, 3)))
+        record.append((obs, rewards, term, trunc, info["status"], batch.positions.copy(),
+                       be.qpos, be.qvel, be.rotor_thrusts.copy(), be._trajectory.copy(),
+                       be._sensors.copy(), be.obstacle_contacts))
+    return record
+
+
+@needs_numba
+@pytest.mark.parametrize("kwargs", [{}, {"obstacles": 2}, {"lag": 0.0}],
+                         ids=["plain", "obstacles", "no-lag"])
+def test_numba_backend_flies_quadrotors_bit_for_bit(kwargs):
+    """The compiled flight (flight.fly_worlds on threads) gives the numpy path's bits: every
+    observation, reward, status and position, the MuJoCo state, every substep's state and
+    sensors, the rotor thrusts (the motor filters, or the last commands without lag)."""
+    want, got = flown("numpy", **kwargs), flown("numba", **kwargs)
+    assert_same_episodes(want, got)
+    assert any(np.any(step[4] != FLYING) for step in want[1:])     # episodes end and restart
+
+
+@needs_numba
+def test_compiled_flight_is_the_same_on_any_thread_count():
+    """One range of worlds per thread (5 worlds: uneven ranges), each world on its own
+    MjData for the whole step: the thread count changes nothing."""
+    runs = [flown("numba", steps=6, threads=threads) for threads in (1, 2, 3)]
+    assert_same_episodes(*runs)
+
+
+@needs_numba
+@pytest.mark.parametrize("lag", [QUAD.lag, 0.0], ids=["lag", "no-lag"])
+def test_an_unstable_quadrotor_is_refused_alike_by_both_backends(lag, tmp_path, monkeypatch):
+    """The compiled flight runs every substep before it checks them: it names the same
+    world and substep as the numpy path, which checks after each, and changes nothing."""
+    monkeypatch.chdir(tmp_path)                  # MuJoCo writes MUJOCO_LOG.TXT here
+    errors = []
+    for name in ("numpy", "numba"):
+        physics = dataclasses.replace(QUAD, drag=1.0e6, lag=lag)
+        batch = mjc.CorridorBatch(3, 2, "c", mode="physics", seed=0,
+                                  config=EnvConfig(physics=physics, backend=name))
+        batch.reset()
+        push = np.zeros((3, 2, 3))
+        push[2, 1] = [1.0, 0.5, 0.5]
+        be = batch._backend
+        before = (batch.positions.copy(), be.qpos, be.qvel, be.rotor_thrusts.copy())
+        with pytest.raises(ValueError, match="^MuJoCo's simulation of world 2 became") as err:
+            batch.step(push)
+        errors.append(str(err.value))
+        after = (batch.positions, be.qpos, be.qvel, be.rotor_thrusts)
+        for old, new in zip(before, after, strict=True):
+            np.testing.assert_array_equal(new, old)
+        batch.step(np.zeros((3, 2, 3)))
+        assert (batch.status == FLYING).all()
+    assert errors[0] == errors[1]
+
+
+@needs_numba
+def test_compiled_flight_without_mujocos_c_library_is_a_one_line_error(monkeypatch):
+    from mjcorridor import flight
+
+    monkeypatch.setattr(flight, "LIBRARY_PATTERNS", ("no-such-library*",))
+    with pytest.raises(ValueError, match="needs MuJoCo's C library, not found in") as err:
+        PhysicsBackend(2, 2, EnvConfig(physics=QUAD, backend="numba"))
+    assert "\n" not in str(err.value)
+    PhysicsBackend(2, 2, EnvConfig(physics=QUAD))         # the numpy path needs no library
