@@ -46,6 +46,7 @@ nav:
       - Corridor networks: concepts/networks.md
       - Traffic flow: concepts/traffic.md
       - Kinematic and physics modes: concepts/modes.md
+      - Weather, gusts and the SI regime: weather.md
   - How-to guides:
       - Train a policy: howto/train.md
       - Evaluate your own policy: howto/evaluate.md

@@ -85,6 +85,27 @@ def gust_profile(x: FloatArray, amplitude: float, length: float) -> FloatArray:
     return np.where(inside, 0.5 * amplitude * (1 - np.cos(np.pi * x / length)), 0.0)
 
 
+def welch_psd(x: FloatArray, dt: float, segment: int) -> tuple[FloatArray, FloatArray]:
+    """Welch's one-sided PSD per rad/s of series x (time along axis 0, any columns after it,
+    averaged): Hann windows of `segment` samples overlapping by half, no detrending (the
+    turbulence has zero mean). Returns (omega (segment // 2 + 1,), psd)."""
+    window = np.hanning(segment)[(slice(None),) + (None,) * (np.ndim(x) - 1)]
+    spectra = [np.abs(np.fft.rfft(window * x[s:s + segment], axis=0)) ** 2
+               for s in range(0, len(x) - segment + 1, segment // 2)]
+    psd = np.mean(spectra, axis=0).reshape(segment // 2 + 1, -1).mean(axis=1)
+    return (2 * math.pi * np.fft.rfftfreq(segment, dt),
+            psd * dt / (math.pi * float(np.sum(window**2))))
+
+
+def sampled_dryden_psd(omega: FloatArray, length: float, sigma: float, airspeed: float,
+                       longitudinal: bool, dt: float, folds: int = 400) -> FloatArray:
+    """The PSD of the Dryden process sampled every dt: ``dryden_psd`` folded (aliased) into
+    [0, pi / dt], sum over k of PSD(|omega + 2 pi k / dt|), |k| <= folds."""
+    k = np.arange(-folds, folds + 1)[:, None] * 2 * math.pi / dt
+    return dryden_psd(np.abs(np.asarray(omega) + k), length, sigma, airspeed,
+                      longitudinal).sum(axis=0)
+
+
 def _lower_gamma(n: int, x: float) -> float:
     """1 - e^-x sum_{k<=n} x^k / k! (the regularised lower incomplete gamma P(n+1, x)),
     without the cancellation of that difference for small x."""

@@ -28,6 +28,8 @@ from mjcorridor.weather import (
     dryden_psd,
     dryden_scales,
     gust_profile,
+    sampled_dryden_psd,
+    welch_psd,
 )
 
 FOOT = 0.3048
@@ -125,23 +127,15 @@ def test_the_discretisation_is_the_exact_one(dt):
                                               axis == 0), rtol=1e-10)
 
 
-def welch(x, dt, segment):
-    """One-sided PSD per rad/s of the columns of x (time along axis 0; no detrending: the
-    process has zero mean), Hann windows overlapping by half, averaged over segments and
-    columns. Returns (omega, psd)."""
-    window = np.hanning(segment)
-    starts = range(0, len(x) - segment + 1, segment // 2)
-    spectra = [np.abs(np.fft.rfft(window[:, None] * x[s:s + segment], axis=0)) ** 2
-               for s in starts]
-    psd = np.mean(spectra, axis=(0, 2)) * dt / (math.pi * np.sum(window**2))
-    return 2 * math.pi * np.fft.rfftfreq(segment, dt), psd
-
-
-def sampled_psd(omega, length, sigma, airspeed, longitudinal, dt, folds=400):
-    """The PSD of the continuous process sampled every dt: the Dryden PSD folded (aliased)
-    into [0, pi / dt]."""
-    k = np.arange(-folds, folds + 1)[:, None] * 2 * math.pi / dt
-    return dryden_psd(np.abs(omega + k), length, sigma, airspeed, longitudinal).sum(axis=0)
+def test_welch_gives_white_noise_its_flat_psd():
+    """Sampled white noise of variance s^2 has the one-sided PSD s^2 dt / pi per rad/s over
+    [0, pi / dt] (the estimator's normalisation)."""
+    dt, s = 0.25, 1.7
+    noise = s * np.random.default_rng(0).standard_normal((4096, 64))
+    omega, psd = welch_psd(noise, dt, 256)
+    assert omega[-1] == pytest.approx(math.pi / dt)
+    np.testing.assert_allclose(psd[1:-1], s**2 * dt / math.pi, rtol=0.08)
+    assert psd[1:-1].mean() == pytest.approx(s**2 * dt / math.pi, rel=0.01)
 
 
 PSD_CASES = [(WeatherConfig(intensity="light", altitude=12.0), (0.0, 0.0, 0.0), 1.0),
@@ -149,7 +143,7 @@ PSD_CASES = [(WeatherConfig(intensity="light", altitude=12.0), (0.0, 0.0, 0.0), 
 PSD_TOLERANCE = 0.06
 """Largest relative error allowed in a band of 8 frequency bins: the estimate averages 128
 worlds x 15 segments, so one bin's relative standard deviation is about 2.5% and a band's
-about 1%."""
+about 1% (measured: median bin error 1.5%, largest band error 2.4% to 3.8% per component)."""
 
 
 @pytest.mark.parametrize("config, wind, dt", PSD_CASES)
@@ -162,8 +156,9 @@ def test_the_sampled_series_has_the_dryden_psd(config, wind, dt):
     uvw = air @ state.axes.T                                         # world -> (u, v, w)
     lengths, sigmas = dryden_scales(config.altitude, config.intensity)
     for axis in range(3):
-        omega, psd = welch(uvw[:, :, axis], dt, segment)
-        want = sampled_psd(omega, lengths[axis], sigmas[axis], state.airspeed, axis == 0, dt)
+        omega, psd = welch_psd(uvw[:, :, axis], dt, segment)
+        want = sampled_dryden_psd(omega, lengths[axis], sigmas[axis], state.airspeed,
+                                  axis == 0, dt)
         bands = slice(2, 2 + 8 * ((len(omega) - 3) // 8))
         ratio = (psd[bands].reshape(-1, 8).mean(axis=1) / want[bands].reshape(-1, 8).mean(axis=1))
         assert np.abs(ratio - 1).max() < PSD_TOLERANCE, (axis, ratio.round(3))
@@ -420,3 +415,20 @@ def test_the_delivery_airframes_fit_the_regime():
     assert quad.mass * math.hypot(9.81, limits.a_max) < MAX_COLLECTIVE * 4 * quad.max_thrust
     for physics in (quad, PhysicsConfig.delivery("point")):
         check_timing(physics, limits)
+
+
+def test_the_compiled_backend_flies_the_weather_as_the_numpy_one():
+    pytest.importorskip("numba")
+    runs = []
+    for backend in ("numpy", "numba"):
+        batch = CorridorBatch(3, 6, "cttc", seed=5, config=EnvConfig(weather=GUSTY),
+                              backend=backend, auto_reset=True)
+        batch.reset()
+        rng = np.random.default_rng(1)
+        runs.append([])
+        for _ in range(20):
+            batch.step(rng.random((3, 6, 3)))
+            runs[-1].append((batch.positions.copy(), batch.status.copy()))
+    for (p0, s0), (p1, s1) in zip(*runs, strict=True):
+        np.testing.assert_array_equal(p0, p1)
+        np.testing.assert_array_equal(s0, s1)
