@@ -190,6 +190,10 @@ class WeatherState:
         self.filter = DrydenFilter(lengths, sigmas, self.airspeed, self.dt)
         self.axes = turbulence_axes(wind)
         self.gust_duration = 2 * config.gust_length / self.airspeed
+        if config.gust_rate > 0 and config.gust_amplitude > 0 and self.gust_duration < 2 * dt:
+            raise ValueError(f"WeatherConfig.gust_length: a gust lasts 2 d_m / V = "
+                             f"{self.gust_duration:g} s, less than two steps of {dt:g} s "
+                             "(the field is sampled once per step)")
         b = num_worlds
         self.episodes = np.zeros(b, dtype=np.int64)
         self.time = np.zeros(b)

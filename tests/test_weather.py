@@ -383,6 +383,23 @@ def test_a_bad_weather_state_argument_is_one_line(name, value):
         WeatherState(**kwargs)
 
 
+def test_a_gust_shorter_than_two_steps_is_refused_in_one_line():
+    short = WeatherConfig(gust_rate=0.1, gust_length=4.0)       # 8 m / 5 m/s = 1.6 s
+    with pytest.raises(ValueError, match="^WeatherConfig.gust_length: a gust lasts 2 d_m / V"):
+        WeatherState(short, (0.0, 0.0, 0.0), 1.0, 1)
+    WeatherState(short, (0.0, 0.0, 0.0), 0.5, 1)                 # 3.2 steps: flown
+
+
+def test_a_checkpoints_env_config_keeps_the_weather():
+    from mjcorridor.transrl.checkpoint import env_config_from_dict, env_config_to_dict
+
+    config = replace(EnvConfig.delivery(), weather=GUSTY)
+    assert env_config_from_dict(env_config_to_dict(config)) == config
+    older = env_config_to_dict(EnvConfig())
+    del older["weather"]                                   # a file written before weather
+    assert env_config_from_dict(older).weather == WeatherConfig()
+
+
 # ------------------------------------------------------------------ the SI regime
 
 def test_the_delivery_regime_scales_the_papers_lengths_to_its_limits():
@@ -432,3 +449,21 @@ def test_the_compiled_backend_flies_the_weather_as_the_numpy_one():
     for (p0, s0), (p1, s1) in zip(*runs, strict=True):
         np.testing.assert_array_equal(p0, p1)
         np.testing.assert_array_equal(s0, s1)
+
+
+def test_the_delivery_quadrotors_tilt_far_beyond_the_papers_regime():
+    """Iris-class quadrotors flown by the scripted policy in the SI regime tilt by more than
+    10 degrees (the paper's a_max needs 1.75) and stay within the controller's limit."""
+    from mjcorridor.policies import ScriptedGains, ScriptedPolicy
+
+    config = EnvConfig.delivery("quadrotor")
+    policy = ScriptedPolicy(config, ScriptedGains(separation=0.9 * DELIVERY_SCALE))
+    batch = CorridorBatch(1, 3, "cttc", mode="physics", seed=0, config=config, test=True)
+    obs, _ = batch.reset()
+    tilts = []
+    for _ in range(12):
+        obs, *_ = batch.step(policy.act(obs))
+        q = batch.attitudes[batch.status == FLYING]                      # (flying, 4) wxyz
+        tilts.extend(np.degrees(np.arccos(1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2))))
+    assert np.all(batch.status == FLYING)
+    assert 10 < max(tilts) <= config.physics.max_tilt + 1
