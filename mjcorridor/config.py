@@ -474,7 +474,7 @@ class SafetyConfig:
     brake: float = 0.5
     max_pairs: int = 8
     max_obstacles: int = 4
-    iterations: int = 300
+    iterations: int = 30
     horizon: int = 3
     hold: int = 3
 

@@ -10,7 +10,7 @@ import pytest
 import mjcorridor as mjc
 from mjcorridor.geometry import Cylinder
 from mjcorridor.routes import Route
-from mjcorridor.safety import SafePolicy, SafetyFilter, solve
+from mjcorridor.safety import SafePolicy, SafetyFilter, safe_set, solve
 from mjcorridor.safety.qp import violation
 
 A, V, DT = 0.3, 1.5, 1.0
@@ -23,9 +23,10 @@ def _config(mode="cbf", static=0):
 
 
 def safe_start(batch, rng, static=0):
-    """Random states inside the barriers: UAVs >= 1 apart within 1.2 of the axis, 5 to 60
-    along it, flying along it at up to v_max with lateral speed below 0.1; static obstacles
-    >= 2 from every UAV."""
+    """Random states inside the certified safe set (safety.safe_set): UAVs >= 1 apart
+    within 1.2 of the axis, 5 to 60 along it, flying along it at up to v_max with lateral
+    speed below 0.1; static obstacles >= 2 from every UAV. A UAV outside the set has its
+    velocity halved until it is inside (at rest, every UAV is)."""
     b, n = batch.num_worlds, batch.num_uavs
     pos = np.zeros((b, n, 3))
     obst = np.zeros((b, static, 3))
@@ -42,7 +43,13 @@ def safe_start(batch, rng, static=0):
     vel[..., 0] = rng.uniform(0, V, (b, n))
     vel[..., 1:] = rng.uniform(-0.05, 0.05, (b, n, 2))
     extra = {"obstacle_positions": obst} if static else {}
-    batch.set_state(positions=pos, velocities=vel, **extra)
+    safety = mjc.SafetyConfig(mode="cbf")
+    while True:
+        batch.set_state(positions=pos, velocities=vel, **extra)
+        outside = ~safe_set(batch, safety)
+        if not outside.any():
+            return
+        vel[outside] *= 0.5
 
 
 def adversarial(batch, rng):
@@ -90,9 +97,6 @@ def flown(worlds, steps, seed, static=3):
     return uav_steps, changed, infeasible, counts
 
 
-@pytest.mark.xfail(strict=True, reason="measured 2026-12-22: the linearised wall barrier "
-                   "is not invariant under adversarial lateral thrust (infeasible rows, then "
-                   "breaches within ~10 steps); docs/safety.md")
 def test_forward_invariance_over_100k_uav_steps():
     uav_steps, changed, infeasible, counts = flown(64, 131, seed=29)
     assert uav_steps >= 100_000

@@ -13,7 +13,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from .. import names
-from ..config import EnvConfig, SafetyConfig
+from ..config import EnvConfig, Limits, SafetyConfig
 from ..kinematics import acceleration_to_action, action_to_acceleration
 from ..routes import Local
 from .barriers import (
@@ -29,6 +29,7 @@ from .barriers import (
     relative_barrier,
     wall_barrier,
 )
+from .certificate import State, brake, check, pair_planes
 from .qp import TOLERANCE, project, violation
 
 FLYING = names.FLYING
@@ -61,15 +62,19 @@ CHANGED = 1e-6
 class SafetyResult(NamedTuple):
     """What the filter returns, per UAV (B, N): actions (B, N, 3) in [0, 1]; changed (the
     acceleration moved by more than CHANGED a_max); correction |a_safe - a_nominal| (in
-    acceleration units); infeasible (not every constraint could be met: the lower-priority
-    groups were dropped, docs/safety.md); recovering (RTA form: the recovery controller
-    flew it; always False in the CBF form)."""
+    acceleration units); infeasible (not every constraint could be met: the UAV's state is
+    outside the certified safe set, no candidate, not even the brake, passed the
+    certificate, and the one flown keeps the walls, then the obstacles, then the pairs;
+    docs/safety.md); recovering (RTA form: the recovery controller flew it; always False
+    in the CBF form); fallback (no candidate closer to the wanted
+    action was certified: the brake, the recovery action, was flown)."""
 
     actions: np.ndarray
     changed: np.ndarray
     correction: np.ndarray
     infeasible: np.ndarray
     recovering: np.ndarray
+    fallback: np.ndarray
 
 
 def _next_corridor(batch: CorridorBatch) -> tuple[np.ndarray, np.ndarray]:
@@ -166,18 +171,108 @@ def solve(a_nom: np.ndarray, rows: Rows, v: np.ndarray, safety: SafetyConfig, a_
     return out * np.minimum(1.0, a_max / np.maximum(norm, 1e-300)), infeasible
 
 
+def _last_index(batch: CorridorBatch) -> np.ndarray:
+    """(B, N) the corridor index (position on the own path, on a network) of each UAV's final
+    corridor."""
+    paths = batch.own_paths
+    if paths is None:
+        return np.full(batch.corridor_index.shape, batch.packed_routes.num_corridors - 1)
+    return np.asarray(paths.length) - 1
+
+
+def certified_state(batch: CorridorBatch, safety: SafetyConfig) -> tuple[State, np.ndarray]:
+    """What the certificate (certificate.check) needs of the batch's flying UAVs, as flat
+    rows, and their flat indices into (B, N). Each UAV uses what it senses: the flying UAVs
+    and obstacles within the sensing radius, its own corridor and the next one."""
+    cfg = batch.config
+    lim = cfg.limits
+    p, v = np.asarray(batch.positions), np.asarray(batch.velocities)
+    flying = batch.status == FLYING
+    sel = np.flatnonzero(flying)
+    packed = batch.packed_routes
+    following, has_next = _next_corridor(batch)
+    last = _last_index(batch)
+    index = batch.corridor_index
+
+    def flat(a: np.ndarray) -> np.ndarray:
+        return a.reshape(a.shape[0] * a.shape[1], *a.shape[2:])[sel]
+
+    def gathered(corridor: np.ndarray) -> Local:
+        return Local(*(flat(f) for f in packed.local(corridor)))
+
+    radius = cfg.observation.sensing_radius
+    n = p.shape[1]
+    near = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1) <= radius
+    sensed = near & flying[:, :, None] & flying[:, None, :] & ~np.eye(n, dtype=bool)
+    normal, bound = pair_planes(p, v, sensed, lim.d_safe + safety.margin, lim)
+    obs_p = np.asarray(batch.obstacle_positions)
+    obs_v = np.asarray(batch.obstacle_velocities)
+    seen = np.linalg.norm(obs_p[:, None] - p[:, :, None], axis=-1) <= radius
+    clearance = np.where(seen, lim.d_safe + cfg.obstacles.radius + safety.margin, -np.inf)
+    shape = flying.shape + obs_p.shape[1:]
+    state = State(flat(p), flat(v), gathered(batch.current_corridor), gathered(following),
+                  flat(has_next), flat(index == last), flat(index + 1 == last), flat(normal),
+                  flat(bound), flat(np.broadcast_to(obs_p[:, None], shape)),
+                  flat(np.broadcast_to(obs_v[:, None], shape)), flat(clearance))
+    return state, sel
+
+
+def safe_set(batch: CorridorBatch, safety: SafetyConfig | None = None) -> np.ndarray:
+    """(B, N) which flying UAVs are in the certified safe set (docs/safety.md): braking
+    from now on passes the certificate (its step and braking path are the UAV's present
+    braking path). False for UAVs that do not fly."""
+    safety = batch.config.safety if safety is None else safety
+    state, sel = certified_state(batch, safety)
+    inside = np.zeros(batch.status.shape, dtype=bool)
+    lim = batch.config.limits
+    inside.ravel()[sel] = check(state, brake(state.v, lim)[None], lim, safety.margin).all[0]
+    return inside
+
+
+BLENDS = (0.75, 0.5, 0.25)
+"""Shares of the wanted acceleration (and of the QP's) mixed with the brake's when the QP's
+answer is not certified."""
+PENALTY = 1e6
+"""Cost of each priority tier missed (walls, then obstacles, then pairs) when choosing."""
+
+
+def choose(state: State, wanted: np.ndarray, qp: np.ndarray, limits: Limits,
+           margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For rows whose wanted acceleration (R, 3) is not certified: the certified candidate
+    closest to it among the QP's answer `qp`, blends of both with the brake, and the brake
+    (certificate.brake); where none is certified (the state is outside the safe set), the
+    one that keeps the walls, then the obstacles, then the pairs, and the brake where none
+    keeps the walls. Returns the accelerations, infeasible (none certified) and fallback
+    (the brake flown)."""
+    stop = brake(state.v, limits)
+    cands = np.stack([qp, *(stop + s * (qp - stop) for s in BLENDS[1:2]),
+                      *(stop + s * (wanted - stop) for s in BLENDS), stop])
+    verdict = check(state, cands, limits, margin)
+    tier = np.where(verdict.all, 0, np.where(verdict.wall & verdict.obstacle, 1,
+                                             np.where(verdict.wall, 2, 3)))
+    cost = tier * PENALTY + np.linalg.norm(cands - wanted[None], axis=-1)
+    pick = np.argmin(cost, axis=0)
+    rows = np.arange(len(wanted))
+    best = tier[pick, rows]
+    pick = np.where(best == 3, len(cands) - 1, pick)
+    return cands[pick, rows], best > 0, pick == len(cands) - 1
+
+
 class SafetyFilter:
     """The runtime-assurance layer of ``config.safety`` (a SafetyConfig) for one batch.
 
-    mode "cbf": every flying UAV's commanded acceleration is replaced by the closest one
-    that meets its barrier constraints (``barrier_rows``) within |a| <= a_max and
-    |v + a dt| <= v_max. mode "rta" (ASTM F3269 pattern): a monitor predicts, for the
-    nominal action, a barrier violation now or a loss of separation or a wall crossing
-    within ``horizon`` steps at constant velocity; a tripped UAV is flown by the recovery
-    controller (brake to a slow speed and re-centre; behind a neighbour near it, stop),
-    itself kept within the barriers, until the monitor has been clear for ``hold`` steps.
-    mode "none": actions pass unchanged. Call ``reset()`` with the batch's reset (RTA keeps
-    a per-UAV switch state; a new flight starts in the policy's hands).
+    mode "cbf": every flying UAV's commanded acceleration is kept when the certificate
+    (``certificate.check``: the step and the braking path after it, against walls, discs,
+    obstacles and pairs) passes it; otherwise it is replaced by the closest certified one
+    among the QP's minimiser (``barrier_rows``, ``solve``), blends with the brake and the
+    brake itself, which is certified from every state of the safe set (docs/safety.md).
+    mode "rta" (ASTM F3269 pattern): a monitor trips on an uncertified nominal action or a
+    predicted loss of separation or wall crossing within ``horizon`` steps at constant
+    velocity; a tripped UAV is flown by the recovery controller (brake to a slow speed and
+    re-centre; behind a neighbour near it, stop), itself passed through the same
+    certificate, until the monitor has been clear for ``hold`` steps.
+    mode "none": actions pass unchanged. The batch calls ``reset(worlds)`` when it resets
+    worlds (RTA keeps a per-UAV switch state; a new flight starts in the policy's hands).
     """
 
     def __init__(self, config: EnvConfig | SafetyConfig | None = None):
@@ -191,9 +286,17 @@ class SafetyFilter:
         self.config = config
         self._hold: np.ndarray | None = None
 
-    def reset(self) -> None:
-        """Forget the RTA switch state (every UAV back with its policy)."""
-        self._hold = None
+    def reset(self, worlds: np.ndarray | None = None) -> None:
+        """Forget the RTA switch state of `worlds` (all when None): their UAVs are back with
+        their policy."""
+        if worlds is None or self._hold is None:
+            self._hold = None
+            return
+        worlds = np.asarray(worlds)
+        if worlds.ndim != 1 or not np.issubdtype(worlds.dtype, np.integer):
+            raise ValueError(f"SafetyFilter.reset: worlds must be a 1-d array of world "
+                             f"indices, got {worlds!r}")
+        self._hold[worlds] = 0
 
     def __call__(self, batch: CorridorBatch, actions: np.ndarray) -> SafetyResult:
         """Safe actions for the batch's current state and `actions` (B, N, 3) in [0, 1]
@@ -204,44 +307,53 @@ class SafetyFilter:
         flying = batch.status == FLYING
         none = np.zeros(shape, dtype=bool)
         if self.config.mode == "none":
-            return SafetyResult(actions.copy(), none, np.zeros(shape), none, none)
+            return SafetyResult(actions.copy(), none, np.zeros(shape), none, none, none)
         local = batch.packed_routes.local(batch.current_corridor)
         clean = np.where(flying[..., None], actions, 0.0)
         a_nom = np.einsum("...ji,...j->...i", local.rotation,
                           action_to_acceleration(clean, lim.a_max))
-        rows = barrier_rows(batch, self.config)
+        state, sel = certified_state(batch, self.config)
+        margin = self.config.margin
+        nominal = a_nom.reshape(-1, 3)[sel]
+        certified = check(state, nominal[None], lim, margin).all[0]
         recovering = none
-        wanted = a_nom
+        wanted, passed = nominal, certified
         if self.config.mode == "rta":
-            recovering = self._switch(batch, a_nom, rows, local, flying)
-            wanted = np.where(recovering[..., None], recovery(batch, local), a_nom)
-        v = np.asarray(batch.velocities)
-        sel = flying.ravel()
-        flat = wanted.reshape(-1, 3)
-        safe, bad = solve(flat[sel], Rows(rows.g.reshape(-1, *rows.g.shape[2:])[sel],
-                                          rows.h.reshape(-1, rows.h.shape[-1])[sel],
-                                          rows.group), v.reshape(-1, 3)[sel], self.config,
-                          lim.a_max, lim.v_max, lim.dt)
+            ok = none.copy()
+            ok.ravel()[sel] = certified
+            recovering = self._switch(batch, a_nom, ~ok, local, flying)
+            rec = recovery(batch, local).reshape(-1, 3)[sel]
+            back = recovering.ravel()[sel]
+            wanted = np.where(back[:, None], rec, nominal)
+            passed = np.where(back, check(state, rec[None], lim, margin).all[0], certified)
+        safe = wanted.copy()
+        infeasible, fallback = none.copy(), none.copy()
+        bad = np.flatnonzero(~passed)
+        if len(bad):
+            rows = barrier_rows(batch, self.config)
+            at = sel[bad]
+            qp, _ = solve(wanted[bad], Rows(rows.g.reshape(-1, *rows.g.shape[2:])[at],
+                                            rows.h.reshape(-1, rows.h.shape[-1])[at],
+                                            rows.group),
+                          state.v[bad], self.config, lim.a_max, lim.v_max, lim.dt)
+            safe[bad], worst, brake_flown = choose(state.rows(bad), wanted[bad], qp, lim,
+                                                   margin)
+            infeasible.ravel()[at] = worst
+            fallback.ravel()[at] = brake_flown
         accel = a_nom.copy()
         accel.reshape(-1, 3)[sel] = safe
-        infeasible = none.copy()
-        infeasible.ravel()[sel] = bad
         correction = np.linalg.norm(accel - a_nom, axis=-1)
         changed = correction > CHANGED * lim.a_max
         std = np.einsum("...ij,...j->...i", local.rotation, accel)
         out = np.where(changed[..., None], acceleration_to_action(std, lim.a_max), actions)
         return SafetyResult(out, changed, np.where(changed, correction, 0.0), infeasible,
-                            recovering)
+                            recovering, fallback)
 
-    def _switch(self, batch: CorridorBatch, a_nom: np.ndarray, rows: Rows, local: Local,
-                flying: np.ndarray) -> np.ndarray:
+    def _switch(self, batch: CorridorBatch, a_nom: np.ndarray, uncertified: np.ndarray,
+                local: Local, flying: np.ndarray) -> np.ndarray:
         """The RTA switch: which UAVs the recovery controller flies this step."""
-        lim, cfg = batch.config.limits, self.config
-        v = np.asarray(batch.velocities)
-        now = violation(a_nom.reshape(-1, 3), rows.g.reshape(-1, *rows.g.shape[2:]),
-                        rows.h.reshape(-1, rows.h.shape[-1]), v.reshape(-1, 3), lim.a_max,
-                        lim.v_max, lim.dt).reshape(flying.shape) > 0.0
-        trip = flying & (now | predicted_loss(batch, a_nom, local, cfg))
+        cfg = self.config
+        trip = flying & (uncertified | predicted_loss(batch, a_nom, local, cfg))
         if self._hold is None or self._hold.shape != flying.shape:
             self._hold = np.zeros(flying.shape, dtype=np.int64)
         self._hold = np.where(trip, cfg.hold, np.maximum(self._hold - 1, 0))

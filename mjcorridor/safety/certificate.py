@@ -1,0 +1,218 @@
+"""The certified safe set of the safety filter and the exact check of a candidate action
+(docs/safety.md, "The certificate").
+
+A UAV's *braking path* is where it goes if it brakes from now on: the recovery action
+``brake`` (full a_max against the velocity, or exactly to rest when slower than a_max dt)
+keeps its direction, so its end-of-step points are c + s_k v/|v| on one straight segment,
+s_k the cumulative braking distances (trapezoids of the speeds |v|, |v| - a_max dt, ...,
+0: the kinematic integrator's own positions). The safe set S is the states where, for
+every flying UAV,
+- wall: each end-of-step point of its braking path lies inside the corridor it is in at
+  that step (the wall by ``margin``; a step that passes its corridor's exit plane does so
+  inside the exit disc shrunk by ``margin`` and moves it on to the next corridor, at most
+  once; the final exit is the arrival, after which nothing is checked);
+- obstacles: its braking path keeps d_safe + radius + margin (the clearance) from where
+  every sensed obstacle goes, at its present velocity, until the UAV has stopped, and the
+  path's end keeps it from the obstacle's whole future ray (a static obstacle: a point);
+- pairs: the braking paths of every sensed pair are at least d_safe + margin apart.
+
+An action is *certified* when the step it gives (the batch's integrator, speed clip
+included) ends in S *and* the step's straight segment keeps the same clearances: for a
+pair, the segment and the new braking path both stay on the UAV's own side of the plane
+that bisects the closest points of the pair's current braking paths, by half the pair
+clearance (both UAVs compute the same plane from the same two paths, so whatever each of
+them flies, their segments and their new paths stay the full clearance apart).
+
+Braking is always certified from a state in S: its step runs along the braking path and
+its new braking path is the rest of the old one, so every condition above carries over.
+That is the invariance proof the filter rests on: it flies the nominal action if it is
+certified, else the closest certified candidate, and the brake when no other is.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ..config import Limits
+from ..geometry import segment_crosses_disc
+from ..kinematics import integrate
+from ..routes import Local, measure
+
+RAY = 1e4
+"""Steps of an obstacle's future taken as its whole ray."""
+
+
+def braking_steps(limits: Limits) -> int:
+    """Steps a UAV at v_max needs to brake to rest at a_max."""
+    return int(np.ceil(limits.v_max / (limits.a_max * limits.dt) - 1e-9))
+
+
+def braking_distances(speed: np.ndarray, limits: Limits) -> np.ndarray:
+    """(..., K+1) cumulative distance after 0, 1, ..., K braking steps from `speed` (...)."""
+    k = np.arange(braking_steps(limits) + 1, dtype=float)
+    u = np.maximum(speed[..., None] - k * limits.a_max * limits.dt, 0.0)
+    moved = 0.5 * (u[..., :-1] + u[..., 1:]) * limits.dt
+    return np.concatenate([np.zeros(speed.shape + (1,)), np.cumsum(moved, axis=-1)], axis=-1)
+
+
+def brake(v: np.ndarray, limits: Limits) -> np.ndarray:
+    """The recovery action's acceleration (..., 3): a_max against the velocity v, or the
+    acceleration that stops it within the step when it is slower than a_max dt."""
+    speed = np.linalg.norm(v, axis=-1, keepdims=True)
+    scale = np.minimum(limits.a_max / np.maximum(speed, 1e-300), 1.0 / limits.dt)
+    return -v * scale
+
+
+def _unit(d: np.ndarray) -> np.ndarray:
+    norm = np.linalg.norm(d, axis=-1, keepdims=True)
+    return np.where(norm > 0.0, d / np.where(norm > 0.0, norm, 1.0), 0.0)
+
+
+def path_end(c: np.ndarray, v: np.ndarray, limits: Limits) -> np.ndarray:
+    """(..., 3) where the braking path of (c, v) ends."""
+    stop = braking_distances(np.linalg.norm(v, axis=-1), limits)[..., -1]
+    return c + stop[..., None] * _unit(v)
+
+
+def segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Closest points (x on p0-p1, y on q0-q1; (..., 3) each) of two segments, any of them
+    possibly a point (Ericson, Real-Time Collision Detection, section 5.1.9)."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e = np.sum(d1 * d1, axis=-1), np.sum(d2 * d2, axis=-1)
+    b, c, f = np.sum(d1 * d2, axis=-1), np.sum(d1 * r, axis=-1), np.sum(d2 * r, axis=-1)
+    tiny = 1e-18
+    denom = a * e - b * b
+    s = np.where(denom > tiny * np.maximum(a * e, tiny),
+                 np.clip((b * f - c * e) / np.where(denom > 0, denom, 1.0), 0.0, 1.0), 0.0)
+    s = np.where(a > tiny, s, 0.0)
+    t = np.where(e > tiny, (b * s + f) / np.where(e > tiny, e, 1.0), 0.0)
+    # t outside [0, 1], or q a point: clamp t and take the s closest to its point
+    t_c = np.clip(t, 0.0, 1.0)
+    s = np.where(((t != t_c) | (e <= tiny)) & (a > tiny),
+                 np.clip((b * t_c - c) / np.where(a > tiny, a, 1.0), 0.0, 1.0), s)
+    return p0 + s[..., None] * d1, q0 + t_c[..., None] * d2
+
+
+def point_segment_distance(p: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """Distance of points p from the segments q0-q1 (broadcast, (..., 3))."""
+    d = q1 - q0
+    dd = np.sum(d * d, axis=-1)
+    t = np.clip(np.sum((p - q0) * d, axis=-1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    return np.linalg.norm(p - q0 - t[..., None] * d, axis=-1)
+
+
+class State(NamedTuple):
+    """What the check needs of R flying UAVs (flat rows): position c, velocity v (R, 3); the
+    corridor they are in (here) and the next one on their route or own path (there; R rows
+    of Local each), whether there is a next one (has_next) and whether here / there is the
+    final corridor (R,); the bisecting planes of their sensed pairs (normal (R, P, 3), bound
+    (R, P): a point x is on the UAV's side when normal . x <= bound; padded rows have a
+    zero normal and bound 0) and the sensed obstacles (position and velocity (R, M, 3),
+    clearance (R, M): d_safe + radius + margin, -inf where none)."""
+
+    c: np.ndarray
+    v: np.ndarray
+    here: Local
+    there: Local
+    has_next: np.ndarray
+    here_last: np.ndarray
+    there_last: np.ndarray
+    normal: np.ndarray
+    bound: np.ndarray
+    obstacle: np.ndarray
+    obstacle_velocity: np.ndarray
+    clearance: np.ndarray
+
+    def rows(self, idx: np.ndarray) -> State:
+        """The same for the rows idx only."""
+        return State(*(Local(*(f[idx] for f in part)) if isinstance(part, Local)
+                       else part[idx] for part in self))
+
+
+def pair_planes(c: np.ndarray, v: np.ndarray, sensed: np.ndarray, clearance: float,
+                limits: Limits) -> tuple[np.ndarray, np.ndarray]:
+    """The planes of every pair (B, N, N): normal (B, N, N, 3) from UAV i towards UAV j
+    through the midpoint of the closest points of their braking paths, and the bound
+    normal . midpoint - clearance / 2; zero normal and bound 0 where not `sensed`. Where
+    the two paths touch (not in S) the normal is that of the centres. Both UAVs of a pair
+    get the same plane (the lower-numbered one's closest points), its normal reversed."""
+    end = path_end(c, v, limits)
+    x, y = segment_distance(c[:, :, None], end[:, :, None], c[:, None], end[:, None])
+    # the pair's two UAVs must find the same plane: the closest points of two parallel
+    # paths are not unique, so both take those of the lower-numbered UAV's computation
+    n = c.shape[1]
+    upper = (np.arange(n)[:, None] < np.arange(n)[None, :])[..., None]
+    x, y = (np.where(upper, x, np.swapaxes(y, 1, 2)), np.where(upper, y, np.swapaxes(x, 1, 2)))
+    gap = y - x
+    touch = np.linalg.norm(gap, axis=-1, keepdims=True) <= 1e-12
+    normal = _unit(np.where(touch, c[:, None] - c[:, :, None], gap))
+    bound = np.sum(normal * 0.5 * (x + y), axis=-1) - 0.5 * clearance
+    return (np.where(sensed[..., None], normal, 0.0), np.where(sensed, bound, 0.0))
+
+
+class Verdict(NamedTuple):
+    """Which candidates (C, R) meet each group of conditions."""
+
+    wall: np.ndarray
+    obstacle: np.ndarray
+    pair: np.ndarray
+
+    @property
+    def all(self) -> np.ndarray:
+        return self.wall & self.obstacle & self.pair
+
+
+def _inside(local: Local, points: np.ndarray, margin: float) -> np.ndarray:
+    where = measure(local, points)
+    return where.inside & (where.wall <= -margin)
+
+
+def check(state: State, accel: np.ndarray, limits: Limits, margin: float) -> Verdict:
+    """The exact check of candidate accelerations accel (C, R, 3) of the rows of `state`:
+    the step each gives (the batch's integrator) and its new braking path, against the
+    walls (with the disc transitions), the sensed obstacles and the pairs' planes."""
+    c1, v1 = integrate(state.c, state.v, accel, limits)
+    s = braking_distances(np.linalg.norm(v1, axis=-1), limits)          # (C, R, K+1)
+    points = c1[None] + np.moveaxis(s, -1, 0)[..., None] * _unit(v1)[None]
+    starts = np.concatenate([np.broadcast_to(state.c, (1,) + c1.shape), points[:-1]])
+    here, there = state.here, state.there
+    in_here = _inside(here, points, margin)
+    in_there = _inside(there, points, margin)
+    cross_here = segment_crosses_disc(starts, points, here.exit_center, here.exit_normal,
+                                      here.radius - margin)
+    cross_there = segment_crosses_disc(starts, points, there.exit_center, there.exit_normal,
+                                       there.radius - margin)
+    moved = np.zeros(c1.shape[:-1], dtype=bool)        # now in the next corridor
+    done = np.zeros_like(moved)                        # arrived: nothing more to check
+    ok = np.ones_like(moved)
+    for k in range(points.shape[0]):
+        arrive_here = ~moved & cross_here[k] & state.here_last
+        enter = ~moved & cross_here[k] & ~state.here_last & state.has_next
+        arrive_there = (moved | enter) & cross_there[k] & state.there_last & state.has_next
+        now_there = moved | enter
+        fine = np.where(now_there, in_there[k] | arrive_there, in_here[k] | arrive_here)
+        ok &= done | fine
+        done |= arrive_here | arrive_there
+        moved = now_there
+    stop = points[-1]
+    side = np.maximum(np.einsum("rpi,cri->crp", state.normal, c1),
+                      np.einsum("rpi,cri->crp", state.normal, stop))
+    pair = np.all(side <= state.bound[None], axis=-1)
+    obstacle = np.ones_like(ok)
+    if state.obstacle.shape[1]:
+        dt = limits.dt
+        o, w = state.obstacle[None], state.obstacle_velocity[None]        # (1, R, M, 3)
+        o1 = o + w * dt
+        left = np.ceil(np.linalg.norm(v1, axis=-1) / (limits.a_max * dt) - 1e-9)
+        x, y = segment_distance(state.c[None, :, None], c1[:, :, None], o, o1)
+        swept = np.linalg.norm(x - y, axis=-1)
+        x, y = segment_distance(c1[:, :, None], stop[:, :, None], o1,
+                                o1 + w * ((left[..., None, None] + 1.0) * dt))
+        ahead = np.linalg.norm(x - y, axis=-1)
+        ray = point_segment_distance(stop[:, :, None], o1, o1 + w * RAY)
+        near = np.minimum(np.minimum(swept, ahead), ray)
+        obstacle = np.all(near >= state.clearance[None], axis=-1)
+    return Verdict(ok, obstacle, pair)
