@@ -39,6 +39,7 @@ from mjcorridor.batch import ARRIVED, FLYING, STATUS_NAMES, CorridorBatch
 from mjcorridor.config import EnvConfig
 from mjcorridor.rewards import TERMS
 from mjcorridor.scenarios import scenario
+from mjcorridor.training.mixture import PADDING, MixtureBatch, mixture_config
 from mjcorridor.training.options import Args, uav_counts
 from mjcorridor.training.ppo import Curriculum, compute_gae
 from mjcorridor.transrl.model import (
@@ -152,10 +153,6 @@ def transitions(buf: Rollout, gamma: float, lam: float, compact: bool = False,
     return data
 
 
-PADDING = -1
-"""The status of a slot past its world's UAV count in a MixedBatch (never flies)."""
-
-
 PART_SEED = 100_003
 """A data-parallel rank r seeds its worlds seed + PART_SEED * r (rank 0: the run's seed)."""
 
@@ -259,7 +256,11 @@ class Collector:
     part = (rank, ranks): this collector flies worlds rank, rank + ranks, ... of the run's
     (the data-parallel trainer's share), its batch seeded seed + PART_SEED * rank; with more
     than one rank the curriculum is not moved within a rollout: ``advance`` moves it after
-    one, from the finished episodes of every rank."""
+    one, from the finished episodes of every rank.
+
+    With --mixture the batch is a MixtureBatch (training/mixture.py): each rollout may begin
+    with new families (then every world restarts, and the per-world UAV counts and stream
+    flags change)."""
 
     def __init__(self, args: Args, env_config: EnvConfig, net: TransRLNet,
                  device: torch.device, part: tuple[int, int] = (0, 1)):
@@ -276,13 +277,26 @@ class Collector:
         seed = args.seed + PART_SEED * part[0]
         route, test = training_route(args)
         common = {"route": route, "mode": args.mode, "config": env_config, "test": test,
-                  "difficulty": self.curriculum.zeta}
-        if len(set(counts)) == 1:
+                  "difficulty": self.curriculum.zeta, "backend": args.backend}
+        if args.mixture:
+            self.batch = MixtureBatch(mixture_config(args), self.num_worlds, seed,
+                                      replace(env_config, backend=args.backend),
+                                      self.curriculum.zeta)
+        elif len(set(counts)) == 1:
             self.batch = CorridorBatch(num_worlds=self.num_worlds, num_uavs=counts[0],
                                        seed=seed, auto_reset=True, **common)
         else:
             self.batch = MixedBatch(counts, seed, **common)
+        self._restart()
+
+    def _restart(self) -> None:
+        """Every world from a reset: the episodes' bookkeeping afresh, each world's UAV
+        count and whether its flights are a continuous stream."""
         self.obs, _ = self.batch.reset()
+        if isinstance(self.batch, MixtureBatch):
+            self.uavs, self.streams = self.batch.counts, self.batch.streams
+        else:
+            self.streams = np.full(self.num_worlds, self.batch.config.traffic.continuous)
         shape = (self.num_worlds, self.batch.num_uavs)
         self.ep_return, self.ep_discount = np.zeros(shape), np.ones(shape)
         self.ep_terms = np.zeros((*shape, len(TERMS)))
@@ -321,6 +335,10 @@ class Collector:
         return self.net(own, tokens, mask)[0].cpu().numpy().reshape(lead)
 
     def collect(self) -> Rollout:
+        if isinstance(self.batch, MixtureBatch):
+            self.batch.difficulty = self.curriculum.zeta     # the next families' level
+            if self.batch.begin_rollout():
+                self._restart()
         a, t, n = self.args, self.args.rollout_steps, self.batch.num_uavs
         buf = Rollout(obs={k: np.zeros((t, *v.shape), v.dtype) for k, v in self.obs.items()},
                       **{name: np.zeros((t, self.num_worlds, n), dtype)
@@ -346,19 +364,26 @@ class Collector:
         return buf
 
     def _track(self, rewards: np.ndarray, info: dict, episodes: list[dict]) -> None:
-        """Per-UAV discounted returns and reward terms; finished worlds feed the curriculum
-        (a world's statistics are over its own UAVs, not its padding slots)."""
-        if self.batch.config.traffic.continuous:
-            self._track_flights(rewards, info, episodes)
-            return
+        """Per-UAV discounted returns and reward terms; the flights of continuous streams
+        (``_track_flights``) and the finished worlds of the others feed the statistics and
+        the curriculum (a world's statistics are over its own UAVs, not its padding slots)."""
         active = info["active"]
         self.ep_return += self.ep_discount * rewards * active
         self.ep_discount = np.where(active, self.ep_discount * self.args.gamma, self.ep_discount)
         self.ep_terms += np.stack([info["reward_terms"][k] for k in TERMS], axis=-1)
+        if self.streams.any():
+            self._track_flights(info["flights"], episodes)
         done = np.flatnonzero(info["done_worlds"])
-        if not len(done):
-            return
-        status = info["final_status"]                     # (D, N), the rows of `done`
+        ended = np.flatnonzero(~self.streams[done])        # rows of final_status, and worlds
+        if len(ended):
+            self._track_worlds(done[ended], info["final_status"][ended], episodes)
+        self.world_zeta[done] = self.batch.difficulty
+        if len(ended) or self.streams.any():     # the worlds reset next take the current zeta
+            self.batch.difficulty = self.curriculum.zeta
+
+    def _track_worlds(self, done: np.ndarray, status: np.ndarray, episodes: list[dict]
+                      ) -> None:
+        """The episodes of the worlds `done` (status: their final (D, N) statuses)."""
         arrival = np.array([np.mean(status[j, :self.uavs[w]] == ARRIVED)
                             for j, w in enumerate(done)])
         for j, w in enumerate(done):
@@ -370,20 +395,13 @@ class Collector:
         if self.live_curriculum:
             self.curriculum.record(arrival[self.world_zeta[done] == self.curriculum.zeta])
         self.ep_return[done], self.ep_discount[done], self.ep_terms[done] = 0.0, 1.0, 0.0
-        self.world_zeta[done] = self.batch.difficulty
-        self.batch.difficulty = self.curriculum.zeta
 
-    def _track_flights(self, rewards: np.ndarray, info: dict, episodes: list[dict]) -> None:
+    def _track_flights(self, flights, episodes: list[dict]) -> None:
         """Continuous flow: every flight that flew and ended before its world's horizon is an
         episode of the statistics and of the curriculum (its slot's discounted return and
         reward terms since it departed; a flight cut by the horizon is in neither, its end
         is not its own); a slot's sums restart with each flight. Worlds reset at their
         horizon take the current zeta."""
-        active = info["active"]
-        self.ep_return += self.ep_discount * rewards * active
-        self.ep_discount = np.where(active, self.ep_discount * self.args.gamma, self.ep_discount)
-        self.ep_terms += np.stack([info["reward_terms"][k] for k in TERMS], axis=-1)
-        flights = info["flights"]
         flew = flights.departed
         w, i, outcome = flights.world[flew], flights.slot[flew], flights.outcome[flew]
         own = ~flights.censored[flew]
@@ -396,9 +414,6 @@ class Collector:
         if self.live_curriculum:
             self.curriculum.record(arrival[own & (zeta == self.curriculum.zeta)])
         self.ep_return[w, i], self.ep_discount[w, i], self.ep_terms[w, i] = 0.0, 1.0, 0.0
-        done = np.flatnonzero(info["done_worlds"])
-        self.world_zeta[done] = self.batch.difficulty
-        self.batch.difficulty = self.curriculum.zeta
 
     def snapshot(self) -> dict:
         """What a checkpoint keeps of the collection: the episodes ("env": batch state and

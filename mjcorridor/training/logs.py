@@ -14,6 +14,7 @@ import numpy as np
 
 from mjcorridor.batch import STATUS_NAMES
 from mjcorridor.rewards import TERMS
+from mjcorridor.training.mixture import mixture_config
 
 STATS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction")
 """What each minibatch of an update gives (the row has their means over the update)."""
@@ -202,7 +203,9 @@ def summary(trainer, final: Path, start: tuple[int, int]) -> dict:
            "data": "data-parallel, 2 processes"}[trainer.scheme]
     alongside = {"sync": "", "actor": " (collection in the actor, alongside)",
                  "data": " (waiting: for the partner's rollout)"}[trainer.scheme]
-    setting = (f"{a.num_worlds} worlds x {a.uav_mix or a.num_uavs} UAVs, {a.mode}, {a.device}, "
+    low, high = mixture_config(a).uavs
+    uavs = f"{low}-{high} (mixture)" if a.mixture else a.uav_mix or a.num_uavs
+    setting = (f"{a.num_worlds} worlds x {uavs} UAVs, {a.mode}, {a.device}, "
                f"{how}")
     rest = (f"zeta {result['zeta']:.1f}; "
             + (f"best validation arrival {result['best_validation']:.3f}"

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from mjcorridor import cli
-from mjcorridor.config import MODES, PHYSICS_PRESETS, SCHEDULES, Limits, TrafficConfig
+from mjcorridor.config import BACKENDS, MODES, PHYSICS_PRESETS, SCHEDULES, Limits, TrafficConfig
 from mjcorridor.scenarios import scenario
 
 PARALLEL = ("actor", "data")
@@ -78,6 +78,22 @@ class Args:
         "train on a named scenario (mjcorridor.scenarios, e.g. htransrl-train): its env "
         "config (obstacles, token types, token budget) and routes replace --corridors; "
         "--lookahead still applies")
+    mixture: bool = option(
+        False,
+        "train TransRL-G on the scenario mixture (training/mixture.py: random routes of 1-10 "
+        "corridors and random networks of up to 12 with merges and splits, 0-7 static and "
+        "mobile obstacles, N = 2-48, together, waves and Poisson flow up to 0.8 departures "
+        "per step, density growing with the curriculum) in the unified observation layout; "
+        "validation flies a fixed held-out set of the mixture's families; replaces "
+        "--corridors, --scenario, --num-uavs, --uav-mix and --traffic")
+    mixture_groups: int = option(
+        8, "--mixture: families flown at once (the worlds are split evenly among them)")
+    mixture_redraw: int = option(
+        5, "--mixture: rollouts between two draws of every group's family")
+    backend: str = option(
+        "numpy",
+        "how the batches step: numpy (the reference) or numba (compiled kernels, the same "
+        "results; needs numba)", choices=BACKENDS)
     traffic: str = option(
         "together",
         "departures: together (every UAV of an episode takes off at step 0, the paper's "
@@ -177,7 +193,8 @@ RESUME_OVERRIDES = ("total_steps", "max_minutes", "out", "checkpoint_every", "de
 
 _AT_LEAST_1 = ("corridors", "total_steps", "num_worlds", "num_uavs", "rollout_steps", "epochs",
                "minibatch_size", "threads", "promote_window", "validate_episodes", "d_model",
-               "heads", "layers", "ff", "hidden", "wave_size", "wave_interval", "horizon")
+               "heads", "layers", "ff", "hidden", "wave_size", "wave_interval", "horizon",
+               "mixture_groups", "mixture_redraw")
 
 
 def flag(name: str) -> str:
@@ -223,6 +240,11 @@ def check_args(args: Args) -> None:
         raise ValueError(f"--horizon must be <= T_max = {Limits().t_max}, got {args.horizon}")
     if args.scenario is not None:
         scenario(args.scenario)  # an unknown name raises, listing the known ones
+    if args.backend not in BACKENDS:
+        raise ValueError(f"--backend must be one of {', '.join(BACKENDS)}, got "
+                         f"{args.backend!r}")
+    if args.mixture:
+        check_mixture(args)
     if args.d_model % args.heads:
         raise ValueError(f"--d-model ({args.d_model}) must be a multiple of --heads "
                          f"({args.heads})")
@@ -244,6 +266,21 @@ def check_args(args: Args) -> None:
         if not 0 <= getattr(args, name) < math.inf:
             raise ValueError(f"{flag(name)} must be a finite number >= 0, got "
                              f"{getattr(args, name)}")
+
+
+def check_mixture(args: Args) -> None:
+    """--mixture draws its own routes, obstacles, UAV counts and schedules: ValueError naming
+    an option that would set one of them, or a split of the worlds it cannot fly."""
+    for name, default in (("scenario", None), ("uav_mix", ""), ("traffic", "together"),
+                          ("mode", "kinematic"), ("init_policy", None)):
+        if getattr(args, name) != default:
+            raise ValueError(f"--mixture and {flag(name)} exclude each other (the mixture "
+                             "draws its own scenarios; kinematic mode, from scratch)")
+    if scheme(args) == "data":
+        raise ValueError("--mixture runs with --sync or --parallel actor, not --parallel data")
+    if args.num_worlds < args.mixture_groups:
+        raise ValueError(f"--mixture needs --num-worlds >= --mixture-groups "
+                         f"({args.mixture_groups}), got {args.num_worlds}")
 
 
 def traffic_config(args: Args) -> TrafficConfig:

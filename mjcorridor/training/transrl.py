@@ -48,6 +48,7 @@ from mjcorridor.config import EnvConfig, PhysicsConfig
 from mjcorridor.evaluate import evaluate
 from mjcorridor.observations import layout, token_dim
 from mjcorridor.scenarios import scenario
+from mjcorridor.training import mixture
 from mjcorridor.training.actor import (
     Actor,
     ActorDied,
@@ -288,9 +289,13 @@ class Trainer:
 
     def validate(self) -> float:
         """Per-UAV arrival rate of the deterministic policy on test-mode routes (of the
-        scenario's route spec, with the largest UAV count of the mix)."""
+        scenario's route spec, with the largest UAV count of the mix); --mixture: its mean
+        over the mixture's held-out families (training/mixture.py)."""
         a = self.args
         policy = TransRLPolicy(self.net, self.device)
+        if a.mixture:
+            return mixture.validate(policy, mixture.mixture_config(a), self.env_config,
+                                    a.validate_episodes, a.backend)
         return evaluate(policy, route=training_route(a)[0], num_uavs=max(uav_counts(a)),
                         episodes=a.validate_episodes, mode=a.mode, seed=a.seed, test=True,
                         config=self.env_config, num_worlds=min(a.validate_episodes, 250),
@@ -480,17 +485,29 @@ def train(trainer: Trainer, out: Path) -> dict:
             logger.close()
         final = save_checkpoint(out / "checkpoints" / "final.pt", trainer.checkpoint())
         if logger.path.exists():
-            plot_fig3(logger.path, out / "fig3.png", f"TransRL-{args.corridors}"
-                      if args.scenario is None else f"TransRL, {args.scenario}")
+            plot_fig3(logger.path, out / "fig3.png", run_title(args))
     if stop.signum is not None:
         raise RunStopped(stop.signum, final, trainer.updates)
     return summary(trainer, final, start)
 
 
+def run_title(args: Args) -> str:
+    """What Fig. 3 calls the run."""
+    if args.mixture:
+        return "TransRL-G, mixture"
+    return f"TransRL-{args.corridors}" if args.scenario is None else f"TransRL, {args.scenario}"
+
+
 # ---------------------------------------------------------------------- main
 def training_env_config(args: Args) -> EnvConfig:
-    """The env config of a new run: the scenario's (or the defaults), with --lookahead, the
-    --physics preset and the --traffic schedule."""
+    """The env config of a new run: the scenario's (or the defaults; --mixture: the
+    mixture's base, in the unified layout), with --lookahead, the --physics preset and the
+    --traffic schedule. (--backend is how the run's batches step, not part of the env a
+    checkpoint records.)"""
+    if args.mixture:
+        config = mixture.mixture_env_config()
+        return dataclasses.replace(config, observation=dataclasses.replace(
+            config.observation, lookahead=args.lookahead))
     config = EnvConfig() if args.scenario is None else scenario(args.scenario).config
     return dataclasses.replace(
         config, physics=PhysicsConfig.preset(args.physics),
