@@ -15,7 +15,7 @@ import numpy as np
 from .config import MODES, EnvConfig
 from .events import OwnPaths, StepEvents, detect
 from .geometry import CYLINDER, TORUS
-from .kernels import CELL_UAV_BYTES, kinematic_step, require
+from .kernels import CELL_UAV_BYTES, kinematic_step, require, track
 from .kinematics import KinematicBackend, action_to_acceleration
 from .names import (  # noqa: F401  (the status codes are part of the batch's API)
     ARRIVED,
@@ -1169,6 +1169,16 @@ class CorridorBatch:
         (worlds, uavs)) and measure their positions in it, into the per-UAV caches that the
         next step and observation read."""
         if not len(rows[0]):
+            return
+        if self._compiled:               # the same, in one call of kernels.track
+            worlds, uavs = ((np.repeat(rows[0], self.num_uavs),
+                             np.tile(np.arange(self.num_uavs), len(rows[0])))
+                            if len(rows) == 1 else rows)
+            paths = self._own_paths
+            track(tuple(self._local), tuple(getattr(self._packed, f) for f in Local._fields),
+                  self._no_paths if paths is None else paths.corridors, self._index, self._pos,
+                  *self._where, np.asarray(worlds, dtype=np.int64),
+                  np.asarray(uavs, dtype=np.int64))
             return
         index = self._current(self._index[rows], rows)
         local = (self._packed.local(index, rows[0]) if len(rows) == 1

@@ -61,3 +61,9 @@ def kinematic_step(*args):
     actions to the reward terms."""
     from .step_kernels import kinematic_step as kernel
     return kernel(*args)
+
+
+def track(*args):
+    """step_kernels.track(*args): the UAVs' current corridors gathered and measured."""
+    from .step_kernels import track as kernel
+    return kernel(*args)

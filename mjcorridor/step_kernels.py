@@ -37,8 +37,8 @@ def _measure(rot, anchor, kind, radius, length, major, mu, p, out_q):
         out_q[a] = (rot[a, 0] * d0 + rot[a, 2] * d2) + rot[a, 1] * d1
     q0, q1, q2 = out_q[0], out_q[1], out_q[2]
     axial = math.hypot(q0, q1)
-    angle = math.atan2(q1, q0)
-    if kind == TORUS:
+    if kind == TORUS:               # (numpy takes the angle of every point, and drops it)
+        angle = math.atan2(q1, q0)
         wall = math.hypot(axial - major, q2) - radius
         within = (angle >= mu - ANGLE_SLACK) and (angle <= HALF_PI + ANGLE_SLACK)
         progress = (angle - mu) / (HALF_PI - mu)
@@ -222,3 +222,18 @@ def kinematic_step(actions, pos, vel, flying, index, local, packed, corridors, l
             terms[6, w, i] = rewards[6] * (1.0 if obstacle[w, i] else 0.0)
     return (new_pos, new_vel, new_index, q, wall, inside, progress, collided, breached,
             arrived, obstacle, exits, partners, pairs, terms)
+
+
+@_jit
+def track(local, packed, corridors, index, pos, q, wall, inside, progress, worlds, uavs):
+    """CorridorBatch._track of the UAVs (worlds[m], uavs[m]): gather the current corridor
+    (corridor index, or its corridor number on the own path where `corridors` (B, N, P) is
+    not empty) into the caches `local` (the 9 routes.Local arrays, (B, N, ...)) and measure
+    the position there into q, wall, inside and progress (B, N, ...), in place."""
+    for m in range(len(worlds)):
+        w, i = worlds[m], uavs[m]
+        c = index[w, i] if corridors.shape[2] == 0 else corridors[w, i, index[w, i]]
+        _gather(local, packed, w, i, c)
+        wall[w, i], inside[w, i], progress[w, i] = _measure(
+            local[2][w, i], local[1][w, i], local[0][w, i], local[3][w, i], local[4][w, i],
+            local[5][w, i], local[6][w, i], pos[w, i], q[w, i])

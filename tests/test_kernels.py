@@ -11,7 +11,11 @@ import pytest
 import mjcorridor as mjc
 from mjcorridor import kernels
 from mjcorridor.batch import COLLIDED, FLYING, memory_estimate
+from mjcorridor.events import exit_crossings
+from mjcorridor.geometry import TORUS
 from mjcorridor.networks import RandomNetworks
+from mjcorridor.obstacles import first_hit_substep
+from mjcorridor.routes import PackedRoutes, measure
 from mjcorridor.scenarios import HTRANSRL
 from mjcorridor.transrl.checkpoint import env_config_from_dict, env_config_to_dict
 
@@ -30,6 +34,14 @@ CASES = {
         POISSON, rate=30.0))),
     "random networks": dict(route=RandomNetworks(5, merges=1, splits=1)),
     "htransrl-l21": dict(scenario="htransrl-l21"),
+    "waves": dict(route="cttc", config=replace(mjc.EnvConfig(), traffic=mjc.TrafficConfig(
+        schedule="waves", size=2, interval=3))),
+    "poisson, one flight each": dict(route=4, config=replace(
+        mjc.EnvConfig(), traffic=replace(POISSON, continuous=False))),
+    "together, continuous": dict(route="ct", config=replace(mjc.EnvConfig(), traffic=replace(
+        POISSON, schedule="together"))),
+    "integer rewards": dict(route="tct", config=replace(mjc.EnvConfig(), rewards=mjc.Rewards(
+        arrival=160, exit=40, time=0))),
 }
 
 
@@ -91,6 +103,58 @@ def test_the_numba_backend_gives_the_numpy_steps_bit_for_bit(case, n, dense):
 
 
 @needs_numba
+def test_the_step_kernels_measure_and_exit_test_are_the_numpy_ones():
+    """step_kernels._measure and _crosses_exit, one UAV at a time, against routes.measure and
+    events.exit_crossings on segments around the exit discs of random routes' corridors
+    (both shapes; inside and outside, crossing and not): the same bits."""
+    from mjcorridor import step_kernels
+    rng = np.random.default_rng(3)
+    packed = PackedRoutes(64, 4)
+    packed.draw(np.arange(64), 4, rng=rng, difficulty=1.0, test=False,
+                sampling=mjc.CorridorSampling())
+    local = packed.local(rng.integers(0, 4, (64, 8)))
+    radius = local.radius[..., None]
+    p0 = (local.exit_center - local.exit_normal * rng.uniform(0, 2, (64, 8, 1))
+          + rng.normal(0, 1, (64, 8, 3)) * radius)
+    p1 = p0 + local.exit_normal * rng.uniform(0, 3, (64, 8, 1))
+    want = measure(local, p1)
+    crossed = exit_crossings(np.stack([p0, p1]), local)[0]
+    q = np.empty(3)
+    for w, i in np.ndindex(64, 8):
+        got = step_kernels._measure(local.rotation[w, i], local.anchor[w, i], local.kind[w, i],
+                                    local.radius[w, i], local.length[w, i], local.major[w, i],
+                                    local.mu[w, i], p1[w, i], q)
+        assert (q.tolist(), *got) == (want.q[w, i].tolist(), want.wall[w, i],
+                                      want.inside[w, i], want.progress[w, i])
+        assert step_kernels._crosses_exit(p0[w, i], p1[w, i], local.exit_center[w, i],
+                                          local.exit_normal[w, i], local.radius[w, i]
+                                          ) == crossed[w, i]
+    assert 0 < want.inside.sum() < want.inside.size
+    assert 0 < crossed.sum() < crossed.size
+    assert 0 < (local.kind == TORUS).sum() < local.kind.size
+
+
+@needs_numba
+def test_the_step_kernels_obstacle_test_is_the_prefiltered_numpy_one():
+    """_hits_obstacle (every obstacle of the world, exactly) against
+    obstacles.first_hit_substep (a bounding-ball prefilter, then the exact swept test) on
+    dense random one-step paths of UAVs and obstacles."""
+    from mjcorridor import step_kernels
+    rng = np.random.default_rng(4)
+    b, n, m, threshold = 40, 6, 5, 1.0
+    uav, obstacle = rng.uniform(-4, 4, (2, b, n, 3)), rng.uniform(-4, 4, (2, b, m, 3))
+    uav[1] = uav[0] + rng.normal(0, 1.5, (b, n, 3))
+    obstacle[1] = obstacle[0] + rng.normal(0, 1.0, (b, m, 3))
+    flying = rng.random((b, n)) < 0.8
+    want = first_hit_substep(uav, flying, obstacle, threshold) == 0
+    got = np.array([[flying[w, i] and step_kernels._hits_obstacle(
+        uav[0, w, i], uav[1, w, i], obstacle[0, w], obstacle[1, w], threshold ** 2)
+        for i in range(n)] for w in range(b)])
+    np.testing.assert_array_equal(got, want)
+    assert 0 < want.sum() < flying.sum()
+
+
+@needs_numba
 def test_physics_mode_tokens_are_the_same_with_the_numba_backend():
     results = [outputs(mjc.CorridorBatch(2, 6, "cttc", mode="physics", seed=0,
                                          backend=backend), 5, 3, True)
@@ -143,7 +207,7 @@ def test_every_door_flies_the_config_backend(monkeypatch):
                                    config=replace(config, backend=backend))
                for backend in kernels.BACKENDS]
     assert built == list(kernels.BACKENDS)
-    assert results[0] == results[1]
+    np.testing.assert_equal(results[0].as_dict(), results[1].as_dict())   # (NaN == NaN)
 
 
 def test_the_numba_memory_estimate_grows_linearly_in_the_uavs():
