@@ -513,8 +513,9 @@ class WeatherConfig:
     gust_rate: mean onsets of discrete 1-cosine gusts per second in a world without a gust
       (0 = none). gust_amplitude: peak gust speed V_m (m/s). gust_length: distance d_m (m)
       of frozen air from a gust's onset to its peak; it falls off over another d_m.
-    seed: the weather's own seed: world b's e-th episode draws from SeedSequence(seed,
-      spawn_key=(b, e)), whatever the batch's seed, its worlds and its threads.
+    seed: the weather's own seed: world b's e-th episode draws from its own stream (PCG64
+      of SeedSequence(seed, spawn_key=(b,)), advanced by e * 2^96), whatever the batch's
+      seed, its other worlds and its threads.
     """
 
     intensity: str = "none"

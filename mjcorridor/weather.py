@@ -24,11 +24,13 @@ the UAVs: one field per world has one V). Without the floor, hovering UAVs in ca
 wind would meet an air that never changes (T = L / V infinite); the floor stands for the
 eddies' own decay and the UAVs' motion through the air.
 
-Draws: world b's e-th episode (counted by ``reset``) takes its normals from its own
-generator, PCG64 of SeedSequence(WeatherConfig.seed, spawn_key=(b, e)), in blocks of
-BLOCK steps, so they are bitwise the same whatever the number of worlds, the other worlds'
-resets and threads, and the same air comes back in the same world and episode under any
-policy (paired comparisons).
+Draws: world b has its own generator, PCG64 of SeedSequence(WeatherConfig.seed,
+spawn_key=(b,)); its e-th episode (counted by ``reset``) draws from that stream advanced by
+e * EPISODE_SPAN (``PCG64.advance``: no episode comes near that many draws, and restarting
+a stream is cheaper than seeding a new one), in blocks of BLOCK steps. So the draws are
+bitwise the same whatever the number of worlds, the other worlds' resets and threads, and
+the same air comes back in the same world and episode under any policy (paired
+comparisons).
 """
 
 from __future__ import annotations
@@ -48,10 +50,13 @@ KNOT = 1852.0 / 3600.0
 W20_KNOTS = {"none": 0.0, "light": 15.0, "moderate": 30.0, "severe": 45.0}
 """Wind speed at 20 ft (knots) of each intensity, MIL-F-8785C low altitude."""
 BLOCK = 64
-"""Steps of draws a world's generator makes at a time."""
-DRAWS = 9
-"""Draws per world and step: 5 normals driving the filters (u: 1, v: 2, w: 2), 1 standard
-exponential (a gust's onset) and 3 normals (its direction)."""
+"""Steps of draws a world's generator makes at a time: (BLOCK, NORMALS) standard normals,
+then BLOCK standard exponentials (the gusts' onsets)."""
+NORMALS = 8
+"""Normals per world and step: 5 driving the filters (u: 1, v: 2, w: 2), then 3 for the
+direction of a gust."""
+EPISODE_SPAN = 2**96
+"""Draws between the starts of a world's episodes in its PCG64 stream (period 2^128)."""
 STATES = 5
 """Filter states per world: u (1), v (2), w (2)."""
 
@@ -201,19 +206,26 @@ class WeatherState:
         self.gust_onset = np.full(b, np.nan)
         self.gust_direction = np.zeros((b, 3))
         self.velocity = np.zeros((b, 3))
-        self._draws = np.zeros((b, BLOCK, DRAWS))
+        self._normals = np.zeros((b, BLOCK, NORMALS))
+        self._waits = np.zeros((b, BLOCK))
         self._cursor = np.full(b, -1, dtype=np.int64)   # -1: never reset
         self._generators: list[np.random.Generator | None] = [None] * b
+        self._origins: list[dict | None] = [None] * b   # each stream's state at episode 0
 
     def reset(self, worlds: np.ndarray | None = None) -> None:
         """Start the next episode of each of `worlds` (default: all): its own generator,
         the filters drawn from their stationary distribution, no gust, time 0."""
         rows = np.arange(self.num_worlds) if worlds is None else np.asarray(worlds)
         for b in rows.tolist():
-            key = np.random.SeedSequence(self.config.seed, spawn_key=(b, int(self.episodes[b])))
-            rng = np.random.Generator(np.random.PCG64(key))
+            rng = self._generators[b]
+            if rng is None:
+                rng = np.random.Generator(np.random.PCG64(
+                    np.random.SeedSequence(self.config.seed, spawn_key=(b,))))
+                self._generators[b], self._origins[b] = rng, rng.bit_generator.state
+            else:
+                rng.bit_generator.state = self._origins[b]
+            rng.bit_generator.advance(int(self.episodes[b]) * EPISODE_SPAN)
             self.state[b] = self.filter.stationary_factor @ rng.standard_normal(STATES)
-            self._generators[b] = rng
             self._refill(b)
         self.episodes[rows] += 1
         self.time[rows] = 0.0
@@ -223,9 +235,8 @@ class WeatherState:
 
     def _refill(self, b: int) -> None:
         rng = self._generators[b]
-        self._draws[b, :, :STATES] = rng.standard_normal((BLOCK, STATES))
-        self._draws[b, :, STATES] = rng.standard_exponential(BLOCK)
-        self._draws[b, :, STATES + 1:] = rng.standard_normal((BLOCK, 3))
+        rng.standard_normal(out=self._normals[b])
+        rng.standard_exponential(out=self._waits[b])
         self._cursor[b] = 0
 
     def step(self) -> FloatArray:
@@ -234,23 +245,25 @@ class WeatherState:
             raise RuntimeError("WeatherState: call reset() for every world before step()")
         for b in np.flatnonzero(self._cursor == BLOCK).tolist():
             self._refill(b)
-        draws = self._draws[np.arange(self.num_worlds), self._cursor]      # (B, DRAWS)
+        rows = np.arange(self.num_worlds)
+        normals = self._normals[rows, self._cursor]                        # (B, NORMALS)
+        waits = self._waits[rows, self._cursor]
         self._cursor += 1
         f = self.filter
-        self.state = self.state @ f.transition.T + draws[:, :STATES] @ f.noise_factor.T
+        self.state = self.state @ f.transition.T + normals[:, :STATES] @ f.noise_factor.T
         start, end = self.time, self.time + self.dt
         cfg = self.config
         if cfg.gust_rate > 0 and cfg.gust_amplitude > 0:
             # the world is free of a gust from the end of its last one (memoryless onsets)
             free = np.fmax(start, self.gust_onset + self.gust_duration)
-            onset = free + draws[:, STATES] / cfg.gust_rate
+            onset = free + waits / cfg.gust_rate
             new = onset < end
-            direction = draws[new, STATES + 1:]
+            direction = normals[new, STATES:]
             self.gust_direction[new] = direction / np.linalg.norm(direction, axis=1,
                                                                   keepdims=True)
             self.gust_onset[new] = onset[new]
         self.time = end
-        self.velocity = self._velocity(np.arange(self.num_worlds))
+        self.velocity = self._velocity(rows)
         return self.velocity
 
     def _velocity(self, rows: np.ndarray) -> FloatArray:

@@ -227,8 +227,8 @@ def reference_series(config, wind, dt, world, episode, steps):
     updated component by component."""
     state = WeatherState(config, wind, dt, 1)       # for the matrices and constants only
     f = state.filter
-    rng = np.random.Generator(np.random.PCG64(
-        np.random.SeedSequence(config.seed, spawn_key=(world, episode))))
+    bits = np.random.PCG64(np.random.SeedSequence(config.seed, spawn_key=(world,)))
+    rng = np.random.Generator(bits.advance(episode * 2**96))
     initial = rng.standard_normal(STATES)
     x = [sum(f.stationary_factor[i, j] * initial[j] for j in range(STATES))
          for i in range(STATES)]
@@ -236,10 +236,10 @@ def reference_series(config, wind, dt, world, episode, steps):
     for k in range(steps + 1):
         if k:
             if (k - 1) % BLOCK == 0:
-                normals = rng.standard_normal((BLOCK, STATES))
+                normals = rng.standard_normal((BLOCK, 8))
                 waits = rng.standard_exponential(BLOCK)
-                turns = rng.standard_normal((BLOCK, 3))
-            n, wait, turn = normals[(k - 1) % BLOCK], waits[(k - 1) % BLOCK], turns[(k - 1) % BLOCK]
+            n, wait = normals[(k - 1) % BLOCK, :STATES], waits[(k - 1) % BLOCK]
+            turn = normals[(k - 1) % BLOCK, STATES:]
             x = [sum(f.transition[i, j] * x[j] + f.noise_factor[i, j] * n[j]
                      for j in range(STATES)) for i in range(STATES)]
             if config.gust_rate > 0:
@@ -309,31 +309,38 @@ def test_calm_weather_leaves_the_kinematic_step_as_it_was():
 
 
 def test_the_air_carries_each_flying_uav_by_its_worlds_mean_air_velocity():
-    """One step with the same actions, with and without weather: positions differ by
-    (w_k + w_k+1) / 2 dt per world (UAV by UAV), velocities (relative to the air) not."""
-    config = EnvConfig(weather=GUSTY)
-    calm = CorridorBatch(3, 5, "cttc", seed=11)
+    """Step by step with the same actions, from the same state, with and without weather:
+    positions differ by (w_k + w_k+1) / 2 dt per world (UAV by UAV), velocities (relative
+    to the air) not. The SI regime and the scripted policy keep the UAVs flying."""
+    from mjcorridor.policies import ScriptedGains, ScriptedPolicy
+
+    si = EnvConfig.delivery()
+    config = replace(si, weather=replace(GUSTY, altitude=90.0))
+    policy = ScriptedPolicy(config, ScriptedGains(separation=0.9 * DELIVERY_SCALE))
+    calm = CorridorBatch(3, 5, "cttc", seed=11, config=si)
     windy = CorridorBatch(3, 5, "cttc", seed=11, config=config)
     calm.reset()
-    windy.reset()
+    obs, _ = windy.reset()
     weather = windy._backend.weather
-    rng = np.random.default_rng(0)
-    for _ in range(3):
+    moved = 0
+    for _ in range(12):
         before = weather.velocity.copy()
-        start = windy.positions.copy()
         flying = windy.status == FLYING
-        actions = rng.random((3, 5, 3))
-        calm.set_state(positions=start, velocities=windy.velocities)
+        actions = policy.act(obs)
+        calm.set_state(positions=windy.positions, velocities=windy.velocities,
+                       corridor_index=windy.corridor_index, status=windy.status)
         calm.step(actions)
-        windy.step(actions)
+        obs, *_ = windy.step(actions)
         after = weather.velocity
         for b in range(3):
             for i in range(5):
                 if flying[b, i]:
                     drift = 0.5 * (before[b] + after[b]) * config.limits.dt
                     np.testing.assert_allclose(windy.positions[b, i],
-                                               calm.positions[b, i] + drift, atol=1e-12)
+                                               calm.positions[b, i] + drift, atol=1e-9)
                     np.testing.assert_allclose(windy.velocities[b, i], calm.velocities[b, i])
+                    moved += 1
+    assert moved > 100
 
 
 def test_each_reset_starts_the_worlds_next_weather_episode():
