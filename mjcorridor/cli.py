@@ -151,3 +151,17 @@ def writable_file(path: Path, option: str, suffix: str) -> None:
         raise ValueError(f"cannot write {option} {path}: {err.strerror or err}") from None
     if not existed:
         path.unlink()
+
+
+SAFETY_HELP = ("the safety filter the policy flies through (docs/safety.md): none; cbf, the "
+               "smallest change of each UAV's acceleration that keeps its barrier "
+               "constraints (pairs, walls, obstacles); rta, a monitor that hands a UAV "
+               "about to lose separation to a recovery controller until it is clear")
+"""The --safety option's help, shared by every command that flies a policy."""
+
+
+def add_safety(parser: argparse.ArgumentParser) -> None:
+    """--safety none|cbf|rta (default none): EnvConfig.safety's mode for the run."""
+    from .config import SAFETY_MODES
+
+    parser.add_argument("--safety", choices=SAFETY_MODES, default="none", help=SAFETY_HELP)

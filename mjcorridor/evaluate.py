@@ -10,12 +10,17 @@ achieved.
 On a corridor network (docs/design.md section 13) the EvalResult also holds the rates per
 origin-destination pair (``pairs``) and the collisions at each merge and split disc
 (``junctions``, within JUNCTION_REACH disc radii of its centre); on a route both are empty.
+
+Both results carry the run's safety figures (SafetyFigures: the safety filter flown,
+``safety=`` or config.safety, its intervention rate and mean correction, infeasible
+UAV-steps, time to first violation per episode and the minimum separations;
+evaluation.safety_metrics defines them).
 """
 
 from __future__ import annotations
 
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -32,7 +37,8 @@ from .batch import (
     CorridorBatch,
     resolve,
 )
-from .config import EnvConfig
+from .config import SAFETY_MODES, EnvConfig, SafetyConfig
+from .evaluation.safety_metrics import SafetyMetrics, first_violation_summary
 from .networks import LAYOUTS, Network
 from .policies import Policy, env_config_for
 from .routes import Route, check_seed
@@ -50,6 +56,60 @@ several junctions counts at the nearest one only."""
 OUTCOMES = (("arrived", ARRIVED), ("collided", COLLIDED), ("breached", BREACHED),
             ("obstacle", OBSTACLE), ("timeout", TIMEOUT))
 """The per-UAV outcome counts of a PairResult and the status code each counts."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class SafetyFigures:
+    """A run's safety figures (evaluation.safety_metrics), per flying UAV-step unless said.
+
+    safety: the filter's mode (config.safety.mode: none, cbf, rta). uav_steps: flying
+    UAV-steps. intervention_rate: the share whose action the filter changed by more than
+    1e-6 a_max (0 without a filter); mean_correction: mean |a_safe - a_nominal|
+    (acceleration units, 0 where unchanged); infeasible_steps: UAV-steps whose constraints
+    could not all be met. violation_episodes: episodes (worlds) with a collision, obstacle
+    hit or breach; first_violation_median: the Kaplan-Meier median of the step of the first
+    one (the others censored at their last step; NaN: not reached, fewer than half had
+    one); first_violation_observed: the median over the episodes that had one (NaN: none).
+    min_pair, min_wall, min_obstacle: the smallest separation of the run, sampled at the end
+    of each step (inf: none measured); episode_minima: per kind, each episode's minimum
+    (arrays for a CDF, evaluation.safety_metrics.plot_cdf; not in as_dict)."""
+
+    safety: str = "none"
+    uav_steps: int = 0
+    intervention_rate: float = float("nan")
+    mean_correction: float = float("nan")
+    infeasible_steps: int = 0
+    violation_episodes: int = 0
+    first_violation_median: float = float("nan")
+    first_violation_observed: float = float("nan")
+    min_pair: float = float("inf")
+    min_wall: float = float("inf")
+    min_obstacle: float = float("inf")
+    episode_minima: dict[str, np.ndarray] | None = field(default=None, repr=False,
+                                                         compare=False)
+
+    def as_dict(self) -> dict:
+        """The fields as plain values, without episode_minima."""
+        out = asdict(replace(self, episode_minima=None))
+        del out["episode_minima"]
+        return out
+
+
+SAFETY_COLUMNS = ("safety", "intervention_rate", "mean_correction", "infeasible_steps",
+                  "violation_episodes", "first_violation_median", "first_violation_observed",
+                  "min_pair", "min_wall", "min_obstacle")
+"""The SafetyFigures fields that result tables and CSVs add beside arrival."""
+
+
+def safety_figures(metrics: SafetyMetrics, mode: str) -> dict:
+    """SafetyFigures' fields from the metrics of a run flown with filter `mode`."""
+    r = metrics.result()
+    return {"safety": mode, "uav_steps": r["uav_steps"],
+            "intervention_rate": r["intervention_rate"],
+            "mean_correction": r["mean_correction"], "infeasible_steps": r["infeasible_steps"],
+            **first_violation_summary(metrics),
+            **{f"min_{k}": r[f"min_{k}"] for k in ("pair", "wall", "obstacle")},
+            "episode_minima": {k: r[f"world_min_{k}"] for k in ("pair", "wall", "obstacle")}}
 
 
 @dataclass(frozen=True)
@@ -104,13 +164,13 @@ class JunctionResult:
 
 
 @dataclass(frozen=True)
-class EvalResult:
+class EvalResult(SafetyFigures):
     """Outcome rates per UAV (each of N x episodes UAVs counts once) and mean travel time
     (env steps) of the UAVs that arrived (NaN if none did).
 
     On a corridor network: pairs, one PairResult per origin-destination pair that has a
     path (in network.paths order), and junctions, one JunctionResult per merge or split disc
-    (by disc number); on a route both are empty tuples."""
+    (by disc number); on a route both are empty tuples. Its safety figures: SafetyFigures."""
 
     route: str
     num_uavs: int
@@ -124,9 +184,6 @@ class EvalResult:
     obstacle_rate: float = 0.0
     pairs: tuple[PairResult, ...] = ()
     junctions: tuple[JunctionResult, ...] = ()
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
     def conflicts(self, kind: str | None = None) -> int:
         """UAVs that collided at a junction: all of them, or at those whose kind includes
@@ -198,7 +255,7 @@ def junction_results(network: Network, status: np.ndarray,
 
 
 @dataclass(frozen=True)
-class FlowResult:
+class FlowResult(SafetyFigures):
     """Outcome of continuous flow (docs/design.md section 14): `worlds` worlds of `num_uavs`
     slots, each run for `horizon` steps under `schedule`.
 
@@ -215,7 +272,7 @@ class FlowResult:
     flights waited past their scheduled step before departing; slot_bound: the share of
     measured flights that waited for a free slot (non-zero: more slots, num_uavs, would
     have carried more). mean_travel_time: steps measured arrived flights flew (NaN where
-    no flight counts).
+    no flight counts). Its safety figures: SafetyFigures (an episode is a world's horizon).
     """
 
     route: str
@@ -245,9 +302,6 @@ class FlowResult:
     p95_delay: float
     slot_bound: float
     mean_travel_time: float
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def check_window(horizon: int, warmup: int, cooldown: int) -> None:
@@ -313,10 +367,12 @@ def _flying_actions(policy: Policy, obs: dict[str, np.ndarray], status: np.ndarr
     return actions
 
 
-def run_episodes(policy: Policy, batch: CorridorBatch,
-                 seed: int) -> tuple[np.ndarray, np.ndarray, FlightRecords]:
+def run_episodes(policy: Policy, batch: CorridorBatch, seed: int,
+                 metrics: SafetyMetrics | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, FlightRecords]:
     """Run one episode in every world of `batch` (continuous flow: its horizon); returns
     final status, flight steps and the records of its flights (empty without traffic).
+    metrics: a SafetyMetrics of `batch` to update after every step.
 
     Actions are not clipped: a policy whose action of a flying UAV is outside [0, 1] or not
     finite (or of the wrong shape) is refused with a ValueError naming the policy and the UAV.
@@ -331,6 +387,8 @@ def run_episodes(policy: Policy, batch: CorridorBatch,
         except ValueError as err:
             raise ValueError(f"policy {type(policy).__name__}: {err}") from None
         obs, *_, info = batch.step(actions)
+        if metrics is not None:
+            metrics.update(batch, info)
         if "flights" in info:
             flights.append(info["flights"])
     return batch.status.copy(), batch.flight_steps.copy(), FlightRecords.concatenate(flights)
@@ -363,8 +421,8 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
              episodes: int = 2000, mode: str = "kinematic", seed: int = 0,
              test: bool | None = None, config: EnvConfig | None = None, num_worlds: int = 250,
              scene=None, progress: bool | None = None, scenario: str | None = None,
-             warmup: int = 0, cooldown: int = 0, name: str | None = None
-             ) -> EvalResult | FlowResult:
+             warmup: int = 0, cooldown: int = 0, name: str | None = None,
+             safety: str | SafetyConfig | None = None) -> EvalResult | FlowResult:
     """Evaluate `policy` (a Policy: anything with ``act(obs, deterministic)``) over `episodes`
     episodes: an EvalResult, or with continuous traffic (config.traffic.continuous) a
     FlowResult of `episodes` worlds each run for the horizon, measuring the flights
@@ -385,6 +443,9 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
     take more than one chunk. name: how a refusal names the policy (default its class): a
     trained policy whose observation layout does not fit the env is a ValueError naming
     it, the scenario or route, the field that differs and the shipped policies that fit.
+    safety: the safety filter to fly the policy through (docs/safety.md): a mode ("none",
+    "cbf", "rta") with SafetyConfig's defaults, or a SafetyConfig; None: config.safety
+    (the env's, none by default). The result's safety figures: SafetyFigures.
     """
     if not callable(getattr(policy, "act", None)):
         raise TypeError(f"policy must have act(obs, deterministic) (a Policy, e.g. "
@@ -396,17 +457,27 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
     if warmup < 0 or cooldown < 0:
         raise ValueError(f"warmup ({warmup}) and cooldown ({cooldown}) must be >= 0")
     check_seed(seed, "evaluate")
+    if isinstance(safety, str):
+        if safety not in SAFETY_MODES:
+            raise ValueError(f"safety must be one of {', '.join(SAFETY_MODES)} or a "
+                             f"SafetyConfig, got {safety!r}")
+        safety = SafetyConfig(mode=safety)
+    elif safety is not None and not isinstance(safety, SafetyConfig):
+        raise TypeError(f"safety must be a mode name or a SafetyConfig, got "
+                        f"{type(safety).__name__}")
     if scenario is not None:
         route, config, test = resolve(route, config, test, scene, scenario)
     config = fitted_config(policy, config, name, f"scenario {scenario}" if scenario else (
         f"scene {scene}" if scene is not None else place(route)))
+    if safety is not None:
+        config = replace(config, safety=safety)
     if config.traffic.continuous:
         check_window(config.traffic.horizon, warmup, cooldown)
     route = "cttc" if route is None and scene is None else route
     test = True if test is None else test
     chunks = [min(num_worlds, episodes - start) for start in range(0, episodes, num_worlds)]
     seeds = np.random.SeedSequence(seed).generate_state(len(chunks))
-    statuses, flights, records, ends = [], [], [], []
+    statuses, flights, records, ends, tallies = [], [], [], [], []
     batches: dict[int, CorridorBatch] = {}
     if progress is None:
         progress = sys.stderr.isatty() and len(chunks) > 1
@@ -417,7 +488,8 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
             batches[size] = CorridorBatch(size, num_uavs, route, mode, config=config, test=test,
                                           scene=scene)
         batch = batches[size]
-        status, flight, record = run_episodes(policy, batch, int(chunk_seed))
+        tallies.append(SafetyMetrics(batch))
+        status, flight, record = run_episodes(policy, batch, int(chunk_seed), tallies[-1])
         statuses.append(status)
         flights.append(flight)
         records.append(record)
@@ -431,13 +503,14 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
         route.spec if isinstance(route, Route) else "network" if isinstance(route, Network)
         else str(route)))
     traffic = config.traffic
+    figures = safety_figures(SafetyMetrics.concatenate(tallies), config.safety.mode)
     if traffic.continuous:
         return FlowResult(route=label, num_uavs=num_uavs, worlds=episodes,
                           horizon=traffic.horizon, warmup=warmup, cooldown=cooldown, mode=mode,
                           schedule=traffic.schedule,
                           inflow=float("nan") if traffic.inflow is None else traffic.inflow,
                           **flow_metrics(_offset_worlds(records, chunks), episodes, traffic.horizon,
-                                         warmup, cooldown))
+                                         warmup, cooldown), **figures)
     status = np.concatenate(statuses)
     flight = np.concatenate(flights)
     total = status.size
@@ -457,4 +530,4 @@ def evaluate(policy: Policy, route: str | int | Route | None = None, num_uavs: i
         timeout_rate=float((status == TIMEOUT).sum() / total),
         mean_travel_time=float(flight[arrived].mean()) if arrived.any() else float("nan"),
         obstacle_rate=float((status == OBSTACLE).sum() / total), pairs=pairs,
-        junctions=junctions)
+        junctions=junctions, **figures)

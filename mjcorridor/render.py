@@ -107,6 +107,12 @@ quadrotor does not hide its arms and rotors."""
 HALO_SCALE, HALO_ALPHA = 4.0, 0.3
 """In the overview, each UAV also gets a translucent halo HALO_SCALE times its radius, so
 that UAVs a few pixels wide stay visible."""
+CHANGED_RGBA = (0.1, 0.9, 1.0, 0.9)
+"""With a safety filter (config.safety), a ring of this colour (cyan) around each UAV whose
+action the filter changed in the step that led to the frame (Recording.changed)."""
+RING_SCALE, RING_SEGMENTS = 1.4, 16
+"""The ring's radius: RING_SCALE times the halo's (the overview) or times 2 d_safe (other
+cameras), drawn as RING_SEGMENTS capsules in the horizontal plane."""
 _PROBE = ("import mujoco; r = mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), "
           "8, 8); r.render(); r.close()")
 
@@ -356,10 +362,15 @@ class _UAVScene:
 
     def _decorate(self, scene, positions: np.ndarray, rgba: np.ndarray,
                   trail: np.ndarray | None, obstacles: np.ndarray | None,
-                  obstacle_trail: np.ndarray | None) -> None:
-        """Add the halos (overview camera) and trails of a posed state to `scene`."""
+                  obstacle_trail: np.ndarray | None, changed: np.ndarray | None = None) -> None:
+        """Add the halos (overview camera), trails and the rings of the UAVs in `changed`
+        (N,) bool of a posed state to `scene`."""
+        radius = HALO_SCALE * self.config.limits.d_safe / 2
+        if changed is not None and changed.any():
+            ring = RING_SCALE * (radius if self.camera == names.OVERVIEW_CAMERA
+                                 else 2 * self.config.limits.d_safe)
+            _add_ring(scene, positions[changed & (rgba[:, 3] > 0)], ring, TRAIL_WIDTH)
         if self.camera == names.OVERVIEW_CAMERA:
-            radius = HALO_SCALE * self.config.limits.d_safe / 2
             _add_halos(scene, positions, rgba, radius)
             if obstacles is not None:
                 size = max(self.model.geom_size[self._obstacle_geoms[0], 0], radius)
@@ -384,6 +395,24 @@ def _add_halos(scene, positions: np.ndarray, rgba: np.ndarray, radius: float) ->
         mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
                             np.full(3, radius), positions[i], np.eye(3).ravel(), color)
         scene.ngeom += 1
+
+
+def _add_ring(scene, positions: np.ndarray, radius: float, width: float) -> None:
+    """A horizontal ring (CHANGED_RGBA) of `radius` around each of positions (P, 3), made
+    of RING_SEGMENTS capsules of radius `width`."""
+    import mujoco
+    angle = np.linspace(0.0, 2 * np.pi, RING_SEGMENTS + 1)
+    circle = radius * np.stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)], axis=-1)
+    color = np.array(CHANGED_RGBA, dtype=np.float32)
+    for p in positions:
+        for a, b in zip(p + circle[:-1], p + circle[1:], strict=True):
+            if scene.ngeom >= scene.maxgeom:
+                return
+            geom = scene.geoms[scene.ngeom]
+            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3),
+                                np.zeros(3), np.eye(3).ravel(), color)
+            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, width, a, b)
+            scene.ngeom += 1
 
 
 def _add_trail(scene, path: np.ndarray, rgba: np.ndarray, width: float) -> None:
@@ -446,7 +475,8 @@ class FrameRenderer(_UAVScene):
               route: Route | Network | None = None, obstacles: np.ndarray | None = None,
               obstacle_trail: np.ndarray | None = None,
               attitudes: np.ndarray | None = None, destinations: np.ndarray | None = None,
-              paths: np.ndarray | None = None) -> np.ndarray:
+              paths: np.ndarray | None = None, changed: np.ndarray | None = None
+              ) -> np.ndarray:
         """An RGB image (height, width, 3) uint8.
 
         positions: (N, 3) world positions; status: (N,) codes of STATUS_NAMES (the colours
@@ -461,16 +491,24 @@ class FrameRenderer(_UAVScene):
         destinations, paths: optional (N,) indices into ``network.destinations`` and
         ``network.paths`` (``batch.destinations[world]``, ``batch.path_index[world]``), the
         colours of color_by "destination" and "path"; None: all 0.
+        changed: optional (N,) bool, the UAVs whose action the safety filter changed (a
+        cyan ring, CHANGED_RGBA, around each one drawn); None: no rings.
         """
         if self._renderer is None:
             raise RuntimeError("FrameRenderer is closed")
+        if changed is not None:
+            changed = np.asarray(changed)
+            if changed.shape != (self.num_uavs,) or changed.dtype != bool:
+                raise ValueError(f"changed must be a ({self.num_uavs},) bool array, got "
+                                 f"{changed.dtype} {changed.shape}")
         if route is not None and route is not self.route:
             self.close()
             self._load(route)
         positions, rgba, obstacles = self._pose(positions, status, obstacles, attitudes,
                                                 destinations, paths)
         self._renderer.update_scene(self.data, self.camera)
-        self._decorate(self._renderer.scene, positions, rgba, trail, obstacles, obstacle_trail)
+        self._decorate(self._renderer.scene, positions, rgba, trail, obstacles, obstacle_trail,
+                       changed)
         return self._renderer.render()
 
     def close(self) -> None:
@@ -761,7 +799,9 @@ class Recording:
     (a batch with traffic; None without). route: the Route, or the Network of a batch on
     corridor networks (``layout_of``). destinations, paths: (N,) each UAV's destination
     and path (``batch.destinations``, ``batch.path_index``; all 0 on a route; None: not
-    recorded).
+    recorded). changed: (T+1, N) bool, the UAVs whose action the safety filter changed in
+    the step that led to state t (``info["safety"]["changed"]``; none at t = 0; None: the
+    batch flies no filter).
     """
 
     route: Route | Network
@@ -774,6 +814,7 @@ class Recording:
     flights: FlightRecords | None = None
     destinations: np.ndarray | None = None
     paths: np.ndarray | None = None
+    changed: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -795,8 +836,15 @@ class Recorder:
         self._status: list[np.ndarray] = []
         self._obstacles: list[np.ndarray] = []
         self._attitudes: list[np.ndarray] = []
+        self._changed: list[np.ndarray] = []
 
-    def record(self) -> None:
+    def record(self, info: dict | None = None) -> None:
+        """Copy the state; `info`: the step's (its safety filter's changed UAVs), None
+        after a reset."""
+        changed = np.zeros(self.batch.num_uavs, dtype=bool)
+        if info is not None and "safety" in info:
+            changed = info["safety"]["changed"][self.world].copy()
+        self._changed.append(changed)
         self._positions.append(self.batch.positions[self.world].copy())
         self._attitudes.append(self.batch.attitudes[self.world].copy())
         self._status.append(self.batch.status[self.world].copy())
@@ -810,7 +858,9 @@ class Recorder:
                          np.stack(self._obstacles) if len(kinds) else None,
                          np.array(kinds) if len(kinds) else None, np.stack(self._attitudes),
                          flights, batch.destinations[self.world].copy(),
-                         batch.path_index[self.world].copy())
+                         batch.path_index[self.world].copy(),
+                         np.stack(self._changed) if batch.config.safety.mode != "none"
+                         else None)
 
 
 def rollout(batch: CorridorBatch, policy: Policy, seed: int | None = None,
@@ -835,7 +885,7 @@ def rollout(batch: CorridorBatch, policy: Policy, seed: int | None = None,
             if not ((batch.status[0] == FLYING) | (batch.status[0] == WAITING)).any():
                 break
             obs, *_, info = batch.step(policy.act(obs, deterministic))
-            recorder.record()
+            recorder.record(info)
             if "flights" in info:
                 flights.append(info["flights"])
             bar.update()
@@ -861,7 +911,8 @@ def recorded_frame(recording: Recording, renderer: FrameRenderer, t: int,
                           None if obstacles is None else obstacles[t],
                           None if obstacles is None else obstacles[past],
                           None if recording.attitudes is None else recording.attitudes[t],
-                          recording.destinations, recording.paths)
+                          recording.destinations, recording.paths,
+                          None if recording.changed is None else recording.changed[t])
 
 
 def flight_trail(positions: np.ndarray, status: np.ndarray) -> np.ndarray:

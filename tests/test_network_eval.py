@@ -97,7 +97,9 @@ def test_a_route_has_no_pairs_or_junctions_and_a_chain_network_one_pair():
     assert set(route.as_dict()) == {
         "route", "num_uavs", "episodes", "mode", "arrival_rate", "collision_rate",
         "breach_rate", "timeout_rate", "mean_travel_time", "obstacle_rate", "pairs",
-        "junctions"}
+        "junctions", "safety", "uav_steps", "intervention_rate", "mean_correction",
+        "infeasible_steps", "violation_episodes", "first_violation_median",
+        "first_violation_observed", "min_pair", "min_wall", "min_obstacle"}
     chain = Network.from_route(mjc.make_route("cttc", rng=np.random.default_rng(0), test=True))
     result = mjc.evaluate(mjc.ScriptedPolicy(), route=chain, num_uavs=4, episodes=4)
     assert result.route == "network" and result.junctions == ()

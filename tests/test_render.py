@@ -380,3 +380,40 @@ def test_env_render_draws_the_quadrotor_attitudes():
     np.testing.assert_allclose(d.qpos[adr + 3:adr + 7], env.batch.attitudes[0, 0], atol=1e-12)
     assert abs(d.qpos[adr + 4:adr + 7]).max() > 1e-4
     env.close()
+
+
+def _cyan_pixels(frame: np.ndarray) -> int:
+    """Pixels close to the safety ring's colour (CHANGED_RGBA, shaded)."""
+    rgb = frame.astype(float)
+    return int(np.sum((rgb[..., 2] > 120) & (rgb[..., 1] > 0.7 * rgb[..., 2])
+                      & (rgb[..., 0] < 0.45 * rgb[..., 2])))
+
+
+def test_uavs_whose_action_the_filter_changed_get_a_ring():
+    batch = _batch(uavs=2)
+    batch.reset(seed=0)
+    lane = batch.routes[0].corridors[0].centerline(np.array([0.3, 0.6])) + [0.0, 0.0, 5.0]
+    with FrameRenderer(batch.routes[0], 2, batch.config, 320, 240, "tracking") as renderer:
+        plain = renderer.frame(lane, np.array([FLYING, FLYING]))
+        unchanged = renderer.frame(lane, np.array([FLYING, FLYING]), changed=np.zeros(2, bool))
+        one = renderer.frame(lane, np.array([FLYING, FLYING]),
+                             changed=np.array([True, False]))
+        both = renderer.frame(lane, np.array([FLYING, FLYING]), changed=np.ones(2, bool))
+        with pytest.raises(ValueError, match="changed must be"):
+            renderer.frame(lane, np.array([FLYING, FLYING]), changed=np.ones(3, bool))
+    assert np.array_equal(plain, unchanged)
+    assert _cyan_pixels(plain) < _cyan_pixels(one) < _cyan_pixels(both)
+
+
+def test_a_filtered_rollout_records_the_changed_uavs_and_renders_their_rings(tmp_path, capsys):
+    out = tmp_path / "cbf.mp4"
+    result = render_rollout(["--scenario", "htransrl-l20", "--uavs", "4", "--safety", "cbf",
+                             "--size", "160x120", "--max-steps", "12", "--out", str(out),
+                             "--quiet"])
+    changed = result.recording.changed
+    assert changed.shape == (13, 4) and changed.dtype == bool and not changed[0].any()
+    assert f"{int(changed.sum())} UAV-steps changed" in capsys.readouterr().out
+    plain = render_rollout(["--scenario", "htransrl-l20", "--uavs", "4", "--size", "160x120",
+                            "--max-steps", "2", "--out", str(tmp_path / "plain.mp4"),
+                            "--quiet"])
+    assert plain.recording.changed is None

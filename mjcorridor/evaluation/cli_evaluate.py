@@ -4,17 +4,23 @@ paper's protocol (mjcorridor.evaluate: deterministic, test mode, per-UAV rates).
     mjcorridor evaluate --policy transrl-4 --route cttc --uavs 5 --episodes 200
     mjcorridor evaluate --policy runs/transrl-4/checkpoints/best.pt --network net-diamond
     mjcorridor evaluate --policy transrl-obstacles --scenario htransrl-l20 --uavs 12
+    mjcorridor evaluate --policy scripted --scenario htransrl-l21 --uavs 12 --safety cbf
 
 --policy is 'scripted' (the baseline controller), a shipped policy's name (transrl-4,
 transrl-obstacles, ...: mjcorridor.shipped) or a checkpoint file. The table gives each
 per-UAV rate with its count of the N x episodes UAVs and its 95% Wilson interval
 (mjcorridor.evaluation.intervals); on a network also the arrival per origin-destination
-pair. A bar shows the episodes done when stderr is a terminal (--no-progress: none).
+pair. A second table gives the safety figures: how often and how much the safety filter
+(--safety) changed the actions, infeasible UAV-steps, the episodes with a collision,
+obstacle hit or breach and the time to the first one, and the smallest separations
+(mjcorridor.evaluate's SafetyFigures). A bar shows the episodes done when stderr is a
+terminal (--no-progress: none).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 
 import mjcorridor as mjc
@@ -43,6 +49,7 @@ def parser() -> cli.ArgumentParser:
     p.add_argument("--traffic", choices=SCHEDULES, default="together",
                    help="departure schedule of each episode's UAVs (TrafficConfig)")
     p.add_argument("--seed", type=int, default=0, help="evaluation seed")
+    cli.add_safety(p)
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar (there is none when stderr is not a terminal)")
     return p
@@ -64,6 +71,33 @@ def rates_table(result: mjc.EvalResult, obstacles: bool = False) -> str:
         lines.append(f"| {name} | {rate:.3f} | {intervals.count_of(rate, uavs)} of {uavs} | "
                      f"[{low:.3f}, {high:.3f}] |")
     lines.append(f"| mean travel time (steps) | {result.mean_travel_time:.1f} | arrived | |")
+    return "\n".join(lines)
+
+
+def safety_table(result: mjc.EvalResult) -> str:
+    """The safety figures (mjcorridor.evaluate.SafetyFigures) as a Markdown table."""
+    episodes = result.episodes
+
+    def steps(value: float) -> str:
+        return "not reached" if math.isnan(value) else f"{value:.0f}"
+
+    rows = [("safety filter", result.safety, ""),
+            ("intervention rate", f"{result.intervention_rate:.4f}",
+             f"of {result.uav_steps} flying UAV-steps"),
+            ("mean correction", f"{result.mean_correction:.4f}",
+             "norm of a_safe - a_nominal, mean over the UAV-steps"),
+            ("infeasible UAV-steps", str(result.infeasible_steps), ""),
+            ("episodes with a violation", f"{result.violation_episodes} of {episodes}",
+             "collision, obstacle hit or breach"),
+            ("first violation, median step", steps(result.first_violation_median),
+             "Kaplan-Meier, clean episodes censored at their end"),
+            ("first violation, median of those with one",
+             "-" if math.isnan(result.first_violation_observed)
+             else f"{result.first_violation_observed:.0f}", "")]
+    rows += [(f"smallest {kind} separation", f"{getattr(result, f'min_{kind}'):.3f}",
+              "end of step") for kind in ("pair", "wall", "obstacle")]
+    lines = ["| safety | value | note |", "|---|---|---|"]
+    lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
     return "\n".join(lines)
 
 
@@ -94,12 +128,13 @@ def main(argv: Sequence[str] | None = None) -> mjc.EvalResult:
     result = mjc.evaluate(policy, route=route, scenario=args.scenario, num_uavs=args.uavs,
                           episodes=args.episodes, mode=args.mode, seed=args.seed,
                           config=config, progress=False if args.no_progress else None,
-                          name=args.policy)
+                          name=args.policy, safety=args.safety)
     flown = config or (mjc.scenario(args.scenario).config if args.scenario
                        else env_config_for(policy))
     print(f"{args.policy} on {result.route}, {args.uavs} UAVs, {args.episodes} episodes, "
-          f"{args.mode} mode, traffic {args.traffic}, seed {args.seed}\n")
+          f"{args.mode} mode, traffic {args.traffic}, safety {args.safety}, seed {args.seed}\n")
     print(rates_table(result, obstacles=flown.obstacles.count > 0))
+    print("\n" + safety_table(result))
     if result.pairs:
         print("\n" + pairs_table(result))
     return result

@@ -7,6 +7,7 @@
     python eval/render_rollout.py --physics quadrotor --camera tracking --out quad.mp4
     python eval/render_rollout.py --traffic poisson --rate 0.5 --max-steps 300 --out flow.mp4
     python eval/render_rollout.py --route net-merge --uavs 12 --camera tracking --out merge.mp4
+    python eval/render_rollout.py --scenario htransrl-l21 --uavs 20 --safety cbf --out cbf.mp4
 
 The episode is simulated first and recorded (UAVs and obstacles), then rendered from the
 recording (mjcorridor.render), so the video shows exactly the simulated trajectories.
@@ -22,6 +23,9 @@ corridor is drawn and each UAV is coloured by its destination (--color-by destin
 default on a network; the destination discs have their destination's colour and the
 colours are printed), by its path (--color-by path) or by its status (--color-by status,
 the default on a route); ended UAVs are greyed in the first two.
+--safety cbf or rta flies the policy through the safety filter (docs/safety.md): each frame
+rings in cyan the UAVs whose action the filter changed in the step that led to it, and the
+printout counts those UAV-steps.
 """
 
 from __future__ import annotations
@@ -171,6 +175,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                    help="MP4 path (default under out/, git-ignored)")
     p.add_argument("--still", type=Path, default=None,
                    help="PNG of the middle frame (default: the MP4 path with .png)")
+    cli.add_safety(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     args = p.parse_args(argv)
     if args.physics is not None and args.mode == "kinematic":
@@ -203,13 +208,16 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
 
 def adjusted(config: mjc.EnvConfig, args: argparse.Namespace) -> mjc.EnvConfig:
-    """`config` with the --physics preset and the --traffic stream, where given."""
+    """`config` with the --physics preset, the --traffic stream and the --safety filter,
+    where given."""
     if args.physics is not None:
         config = dataclasses.replace(config, physics=mjc.PhysicsConfig.preset(args.physics))
     if args.traffic != "together":
         config = dataclasses.replace(config, traffic=mjc.TrafficConfig(
             schedule=args.traffic, size=args.wave_size, interval=args.wave_interval,
             rate=args.rate, continuous=True, horizon=args.max_steps))
+    if args.safety != "none":
+        config = dataclasses.replace(config, safety=mjc.SafetyConfig(mode=args.safety))
     return config
 
 
@@ -224,8 +232,9 @@ def make_policy(name: str, config: mjc.EnvConfig | None = None):
 def make_batch(args: argparse.Namespace, config: mjc.EnvConfig) -> mjc.CorridorBatch:
     """A one-world batch on the requested route or scene file with `config` (a scene with
     obstacles sets config.obstacles), or on a scenario (its own config); --physics and
-    --traffic replace the config's PhysicsConfig and TrafficConfig."""
-    if args.scenario is not None and args.physics is None and args.traffic == "together":
+    --traffic replace the config's PhysicsConfig and TrafficConfig, --safety its filter."""
+    if (args.scenario is not None and args.physics is None and args.traffic == "together"
+            and args.safety == "none"):
         return mjc.CorridorBatch(num_worlds=1, num_uavs=args.uavs, mode=args.mode,
                                  seed=args.seed, scenario=args.scenario)
     if args.scenario is not None:    # the scenario's route, config and test mode, spelled out
@@ -318,6 +327,9 @@ def main(argv: Sequence[str] | None = None) -> RenderedRollout:
         print(f"UAVs coloured by {color_by} (ended ones greyed): " + "; ".join(
             legend(recording.route) if color_by == "destination"
             else path_legend(recording.route)))
+    if recording.changed is not None:
+        print(f"safety filter {args.safety}: {int(recording.changed.sum())} UAV-steps changed "
+              f"(ringed in cyan)")
     print(flight_summary(recording.flights) if batch.config.traffic.continuous
           else outcome_table(recording, batch.config.limits.dt))
     return RenderedRollout(args.out, still_path, count, recording)
