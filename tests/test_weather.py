@@ -140,10 +140,12 @@ def test_welch_gives_white_noise_its_flat_psd():
 
 PSD_CASES = [(WeatherConfig(intensity="light", altitude=12.0), (0.0, 0.0, 0.0), 1.0),
              (WeatherConfig(intensity="severe", altitude=90.0), (6.0, 8.0, 0.0), 0.5)]
-PSD_TOLERANCE = 0.06
-"""Largest relative error allowed in a band of 8 frequency bins: the estimate averages 128
-worlds x 15 segments, so one bin's relative standard deviation is about 2.5% and a band's
-about 1% (measured: median bin error 1.5%, largest band error 2.4% to 3.8% per component)."""
+PSD_TOLERANCE = 0.08
+"""Largest relative error allowed in a band of 8 frequency bins. The estimate averages 128
+worlds x 15 segments: over seeds 0-7 of both cases a band's error has a standard deviation
+of 1.2% (2.4% in the lowest band, bins 2-9, which also reads 1.2% high: the Hann window's
+leakage where the spectrum is steepest); the largest of the 48 runs' band errors was 6.4%
+(u, severe, lowest band), seed 0's is 5.4%."""
 
 
 @pytest.mark.parametrize("config, wind, dt", PSD_CASES)
