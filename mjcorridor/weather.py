@@ -233,6 +233,11 @@ class WeatherState:
         self.gust_direction[rows] = 0.0
         self.velocity[rows] = self._velocity(rows)
 
+    @property
+    def started(self) -> np.ndarray:
+        """(B,) bool: the worlds ``reset`` has started."""
+        return self._cursor >= 0
+
     def _refill(self, b: int) -> None:
         rng = self._generators[b]
         rng.standard_normal(out=self._normals[b])
@@ -241,7 +246,7 @@ class WeatherState:
 
     def step(self) -> FloatArray:
         """Advance every world by dt; returns the new ``velocity`` (B, 3)."""
-        if (self._cursor < 0).any():
+        if not self.started.all():
             raise RuntimeError("WeatherState: call reset() for every world before step()")
         for b in np.flatnonzero(self._cursor == BLOCK).tolist():
             self._refill(b)
@@ -281,7 +286,8 @@ class WeatherKinematicBackend(KinematicBackend):
     """Kinematic backend under weather: a UAV's velocity is relative to the air, which
     carries it by the world's air velocity averaged over the step's ends (the trapezoid of
     the integrator): c' = c + ((v + v') / 2 + (w_k + w_k+1) / 2) dt. Each reset world
-    starts its next weather episode."""
+    starts its next weather episode; a world never reset (a batch that loaded a state dict,
+    which does not hold the weather) starts its first one at its first step."""
 
     def __init__(self, config: EnvConfig, num_worlds: int):
         super().__init__(config.limits)
@@ -295,6 +301,8 @@ class WeatherKinematicBackend(KinematicBackend):
     def advance(self, positions: FloatArray, velocities: FloatArray, accel: FloatArray,
                 flying: np.ndarray) -> tuple[FloatArray, FloatArray, None]:
         """As KinematicBackend.advance, the flying UAVs displaced by the air."""
+        if not self.weather.started.all():
+            self.weather.reset(np.flatnonzero(~self.weather.started))
         before = self.weather.velocity
         drift = 0.5 * (before + self.weather.step()) * self.limits.dt           # (B, 3)
         path, v1, contacts = super().advance(positions, velocities, accel, flying)

@@ -357,6 +357,23 @@ def test_each_reset_starts_the_worlds_next_weather_episode():
     assert not np.array_equal(weather.velocity[1], first[1])
 
 
+def test_a_batch_that_loads_a_state_dict_starts_its_weather_afresh():
+    """The state dict does not hold the weather: a fresh batch that loads one flies on, its
+    worlds' weather starting their first episode at the first step."""
+    config = EnvConfig(weather=GUSTY)
+    source = CorridorBatch(2, 3, "cttc", seed=0, config=config)
+    source.reset()
+    source.step(np.full((2, 3, 3), 0.5))
+    fresh = CorridorBatch(2, 3, "cttc", seed=0, config=config)
+    fresh.load_state_dict(source.state_dict())
+    start = fresh.positions.copy()
+    fresh.step(np.full((2, 3, 3), 0.5))
+    weather = fresh._backend.weather
+    np.testing.assert_array_equal(weather.episodes, [1, 1])
+    np.testing.assert_array_equal(weather.time, [config.limits.dt] * 2)
+    assert not np.array_equal(fresh.positions, start)
+
+
 def test_physics_mode_refuses_turbulence_in_one_line():
     with pytest.raises(ValueError, match="kinematic mode only") as caught:
         CorridorBatch(1, 2, "cttc", mode="physics",
@@ -476,3 +493,24 @@ def test_the_delivery_quadrotors_tilt_far_beyond_the_papers_regime():
         tilts.extend(np.degrees(np.arccos(1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2))))
     assert np.all(batch.status == FLYING)
     assert 10 < max(tilts) <= config.physics.max_tilt + 1
+
+
+def test_two_pettingzoo_envs_of_one_seed_fly_the_same_weather():
+    from mjcorridor.env import parallel_env
+
+    runs = []
+    for _ in range(2):
+        env = parallel_env(route="cttc", num_uavs=3, config=EnvConfig(weather=GUSTY))
+        obs, _ = env.reset(seed=4)
+        runs.append([])
+        for _ in range(8):
+            if not env.agents:
+                break
+            obs, *_ = env.step({a: np.full(3, 0.5) for a in env.agents})
+            runs[-1].append({a: o["self"].copy() for a, o in obs.items()})
+            runs[-1][-1]["positions"] = env.batch.positions.copy()
+    assert len(runs[0]) == len(runs[1]) > 0
+    for first, second in zip(*runs, strict=True):
+        assert first.keys() == second.keys()
+        for agent in first:
+            np.testing.assert_array_equal(first[agent], second[agent])
