@@ -12,19 +12,30 @@ the cool-down gives the last measured flights time to land). An inflow *passes* 
 least --target of the measured flights arrive and their mean delay at the entry is at most
 --max-delay steps (the queue of departures stays bounded: the corridor takes that inflow).
 
-The grid is walked upwards and stops --beyond failing rates after the first. The capacity
-is the largest inflow that passes: the grid gives the first rate that fails and the grid
-rate below it (every rate up to it passes), then bisection halves that
-bracket until it is at most --resolution departures per step wide; the capacity is the
-bracket's lower end, within --resolution of the threshold (this
-assumes that loss rises with inflow; every cell uses the same --seed, so the rates are
-compared on paired draws). A policy that passes at every rate of the grid gets ">= the
+The grid (default 0.1 to 8 per step, below CEILING, the 9.5 departures per step the entry
+disc can launch) is walked upwards and stops --beyond failing rates after the first, so a
+policy keeps being tested until it fails. The capacity is the largest inflow that passes:
+the grid gives the first rate that fails and the grid rate below it (every rate up to it
+passes), then bisection halves that bracket until it is at most --resolution departures
+per step wide; the capacity is the bracket's lower end, within --resolution of the
+threshold (this assumes that loss rises with inflow; every cell uses the same --seed, so
+the rates are compared on paired draws). A policy that passes at every rate of the grid gets ">= the
 largest"; one that fails at every rate, "< resolution" once bisection has come down to it.
 
 Slots: each world has --uavs slots (N; recycled into new flights as flights end). The
 default, auto, sizes them to the inflow: ceil(1.5 x R x 16 x corridors) + 8, about one and
 a half times the flights in the air; the results' slot_bound column (flights that waited
 for a free slot) says whether that was enough (0: the slots did not limit the flow).
+
+--safety cbf|rta flies every policy through that safety filter (EnvConfig.safety,
+docs/safety.md); its cells and rows are named POLICY+cbf (POLICY+rta), so a folder can hold
+a policy with and without it. Every cell also keeps the safety metrics of its UAV-steps
+from the warm-up on (mjcorridor.evaluation.safety_metrics): the intervention rate (share
+whose action the filter changed by more than 1e-6 a_max; 0 without one), the mean
+correction, the infeasible steps, and the smallest pair, wall and obstacle separations
+after a step. --backend numba (the default when numba is installed) steps the worlds with
+the compiled cell lists, O(N) per world (docs/design.md section 16): the same cells as
+numpy, several times faster at a few hundred slots.
 
 A route is corridor letters (cttc, cttcttcttc), a corridor count or a scenario name
 (htransrl-l21: its route, obstacles and observation; a trained policy whose observation
@@ -40,7 +51,8 @@ written (each row keeps a fingerprint of them) is not used, and is computed agai
 in worker processes, or with --ray [ADDRESS] as Ray tasks (ray_backend.py). Written
 from all cells: OUT/capacity.csv (every cell), OUT/capacities.csv (one row per policy and
 route), OUT/capacity.md and OUT/capacity.png (throughput and loss against inflow per route,
-the capacities marked).
+the capacities marked), of every policy and route whose sweep the folder's cells complete
+(those of earlier sweeps into it too).
 """
 
 from __future__ import annotations
@@ -53,16 +65,27 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from mjcorridor import cli, shipped
+from mjcorridor.config import SAFETY_MODES
 from mjcorridor.evaluation import cells, intervals
 
-RATES = (0.1, 0.2, 0.4, 0.6, 0.8, 1.0, 1.3, 1.6, 2.0)
-"""Default inflow grid (departures per step per world)."""
+RATES = (0.1, 0.2, 0.4, 0.6, 0.8, 1.0, 1.3, 1.6, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
+"""Default inflow grid (departures per step per world): walked upwards until --beyond rates
+fail, so a policy keeps being tested until it fails; past 8 per step the entry disc cannot
+launch the flights (see CEILING)."""
+CEILING = 9.5
+"""Departures per step the entry disc can launch at most (test-mode defaults): 19 spawn
+points, each clear again only once its last UAV, starting at rest at a_max = 0.3, is
+d_safe + a_max dt^2 / 2 = 0.55 away (2 steps)."""
 SLOTS_PER_CORRIDOR = 16
 """Steps a flight spends per corridor, rounded up (test-mode cttc: 54 steps for 4)."""
 COLUMNS = ("arrival_rate", "loss_rate", "collision_rate", "breach_rate", "obstacle_rate",
            "timeout_rate", "unfinished_rate", "achieved_inflow", "throughput", "mean_delay",
            "p95_delay", "slot_bound", "mean_travel_time", "measured")
 """The FlowResult fields a cell keeps."""
+SAFETY_COLUMNS = ("intervention_rate", "mean_correction", "infeasible_steps",
+                  "infeasible_rate", "recovering_rate", "uav_steps", "min_pair", "min_wall",
+                  "min_obstacle")
+"""The safety metrics a cell keeps (evaluation.safety_metrics, from the warm-up on)."""
 
 
 @dataclass(frozen=True)
@@ -80,6 +103,7 @@ class Cell:
     uavs: int
     seed: int
     fingerprint: str = ""  # of the policy file and the scenario (or route): not in key
+    safety: str = "none"   # the safety filter's mode (SafetyConfig.mode)
 
     @property
     def key(self) -> str:
@@ -101,11 +125,12 @@ class Settings:
     max_delay: float
     resolution: float
     beyond: int = 2
+    safety: str = "none"
 
     def cell(self, policy: str, source: str, route: str, rate: float) -> Cell:
         return Cell(policy, source, route, round(rate, 6), self.worlds, self.horizon,
                     self.warmup, self.cooldown, self.uavs or auto_slots(rate, route),
-                    self.seed, pair_fingerprint(source, route))
+                    self.seed, pair_fingerprint(source, route), self.safety)
 
     def passes(self, row: Mapping) -> bool:
         """At least `target` of the measured flights arrived and their mean delay is at most
@@ -145,21 +170,26 @@ def current_rows(rows: list[dict], pairs: list[tuple[str, str]]
     """The rows not made stale by a changed policy file or scenario (of the pairs swept;
     others are kept as they are), how many were stale and how many of those kept carry no
     fingerprint."""
-    prints = {(label(source), route): pair_fingerprint(source, route) for source, route in pairs}
+    prints = {(label(source, safety), route): pair_fingerprint(source, route)
+              for source, route in pairs for safety in SAFETY_MODES}
     kept = [r for r in rows if not ((r["policy"], r["route"]) in prints and cells.stale(
         r, prints[(r["policy"], r["route"])]))]
     unmarked = sum((r["policy"], r["route"]) in prints and "fingerprint" not in r for r in kept)
     return kept, len(rows) - len(kept), unmarked
 
 
-def label(source: str) -> str:
-    return "scripted" if source == "scripted" else Path(source).stem
+def label(source: str, safety: str = "none") -> str:
+    """How the tables name a policy: 'scripted' or the file's stem, '+cbf' / '+rta' added
+    when it flies through a safety filter (so both can share an output folder)."""
+    name = "scripted" if source == "scripted" else Path(source).stem
+    return name if safety == "none" else f"{name}+{safety}"
 
 
-def flow_setup(source: str, route: str, rate: float, horizon: int):
-    """(policy, route spec, EnvConfig, test mode) of a cell, with poisson continuous flow:
-    a scenario's env config, or for route letters and counts the route alone (no
-    obstacles: the defaults, with a trained policy's own observation settings)."""
+def flow_setup(source: str, route: str, rate: float, horizon: int, safety: str = "none"):
+    """(policy, route spec, EnvConfig, test mode) of a cell, with poisson continuous flow
+    and the safety filter `safety` (SafetyConfig.mode): a scenario's env config, or for
+    route letters and counts the route alone (no obstacles: the defaults, with a trained
+    policy's own observation settings)."""
     import mjcorridor as mjc
     from mjcorridor.policies import env_config_for
     from mjcorridor.scenarios import SCENARIOS
@@ -175,28 +205,53 @@ def flow_setup(source: str, route: str, rate: float, horizon: int):
                   else replace(mjc.EnvConfig(), observation=trained.observation))
     config = env_config_for(policy, config) if policy is not None else config
     config = replace(config, traffic=mjc.TrafficConfig(schedule="poisson", rate=rate,
-                                                       continuous=True, horizon=horizon))
+                                                       continuous=True, horizon=horizon),
+                     safety=mjc.SafetyConfig(mode=safety))
     return policy or mjc.ScriptedPolicy(config), spec, config, test
 
 
-def run_cell(cell: Cell) -> dict:
-    """Evaluate one cell (in a worker process); returns its row."""
+def run_cell(cell: Cell, backend: str = "numpy") -> dict:
+    """Evaluate one cell (in a worker process) on the step `backend` ("numpy" or "numba":
+    the same row); returns its row: the FlowResult columns of mjc.evaluate's run of it
+    (the same worlds, seed and flights) and the safety metrics of the UAV-steps from the
+    warm-up on."""
+    import numpy as np
     import torch
 
     import mjcorridor as mjc
+    from mjcorridor.evaluate import _flying_actions, flow_metrics
+    from mjcorridor.evaluation.safety_metrics import SafetyMetrics
+    from mjcorridor.names import FLYING, WAITING
+    from mjcorridor.traffic import FlightRecords
 
     torch.set_num_threads(1)
-    policy, spec, config, test = flow_setup(cell.source, cell.route, cell.rate, cell.horizon)
-    result = mjc.evaluate(policy, route=spec, num_uavs=cell.uavs, episodes=cell.worlds,
-                          seed=cell.seed, test=test, config=config, num_worlds=cell.worlds,
-                          warmup=cell.warmup, cooldown=cell.cooldown, progress=False)
-    flow = result.as_dict()
-    return {**asdict(cell), **{k: flow[k] for k in COLUMNS}}
+    policy, spec, config, test = flow_setup(cell.source, cell.route, cell.rate, cell.horizon,
+                                            cell.safety)
+    batch = mjc.CorridorBatch(cell.worlds, cell.uavs, spec, config=config, test=test,
+                              backend=backend)
+    # evaluate()'s one chunk of `worlds` worlds: seeded from SeedSequence(seed)
+    obs, _ = batch.reset(int(np.random.SeedSequence(cell.seed).generate_state(1)[0]))
+    metrics, records, step = SafetyMetrics(batch), [], 0
+    while ((batch.status == FLYING) | (batch.status == WAITING)).any():
+        try:
+            actions = batch.check_actions(_flying_actions(policy, obs, batch.status))
+        except ValueError as err:
+            raise ValueError(f"policy {cell.policy}: {err}") from None
+        obs, *_, info = batch.step(actions)
+        records.append(info["flights"])
+        step += 1
+        if step > cell.warmup:
+            metrics.update(batch, info)
+    flow = flow_metrics(FlightRecords.concatenate(records), cell.worlds, cell.horizon,
+                        cell.warmup, cell.cooldown)
+    safety = metrics.result()
+    return {**asdict(cell), **{k: flow[k] for k in COLUMNS},
+            **{k: safety[k] for k in SAFETY_COLUMNS}}
 
 
-def evaluate_task(fields: dict) -> dict:
+def evaluate_task(fields: dict, backend: str = "numpy") -> dict:
     """The Ray task: one cell, given as plain fields."""
-    return run_cell(Cell(**fields))
+    return run_cell(Cell(**fields), backend)
 
 
 def fitting(pairs: list[tuple[str, str]]) -> tuple[list[tuple[str, str]], list[str]]:
@@ -260,32 +315,59 @@ def bisection(lo: float, hi: float, resolution: float, known: Mapping[float, boo
     return lo, hi, None
 
 
+def settle(known: Mapping[float, bool], grid: tuple[float, ...], settings: Settings
+           ) -> tuple[float | None, tuple[float, float | None, bool] | None]:
+    """(the next rate to evaluate or None, (lo, hi or None, converged) once the grid is
+    walked, else None) of one policy and route from its results `known` (rate: passes)."""
+    walked = grid_walk(grid, known, settings.beyond)
+    if walked is not None:
+        return walked, None
+    lo, hi = grid_bracket({rate: ok for rate, ok in known.items()
+                           if rate in {round(r, 6) for r in grid}})
+    nxt = None
+    if hi is not None:
+        lo, hi, nxt = bisection(lo, hi, settings.resolution, known)
+    return nxt, (lo, hi, nxt is None)
+
+
+def outcomes(rows: list[dict], settings: Settings) -> dict[tuple[str, str], dict[float, bool]]:
+    """{(policy, route): {rate: passes}} of the rows run with `settings`."""
+    done: dict[tuple[str, str], dict[float, bool]] = {}
+    for r in rows:
+        if ((r["worlds"], r["horizon"], r["warmup"], r["cooldown"], r["seed"])
+                == (settings.worlds, settings.horizon, settings.warmup, settings.cooldown,
+                    settings.seed) and (settings.uavs is None or r["uavs"] == settings.uavs)):
+            done.setdefault((r["policy"], r["route"]), {})[round(r["rate"], 6)] = (
+                settings.passes(r))
+    return done
+
+
 def capacities(rows: list[dict], pairs: list[tuple[str, str]], settings: Settings,
                grid: tuple[float, ...]) -> tuple[dict, list[Cell]]:
     """From the cells done: {(policy, route): (lo, hi or None, converged)} of the pairs past
     their grid, and the cells to run next: the next grid rate of each pair on its grid
     (grid_walk), else the next midpoint of its bisection."""
-    done = {(r["policy"], r["route"], round(r["rate"], 6)): settings.passes(r) for r in rows
-            if (r["worlds"], r["horizon"], r["warmup"], r["cooldown"], r["seed"])
-            == (settings.worlds, settings.horizon, settings.warmup, settings.cooldown,
-                settings.seed) and (settings.uavs is None or r["uavs"] == settings.uavs)}
+    done = outcomes(rows, settings)
     result, todo = {}, []
     for source, route in pairs:
-        name = label(source)
-        known = {rate: ok for (p, where, rate), ok in done.items() if (p, where) == (name, route)}
-        walked = grid_walk(grid, known, settings.beyond)
-        if walked is not None:
-            todo.append(settings.cell(name, source, route, walked))
-            continue
-        lo, hi = grid_bracket({rate: ok for rate, ok in known.items()
-                               if rate in {round(r, 6) for r in grid}})
-        nxt = None
-        if hi is not None:
-            lo, hi, nxt = bisection(lo, hi, settings.resolution, known)
-        result[(name, route)] = (lo, hi, nxt is None)
+        name = label(source, settings.safety)
+        nxt, found = settle(done.get((name, route), {}), grid, settings)
+        if found is not None:
+            result[(name, route)] = found
         if nxt is not None:
             todo.append(settings.cell(name, source, route, nxt))
     return result, todo
+
+
+def settled(rows: list[dict], settings: Settings, grid: tuple[float, ...]) -> dict:
+    """capacities' first part for every policy and route of `rows` past its grid (those of
+    other sweeps into the same folder too: the tables show them all)."""
+    found = {}
+    for pair, known in outcomes(rows, settings).items():
+        result = settle(known, grid, settings)[1]
+        if result is not None:
+            found[pair] = result
+    return found
 
 
 # ---------------------------------------------------------------------- outputs
@@ -315,9 +397,10 @@ def write_outputs(rows: list[dict], found: dict, settings: Settings, out: Path,
 
 
 CSV_FIELDS = ("policy", "route", "rate", "uavs", "worlds", "horizon", "warmup", "cooldown",
-              "seed", *COLUMNS, "passes", "arrival_rate_low", "arrival_rate_high")
+              "seed", "safety", *COLUMNS, "passes", "arrival_rate_low", "arrival_rate_high",
+              *SAFETY_COLUMNS)
 """capacity.csv: every cell, with the 95% Wilson interval of its arrival rate over its
-measured flights."""
+measured flights and its safety metrics (empty in cells written before they were kept)."""
 
 
 def write_tables(rows: list[dict], summary: list[dict], settings: Settings, out: Path,
@@ -327,7 +410,7 @@ def write_tables(rows: list[dict], summary: list[dict], settings: Settings, out:
         w = csv.DictWriter(f, fieldnames=CSV_FIELDS, extrasaction="ignore")
         w.writeheader()
         for r in rows:
-            w.writerow({**r, "passes": settings.passes(r),
+            w.writerow({"safety": "none", **r, "passes": settings.passes(r),
                         **(intervals.columns(r, int(r["measured"])) if r["measured"] else {})})
     (out / "capacity.md").write_text(markdown(rows, summary, settings, notes))
 
@@ -355,7 +438,13 @@ def markdown(rows: list[dict], summary: list[dict], settings: Settings,
         f"{s.target:g} of the measured flights arrive and their mean delay is at most "
         f"{s.max_delay:g} steps; capacity = the largest passing inflow, by bisection to "
         f"{s.resolution:g} per step. Flights: those measured in a cell; in brackets the 95% "
-        "Wilson interval of the arrival rate over them.", "",
+        "Wilson interval of the arrival rate over them. A policy named +cbf or +rta flew "
+        "through that safety filter. Safety, over the UAV-steps from the warm-up on: "
+        "intervened (share of them whose action the filter changed by more than 1e-6 a_max), "
+        "mean correction (|a_safe - a_nominal|), infeasible (their count), and the "
+        "smallest pair, wall and obstacle separations after a step (a pair or an obstacle "
+        "nearer than d_safe: a collision or a hit; a wall below 0: outside the corridor).",
+        "",
         "## Capacities", "",
         "| route | policy | capacity (per step) | first failing rate | x scripted |",
         "|---|---|---|---|---|"]
@@ -367,8 +456,10 @@ def markdown(rows: list[dict], summary: list[dict], settings: Settings,
     lines += ["## Every cell", "",
               "| route | policy | R | slots | flights | arrival | collision | breach | obstacle "
               "| unfinished | achieved R | throughput /100 | delay mean / p95 | slot-bound | "
-              "travel | passes |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "travel | passes | intervened | correction | infeasible | min pair / wall / "
+              "obstacle |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+              "---|"]
     for r in rows:
         lines.append(
             f"| {r['route']} | {r['policy']} | {r['rate']:.4g} | {r['uavs']} | {r['measured']} | "
@@ -377,8 +468,20 @@ def markdown(rows: list[dict], summary: list[dict], settings: Settings,
             f"{r['obstacle_rate']:.4f} | {r['unfinished_rate']:.4f} | "
             f"{r['achieved_inflow']:.3f} | {r['throughput']:.1f} | "
             f"{r['mean_delay']:.1f} / {r['p95_delay']:.0f} | {r['slot_bound']:.3f} | "
-            f"{r['mean_travel_time']:.1f} | {'yes' if settings.passes(r) else 'no'} |")
+            f"{r['mean_travel_time']:.1f} | {'yes' if settings.passes(r) else 'no'} | "
+            + safety_text(r) + " |")
     return "\n".join(lines) + "\n"
+
+
+def safety_text(r: Mapping) -> str:
+    """A cell's safety columns of capacity.md ('-' for cells written before they were
+    kept)."""
+    if "intervention_rate" not in r:
+        return "- | - | - | -"
+    seps = " / ".join("-" if math.isinf(r[k]) else f"{r[k]:.3f}"
+                      for k in ("min_pair", "min_wall", "min_obstacle"))
+    return (f"{r['intervention_rate']:.4f} | {r['mean_correction']:.4f} | "
+            f"{r['infeasible_steps']} | {seps}")
 
 
 def plot(rows: list[dict], summary: list[dict], path: Path, settings: Settings) -> None:
@@ -436,17 +539,25 @@ def uavs_arg(text: str) -> int | None:
     return None if text == "auto" else cli.positive_int(text)
 
 
-def run_todo(todo: list[Cell], out: Path, workers: int, address: str | None) -> str | None:
-    """Run the cells (processes, or Ray tasks at `address`), writing each as it arrives;
-    None, or the one-line error of the Ray cells that failed."""
+def run_todo(todo: list[Cell], out: Path, workers: int, address: str | None,
+             backend: str = "numpy") -> str | None:
+    """Run the cells on the step `backend` (processes, or Ray tasks at `address`), writing
+    each as it arrives; None, or the one-line error of the Ray cells that failed."""
     def save(key: str, row: dict) -> None:
         cells.write_cell(out, key, row)
 
     if address is None:
-        cells.run_local(run_cell, {c.key: (c,) for c in todo}, save, workers)
+        cells.run_local(run_cell, {c.key: (c, backend) for c in todo}, save, workers)
         return None
-    return cells.run_ray(evaluate_task, {c.key: (asdict(c),) for c in todo}, save, workers,
-                         address)
+    return cells.run_ray(evaluate_task, {c.key: (asdict(c), backend) for c in todo}, save,
+                         workers, address)
+
+
+def default_backend() -> str:
+    """numba when it is installed (the compiled cell lists: the same cells, faster), else
+    numpy."""
+    from mjcorridor.kernels import AVAILABLE
+    return "numba" if AVAILABLE else "numpy"
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -480,12 +591,26 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--uavs", type=uavs_arg, default="auto", metavar="N|auto",
                         help="slots per world, or auto: sized to each inflow")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed of every cell")
+    parser.add_argument("--safety", choices=SAFETY_MODES, default="none",
+                        help="fly every policy through this safety filter (SafetyConfig."
+                             "mode, docs/safety.md); its cells and table rows are named "
+                             "POLICY+cbf / POLICY+rta, so one folder can hold both")
+    parser.add_argument("--backend", choices=("numpy", "numba"), default=None,
+                        help="the step's backend (the same cells; numba's compiled cell "
+                             "lists are O(N) per world, numpy compares all pairs); default "
+                             "numba when it is installed, else numpy")
     cells.add_parallel_options(parser)
     parser.add_argument("--out", type=Path, default=Path("out") / "capacity",
                         help="output folder (the shipped tables: --out results/capacity)")
     args = parser.parse_args(argv)
     if not 0.0 < args.target <= 1.0:
         parser.error(f"--target must be in (0, 1], got {args.target}")
+    from mjcorridor.kernels import require
+    args.backend = args.backend or default_backend()
+    try:
+        require(args.backend)
+    except ValueError as err:
+        parser.error(f"--backend: {err}")
     if args.warmup + args.cooldown >= args.horizon:
         parser.error(f"--warmup ({args.warmup}) and --cooldown ({args.cooldown}) must leave "
                      f"part of --horizon ({args.horizon}) to measure")
@@ -502,7 +627,8 @@ def main(argv: list[str] | None = None) -> dict:
     if args.ray is not None:
         from mjcorridor.evaluation import ray_backend  # noqa: F401  (no Ray: one error line, before any work)
     settings = Settings(args.worlds, args.horizon, args.warmup, args.cooldown, args.uavs,
-                        args.seed, args.target, args.max_delay, args.resolution, args.beyond)
+                        args.seed, args.target, args.max_delay, args.resolution, args.beyond,
+                        args.safety)
     pairs, notes = fitting([(s, r) for r in args.routes for s in args.policies])
     for note in notes:
         print(note)
@@ -524,8 +650,8 @@ def main(argv: list[str] | None = None) -> dict:
         rounds += 1
         print(f"round {rounds}: {len(todo)} cells ({len(found)} of {len(pairs)} policy-route "
               "pairs past the grid)")
-        error = run_todo(todo, args.out, args.workers, args.ray)
-    write_outputs(rows, found, settings, args.out, notes)
+        error = run_todo(todo, args.out, args.workers, args.ray, args.backend)
+    write_outputs(rows, {**settled(rows, settings, grid), **found}, settings, args.out, notes)
     for (policy, route), (lo, hi, _) in sorted(found.items()):
         print(f"{route:<14} {policy:<14} capacity " + capacity_text(
             {"capacity": lo, "first_failing": float("nan") if hi is None else hi}))
