@@ -67,32 +67,24 @@ def _crosses_exit(p0, p1, center, normal, radius):
 
 
 @_jit
-def _swept_within(r0, r1, threshold2):
-    """obstacles.swept_within of one relative position moving from r0 to r1 (3 floats
-    each): it comes closer than the threshold (threshold2 its square) to zero."""
-    e0 = r1[0] - r0[0]
-    e1 = r1[1] - r0[1]
-    e2 = r1[2] - r0[2]
-    dd2 = e0 * e0 + e1 * e1 + e2 * e2
-    t = (r0[0] * e0 + r0[1] * e1 + r0[2] * e2) / (-dd2 if dd2 > 0 else -1.0)
-    t = min(max(t, 0.0), 1.0)
-    c0 = r0[0] + e0 * t
-    c1 = r0[1] + e1 * t
-    c2 = r0[2] + e2 * t
-    return c0 * c0 + c1 * c1 + c2 * c2 < threshold2
-
-
-@_jit
 def _hits_obstacle(p0, p1, obstacle_start, obstacle_end, threshold2):
-    """A UAV moving from p0 to p1 comes within the threshold of one of its world's
-    obstacles (rows of obstacle_start -> obstacle_end, (M, 3))."""
-    r0 = np.empty(3)
-    r1 = np.empty(3)
+    """A UAV moving from p0 to p1 comes within the threshold (threshold2 its square) of one
+    of its world's obstacles (rows of obstacle_start -> obstacle_end, (M, 3)): for each,
+    obstacles.swept_within of the relative position r0 -> r1, operation for operation."""
     for j in range(obstacle_start.shape[0]):
-        for a in range(3):
-            r0[a] = p0[a] - obstacle_start[j, a]
-            r1[a] = p1[a] - obstacle_end[j, a]
-        if _swept_within(r0, r1, threshold2):
+        r0x = p0[0] - obstacle_start[j, 0]
+        r0y = p0[1] - obstacle_start[j, 1]
+        r0z = p0[2] - obstacle_start[j, 2]
+        ex = (p1[0] - obstacle_end[j, 0]) - r0x
+        ey = (p1[1] - obstacle_end[j, 1]) - r0y
+        ez = (p1[2] - obstacle_end[j, 2]) - r0z
+        dd2 = ex * ex + ey * ey + ez * ez
+        t = (r0x * ex + r0y * ey + r0z * ez) / (-dd2 if dd2 > 0 else -1.0)
+        t = min(max(t, 0.0), 1.0)
+        cx = r0x + ex * t
+        cy = r0y + ey * t
+        cz = r0z + ez * t
+        if cx * cx + cy * cy + cz * cz < threshold2:
             return True
     return False
 
