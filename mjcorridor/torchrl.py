@@ -15,6 +15,10 @@ N UAVs, every per-UAV entry shaped ``(B, N, ...)``:
   ``("agents", "mask")`` bool ``(B, N, K)`` (True = a real token): CorridorBatch's
   observation dict as a set, for models that take one;
 - ``("agents", "info", "status")`` int64 ``(B, N)``: codes of mjcorridor.STATUS_NAMES;
+  with a safety filter (``config.safety``, applied inside the batch's step) also
+  ``("agents", "info", "safety_changed" | "safety_infeasible" | "safety_recovering")``
+  bool and ``"safety_correction"`` float32 ``(B, N)``: what the filter did in the step
+  (all False / 0 after a reset);
 - ``("agents", "action")`` float32 ``(B, N, 3)`` in [0, 1] (rows of UAVs that do not fly
   are ignored);
 - ``("agents", "reward")`` float32 ``(B, N, 1)``;
@@ -51,7 +55,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from .batch import FLYING, STATUS_NAMES, TIMEOUT, WAITING, CorridorBatch
+from .batch import FLYING, SAFETY_INFO, STATUS_NAMES, TIMEOUT, WAITING, CorridorBatch
 from .config import EnvConfig
 from .observations import SELF_DIM, token_dim
 
@@ -129,9 +133,12 @@ class CorridorTorchRLEnv(EnvBase):
         def flags(*shape: int) -> Categorical:
             return Categorical(n=2, shape=shape, dtype=torch.bool, device=dev)
 
+        safety = {} if self.config.safety.mode == "none" else {
+            f"safety_{k}": (Unbounded(shape=(b, n), dtype=torch.float32, device=dev)
+                            if k == "correction" else flags(b, n)) for k in SAFETY_INFO}
         info = Composite(status=Categorical(n=len(STATUS_NAMES), shape=(b, n),
                                             dtype=torch.int64, device=dev),
-                         shape=(b, n), device=dev)
+                         **safety, shape=(b, n), device=dev)
         group_obs = Composite({
             "observation": float_spec(flat_dim(self.config)), "self": float_spec(SELF_DIM),
             "neighbors": float_spec(k, f),
@@ -199,8 +206,8 @@ class CorridorTorchRLEnv(EnvBase):
         action = action.detach().to("cpu", torch.float64).numpy()
         if self.clamp_actions:
             action = np.clip(action, 0.0, 1.0)
-        obs, rewards, terminated, truncated, _ = self.batch.step(action)
-        return self._output(obs, rewards, terminated, truncated)
+        obs, rewards, terminated, truncated, info = self.batch.step(action)
+        return self._output(obs, rewards, terminated, truncated, info.get("safety"))
 
     # ------------------------------------------------------------------ building outputs
     def _tensor(self, array: np.ndarray, dtype: torch.dtype | None = None) -> torch.Tensor:
@@ -210,9 +217,20 @@ class CorridorTorchRLEnv(EnvBase):
         t = torch.from_numpy(array)
         return t.to(device=self.device, dtype=dtype or t.dtype)
 
+    def _safety(self, safety: dict[str, np.ndarray] | None) -> dict[str, torch.Tensor]:
+        """The info entries of the safety filter (none without one; zeros after a reset)."""
+        if self.config.safety.mode == "none":
+            return {}
+        shape = (self.num_worlds, self.num_uavs)
+        return {f"safety_{k}": self._tensor(
+            safety[k] if safety is not None else np.zeros(shape, bool if k != "correction"
+                                                           else np.float32),
+            torch.float32 if k == "correction" else torch.bool) for k in SAFETY_INFO}
+
     def _output(self, obs: dict[str, np.ndarray], rewards: np.ndarray | None = None,
                 terminated: np.ndarray | None = None,
-                truncated: np.ndarray | None = None) -> TensorDictBase:
+                truncated: np.ndarray | None = None,
+                safety: dict[str, np.ndarray] | None = None) -> TensorDictBase:
         """The tensordict of a reset (no rewards) or of a step (with the step's rewards and
         its per-flight terminations and truncations (B, N), which with continuous flow are
         the only trace of a flight that ended: its slot is already queued again)."""
@@ -230,8 +248,8 @@ class CorridorTorchRLEnv(EnvBase):
             "self": self._tensor(obs["self"]),
             "neighbors": self._tensor(obs["neighbors"]),
             "mask": self._tensor(obs["mask"] != 0),
-            "info": TensorDict(status=self._tensor(status, torch.int64), batch_size=(b, n),
-                               device=self.device),
+            "info": TensorDict(status=self._tensor(status, torch.int64), **self._safety(safety),
+                               batch_size=(b, n), device=self.device),
             "done": self._tensor((term | trunc)[..., None]),
             "terminated": self._tensor(term[..., None]),
             "truncated": self._tensor(trunc[..., None]),

@@ -97,3 +97,25 @@ def test_a_scenario_refuses_its_own_route_options(tmp_path, capsys, extra, messa
     with pytest.raises(SystemExit) as err:
         compare_modes.main(["--scenario", "htransrl-l21", *extra, "--out", str(tmp_path)])
     assert err.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_safety_option_flies_the_filter_in_every_mode(tmp_path):
+    """--safety cbf: each row says so and counts interventions; the ideal preset still
+    equals kinematic mode (the filter reads the same states); the table shows the filter."""
+    compare_modes.main(["--episodes", "2", "--num-worlds", "2", "--divergence-worlds", "1",
+                        "--num-uavs", "3", "--preset", "ideal", "--scenario", "htransrl-l20",
+                        "--safety", "cbf", "--out", str(tmp_path)])
+    rows = {r["preset"]: r for r in read(tmp_path / "compare.csv")}
+    assert {r["safety"] for r in rows.values()} == {"cbf"}
+    assert float(rows[""]["intervention_rate"]) > 0.0
+    assert all(rows["ideal"][k] == rows[""][k] for k in (*RATES, "intervention_rate"))
+    md = (tmp_path / "compare.md").read_text()
+    assert "safety filter cbf" in md.splitlines()[0] and "| intervention rate |" in md
+
+
+def test_a_table_of_rows_without_a_filter_keeps_its_columns(tmp_path):
+    rows = [{"mode": "kinematic", "preset": "", "episodes": 2, "num_uavs": 3,
+             **{k: 0.0 for k in RATES}, "arrival_rate": 1.0}]
+    compare_modes.write_csv(tmp_path / "c.csv", compare_modes.RATE_COLUMNS, rows)
+    assert "safety" not in read(tmp_path / "c.csv")[0]
+    assert "intervention" not in compare_modes.markdown(rows, "title")

@@ -191,3 +191,43 @@ def test_no_command_overwrites_a_tracked_file_by_default(tmp_path):
     assert {"out/demo.mp4", "out/rollout.mp4", "out/figures/fig6.md",
             "out/capacity/capacity.md", "out/compare/compare.md",
             "out/scenes/cttc.xml"} <= written
+
+
+def test_safety_option_flies_the_filter_and_prints_its_figures(capsys):
+    """--safety cbf: the result says so and counts interventions (the scripted baseline in
+    a crowd of obstacles needs some); the safety table states them; without --safety the
+    filter is off and changes nothing."""
+    args = ["--policy", "scripted", "--scenario", "htransrl-l20", "--uavs", "4",
+            "--episodes", "2", "--no-progress", "--seed", "5"]
+    plain = cli_evaluate.main(args)
+    capsys.readouterr()
+    filtered = cli_evaluate.main([*args, "--safety", "cbf"])
+    rows = table_rows(capsys.readouterr().out)
+    assert plain.safety == "none" and plain.intervention_rate == 0.0
+    assert filtered.safety == "cbf" and 0.0 < filtered.intervention_rate <= 1.0
+    assert rows["safety filter"][0] == "cbf"
+    assert float(rows["intervention rate"][0]) == pytest.approx(filtered.intervention_rate,
+                                                                abs=5e-5)
+    assert rows["episodes with a violation"][0] == f"{filtered.violation_episodes} of 2"
+    assert float(rows["smallest pair separation"][0]) == pytest.approx(filtered.min_pair,
+                                                                       abs=5e-4)
+
+
+def test_evaluate_refuses_a_bad_safety_argument():
+    with pytest.raises(ValueError, match="safety must be one of none, cbf, rta"):
+        mjc.evaluate(mjc.ScriptedPolicy(), num_uavs=2, episodes=1, safety="cbf-qp")
+    with pytest.raises(TypeError, match="safety must be a mode name or a SafetyConfig"):
+        mjc.evaluate(mjc.ScriptedPolicy(), num_uavs=2, episodes=1, safety=3)
+
+
+def test_every_result_counts_the_flying_uav_steps_and_its_violation_episodes():
+    r = mjc.evaluate(mjc.ScriptedPolicy(), route="cttc", num_uavs=6, episodes=5,
+                     num_worlds=2, seed=3)
+    assert r.safety == "none" and r.infeasible_steps == 0
+    assert r.uav_steps > 0 and r.mean_travel_time * r.arrival_rate * 30 <= r.uav_steps
+    lost = r.collision_rate + r.breach_rate + r.obstacle_rate
+    assert (r.violation_episodes > 0) == (lost > 0)
+    assert set(r.episode_minima) == {"pair", "wall", "obstacle"}
+    assert all(len(v) == 5 for v in r.episode_minima.values())
+    assert r.min_pair == r.episode_minima["pair"].min()
+    assert "episode_minima" not in r.as_dict()

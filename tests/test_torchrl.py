@@ -316,3 +316,32 @@ def test_mjcorridor_does_not_import_torchrl():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_the_safety_filter_flies_inside_step_and_its_interventions_are_in_info():
+    """config.safety reaches the batch: the filtered trajectory equals CorridorBatch's with
+    the same config, and ("agents", "info", "safety_*") hold its info["safety"]."""
+    config = replace(mjc.scenario("htransrl-l20").config, safety=mjc.SafetyConfig(mode="cbf"))
+    env = CorridorTorchRLEnv(2, 4, route="cttc", config=config, seed=0)
+    check_env_specs(env, seed=3)
+    batch = CorridorBatch(2, 4, "cttc", config=config)
+    policy = mjc.ScriptedPolicy(config)
+    td = env.reset(seed=3)
+    batch_obs, _ = batch.reset(3)
+    assert not td[GROUP, "info", "safety_changed"].any()
+    changed = 0
+    for _ in range(12):
+        actions = scripted_step(env, td, policy)
+        td = env.step(td)
+        batch_obs, *_, info = batch.step(actions)
+        for k in ("changed", "infeasible", "recovering"):
+            np.testing.assert_array_equal(td["next", GROUP, "info", f"safety_{k}"].numpy(),
+                                          info["safety"][k])
+        np.testing.assert_allclose(td["next", GROUP, "info", "safety_correction"].numpy(),
+                                   info["safety"]["correction"], rtol=1e-6)
+        changed += int(info["safety"]["changed"].sum())
+        td = td["next"]
+    assert changed > 0
+    np.testing.assert_array_equal(td[GROUP, "self"].numpy(), batch_obs["self"].astype(np.float32))
+    plain = CorridorTorchRLEnv(1, 2, route="cttc", seed=0)
+    assert "safety_changed" not in plain.full_observation_spec[GROUP, "info"].keys()

@@ -2,7 +2,7 @@
 
     python -m eval.compare_modes [--policy PATH.pt] [--preset ideal realistic quadrotor]
         [--episodes 200] [--route cttc | --scenario htransrl-l21] [--num-uavs 5] [--seed 0]
-        [--out out/compare]
+        [--safety none|cbf|rta] [--out out/compare]
 
 Outcome rates: `mjcorridor.evaluate` runs the policy (deterministic) for the same episodes
 (same seeds, so the same routes and spawns) in kinematic mode and in physics mode with
@@ -11,7 +11,11 @@ by ``mjcorridor.control``'s flight controller from the same acceleration command
 Written to OUT/compare.md and OUT/compare.csv: per-UAV arrival, collision, breach,
 obstacle-hit and timeout rates and the mean travel time (env steps) of arrived UAVs, with
 the episodes and UAVs (N x episodes) of each row and the 95% Wilson interval of its
-arrival rate (intervals.py).
+arrival rate (intervals.py). --safety cbf or rta flies the policy through the safety filter
+(docs/safety.md) in every mode (the divergence runs too): the table then adds each mode's
+intervention rate (flying UAV-steps whose action it changed) and its infeasible UAV-steps,
+so that physics mode's residual violations under the filter can be set against
+kinematic mode's.
 
 Trajectory divergence: the policy flies the same --divergence-worlds worlds (same seed,
 so the same initial state) once in each mode, each mode in its own closed loop (the
@@ -51,6 +55,7 @@ PRESETS: dict[str, Callable[[], mjc.PhysicsConfig]] = {
 }
 RATE_COLUMNS = ("mode", "preset", "episodes", "arrival_rate", "collision_rate", "breach_rate",
                 "obstacle_rate", "timeout_rate", "mean_travel_time", "num_uavs",
+                "safety", "intervention_rate", "infeasible_steps",
                 "arrival_rate_low", "arrival_rate_high")
 DIVERGENCE_COLUMNS = ("preset", "step", "flying_in_both", "mean_distance", "max_distance")
 
@@ -81,7 +86,7 @@ def rates(policy, setup: Setup, preset: str | None, episodes: int, num_worlds: i
                           setup.test, config=config, num_worlds=min(num_worlds, episodes),
                           progress=False)
     row = {"mode": mode, "preset": preset or "", "episodes": episodes,
-           **{k: getattr(result, k) for k in RATE_COLUMNS[3:10]}}
+           **{k: getattr(result, k) for k in RATE_COLUMNS[3:13]}}
     return {**row, **intervals.columns(row, setup.num_uavs * episodes)}
 
 
@@ -123,17 +128,24 @@ def divergence(first: tuple[np.ndarray, np.ndarray], second: tuple[np.ndarray, n
 
 def markdown(rows: list[dict], title: str) -> str:
     """The rate table under `title`: a row per mode and preset, its episodes and UAVs, the
-    arrival rate with its 95% Wilson interval in brackets."""
+    arrival rate with its 95% Wilson interval in brackets; where a row flew a safety filter
+    (its "safety" column; rows without one, as older CSVs, flew none), the filter, its
+    intervention rate and infeasible UAV-steps too."""
+    filtered = any(r.get("safety", "none") not in ("none", "") for r in rows)
+    extra = " safety | intervention rate | infeasible UAV-steps |" if filtered else ""
     lines = [f"{title}\n", "| mode | preset | episodes | UAVs | arrival [95% interval] | "
-             "collision | breach | obstacle | timeout | mean travel time (steps) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "collision | breach | obstacle | timeout | mean travel time (steps) |" + extra,
+             "|---|---|---|---|---|---|---|---|---|---|" + "---|" * (3 if filtered else 0)]
     for r in rows:
         trials = int(r["num_uavs"]) * int(r["episodes"])
         lines.append(f"| {r['mode']} | {r['preset'] or '-'} | {r['episodes']} | {trials} | "
                      f"{intervals.text(r['arrival_rate'], trials)} | "
                      f"{r['collision_rate']:.3f} | {r['breach_rate']:.3f} | "
                      f"{r['obstacle_rate']:.3f} | {r['timeout_rate']:.3f} | "
-                     f"{r['mean_travel_time']:.1f} |")
+                     f"{r['mean_travel_time']:.1f} |" + (
+                         f" {r.get('safety') or 'none'} | "
+                         f"{float(r.get('intervention_rate') or 0.0):.3f} | "
+                         f"{r.get('infeasible_steps') or 0} |" if filtered else ""))
     return "\n".join(lines) + "\n"
 
 
@@ -156,6 +168,9 @@ def plot(series: dict[str, dict[str, np.ndarray]], title: str, path: Path) -> No
 
 
 def write_csv(path: Path, columns: tuple[str, ...], rows: list[dict]) -> None:
+    """The rows under the `columns` that some row has (a CSV written before a column was
+    kept is rewritten as it was)."""
+    columns = tuple(c for c in columns if any(c in r for r in rows))
     with path.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=columns)
         writer.writeheader()
@@ -191,6 +206,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="episodes run at once (a batch of worlds) for the rate table")
     parser.add_argument("--divergence-worlds", type=cli.positive_int, default=32,
                         help="worlds (episodes) flown in both modes for the divergence plot")
+    cli.add_safety(parser)
     parser.add_argument("--out", type=Path, default=Path("out") / "compare",
                         help="output folder (the shipped tables: --out results/compare)")
     args = parser.parse_args(argv)
@@ -233,6 +249,9 @@ def main(argv: list[str] | None = None) -> Path:
         setup = Setup(route, args.num_uavs, args.seed, args.test,
                       trained_on or mjc.EnvConfig())
         where = f"route {args.route} ({'test' if args.test else 'training'} mode)"
+    if args.safety != "none":
+        setup = dataclasses.replace(setup, config=dataclasses.replace(
+            setup.config, safety=mjc.SafetyConfig(mode=args.safety)))
     presets = list(dict.fromkeys(args.preset))
     jobs = [("rates", p) for p in [None, *presets]] + [("trajectory", p)
                                                        for p in [None, *presets]]
@@ -246,7 +265,8 @@ def main(argv: list[str] | None = None) -> Path:
                 runs[preset] = trajectory(policy, setup, preset, args.divergence_worlds)
     series = {p: divergence(runs[None], runs[p]) for p in presets}
     label = "scripted baseline" if args.policy is None else str(args.policy)
-    title = f"{label}, {where}, N = {args.num_uavs}, seed {args.seed}"
+    title = (f"{label}, {where}, N = {args.num_uavs}, seed {args.seed}"
+             + (f", safety filter {args.safety}" if args.safety != "none" else ""))
     write_csv(args.out / "compare.csv", RATE_COLUMNS, rows)
     (args.out / "compare.md").write_text(markdown(
         rows, f"Kinematic vs physics mode: {title}, {args.episodes} episodes, per-UAV rates"))

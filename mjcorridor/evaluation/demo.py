@@ -1,9 +1,12 @@
 """The main job: evaluate the shipped TransRL-4 policy (or the scripted baseline when no
 policy is shipped) on the paper's route cttc, print the per-UAV outcome rates, then
 render one episode headless to an MP4 and a PNG still (out/demo.mp4, .png) and print each
-UAV's outcome; the rates come with their counts and 95% Wilson intervals.
+UAV's outcome; the rates come with their counts and 95% Wilson intervals, beside the
+safety figures (with --safety cbf or rta the policy flies through the safety filter,
+docs/safety.md, and the video rings the UAVs whose action it changed).
 
     python -m eval.demo [--uavs 7] [--episodes 500] [--policy auto|scripted|PATH.pt]
+        [--safety none|cbf|rta]
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ def main(argv: list[str] | None = None) -> mjc.EvalResult:
     parser.add_argument("--size", type=render_rollout.parse_size, default="640x480",
                         help="video frame size WIDTHxHEIGHT (even, at most 1280x720)")
     parser.add_argument("--no-video", action="store_true", help="skip rendering")
+    cli.add_safety(parser)
     args = parser.parse_args(argv)
     if not args.no_video:
         try:
@@ -61,13 +65,15 @@ def main(argv: list[str] | None = None) -> mjc.EvalResult:
     start = time.perf_counter()
     result = mjc.evaluate(policy, route=args.route if scene is None else None,
                           scene=scene, num_uavs=args.uavs, episodes=args.episodes,
-                          mode=args.mode, seed=args.seed, test=True)
+                          mode=args.mode, seed=args.seed, test=True, safety=args.safety)
     print(f"\n{label} on {result.route}, {args.uavs} UAVs, {args.episodes} test episodes, "
-          f"{args.mode} mode ({time.perf_counter() - start:.1f} s)\n")
+          f"{args.mode} mode, safety {args.safety} ({time.perf_counter() - start:.1f} s)\n")
     print(cli_evaluate.rates_table(result))
+    print("\n" + cli_evaluate.safety_table(result))
     if not args.no_video:
         print(f"\nrendering one episode (seed {args.seed}):")
         render_rollout.main(["--policy", source, "--route", args.route, "--uavs",
                              str(args.uavs), "--mode", args.mode, "--seed", str(args.seed),
-                             "--size", "x".join(map(str, args.size)), "--out", str(args.video)])
+                             "--size", "x".join(map(str, args.size)), "--safety", args.safety,
+                             "--out", str(args.video)])
     return result
