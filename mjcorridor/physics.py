@@ -49,11 +49,15 @@ torque about body z through the gear; ctrlrange [0, max_thrust]; first-order mot
 ``PhysicsConfig.lag``). Hovering needs thrust: the rest state (spawn, reset, parking) is
 level with every motor filter at the hover thrust, and parked quadrotors hover. The policy
 still commands an acceleration; ``control.FlightController`` turns it into rotor thrusts
-at every substep, so ``advance`` runs the S substeps as S rollout calls of one MuJoCo step
-each, the controller in NumPy between them (``_fly``; one chunk of worlds per thread). At
-B = 64, N = 5 with the preset (RK4, 25 substeps of 0.04) an env step costs 42 ms of CPU in
-the rollout threads and 16 ms in the calling thread (controller, events, observations;
-measured): about 8.7k UAV-steps/s on two idle cores, a third of the point body's rate.
+at every substep, so the numpy backend runs the S substeps as S rollout calls of one MuJoCo
+step each, the controller in NumPy between them (``_fly``; one chunk of worlds per thread).
+The numba backend (``EnvConfig(backend="numba")``) flies the same steps compiled
+(``_fly_compiled``, ``mjcorridor.flight``): each thread takes a range of worlds through all S
+substeps in one call, the controller compiled and MuJoCo's C functions called directly,
+with the same bits. A rollout call per substep pays the pool's thread wake-up 25 times per
+env step: at B = 64, N = 5 two threads took longer than one (measured), so the numpy path
+uses about one core, where the compiled one keeps both busy (docs/design.md section 6 has
+the figures).
 
 Instability: MuJoCo answers a NaN, Inf or huge value in qpos, qvel or qacc by resetting the
 world (its UAVs would jump to their parking spots, which the swept checks read as breaches),
