@@ -235,8 +235,11 @@ class Recording(safety_metrics.SafetyMetrics):
     steps: list = []
 
     def update(self, batch, info):
+        measured = info["active"].copy()    # not a slot whose flight ended: it is requeued
+        measured[info["flights"].world, info["flights"].slot] = False
         Recording.steps.append({
-            "active": info["active"].copy(), "safety": {k: v.copy() for k, v in
+            "active": info["active"].copy(), "measured": measured,
+            "safety": {k: v.copy() for k, v in
                                                         info["safety"].items()},
             "positions": np.array(batch.positions), "corridor": batch.current_corridor.copy(),
             "obstacles": np.array(batch.obstacle_positions),
@@ -260,6 +263,8 @@ def plain_safety(steps: list, radius: float, obstacle_radius: float) -> dict:
                 infeasible += bool(st["safety"]["infeasible"][b, i])
                 recovering += bool(st["safety"]["recovering"][b, i])
                 correction += float(st["safety"]["correction"][b, i])
+                if not st["measured"][b, i]:
+                    continue
                 p = st["positions"][b, i]
                 corridor = st["routes"][b].corridors[st["corridor"][b, i]]
                 low["wall"] = min(low["wall"], -float(corridor.wall_distance(p)))
@@ -268,7 +273,7 @@ def plain_safety(steps: list, radius: float, obstacle_radius: float) -> dict:
                                           float(np.linalg.norm(p - q)) - obstacle_radius)
                 for j in range(slots):
                     d = float(np.linalg.norm(st["positions"][b, j] - p))
-                    if j != i and st["active"][b, j] and d < radius:
+                    if j != i and st["measured"][b, j] and d < radius:
                         low["pair"] = min(low["pair"], d)
     return {"intervention_rate": changed / flown, "mean_correction": correction / flown,
             "infeasible_steps": infeasible, "infeasible_rate": infeasible / flown,

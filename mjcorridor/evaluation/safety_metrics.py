@@ -16,7 +16,8 @@ What is counted, over the *UAV-steps* (a UAV that flew in a step: ``info["active
   and **infeasible_rate** their share.
 - **recovering_rate**: the share flown by the RTA form's recovery controller.
 - **separations**, at the positions *after* the step of the UAVs that flew in it (so the
-  step that ended a flight by a collision, breach or obstacle hit is seen):
+  step that ended a flight by a collision, breach or obstacle hit is seen; with traffic a
+  slot whose flight ended in the step is not measured: it is already on its next spawn point):
   pair: the distance to the nearest other such UAV of the world within the sensing radius
   (a collision: below d_safe); wall: the distance inside the wall of the UAV's current
   corridor (negative: outside, a breach); obstacle: the distance to the nearest obstacle's
@@ -123,7 +124,10 @@ class SafetyMetrics:
             self.recovering += int((safety["recovering"] & active).sum())
         live = active.any(axis=1)
         self.steps += live
-        sep = separations(batch, active)
+        measured = active.copy()
+        if "flights" in info:   # a slot whose flight ended sits on its next spawn point
+            measured[info["flights"].world, info["flights"].slot] = False
+        sep = separations(batch, measured)
         for name in SEPARATIONS:
             self.world_min[name] = np.minimum(self.world_min[name], sep[name].min(axis=1))
         violated = ((sep["pair"] < self.d_safe) | (sep["obstacle"] < self.d_safe)
