@@ -41,6 +41,7 @@ class CorridorBatch(Protocol):
     class: imports flow one way)."""
 
     config: EnvConfig
+    backend: str
     num_worlds: int
     num_uavs: int
     status: np.ndarray
@@ -145,7 +146,7 @@ def barrier_rows(batch: CorridorBatch, safety: SafetyConfig) -> Rows:
 
 
 def solve(a_nom: np.ndarray, rows: Rows, v: np.ndarray, safety: SafetyConfig, a_max: float,
-          v_max: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+          v_max: float, dt: float, backend: str = "numpy") -> tuple[np.ndarray, np.ndarray]:
     """Safe accelerations of flat rows (R, 3) (rows.g (R, K, 3), rows.h (R, K)) and which rows
     were infeasible. A row whose nominal acceleration meets every constraint is returned
     as it is; the others get the QP's minimiser; where that fails, pairs are dropped, then
@@ -162,7 +163,7 @@ def solve(a_nom: np.ndarray, rows: Rows, v: np.ndarray, safety: SafetyConfig, a_
         if not len(idx):
             break
         a = project(a_nom[idx], rows.g[idx], h[idx] - 0.1 * TOLERANCE, v[idx], a_max, v_max,
-                    dt, safety.iterations)
+                    dt, safety.iterations, backend)
         ok = violation(a, rows.g[idx], h[idx], v[idx], a_max, v_max, dt) <= TOLERANCE
         out[idx] = a
         todo[idx[ok]] = False
@@ -225,7 +226,8 @@ def safe_set(batch: CorridorBatch, safety: SafetyConfig | None = None) -> np.nda
     state, sel = certified_state(batch, safety)
     inside = np.zeros(batch.status.shape, dtype=bool)
     lim = batch.config.limits
-    inside.ravel()[sel] = check(state, brake(state.v, lim)[None], lim, safety.margin).all[0]
+    inside.ravel()[sel] = check(state, brake(state.v, lim)[None], lim, safety.margin,
+                                batch.backend).all[0]
     return inside
 
 
@@ -237,7 +239,7 @@ PENALTY = 1e6
 
 
 def choose(state: State, wanted: np.ndarray, qp: np.ndarray, limits: Limits,
-           margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+           margin: float, backend: str = "numpy") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For rows whose wanted acceleration (R, 3) is not certified: the certified candidate
     closest to it among the QP's answer `qp`, blends of both with the brake, and the brake
     (certificate.brake); where none is certified (the state is outside the safe set), the
@@ -247,7 +249,7 @@ def choose(state: State, wanted: np.ndarray, qp: np.ndarray, limits: Limits,
     stop = brake(state.v, limits)
     cands = np.stack([qp, *(stop + s * (qp - stop) for s in BLENDS[1:2]),
                       *(stop + s * (wanted - stop) for s in BLENDS), stop])
-    verdict = check(state, cands, limits, margin)
+    verdict = check(state, cands, limits, margin, backend)
     tier = np.where(verdict.all, 0, np.where(verdict.wall & verdict.obstacle, 1,
                                              np.where(verdict.wall, 2, 3)))
     cost = tier * PENALTY + np.linalg.norm(cands - wanted[None], axis=-1)
@@ -315,7 +317,8 @@ class SafetyFilter:
         state, sel = certified_state(batch, self.config)
         margin = self.config.margin
         nominal = a_nom.reshape(-1, 3)[sel]
-        certified = check(state, nominal[None], lim, margin).all[0]
+        backend = batch.backend
+        certified = check(state, nominal[None], lim, margin, backend).all[0]
         recovering = none
         wanted, passed = nominal, certified
         if self.config.mode == "rta":
@@ -325,19 +328,20 @@ class SafetyFilter:
             rec = recovery(batch, local).reshape(-1, 3)[sel]
             back = recovering.ravel()[sel]
             wanted = np.where(back[:, None], rec, nominal)
-            passed = np.where(back, check(state, rec[None], lim, margin).all[0], certified)
+            passed = np.where(back, check(state, rec[None], lim, margin, backend).all[0],
+                              certified)
         safe = wanted.copy()
         infeasible, fallback = none.copy(), none.copy()
         bad = np.flatnonzero(~passed)
         if len(bad):
             rows = barrier_rows(batch, self.config)
             at = sel[bad]
-            qp, _ = solve(wanted[bad], Rows(rows.g.reshape(-1, *rows.g.shape[2:])[at],
-                                            rows.h.reshape(-1, rows.h.shape[-1])[at],
-                                            rows.group),
-                          state.v[bad], self.config, lim.a_max, lim.v_max, lim.dt)
+            qp = project(wanted[bad], rows.g.reshape(-1, *rows.g.shape[2:])[at],
+                         rows.h.reshape(-1, rows.h.shape[-1])[at] - 0.1 * TOLERANCE,
+                         state.v[bad], lim.a_max, lim.v_max, lim.dt, self.config.iterations,
+                         backend)
             safe[bad], worst, brake_flown = choose(state.rows(bad), wanted[bad], qp, lim,
-                                                   margin)
+                                                   margin, backend)
             infeasible.ravel()[at] = worst
             fallback.ravel()[at] = brake_flown
         accel = a_nom.copy()

@@ -34,14 +34,19 @@ def violation(a: np.ndarray, g: np.ndarray, h: np.ndarray, v: np.ndarray, a_max:
 
 
 def project(a_nom: np.ndarray, g: np.ndarray, h: np.ndarray, v: np.ndarray, a_max: float,
-            v_max: float, dt: float, iterations: int) -> np.ndarray:
+            v_max: float, dt: float, iterations: int, backend: str = "numpy") -> np.ndarray:
     """Rows of the closest point to a_nom (R, 3) in {G a <= h} and both balls, after at most
     `iterations` Dykstra sweeps (a row stops once a sweep moves it by no more than
     1e-13).
 
     g: (R, K, 3); h: (R, K); v: (R, 3) velocities. Unused rows of g may be zero with a
     large h. The result is finite for any input (an infeasible row ends somewhere bounded).
+    backend "numba": the same sweeps, compiled row by row (safety.compiled).
     """
+    if backend == "numba":
+        from .compiled import project_rows
+        return project_rows(*(np.ascontiguousarray(x, dtype=float) for x in (a_nom, g, h, v)),
+                            a_max, v_max, dt, iterations)
     rows, k = h.shape
     x = a_nom.copy()
     norms2 = np.maximum(np.einsum("rki,rki->rk", g, g), 1e-300)
