@@ -461,6 +461,7 @@ class CorridorBatch:
         self._compiled = backend == "numba" and type(self._backend) is KinematicBackend
         if self._compiled:           # kernels.kinematic_step's fixed arguments
             cfg = self.config
+            self._packed_cache: tuple = (None, ())
             self._no_obstacles = np.zeros((b, 0, 3))
             self._no_paths = np.zeros((b, n, 0), dtype=np.int64)
             self._last = np.full((b, n), self.num_corridors - 1, dtype=np.int64)
@@ -1118,7 +1119,7 @@ class CorridorBatch:
         paths = self._own_paths
         out = kinematic_step(
             np.ascontiguousarray(actions), self._pos, self._vel, flying, self._index,
-            tuple(self._local), tuple(getattr(self._packed, f) for f in Local._fields),
+            tuple(self._local), self._packed_arrays(),
             self._no_paths if paths is None else paths.corridors,
             self._last if paths is None else paths.length - 1, start, end,
             *self._step_constants)
@@ -1129,6 +1130,14 @@ class CorridorBatch:
         for name in self._integer_terms:   # an int coefficient gives numpy's integer term
             terms[name] = terms[name].astype(np.int64)
         return events, terms
+
+    def _packed_arrays(self) -> tuple[np.ndarray, ...]:
+        """The corridor table's arrays in routes.Local's order, as the kernels take them
+        (kept while the table is the same object: its arrays are written in place)."""
+        if self._packed_cache[0] is not self._packed:
+            self._packed_cache = (self._packed,
+                                  tuple(getattr(self._packed, f) for f in Local._fields))
+        return self._packed_cache[1]
 
     def _traffic_step(self, ended: np.ndarray, censored: np.ndarray, done: np.ndarray,
                       own: np.ndarray) -> FlightRecords:
@@ -1175,7 +1184,7 @@ class CorridorBatch:
                              np.tile(np.arange(self.num_uavs), len(rows[0])))
                             if len(rows) == 1 else rows)
             paths = self._own_paths
-            track(tuple(self._local), tuple(getattr(self._packed, f) for f in Local._fields),
+            track(tuple(self._local), self._packed_arrays(),
                   self._no_paths if paths is None else paths.corridors, self._index, self._pos,
                   *self._where, np.asarray(worlds, dtype=np.int64),
                   np.asarray(uavs, dtype=np.int64))
@@ -1191,8 +1200,10 @@ class CorridorBatch:
         """Own-state rows of all worlds or of `worlds`; waiting slots see zeros (their
         corridor kind flags are both 0, which no UAV in a corridor has)."""
         sel = slice(None) if worlds is None else worlds
-        own = own_state(self._vel[sel], self._index[sel], Local(*(a[sel] for a in self._local)),
-                        Measure(*(a[sel] for a in self._where)), self._features[sel],
+        local, where = ((self._local, self._where) if worlds is None else
+                        (Local(*(a[sel] for a in self._local)),
+                         Measure(*(a[sel] for a in self._where))))
+        own = own_state(self._vel[sel], self._index[sel], local, where, self._features[sel],
                         self.config.observation, self.config.limits.v_max,
                         self._path_position(sel))
         if self._traffic is not None:
