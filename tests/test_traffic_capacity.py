@@ -299,7 +299,8 @@ def test_a_filtered_cells_safety_metrics_are_a_plain_loops_over_its_steps(monkey
         assert row[k] == pytest.approx(v, rel=1e-12, abs=1e-12), k
 
 
-def test_a_filtered_sweep_names_its_rows_and_tables_show_every_settled_pair(tmp_path):
+def test_a_filtered_sweep_names_its_rows_and_tables_show_every_settled_pair(tmp_path,
+                                                                            monkeypatch):
     sweep(tmp_path)
     sweep(tmp_path, "--safety", "cbf", "--rates", "0.4")
     rows = list(csv.DictReader((tmp_path / "capacity.csv").open()))
@@ -314,3 +315,8 @@ def test_a_filtered_sweep_names_its_rows_and_tables_show_every_settled_pair(tmp_
     assert {s["policy"] for s in summary} == {"scripted", "scripted+cbf"}
     text = (tmp_path / "capacity.md").read_text()
     assert "| cttc | scripted+cbf |" in text and "| intervened |" in text
+    # --no-run: the tables of the cells there, a grid not walked to its end shown as such
+    monkeypatch.setattr(capacity, "run_todo", lambda *a: pytest.fail("--no-run ran cells"))
+    found = sweep(tmp_path, "--no-run", "--rates", "0.2", "0.4", "7.5")
+    assert found[("scripted", "cttc")][2] is False
+    assert "(sweep not finished) |" in (tmp_path / "capacity.md").read_text()

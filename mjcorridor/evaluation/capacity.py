@@ -370,6 +370,16 @@ def settled(rows: list[dict], settings: Settings, grid: tuple[float, ...]) -> di
     return found
 
 
+def partial(rows: list[dict], settings: Settings, found: dict) -> dict:
+    """`found` and, for every other policy and route of `rows` (a sweep not finished), the
+    bracket of the rates run so far (grid_bracket over them), not converged."""
+    out = dict(found)
+    for pair, known in outcomes(rows, settings).items():
+        if pair not in out:
+            out[pair] = (*grid_bracket(known), False)
+    return out
+
+
 # ---------------------------------------------------------------------- outputs
 def write_outputs(rows: list[dict], found: dict, settings: Settings, out: Path,
                   notes: list[str]) -> None:
@@ -417,7 +427,10 @@ def write_tables(rows: list[dict], summary: list[dict], settings: Settings, out:
 
 def capacity_text(s: dict) -> str:
     """The capacity as read: a value, ">= x" (the grid's top passes) or "< x" (none
-    passes down to the resolution)."""
+    passes down to the resolution); "so far" where the sweep is not finished."""
+    if not s.get("converged", True):
+        hi = "" if math.isnan(s["first_failing"]) else f", fails at {s['first_failing']:.3g}"
+        return f"passes up to {s['capacity']:.3g}{hi} (sweep not finished)"
     if math.isnan(s["first_failing"]):
         return f">= {s['capacity']:.3g} (every rate of the grid passes)"
     if s["capacity"] == 0.0:
@@ -595,6 +608,9 @@ def main(argv: list[str] | None = None) -> dict:
                         help="fly every policy through this safety filter (SafetyConfig."
                              "mode, docs/safety.md); its cells and table rows are named "
                              "POLICY+cbf / POLICY+rta, so one folder can hold both")
+    parser.add_argument("--no-run", action="store_true",
+                        help="run no cell: write the tables from the cells already in --out "
+                             "(a sweep not finished shows the rates it passed so far)")
     parser.add_argument("--backend", choices=("numpy", "numba"), default=None,
                         help="the step's backend (the same cells; numba's compiled cell "
                              "lists are O(N) per world, numpy compares all pairs); default "
@@ -645,16 +661,20 @@ def main(argv: list[str] | None = None) -> dict:
     while True:      # the grid, then one bisection step of every unsettled pair per round
         rows = current_rows(cells.load_cells(args.out), pairs)[0]
         found, todo = capacities(rows, pairs, settings, grid)
-        if not todo or error:
+        if not todo or error or args.no_run:
             break
         rounds += 1
         print(f"round {rounds}: {len(todo)} cells ({len(found)} of {len(pairs)} policy-route "
               "pairs past the grid)")
         error = run_todo(todo, args.out, args.workers, args.ray, args.backend)
-    write_outputs(rows, {**settled(rows, settings, grid), **found}, settings, args.out, notes)
-    for (policy, route), (lo, hi, _) in sorted(found.items()):
+    tables = {**settled(rows, settings, grid), **found}
+    if args.no_run:
+        found = tables = partial(rows, settings, tables)
+    write_outputs(rows, tables, settings, args.out, notes)
+    for (policy, route), (lo, hi, converged) in sorted(found.items()):
         print(f"{route:<14} {policy:<14} capacity " + capacity_text(
-            {"capacity": lo, "first_failing": float("nan") if hi is None else hi}))
+            {"capacity": lo, "first_failing": float("nan") if hi is None else hi,
+             "converged": converged}))
     print(f"tables and plot in {args.out}/")
     if error:
         raise SystemExit(error)
