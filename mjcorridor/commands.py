@@ -24,6 +24,8 @@ COMMANDS = {
     "figures": ("mjcorridor.evaluation.arrival", "main",
                 "the paper's arrival-rate figures (Fig. 4/5/6, htransrl, networks)"),
     "capacity": ("mjcorridor.evaluation.capacity", "main", "a corridor's capacity sweep"),
+    "net-city": ("mjcorridor.evaluation.city", "main",
+                 "the net-city figure: arrival and violations at N = 40, 60, 100 airborne"),
     "compare": ("mjcorridor.evaluation.compare_modes", "main",
                 "kinematic against physics mode, one policy"),
     "tables": ("mjcorridor.evaluation.retable", "main",

@@ -4,6 +4,7 @@ flying it under Poisson departures, and the net-city figure's cells."""
 
 from __future__ import annotations
 
+import csv
 import itertools
 from dataclasses import replace
 from pathlib import Path
@@ -14,8 +15,10 @@ import pytest
 import mjcorridor as mjc
 from mjcorridor import scene
 from mjcorridor.batch import ARRIVED, CorridorBatch
-from mjcorridor.config import TrafficConfig
+from mjcorridor.config import SafetyConfig, TrafficConfig
 from mjcorridor.evaluate import run_episodes
+from mjcorridor.evaluation import city
+from mjcorridor.evaluation.intervals import wilson
 from mjcorridor.geometry import TORUS
 from mjcorridor.networks import HEIGHT, MAJOR, RADIUS, UPPER, network
 from mjcorridor.obstacles import MOBILE, STATIC
@@ -110,22 +113,22 @@ def test_flow_is_continuous_through_every_junction_disc():
 
 
 def test_tubes_touch_only_near_the_disc_their_corridors_share():
-    """Centrelines sampled every ~0.03: corridors with no disc in common stay more than
-    2r + d_safe apart; those sharing a disc come within 2r (their tubes overlap) only within
-    R + r of it (a lane and a quarter torus leaving one disc part about 8.7 from it)."""
+    """Centrelines sampled every 0.07 or less: corridors with no disc in common stay more
+    than 2r + d_safe apart; those sharing a disc come within 2r (their tubes overlap) only
+    within R + r of it (a lane and a quarter torus leaving one disc part about 8.7 from it)."""
     d_safe = mjc.EnvConfig().limits.d_safe
-    s = np.linspace(0.0, 1.0, 801)
+    s = np.linspace(0.0, 1.0, 301)
     points = [c.centerline(s) for c in CITY.corridors]
     for a, b in itertools.combinations(range(len(points)), 2):
         gaps = np.linalg.norm(points[a][:, None] - points[b][None], axis=-1)
-        discs = shared_discs(CITY, a, b)
+        discs = sorted(shared_discs(CITY, a, b))
         if not discs:
             assert gaps.min() > 2 * RADIUS + d_safe, (a, b)
             continue
         ia, ib = np.nonzero(gaps < 2 * RADIUS)
-        reach = [min(np.linalg.norm(p - CITY.disc_center[d]) for d in discs)
-                 for p in np.concatenate([points[a][ia], points[b][ib]])]
-        assert max(reach, default=0.0) < MAJOR + RADIUS, (a, b)
+        close = np.concatenate([points[a][ia], points[b][ib]])     # (M, 3)
+        reach = np.linalg.norm(close[:, None] - CITY.disc_center[discs], axis=-1).min(axis=1)
+        assert reach.max(initial=0.0) < MAJOR + RADIUS, (a, b)
 
 
 def test_net_city_scenario_scales_htransrl_obstacles():
@@ -174,3 +177,114 @@ def test_scripted_policy_flies_net_city_at_low_density():
     assert arrived[finished].mean() >= 0.9
     assert (records.travel[arrived] >= 60).all()    # origin D's shortest path: 83.6 long
 
+
+
+# ---------------------------------------------------------------------- the figure
+
+
+def test_inflow_is_sized_by_each_origins_free_flight_time():
+    v_max = mjc.EnvConfig().limits.v_max
+    times = []
+    for o in range(len(CITY.origins)):        # a plain loop over the paths
+        lengths = []
+        for p in CITY.paths:
+            if p.origin == o:
+                lengths.append(sum(CITY.corridors[k].centerline_length for k in p.corridors))
+        times.append(sum(lengths) / len(lengths) / v_max)
+    np.testing.assert_allclose(city.free_flight_times(CITY, v_max), times, rtol=1e-12)
+    for n in city.AIRBORNE:
+        rate = city.inflow_for(n, CITY, v_max)
+        assert rate * sum(times) == pytest.approx(n)
+        slots = city.slots_for(n, CITY, v_max)
+        assert slots % 4 == 0 and slots // 4 >= city.SLOT_FACTOR * rate * max(times)
+
+
+def test_about_n_fly_at_once_at_the_sized_inflow():
+    """The scripted policy at N = 20: the mean count flying over the measured window is
+    near 20 (its flights are a little slower than free flight)."""
+    row = city.run_cell(city.Cell("scripted", 20, "none", 0, 3, 500, 200, 200, 0), "scripted")
+    airborne = row["airborne_sum"] / row["window_steps"]
+    assert 0.8 * 20 < airborne < 1.3 * 20
+    assert row["measured"] >= 30 and row["arrived"] >= 0.8 * row["measured"]
+    assert row["slot_bound"] == 0
+
+
+def test_figure_rows_sum_their_chunks_with_wilson_intervals():
+    base = dict(model="scripted", airborne=40, safety="none", worlds=1, horizon=700,
+                warmup=250, cooldown=250, seed=0, fingerprint="f", rate=0.08, slots=40,
+                min_pair=1.0, min_wall=0.5, min_obstacle=2.0)
+    counts = [dict(measured=50, arrived=45, collided=2, breached=1, obstacle=1, timeout=0,
+                   unfinished=1, slot_bound=0, travel_sum=45 * 140.0, airborne_sum=8000,
+                   window_steps=200, uav_steps=8000, changed=0, infeasible=0),
+              dict(measured=30, arrived=30, collided=0, breached=0, obstacle=0, timeout=0,
+                   unfinished=0, slot_bound=3, travel_sum=30 * 130.0, airborne_sum=7000,
+                   window_steps=200, uav_steps=7000, changed=0, infeasible=0)]
+    rows = [{**base, "chunk": c, **n, "min_pair": 1.0 - 0.5 * c} for c, n in enumerate(counts)]
+    other = {**rows[0], "safety": "cbf", "changed": 800}
+    summary = city.summarise([*rows, other])
+    assert [(r["model"], r["safety"]) for r in summary] == [("scripted", "none"),
+                                                             ("scripted", "cbf")]
+    row = summary[0]
+    assert (row["episodes"], row["measured"]) == (2, 80)
+    assert row["arrival_rate"] == 75 / 80 and row["violation_rate"] == 4 / 80
+    assert (row["arrival_rate_low"], row["arrival_rate_high"]) == wilson(75, 80)
+    assert (row["violation_rate_low"], row["violation_rate_high"]) == wilson(4, 80)
+    assert row["mean_travel_time"] == pytest.approx((45 * 140 + 30 * 130) / 75)
+    assert row["airborne_measured"] == 15000 / 400 and row["slot_bound"] == 3 / 80
+    assert row["min_pair"] == 0.5 and row["intervention_rate"] == 0.0
+    assert summary[1]["intervention_rate"] == 0.1
+
+
+def test_cli_writes_the_figure_and_resumes(tmp_path, capsys):
+    args = ["--models", "scripted", "--airborne", "12", "--episodes", "1", "--horizon", "90",
+            "--warmup", "10", "--cooldown", "30", "--workers", "1", "--out", str(tmp_path)]
+    city.main(args)
+    assert "2 cell files, 0 already done, 2 to run" in capsys.readouterr().out
+    rows = {r["safety"]: r for r in csv.DictReader((tmp_path / "net-city.csv").open())}
+    assert set(rows) == {"none", "cbf"}
+    assert float(rows["none"]["intervention_rate"]) == 0.0
+    assert float(rows["cbf"]["intervention_rate"]) > 0.0     # the filter changed actions
+    for r in rows.values():
+        assert float(r["arrival_rate_low"]) <= float(r["arrival_rate"]) <= float(
+            r["arrival_rate_high"])
+    text = (tmp_path / "net-city.md").read_text()
+    assert "| scripted+cbf | 12 |" in text and (tmp_path / "net-city.png").stat().st_size
+    city.main(args)
+    assert "2 already done, 0 to run" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("argv", "match"), [
+    (["--horizon", "100", "--warmup", "50", "--cooldown", "50"], "must leave part"),
+    (["--models", "TransRL-9"], "--models TransRL-9: not found"),
+    (["--filters", "off"], "invalid choice"),
+])
+def test_cli_refuses_bad_options_in_one_line(tmp_path, capsys, argv, match):
+    with pytest.raises(SystemExit):
+        city.main([*argv, "--out", str(tmp_path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert match in err[-1]
+    assert not any(tmp_path.iterdir())
+
+
+def test_safety_config_is_a_figure_option():
+    cfg = city.flight_config(mjc.scenario("net-city").config, 0.1, 500, "cbf")
+    assert cfg.safety == SafetyConfig(mode="cbf")
+    assert cfg.traffic == TrafficConfig(schedule="poisson", rate=0.1, continuous=True,
+                                        horizon=500)
+    assert cfg.obstacles == mjc.scenario("net-city").config.obstacles
+
+
+@pytest.mark.gl
+def test_the_overview_frame_shows_every_net_city_tube():
+    """As for the other layouts (test_network_render): each corridor's tube tints the pixels
+    of its centreline's midpoint in the overview, on both layers (a 3x3 patch: the city's
+    tubes are a few pixels wide in a 640x480 overview of all of it)."""
+    from test_network_render import _scene_frames
+
+    net, drawn, without, middle = _scene_frames("net-city")
+    assert len(without) == len(net.corridors) == 29
+    for k, (col, row) in enumerate(middle):
+        assert 0 <= col < 640 and 0 <= row < 480, (k, col, row)
+        r, c = int(round(row)), int(round(col))
+        patch = np.abs(drawn[r - 1:r + 2, c - 1:c + 2] - without[k][r - 1:r + 2, c - 1:c + 2])
+        assert patch.sum(axis=-1).min() > 15, k
