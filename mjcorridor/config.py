@@ -460,10 +460,11 @@ class SafetyConfig:
     margin: distance kept beyond d_safe (pairs, obstacles) and inside the wall and the entry
       plane (length units). gamma: discrete-time barrier rate in (0, 1] (1: only
       h(x') >= 0; smaller: the barrier may shrink by at most that share per step).
-    brake: share of a_max (in (0, 1]) each barrier assumes for braking.
+    brake: share of a_max (in (0, 1]) each linearised barrier of the QP assumes for braking.
     max_pairs, max_obstacles: the nearest flying UAVs and obstacles within the sensing radius
-      that get a constraint (0: none).
-    iterations: most Dykstra sweeps of the QP per step.
+      that get a constraint of the QP (0: none).
+    iterations: most Dykstra sweeps of the QP per step. The QP only proposes a candidate:
+      the certificate (every sensed UAV and obstacle, `margin`) decides what is flown.
     horizon: steps the RTA monitor looks ahead; hold: clear steps before the RTA switch
       hands a UAV back to its policy.
     """

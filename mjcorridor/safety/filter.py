@@ -232,8 +232,8 @@ def safe_set(batch: CorridorBatch, safety: SafetyConfig | None = None) -> np.nda
 
 
 BLENDS = (0.75, 0.5, 0.25)
-"""Shares of the wanted acceleration (and of the QP's) mixed with the brake's when the QP's
-answer is not certified."""
+"""Shares of the wanted acceleration mixed with the brake's in the candidates (the QP's
+answer is mixed half and half)."""
 PENALTY = 1e6
 """Cost of each priority tier missed (walls, then obstacles, then pairs) when choosing."""
 
@@ -266,7 +266,7 @@ class SafetyFilter:
     mode "cbf": every flying UAV's commanded acceleration is kept when the certificate
     (``certificate.check``: the step and the braking path after it, against walls, discs,
     obstacles and pairs) passes it; otherwise it is replaced by the closest certified one
-    among the QP's minimiser (``barrier_rows``, ``solve``), blends with the brake and the
+    among the QP's minimiser (``barrier_rows``, ``qp.project``), blends with the brake and the
     brake itself, which is certified from every state of the safe set (docs/safety.md).
     mode "rta" (ASTM F3269 pattern): a monitor trips on an uncertified nominal action or a
     predicted loss of separation or wall crossing within ``horizon`` steps at constant
