@@ -47,6 +47,7 @@ nav:
       - Traffic flow: concepts/traffic.md
       - Kinematic and physics modes: concepts/modes.md
       - Weather, gusts and the SI regime: weather.md
+      - The safety filter (runtime assurance): safety.md
   - How-to guides:
       - Train a policy: howto/train.md
       - Evaluate your own policy: howto/evaluate.md
