@@ -1,8 +1,8 @@
 """Throughput of the full CorridorBatch step (dynamics + events + observations + rewards).
 
-    python -m mjcorridor.bench [--mode kinematic|physics|both|scaling] [--steps N]
-        [--repeats N] [--preset default|ideal|realistic] [--backend numpy|numba|both]
-        [--quick]
+    python -m mjcorridor.bench [--mode kinematic|physics|both|scaling|train|all]
+        [--steps N] [--repeats N] [--preset default|ideal|realistic]
+        [--backend numpy|numba|both] [--quick] [--plot PATH]
 
 Prints UAV-steps per second (B * N per env step) with random actions, median of repeats.
 Worlds auto-reset, so resets are included. --backend both (numba installed) prints the
@@ -30,7 +30,17 @@ Scaling (--mode scaling), B = 1 world of N = 36 ... 10,000 UAVs in continuous Po
 traffic (N / 50 departures per step) on a long route (8 cylinders of radius 10, 40 to 80
 long): SCALING_WARMUP untimed steps launch the flights, then the timed steps, each (N,
 backend) in a fresh process, with its peak RSS (MB). The numpy path compares all pairs
-(memory and time grow as N^2): it runs up to N = NUMPY_SCALING_MAX.
+(memory and time grow as N^2): it runs up to N = NUMPY_SCALING_MAX. --plot PATH writes
+the rows as a log-log figure (PNG): microseconds per UAV-step and peak RSS against N, one
+line per backend.
+
+Training (--mode train), the collection speed of ``python -m mjcorridor train --sync``
+(64 worlds x 5 UAVs of 4-corridor routes, no validation; default 8,192 env steps, two
+updates, 1 run per backend, the backends alternating round after round), each run a fresh
+process, wall time: the trainer's env steps/s, its share of the time spent collecting
+rollouts (whole percent), and env steps per second of collection (the first over the
+second); --steps does not apply to it. --mode all prints the kinematic, physics, scaling
+and training tables in turn.
 """
 
 from __future__ import annotations
@@ -40,8 +50,10 @@ import dataclasses
 import multiprocessing
 import os
 import resource
+import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
@@ -50,16 +62,23 @@ from .batch import CorridorBatch
 from .config import CorridorSampling, EnvConfig, PhysicsConfig, TrafficConfig
 from .kernels import AVAILABLE
 from .scenarios import HTRANSRL
+from .training import speed
 
 PRESETS = {"default": PhysicsConfig, "ideal": PhysicsConfig.ideal,
            "realistic": PhysicsConfig.realistic, "quadrotor": PhysicsConfig.quadrotor}
 QUADROTOR_ROW = (64, 5)
 """(B, N) of the physics table's quadrotor row."""
-MODES = ("kinematic", "physics", "both", "scaling")
-DEFAULTS = {"kinematic": (200, 5), "physics": (50, 3), "scaling": (20, 3)}
-"""Per mode: (steps per timed run, timed runs) when --steps / --repeats are not given."""
+MODES = ("kinematic", "physics", "both", "scaling", "train", "all")
+TABLES = {"both": ("kinematic", "physics"), "all": ("kinematic", "physics", "scaling", "train")}
+"""The tables of the modes that print several (any other mode prints its own)."""
+DEFAULTS = {"kinematic": (200, 5), "physics": (50, 3), "scaling": (20, 3), "train": (8192, 1)}
+"""Per table: (steps per timed run, timed runs) when --steps / --repeats are not given (train:
+env steps per training run, runs per backend)."""
 QUICK = (3, 1)
-"""(steps, repeats) of --quick."""
+"""(steps, repeats) of --quick (train: QUICK_TRAIN)."""
+TRAIN_OPTIONS = ("--num-worlds", "64")
+QUICK_TRAIN = (128, 1, ("--num-worlds", "8", "--rollout-steps", "16"))
+"""(env steps, runs, trainer options) of the training table under --quick: one update."""
 SCALING_N = (36, 100, 300, 1000, 3000, 10000)
 QUICK_SCALING_N = (36, 300)
 NUMPY_SCALING_MAX = 3000
@@ -164,13 +183,16 @@ def bench_kinematic(steps: int, repeats: int, choice: str = "numpy") -> None:
         print(f"{label:<27} {b:>5} {n:>4} {_cells(rates)}", flush=True)
 
 
-def bench_scaling(steps: int, repeats: int, choice: str, sizes: tuple[int, ...]) -> None:
-    """Print the scaling table: B = 1, N growing, CPU time and peak RSS per fresh process."""
+def bench_scaling(steps: int, repeats: int, choice: str, sizes: tuple[int, ...]
+                  ) -> list[tuple[int, dict[str, tuple[float, float]]]]:
+    """Print the scaling table: B = 1, N growing, CPU time and peak RSS per fresh process.
+    Returns per N the (UAV-steps/s, peak RSS MB) of each backend that ran it."""
     print(f"scaling, B = 1, continuous Poisson traffic (N / 50 per step) on {SCALING_ROUTE!r} "
           f"(radius 10), {SCALING_WARMUP} steps untimed, then {steps} steps x {repeats} "
           f"repeats, CPU time; numpy up to N = {NUMPY_SCALING_MAX:,}")
     columns = backends(choice)
     print(f"{'N':>6} {_header(choice)} " + " ".join(f"{b + ' MB':>9}" for b in columns))
+    table = []
     for n in sizes:
         done = [_fresh(num_worlds=1, num_uavs=n, steps=steps, repeats=repeats,
                        route=SCALING_ROUTE, config=scaling_config(n), clock=time.process_time,
@@ -183,6 +205,64 @@ def bench_scaling(steps: int, repeats: int, choice: str, sizes: tuple[int, ...])
             rates = f"{'-':>12} {done[-1][0]:>12,.0f} {'-':>7}"
         memory = " ".join(f"{'-' if d is None else f'{d[1]:,.0f}':>9}" for d in done)
         print(f"{n:>6} {rates} {memory}", flush=True)
+        table.append((n, {b: d for b, d in zip(columns, done, strict=True) if d is not None}))
+    return table
+
+
+def plot_scaling(table: list[tuple[int, dict[str, tuple[float, float]]]], path: Path,
+                 steps: int, repeats: int) -> None:
+    """Write the scaling rows as a PNG: microseconds per UAV-step and peak RSS against N,
+    log-log, one line per backend."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (cost, memory) = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
+    for backend, marker in (("numpy", "o"), ("numba", "s")):
+        rows = [(n, measured[backend]) for n, measured in table if backend in measured]
+        if not rows:
+            continue
+        label = backend + (" (all pairs)" if backend == "numpy" else " (cell lists)")
+        sizes = [n for n, _ in rows]
+        cost.loglog(sizes, [1e6 / rate for _, (rate, _) in rows], marker=marker, label=label)
+        memory.loglog(sizes, [mb for _, (_, mb) in rows], marker=marker, label=label)
+    cost.set(xlabel="N (UAVs in one world)", ylabel="CPU microseconds per UAV-step",
+             title="cost per UAV-step")
+    memory.set(xlabel="N (UAVs in one world)", ylabel="peak RSS of the process (MB)",
+               title="memory")
+    for ax in (cost, memory):
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+    fig.suptitle(f"python -m mjcorridor.bench --mode scaling: B = 1, Poisson traffic "
+                 f"(N / 50 per step), {steps} steps x {repeats} repeats, median", fontsize=10)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    print(f"wrote {path}")
+
+
+def bench_train(steps: int, repeats: int, choice: str, options: tuple[str, ...]) -> None:
+    """Print the training table: `python -m mjcorridor train --sync` per backend, wall time."""
+    print(f"training, python -m mjcorridor train --sync --corridors 4 {' '.join(options)} "
+          f"--total-steps {steps}, {repeats} run(s) per backend alternating, a fresh process "
+          f"each, wall time")
+    print(f"{'':<27} {_header(choice)}")
+    runs: dict[str, list[dict]] = {backend: [] for backend in backends(choice)}
+    with tempfile.TemporaryDirectory() as out:
+        for r in range(repeats):
+            for backend, done in runs.items():
+                command = speed.command("sync", steps, 0, Path(out) / f"{backend}-{r}",
+                                        [*options, "--backend", backend])
+                done.extend(speed.run([command]))
+    rates = [float(np.median([run["rate"] for run in done])) for done in runs.values()]
+    shares = [float(np.median([int(run["split"].split("/")[0]) for run in done]))
+              for done in runs.values()]
+    print(f"{'env steps/s':<27} {_cells(rates)}")
+    print(f"{'collection % of the time':<27} "
+          + " ".join(f"{share:>12.0f}" for share in shares))
+    print(f"{'collection env steps/s':<27} "
+          f"{_cells([rate / (share / 100) for rate, share in zip(rates, shares, strict=True)])}",
+          flush=True)
 
 
 def bench_physics(steps: int, repeats: int, preset: str, choice: str = "numpy") -> None:
@@ -213,31 +293,46 @@ def main(argv: list[str] | None = None) -> None:
     parser = cli.ArgumentParser(prog="python -m mjcorridor.bench", description=__doc__)
     parser.add_argument("--mode", choices=MODES, default="kinematic", help="which tables")
     parser.add_argument("--steps", type=cli.positive_int, default=argparse.SUPPRESS,
-                        help="steps per timed run (default: 200 kinematic, 50 physics)")
+                        help="steps per timed run (default: 200 kinematic, 50 physics, "
+                             "20 scaling; not training's)")
     parser.add_argument("--repeats", type=cli.positive_int, default=argparse.SUPPRESS,
                         help="timed runs; the median is shown (default: 5 kinematic, "
-                             "3 physics)")
+                             "3 physics, 3 scaling, 1 training run per backend)")
     parser.add_argument("--preset", choices=sorted(PRESETS), default="default",
                         help="PhysicsConfig preset of physics mode")
     parser.add_argument("--backend", choices=("numpy", "numba", "both"), default="numpy",
                         help="CorridorBatch backend(s); both: side by side with ratios")
     parser.add_argument("--quick", action="store_true",
                         help=f"smoke run: {QUICK[0]} steps, {QUICK[1]} repeat, scaling up to "
-                             f"N = {QUICK_SCALING_N[-1]}")
+                             f"N = {QUICK_SCALING_N[-1]}, training one update of 8 worlds")
+    parser.add_argument("--plot", type=Path, metavar="PATH",
+                        help="write the scaling rows as a log-log PNG (cost per UAV-step and "
+                             "peak RSS against N); --mode scaling or all")
     args = parser.parse_args(argv)
     if args.backend != "numpy" and not AVAILABLE:
         parser.error(f"--backend {args.backend} needs numba, which is not installed")
-    for mode in ("kinematic", "physics") if args.mode == "both" else (args.mode,):
+    tables = TABLES.get(args.mode, (args.mode,))
+    if args.plot is not None and "scaling" not in tables:
+        parser.error(f"--plot needs the scaling rows: --mode scaling or all, not {args.mode}")
+    for mode in tables:
         steps, repeats = QUICK if args.quick else DEFAULTS[mode]
-        steps = getattr(args, "steps", steps)
+        if mode == "train" and args.quick:
+            steps, repeats = QUICK_TRAIN[:2]
+        if mode != "train":  # a training run's length is its own (at least one update)
+            steps = getattr(args, "steps", steps)
         repeats = getattr(args, "repeats", repeats)
         if mode == "kinematic":
             bench_kinematic(steps, repeats, args.backend)
         elif mode == "physics":
             bench_physics(steps, repeats, args.preset, args.backend)
+        elif mode == "scaling":
+            table = bench_scaling(steps, repeats, args.backend,
+                                  QUICK_SCALING_N if args.quick else SCALING_N)
+            if args.plot is not None:
+                plot_scaling(table, args.plot, steps, repeats)
         else:
-            bench_scaling(steps, repeats, args.backend,
-                          QUICK_SCALING_N if args.quick else SCALING_N)
+            bench_train(steps, repeats, args.backend,
+                        QUICK_TRAIN[2] if args.quick else TRAIN_OPTIONS)
 
 
 if __name__ == "__main__":
