@@ -672,8 +672,6 @@ class CorridorBatch:
         if len(rows):
             self._reset_worlds(rows)
             self._obs = self._observation()
-            if self._safety is not None:
-                self._safety.reset()
         return self._obs.as_dict(), {"status": self.status}
 
     def _reset_worlds(self, worlds: np.ndarray) -> None:

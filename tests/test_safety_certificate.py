@@ -198,3 +198,26 @@ def test_rta_switch_state_resets_with_an_auto_reset_world():
     *_, info = batch.step(gentle)
     assert not info["safety"]["recovering"][0].any()
     assert info["safety"]["recovering"][1, 0]
+
+
+def test_rta_switch_state_of_other_worlds_survives_a_partial_reset():
+    """reset(worlds=[0]) clears world 0's recovery hold only: world 1's UAV, thrusting at the
+    wall a step before, is still held by the recovery controller on the next step."""
+    cfg = mjc.EnvConfig(safety=mjc.SafetyConfig(mode="rta"))
+    batch = mjc.CorridorBatch(2, 2, route=LONG, seed=6, config=cfg)
+    batch.reset(seed=6)
+    pos = np.array([[[10.0, 1.0, 12.0], [40.0, 0.0, 12.0]],
+                    [[10.0, 1.0, 12.0], [40.0, 0.0, 12.0]]])
+    vel = np.array([[[0.0, 0.3, 0.0], [0.0, 0.0, 0.0]],
+                    [[0.0, 0.3, 0.0], [0.0, 0.0, 0.0]]])
+    batch.set_state(positions=pos, velocities=vel)
+    outward = mjc.kinematics.acceleration_to_action(np.array([0.3, 0.0, 0.0]), LIM.a_max)
+    actions = np.tile(np.array([0.02, 0.5, 0.5]), (2, 2, 1))
+    actions[:, 0] = outward
+    *_, info = batch.step(actions)
+    assert info["safety"]["recovering"][:, 0].all()
+    batch.reset(worlds=np.array([0]))
+    gentle = np.tile(np.array([0.02, 0.5, 0.5]), (2, 2, 1))
+    *_, info = batch.step(gentle)
+    assert not info["safety"]["recovering"][0].any()
+    assert info["safety"]["recovering"][1, 0]
