@@ -16,6 +16,7 @@ from .config import MODES, EnvConfig
 from .events import OwnPaths, StepEvents, detect
 from .geometry import CYLINDER, TORUS
 from .kernels import CELL_UAV_BYTES, kinematic_step, require, track
+from .kernels import own_state as own_state_kernel
 from .kinematics import KinematicBackend, action_to_acceleration
 from .names import (  # noqa: F401  (the status codes are part of the batch's API)
     ARRIVED,
@@ -1197,6 +1198,11 @@ class CorridorBatch:
     def _own_state(self, worlds: np.ndarray | None = None) -> np.ndarray:
         """Own-state rows of all worlds or of `worlds`; waiting slots see zeros (their
         corridor kind flags are both 0, which no UAV in a corridor has)."""
+        if self._compiled:
+            b, n = self._status.shape
+            rows = np.arange(b) if worlds is None else np.asarray(worlds, dtype=np.int64)
+            return self._compiled_own(np.repeat(rows, n), np.tile(np.arange(n), len(rows)),
+                                      self._traffic is not None).reshape(len(rows), n, -1)
         sel = slice(None) if worlds is None else worlds
         local, where = ((self._local, self._where) if worlds is None else
                         (Local(*(a[sel] for a in self._local)),
@@ -1210,12 +1216,28 @@ class CorridorBatch:
 
     def _own_rows(self, worlds: np.ndarray, slots: np.ndarray) -> np.ndarray:
         """(C, SELF_DIM) own-state rows of the slots (worlds, slots)."""
+        if self._compiled:
+            return self._compiled_own(np.asarray(worlds, dtype=np.int64),
+                                      np.asarray(slots, dtype=np.int64), False)
         rows = (worlds, slots)
         return own_state(self._vel[rows][:, None], self._index[rows][:, None],
                          Local(*(a[rows][:, None] for a in self._local)),
                          Measure(*(a[rows][:, None] for a in self._where)),
                          self._features[worlds], self.config.observation,
                          self.config.limits.v_max, self._path_position(rows))[:, 0]
+
+    def _compiled_own(self, worlds: np.ndarray, uavs: np.ndarray, zero_waiting: bool
+                      ) -> np.ndarray:
+        """(C, SELF_DIM) own states of the UAVs (worlds, uavs) by kernels.own_state (the bits
+        of observations.own_state); waiting slots zeros if `zero_waiting`."""
+        paths, local, where, cfg = self._own_paths, self._local, self._where, self.config
+        return own_state_kernel(
+            worlds, uavs, self._vel, self._index, local.rotation, local.radius, where.q,
+            where.wall, where.progress, self._features,
+            self._no_paths if paths is None else paths.corridors,
+            self._last if paths is None else paths.length, paths is not None,
+            cfg.observation.lookahead, 1.0 / cfg.observation.position_scale,
+            1.0 / cfg.limits.v_max, self._status, WAITING if zero_waiting else -1)
 
     def _tokens(self) -> tuple[np.ndarray, np.ndarray]:
         cfg = self.config

@@ -1,6 +1,7 @@
 """Compiled kernels of the step (docs/design.md section 16): the observation neighbours,
 the swept collision pairs and the traffic departures' clearance, found in O(N) per world
-with a cell list, and the kinematic step from the actions to the reward terms in one call.
+with a cell list, the kinematic step from the actions to the reward terms in one call, and
+the observation (own states, neighbour tokens) in three.
 
 The numpy step compares every pair of UAVs of a world (its arrays grow as N^2); these
 kernels hash each flying UAV into a uniform grid of cells at least as wide as the search
@@ -10,7 +11,8 @@ operation for operation, so the results are the same bits. Worlds with fewer tha
 cell_lists.ALL_PAIRS_BELOW flying UAVs skip the grid and test all their pairs (the same
 result, cheaper).
 
-The kernels are compiled by numba in mjcorridor.cell_lists and mjcorridor.step_kernels
+The kernels are compiled by numba in mjcorridor.cell_lists, mjcorridor.step_kernels and
+mjcorridor.obs_kernels
 (``@njit(cache=True)``: the machine code is cached in ``__pycache__`` next to them, which git
 ignores), imported at their first call; the functions here hand on to them. Without numba
 ``AVAILABLE`` is False and ``require()`` raises one line; the numpy backend needs none of
@@ -60,6 +62,26 @@ def kinematic_step(*args):
     """step_kernels.kinematic_step(*args): a kinematic env step of every world, from the
     actions to the reward terms."""
     from .step_kernels import kinematic_step as kernel
+    return kernel(*args)
+
+
+def own_state(*args):
+    """obs_kernels.own_state(*args): the own states of some UAVs (observations.own_state)."""
+    from .obs_kernels import own_state as kernel
+    return kernel(*args)
+
+
+def pair_gaps(*args):
+    """obs_kernels.pair_gaps(*args): the scaled state, the observation neighbours and the
+    state differences that neighbour tokens turn into the observer's frame."""
+    from .obs_kernels import pair_gaps as kernel
+    return kernel(*args)
+
+
+def tokens(*args):
+    """obs_kernels.tokens(*args): the neighbour tokens and mask, obstacles merged in
+    (observations.neighbor_tokens)."""
+    from .obs_kernels import tokens as kernel
     return kernel(*args)
 
 

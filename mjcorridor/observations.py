@@ -246,14 +246,15 @@ def neighbor_tokens(positions: FloatArray, velocities: FloatArray, flying: NDArr
     wider and then cut to K by `_reserve_obstacles` (the s nearest seen obstacles kept).
 
     backend: "numpy" selects the UAV pairs from all of them (``_nearest_numpy``), "numba"
-    with the cell list of ``kernels.nearest_neighbours`` (the same tokens, in O(N))."""
+    makes the same tokens by the compiled kernels (``_tokens_numba``, in O(N))."""
     b, n, _ = positions.shape
     m = min(n - 1, cfg.max_neighbors)
+    if backend == "numba":
+        return _tokens_numba(positions, velocities, flying, rotation, cfg, v_max, others, m)
     # scaled first, so that differences and distances come out in token units
     state = np.concatenate([positions * (1.0 / cfg.sensing_radius), velocities * (1.0 / v_max)],
                            axis=-1).reshape(b * n, 6)
-    select = _nearest_numba if backend == "numba" else _nearest_numpy
-    near, mask, picked_dist2 = select(state, flying, b, n, m)
+    near, mask, picked_dist2 = _nearest_numpy(state, flying, b, n, m)
     own_row = np.repeat(np.arange(b * n), m)
     picked = state.take(near, axis=0)
     picked -= state.take(own_row, axis=0)      # padding pairs the observer with itself: 0
@@ -298,13 +299,28 @@ def _nearest_numpy(state: FloatArray, flying: NDArray[np.bool_], b: int, n: int,
     return near, mask, np.where(mask, dist2.take(pick), 0.0)
 
 
-def _nearest_numba(state: FloatArray, flying: NDArray[np.bool_], b: int, n: int, m: int
-                   ) -> tuple[NDArray[np.int64], NDArray[np.bool_], FloatArray]:
-    """``_nearest_numpy`` by the compiled cell list (the same three arrays)."""
-    from .kernels import nearest_neighbours
-    near, mask, dist2 = nearest_neighbours(np.ascontiguousarray(state[:, :3]),
-                                           flying.reshape(-1), b, n, m)
-    return near.reshape(-1), mask.reshape(-1), dist2.reshape(-1)
+_NO_OTHERS = (np.zeros((1, 0, 3)), np.zeros((1, 0, 3)), np.zeros(0, dtype=np.int64))
+
+
+def _tokens_numba(positions: FloatArray, velocities: FloatArray, flying: NDArray[np.bool_],
+                  rotation: FloatArray, cfg: ObservationConfig, v_max: float,
+                  others: Others | None, m: int
+                  ) -> tuple[NDArray[np.float32], NDArray[np.int8]]:
+    """neighbor_tokens by the compiled kernels (the same bits): kernels.pair_gaps (the
+    neighbours by the cell list and their differences), numpy's matmul of them into the
+    observers' frames, as neighbor_tokens makes it (BLAS's sums, which a compiled loop
+    need not reproduce), then kernels.tokens (the tokens, the obstacles merged in and the
+    obstacle slots reserved)."""
+    from .kernels import pair_gaps, tokens
+    b, n, _ = positions.shape
+    inv_range, inv_speed = 1.0 / cfg.sensing_radius, 1.0 / v_max
+    state, seen, dist2, picked = pair_gaps(positions, velocities, np.ascontiguousarray(flying),
+                                           inv_range, inv_speed, b, n, m)
+    turned = np.matmul(picked.reshape(b, n, 2 * m, 3),
+                       np.ascontiguousarray(np.swapaxes(rotation, -1, -2)))
+    obstacle = _NO_OTHERS if others is None else others
+    return tokens(turned, seen, dist2, state, flying, rotation, *obstacle, inv_range, inv_speed,
+                  cfg.max_neighbors, cfg.obstacle_slots, token_dim(cfg), cfg.token_types)
 
 
 def _reserve_obstacles(tokens: NDArray[np.float32], full_mask: NDArray[np.int8],

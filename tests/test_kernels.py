@@ -14,6 +14,7 @@ from mjcorridor.batch import COLLIDED, FLYING, memory_estimate
 from mjcorridor.events import exit_crossings
 from mjcorridor.geometry import TORUS
 from mjcorridor.networks import RandomNetworks
+from mjcorridor.observations import Others, PathPosition, neighbor_tokens, own_state, shape_features
 from mjcorridor.obstacles import first_hit_substep
 from mjcorridor.routes import PackedRoutes, measure
 from mjcorridor.scenarios import HTRANSRL
@@ -40,6 +41,9 @@ CASES = {
         mjc.EnvConfig(), traffic=replace(POISSON, continuous=False))),
     "together, continuous": dict(route="ct", config=replace(mjc.EnvConfig(), traffic=replace(
         POISSON, schedule="together"))),
+    "network, obstacle slot, no lookahead or types": dict(route="net-merge", config=replace(
+        HTRANSRL, observation=replace(HTRANSRL.observation, max_neighbors=4, obstacle_slots=1,
+                                      lookahead=False, token_types=False))),
     "integer rewards": dict(route="tct", config=replace(mjc.EnvConfig(), rewards=mjc.Rewards(
         arrival=160, exit=40, time=0))),
 }
@@ -152,6 +156,77 @@ def test_the_step_kernels_obstacle_test_is_the_prefiltered_numpy_one():
         for i in range(n)] for w in range(b)])
     np.testing.assert_array_equal(got, want)
     assert 0 < want.sum() < flying.sum()
+
+
+@needs_numba
+@pytest.mark.parametrize("n, k, obstacles, slots, types", [
+    (6, 4, 0, 0, False), (6, 4, 5, 0, True), (8, 4, 7, 2, True), (50, 8, 7, 3, False),
+    (1, 4, 3, 1, True), (3, 6, 3, 0, False)])
+def test_the_token_kernels_are_neighbor_tokens_on_dense_random_states(n, k, obstacles, slots,
+                                                                      types):
+    """neighbor_tokens by the compiled kernels (backend "numba") against the numpy path on
+    UAVs and obstacles packed within a sensing radius, some not flying, with random frames:
+    the same bits, order and mask, with obstacles merged in and (slots) kept over the UAVs
+    where more than K are seen."""
+    rng = np.random.default_rng(n * 100 + obstacles)
+    b = 30
+    cfg = replace(mjc.ObservationConfig(), max_neighbors=k, obstacle_slots=slots,
+                  token_types=types)
+    r = cfg.sensing_radius
+    positions, velocities = rng.uniform(-r, r, (b, n, 3)), rng.normal(0, 3, (b, n, 3))
+    flying = rng.random((b, n)) < 0.8
+    rotation = np.linalg.qr(rng.normal(size=(b, n, 3, 3)))[0]
+    others = (Others(rng.uniform(-r, r, (b, obstacles, 3)), rng.normal(0, 2, (b, obstacles, 3)),
+                     rng.integers(1, 3, obstacles)) if obstacles else None)
+    want, got = (neighbor_tokens(positions, velocities, flying, rotation, cfg, 3.0, others,
+                                 backend) for backend in kernels.BACKENDS)
+    for a, c in zip(want, got, strict=True):
+        np.testing.assert_array_equal(c, a, strict=True)
+    mask = want[1]
+    assert 0 < mask.sum() < mask.size
+    if obstacles:
+        seen_obstacles = (want[0][..., 6] > 0) & (mask == 1)
+        assert seen_obstacles.any()
+    if slots and n > 1:          # some observers see more than K: the slots were reserved
+        assert (mask.sum(axis=-1) == k).any()
+
+
+@needs_numba
+def test_the_own_state_kernel_is_own_state_on_random_corridors_and_paths():
+    """kernels.own_state against observations.own_state on random routes' corridors (both
+    shapes, first, middle and last), on a route and on random own paths (with and without
+    lookahead): the same bits."""
+    rng = np.random.default_rng(5)
+    b, n, k = 32, 6, 4
+    packed = PackedRoutes(b, k)
+    packed.draw(np.arange(b), k, rng=rng, difficulty=1.0, test=False,
+                sampling=mjc.CorridorSampling())
+    corridors = np.stack([np.stack([rng.permutation(k) for _ in range(n)]) for _ in range(b)])
+    length = rng.integers(1, k + 1, (b, n))
+    index = rng.integers(0, length)
+    velocities = rng.normal(0, 3, (b, n, 3))
+    worlds, uavs = np.repeat(np.arange(b), n), np.tile(np.arange(n), b)
+    status = np.zeros((b, n), dtype=np.int8)
+    for lookahead, paths in [(True, False), (False, False), (True, True), (False, True)]:
+        cfg = replace(mjc.ObservationConfig(), lookahead=lookahead)
+        features = shape_features(packed.shape_table(), cfg)
+        current = np.take_along_axis(corridors, index[..., None], axis=-1)[..., 0]
+        local = packed.local(current if paths else index)
+        where = measure(local, local.anchor + rng.normal(0, 5, (b, n, 3)))
+        if paths:
+            last = index == length - 1
+            following = np.take_along_axis(corridors, np.minimum(index + 1, k - 1)[..., None],
+                                           axis=-1)[..., 0]
+            position = PathPosition(current, np.where(last, k, following), index == 0, last)
+            want = own_state(velocities, index, local, where, features, cfg, 3.0, position)
+        else:
+            want = own_state(velocities, index, local, where, features, cfg, 3.0)
+        got = kernels.own_state(worlds, uavs, velocities, index, local.rotation, local.radius,
+                                where.q, where.wall, where.progress, features, corridors,
+                                length, paths, lookahead, 1.0 / cfg.position_scale, 1.0 / 3.0,
+                                status, -1)
+        np.testing.assert_array_equal(got.reshape(b, n, -1), want, strict=True)
+    assert 0 < (local.kind == TORUS).sum() < local.kind.size
 
 
 @needs_numba

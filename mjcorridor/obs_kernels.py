@@ -1,0 +1,214 @@
+"""The numba kernels behind kernels.own_state, kernels.pair_gaps and kernels.tokens: the
+observation (observations.own_state and observations.neighbor_tokens) of the "numba"
+backend, in three compiled calls per step (imported only when that backend runs). See
+mjcorridor.kernels.
+
+Each value is formed with the numpy path's operations in its order and cast to float32 where
+it casts, so that the two give the same bits: the own velocity is numpy einsum's rotation of
+points (R[i, 0] x0 + R[i, 2] x2, then + R[i, 1] x1), an obstacle token's rotation sums the
+three products in index order as _merge_obstacles does, and the obstacle distances are
+obstacles.squared_distances' (coordinates in order). The rotation of the UAV pair tokens is
+numpy's matmul (BLAS, whose multiply-adds may be fused), so it is not compiled: `pair_gaps`
+gives the differences that matmul turns, and `tokens` takes its result.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .cell_lists import nearest_neighbours
+
+_jit = njit(cache=True, nogil=True)
+
+SELF_DIM = 20            # observations.SELF_DIM
+MOTION_AND_DISTANCE = 7  # observations.TOKEN_DIM: the type flags start at this column
+
+
+@_jit
+def _own_row(out, w, i, f, vel, index, rotation, radius, q, wall, progress, features,
+             corridors, length, has_paths, lookahead, inv_position, inv_speed):
+    """observations.own_state of UAV i of world w (features: those of world f) into out."""
+    num_corridors = features.shape[1] - 1
+    k = index[w, i]
+    if has_paths:
+        last = k == length[w, i] - 1
+        corridor = corridors[w, i, k]
+        following = (num_corridors if last
+                     else corridors[w, i, min(k + 1, corridors.shape[2] - 1)])
+    else:
+        last = k == num_corridors - 1
+        corridor = k
+        following = k + 1
+    nxt = num_corridors if (last or not lookahead) else following
+    for a in range(3):
+        out[a] = np.float32(q[w, i, a] * inv_position)
+    r = rotation[w, i]
+    v = vel[w, i]
+    for a in range(3):
+        out[3 + a] = np.float32(((r[a, 0] * v[0] + r[a, 2] * v[2]) + r[a, 1] * v[1])
+                                * inv_speed)
+    for c in range(5):
+        out[6 + c] = np.float32(features[f, corridor, c])
+        out[15 + c] = np.float32(features[f, nxt, c])
+    out[11] = 1.0 if k == 0 else 0.0
+    out[12] = 1.0 if last else 0.0
+    out[13] = np.float32(wall[w, i] / radius[w, i])
+    out[14] = np.float32(1.0 - progress[w, i])
+
+
+@_jit
+def own_state(worlds, uavs, vel, index, rotation, radius, q, wall, progress, features,
+              corridors, length, has_paths, lookahead, inv_position, inv_speed, status,
+              zero_status):
+    """(C, SELF_DIM) own states of the UAVs (worlds[c], uavs[c]); those whose status is
+    zero_status (-1: none) are zeros. features (B, K+1, 5) of all worlds."""
+    out = np.zeros((len(worlds), SELF_DIM), dtype=np.float32)
+    for c in range(len(worlds)):
+        w, i = worlds[c], uavs[c]
+        if status[w, i] != zero_status:
+            _own_row(out[c], w, i, w, vel, index, rotation, radius, q, wall, progress,
+                     features, corridors, length, has_paths, lookahead, inv_position,
+                     inv_speed)
+    return out
+
+
+@_jit
+def pair_gaps(pos, vel, flying, inv_range, inv_speed, num_worlds, num_uavs, m):
+    """The scaled state (B N, 6) (positions / sensing radius, velocities / v_max), each flying
+    UAV's m nearest flying UAVs within the sensing radius (cell_lists.nearest_neighbours:
+    near, seen, dist2, (B N, m)) and the state differences neighbour minus observer
+    (B N m, 6), zeros for padding (observations.neighbor_tokens' `picked`)."""
+    rows = num_worlds * num_uavs
+    state = np.empty((rows, 6))
+    position = np.empty((rows, 3))
+    for r in range(rows):
+        w, i = r // num_uavs, r % num_uavs
+        for a in range(3):
+            state[r, a] = pos[w, i, a] * inv_range
+            state[r, 3 + a] = vel[w, i, a] * inv_speed
+            position[r, a] = state[r, a]
+    near, seen, dist2 = nearest_neighbours(position, flying.reshape(-1), num_worlds, num_uavs,
+                                           m)
+    picked = np.empty((rows * m, 6))
+    for r in range(rows):
+        for s in range(m):
+            j = near[r, s]
+            for a in range(6):
+                picked[r * m + s, a] = state[j, a] - state[r, a]
+    return state, seen, dist2, picked
+
+
+@_jit
+def tokens(turned, seen, dist2, state, flying, rotation, obstacle_pos, obstacle_vel, types,
+           inv_range, inv_speed, k, reserve, width, token_types):
+    """observations.neighbor_tokens from pair_gaps' outputs and `turned`, matmul's rotation
+    of its differences ((B, N, 2m, 3)): the tokens (B, N, k, width) float32 and mask (B, N, k)
+    int8, obstacles (B, M, 3) merged in by distance (UAVs first on ties), and with `reserve`
+    (obstacle_slots, where M > 0) the nearest `reserve` seen obstacles kept when more than
+    k tokens are seen."""
+    b, n = flying.shape
+    m = seen.shape[1]
+    mo = obstacle_pos.shape[1]
+    if mo == 0:
+        reserve = 0
+    wide = k + reserve
+    out = np.zeros((b, n, k, width), dtype=np.float32)
+    mask = np.zeros((b, n, k), dtype=np.int8)
+    merged = np.zeros((wide, width), dtype=np.float32)
+    merged_mask = np.zeros(wide, dtype=np.int8)
+    is_obstacle = np.zeros(wide, dtype=np.bool_)
+    near_d2 = np.empty(mo)
+    near_j = np.empty(mo, dtype=np.int64)
+    rel = np.empty(6)
+    for w in range(b):
+        for i in range(n):
+            r = w * n + i
+            merged[:] = 0.0
+            merged_mask[:] = 0
+            is_obstacle[:] = False
+            u = 0
+            for s in range(m):
+                for a in range(3):
+                    merged[s, a] = np.float32(turned[w, i, 2 * s, a])
+                    merged[s, 3 + a] = np.float32(turned[w, i, 2 * s + 1, a])
+                merged[s, 6] = np.float32(math.sqrt(dist2[r, s]))
+                if seen[r, s]:
+                    merged_mask[s] = 1
+                    u += 1
+                if token_types:
+                    merged[s, MOTION_AND_DISTANCE] = np.float32(merged_mask[s])
+            total = u
+            seen_obstacles = 0
+            if mo > 0 and flying[w, i]:
+                # the seen obstacles by (distance, index), as one stable sort would rank them
+                for j in range(mo):
+                    d0 = obstacle_pos[w, j, 0] * inv_range - state[r, 0]
+                    d1 = obstacle_pos[w, j, 1] * inv_range - state[r, 1]
+                    d2_ = obstacle_pos[w, j, 2] * inv_range - state[r, 2]
+                    d2 = d0 * d0
+                    d2 += d1 * d1
+                    d2 += d2_ * d2_
+                    if d2 < 1.0:
+                        e = seen_obstacles
+                        while e > 0 and near_d2[e - 1] > d2:
+                            near_d2[e] = near_d2[e - 1]
+                            near_j[e] = near_j[e - 1]
+                            e -= 1
+                        near_d2[e] = d2
+                        near_j[e] = j
+                        seen_obstacles += 1
+            if seen_obstacles:
+                uav = np.empty((u, width), dtype=np.float32)
+                uav[:] = merged[:u]
+                total = min(u + seen_obstacles, wide)
+                a_next, o_next = 0, 0
+                rot = rotation[w, i]
+                for p in range(total):
+                    if a_next < u and (o_next == seen_obstacles
+                                       or dist2[r, a_next] <= near_d2[o_next]):
+                        merged[p] = uav[a_next]
+                        a_next += 1
+                    else:
+                        j = near_j[o_next]
+                        for a in range(3):
+                            rel[a] = obstacle_pos[w, j, a] * inv_range - state[r, a]
+                            rel[3 + a] = obstacle_vel[w, j, a] * inv_speed - state[r, 3 + a]
+                        for a in range(3):
+                            for h in range(2):
+                                merged[p, 3 * h + a] = np.float32(
+                                    rel[3 * h] * rot[a, 0] + rel[3 * h + 1] * rot[a, 1]
+                                    + rel[3 * h + 2] * rot[a, 2])
+                        merged[p, 6] = np.float32(math.sqrt(near_d2[o_next]))
+                        for c in range(MOTION_AND_DISTANCE, width):
+                            merged[p, c] = 0.0
+                        if token_types:
+                            merged[p, MOTION_AND_DISTANCE + types[j]] = 1.0
+                        is_obstacle[p] = True
+                        o_next += 1
+                    merged_mask[p] = 1
+            if total > k:        # _reserve_obstacles: the first `reserve` obstacles kept
+                kept = 0
+                for p in range(total):
+                    if is_obstacle[p] and kept < reserve:
+                        kept += 1
+                others = k - kept
+                slot, obstacles = 0, 0
+                for p in range(total):
+                    take = False
+                    if is_obstacle[p] and obstacles < reserve:
+                        obstacles += 1
+                        take = True
+                    elif others > 0:
+                        others -= 1
+                        take = True
+                    if take:
+                        out[w, i, slot] = merged[p]
+                        mask[w, i, slot] = 1
+                        slot += 1
+            else:
+                out[w, i] = merged[:k]
+                mask[w, i] = merged_mask[:k]
+    return out, mask
