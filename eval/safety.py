@@ -32,18 +32,21 @@ COLUMNS = ("where", "policy", "num_uavs", "episodes", "seed", "arrival_rate",
            "violation_rate", "collision_rate", "obstacle_rate", "breach_rate",
            "timeout_rate", "mean_travel_time", *SAFETY_COLUMNS, "uav_steps", "seconds")
 SEEDS = {"htransrl-l20": 2920, "htransrl-l21": 2921, "cttc": 2905}
+POLICIES = ("transrl-obstacles", "scripted", "transrl-4")
 
 
 def cells(episodes: int, cttc_episodes: int, modes: list[str],
-          where: list[str] | None = None) -> list[dict]:
-    """The cells to run, in order (those of the places in `where`; None: all)."""
+          where: list[str] | None = None, policies: list[str] | None = None) -> list[dict]:
+    """The cells to run, in order (those of the places in `where` and the `policies`;
+    None: all)."""
     out = [{"where": where, "policy": policy, "safety": mode, "num_uavs": 36,
             "episodes": episodes, "seed": SEEDS[where]}
            for where in ("htransrl-l20", "htransrl-l21")
            for policy in ("transrl-obstacles", "scripted") for mode in modes]
     out.append({"where": "cttc", "policy": "transrl-4", "safety": "cbf", "num_uavs": 5,
                 "episodes": cttc_episodes, "seed": SEEDS["cttc"]})
-    return [c for c in out if where is None or c["where"] in where]
+    return [c for c in out if (where is None or c["where"] in where)
+            and (policies is None or c["policy"] in policies)]
 
 
 def key(cell: dict) -> tuple:
@@ -100,6 +103,8 @@ def main(argv: list[str] | None = None) -> Path:
     p.add_argument("--where", nargs="+", choices=sorted(SEEDS), default=None,
                    help="run only the cells of these scenarios or routes (default: all; the "
                         "tables and plot show every cell in OUT)")
+    p.add_argument("--policies", nargs="+", choices=POLICIES, default=None,
+                   help="run only the cells of these policies (default: all)")
     p.add_argument("--out", type=Path, default=Path("out") / "safety",
                    help="output folder (the shipped one: --out results/safety)")
     args = p.parse_args(argv)
@@ -108,7 +113,8 @@ def main(argv: list[str] | None = None) -> Path:
     rows = list(csv.DictReader(table.open())) if table.exists() else []
     minima = dict(np.load(store)) if store.exists() else {}
     done = {key(r) for r in rows}
-    for cell in cells(args.episodes, args.cttc_episodes, args.modes, args.where):
+    for cell in cells(args.episodes, args.cttc_episodes, args.modes, args.where,
+                      args.policies):
         if key(cell) in done:
             continue
         row, mins = run(cell)
@@ -130,7 +136,7 @@ def main(argv: list[str] | None = None) -> Path:
         if r["where"] == "cttc":
             continue
         prefix = "|".join(key(r))
-        runs[f"{r['where']} {r['policy']} {r['safety']}"] = {
+        runs[f"{r['where']} {r['policy']} {r['safety']} ({r['episodes']} ep.)"] = {
             f"world_min_{kind}": minima[f"{prefix}|{kind}"] for kind in ("pair", "wall",
                                                                          "obstacle")}
     plot_cdf(runs, args.out / "cdf.png", d_safe=mjc.EnvConfig().limits.d_safe)
