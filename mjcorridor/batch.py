@@ -1201,7 +1201,7 @@ class CorridorBatch:
         if self._compiled:
             b, n = self._status.shape
             rows = np.arange(b) if worlds is None else np.asarray(worlds, dtype=np.int64)
-            return self._compiled_own(np.repeat(rows, n), np.tile(np.arange(n), len(rows)),
+            return self._compiled_own(np.repeat(rows, n), np.arange(len(rows) * n) % n,
                                       self._traffic is not None).reshape(len(rows), n, -1)
         sel = slice(None) if worlds is None else worlds
         local, where = ((self._local, self._where) if worlds is None else

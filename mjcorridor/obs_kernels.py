@@ -28,50 +28,41 @@ MOTION_AND_DISTANCE = 7  # observations.TOKEN_DIM: the type flags start at this 
 
 
 @_jit
-def _own_row(out, w, i, f, vel, index, rotation, radius, q, wall, progress, features,
-             corridors, length, has_paths, lookahead, inv_position, inv_speed):
-    """observations.own_state of UAV i of world w (features: those of world f) into out."""
-    num_corridors = features.shape[1] - 1
-    k = index[w, i]
-    if has_paths:
-        last = k == length[w, i] - 1
-        corridor = corridors[w, i, k]
-        following = (num_corridors if last
-                     else corridors[w, i, min(k + 1, corridors.shape[2] - 1)])
-    else:
-        last = k == num_corridors - 1
-        corridor = k
-        following = k + 1
-    nxt = num_corridors if (last or not lookahead) else following
-    for a in range(3):
-        out[a] = np.float32(q[w, i, a] * inv_position)
-    r = rotation[w, i]
-    v = vel[w, i]
-    for a in range(3):
-        out[3 + a] = np.float32(((r[a, 0] * v[0] + r[a, 2] * v[2]) + r[a, 1] * v[1])
-                                * inv_speed)
-    for c in range(5):
-        out[6 + c] = np.float32(features[f, corridor, c])
-        out[15 + c] = np.float32(features[f, nxt, c])
-    out[11] = 1.0 if k == 0 else 0.0
-    out[12] = 1.0 if last else 0.0
-    out[13] = np.float32(wall[w, i] / radius[w, i])
-    out[14] = np.float32(1.0 - progress[w, i])
-
-
-@_jit
 def own_state(worlds, uavs, vel, index, rotation, radius, q, wall, progress, features,
               corridors, length, has_paths, lookahead, inv_position, inv_speed, status,
               zero_status):
-    """(C, SELF_DIM) own states of the UAVs (worlds[c], uavs[c]); those whose status is
-    zero_status (-1: none) are zeros. features (B, K+1, 5) of all worlds."""
+    """(C, SELF_DIM) observations.own_state of the UAVs (worlds[c], uavs[c]); those whose
+    status is zero_status (-1: none) are zeros. features (B, K+1, 5) of all worlds;
+    corridors (B, N, P) and length (B, N) their own paths if has_paths."""
     out = np.zeros((len(worlds), SELF_DIM), dtype=np.float32)
+    num_corridors = features.shape[1] - 1
     for c in range(len(worlds)):
         w, i = worlds[c], uavs[c]
-        if status[w, i] != zero_status:
-            _own_row(out[c], w, i, w, vel, index, rotation, radius, q, wall, progress,
-                     features, corridors, length, has_paths, lookahead, inv_position,
-                     inv_speed)
+        if status[w, i] == zero_status:
+            continue
+        k = index[w, i]
+        if has_paths:
+            last = k == length[w, i] - 1
+            corridor = corridors[w, i, k]
+            following = (num_corridors if last
+                         else corridors[w, i, min(k + 1, corridors.shape[2] - 1)])
+        else:
+            last = k == num_corridors - 1
+            corridor = k
+            following = k + 1
+        nxt = num_corridors if (last or not lookahead) else following
+        for a in range(3):
+            out[c, a] = np.float32(q[w, i, a] * inv_position)
+            out[c, 3 + a] = np.float32(((rotation[w, i, a, 0] * vel[w, i, 0]
+                                         + rotation[w, i, a, 2] * vel[w, i, 2])
+                                        + rotation[w, i, a, 1] * vel[w, i, 1]) * inv_speed)
+        for e in range(5):
+            out[c, 6 + e] = np.float32(features[w, corridor, e])
+            out[c, 15 + e] = np.float32(features[w, nxt, e])
+        out[c, 11] = 1.0 if k == 0 else 0.0
+        out[c, 12] = 1.0 if last else 0.0
+        out[c, 13] = np.float32(wall[w, i] / radius[w, i])
+        out[c, 14] = np.float32(1.0 - progress[w, i])
     return out
 
 
@@ -120,6 +111,7 @@ def tokens(turned, seen, dist2, state, flying, rotation, obstacle_pos, obstacle_
     merged = np.zeros((wide, width), dtype=np.float32)
     merged_mask = np.zeros(wide, dtype=np.int8)
     is_obstacle = np.zeros(wide, dtype=np.bool_)
+    uav = np.empty((max(m, 1), width), dtype=np.float32)
     near_d2 = np.empty(mo)
     near_j = np.empty(mo, dtype=np.int64)
     rel = np.empty(6)
@@ -161,8 +153,7 @@ def tokens(turned, seen, dist2, state, flying, rotation, obstacle_pos, obstacle_
                         near_j[e] = j
                         seen_obstacles += 1
             if seen_obstacles:
-                uav = np.empty((u, width), dtype=np.float32)
-                uav[:] = merged[:u]
+                uav[:u] = merged[:u]
                 total = min(u + seen_obstacles, wide)
                 a_next, o_next = 0, 0
                 rot = rotation[w, i]
