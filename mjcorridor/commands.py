@@ -26,6 +26,8 @@ COMMANDS = {
     "capacity": ("mjcorridor.evaluation.capacity", "main", "a corridor's capacity sweep"),
     "net-city": ("mjcorridor.evaluation.city", "main",
                  "the net-city figure: arrival and violations at N = 40, 60, 100 airborne"),
+    "safety": ("mjcorridor.evaluation.safety_runs", "main",
+               "the safety filter's runs: policies with and without it, same episodes"),
     "compare": ("mjcorridor.evaluation.compare_modes", "main",
                 "kinematic against physics mode, one policy"),
     "tables": ("mjcorridor.evaluation.retable", "main",
