@@ -488,10 +488,10 @@ def markdown(rows: list[dict], summary: list[dict], settings: Settings,
 
 def safety_text(r: Mapping) -> str:
     """A cell's safety columns of capacity.md ('-' for cells written before they were
-    kept)."""
+    kept, and for a separation not measured: inf, none in range; NaN, left out)."""
     if "intervention_rate" not in r:
         return "- | - | - | -"
-    seps = " / ".join("-" if math.isinf(r[k]) else f"{r[k]:.3f}"
+    seps = " / ".join("-" if not math.isfinite(r[k]) else f"{r[k]:.3f}"
                       for k in ("min_pair", "min_wall", "min_obstacle"))
     return (f"{r['intervention_rate']:.4f} | {r['mean_correction']:.4f} | "
             f"{r['infeasible_steps']} | {seps}")
