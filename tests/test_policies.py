@@ -67,8 +67,14 @@ def test_evaluate_flies_a_trained_policy_in_its_own_config_and_refuses_a_mismatc
     policy = Recorder(cfg)
     mjc.evaluate(policy, route="c", num_uavs=3, episodes=2)
     assert policy.seen == {4}
+    # without obstacles the policy flies its own layout on any config; with them the
+    # config's observation is the env's, and a policy of another layout is refused
+    policy.seen.clear()
+    mjc.evaluate(policy, route="c", num_uavs=3, episodes=2, config=mjc.EnvConfig())
+    assert policy.seen == {4}
+    with_obstacles = mjc.EnvConfig(obstacles=mjc.ObstacleConfig(mobile=1))
     with pytest.raises(ValueError, match="max_neighbors=4, the env has 6"):
-        mjc.evaluate(policy, route="c", num_uavs=3, episodes=2, config=mjc.EnvConfig())
+        mjc.evaluate(policy, route="c", num_uavs=3, episodes=2, config=with_obstacles)
 
 
 class Overshooting(Random):
