@@ -42,12 +42,15 @@ def _finite(value: object) -> bool:
 _SIGNS = {"positive": lambda v: v > 0, "non-negative": lambda v: v >= 0, "finite": lambda v: True}
 
 
-def _real(obj, *names: str, sign: str = "positive", want: str | None = None) -> None:
-    """Each field: a finite real number of the sign (a key of _SIGNS), kept as a plain int or
-    float (other real types, numpy scalars among them, become floats)."""
+def _real(obj, *names: str, sign: str = "positive", want: str | None = None,
+          within: tuple[float, float] | None = None) -> None:
+    """Each field: a finite real number of the sign (a key of _SIGNS) and, given `within`
+    = (low, high), in [low, high]; kept as a plain int or float (other real types, numpy
+    scalars among them, become floats)."""
     for name in names:
         value = getattr(obj, name)
-        if not (_finite(value) and _SIGNS[sign](value)):
+        if not (_finite(value) and _SIGNS[sign](value)) or (
+                within is not None and not within[0] <= value <= within[1]):
             _refuse(obj, name, want or f"a {sign} number")
         if type(value) not in (int, float):
             object.__setattr__(obj, name, float(value))
@@ -482,10 +485,7 @@ class SafetyConfig:
     def __post_init__(self) -> None:
         _choice(self, "mode", SAFETY_MODES)
         _real(self, "margin", sign="non-negative")
-        _real(self, "gamma", "brake", want="a number in (0, 1]")
-        for name in ("gamma", "brake"):
-            if getattr(self, name) > 1:
-                _refuse(self, name, "a number in (0, 1]")
+        _real(self, "gamma", "brake", want="a number in (0, 1]", within=(0, 1))
         _integer(self, "max_pairs", "max_obstacles", low=0, want="a non-negative integer")
         _integer(self, "iterations", "horizon")
         _integer(self, "hold", low=0, want="a non-negative integer (steps)")
@@ -530,10 +530,8 @@ class WeatherConfig:
     def __post_init__(self) -> None:
         _choice(self, "intensity", INTENSITIES)
         low, high = LOW_ALTITUDE
-        height = f"a height in [{low}, {high}] m (10 to 1000 ft)"
-        _real(self, "altitude", want=height)
-        if not low <= self.altitude <= high:
-            _refuse(self, "altitude", height)
+        _real(self, "altitude", want=f"a height in [{low}, {high}] m (10 to 1000 ft)",
+              within=LOW_ALTITUDE)
         _real(self, "airspeed_floor", want="a positive speed (m/s)")
         _real(self, "gust_rate", sign="non-negative", want="a non-negative rate (per second)")
         _real(self, "gust_amplitude", sign="non-negative", want="a non-negative speed (m/s)")

@@ -16,7 +16,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ..config import EnvConfig
+from ..config import EnvConfig, _integer
 from ..observations import SELF_DIM, TOKEN_DIM, check_observation
 
 ACTION_DIM = 3
@@ -42,11 +42,8 @@ class ModelConfig:
     hidden: int = 128
 
     def __post_init__(self) -> None:
-        for name in ("self_dim", "token_dim", "d_model", "heads", "ff", "hidden"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"ModelConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if self.layers < 0:
-            raise ValueError(f"ModelConfig.layers must be >= 0, got {self.layers}")
+        _integer(self, "self_dim", "token_dim", "d_model", "heads", "ff", "hidden")
+        _integer(self, "layers", low=0)
         if self.d_model % self.heads:
             raise ValueError(f"ModelConfig.d_model={self.d_model} must be divisible by "
                              f"heads={self.heads}")
