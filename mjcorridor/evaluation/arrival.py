@@ -143,10 +143,10 @@ def with_policies(models: dict[str, str], extra: list[tuple[str, str]]) -> dict[
     return out
 
 
-def fitting_models(models: dict[str, str], scenarios: list[str]) -> tuple[dict[str, str],
-                                                                         list[str]]:
+def fitting_models(models: dict[str, str], scenarios: list[str], figure: str = HTRANSRL
+                   ) -> tuple[dict[str, str], list[str]]:
     """The models whose observation layout fits every scenario in `scenarios` (the scripted
-    baseline always does), and a note for each one skipped, saying why."""
+    baseline always does), and a note for each one skipped from `figure`, saying why."""
     import mjcorridor as mjc
     from mjcorridor.policies import env_config_for
     from mjcorridor.scenarios import scenario
@@ -161,7 +161,7 @@ def fitting_models(models: dict[str, str], scenarios: list[str]) -> tuple[dict[s
             for name in scenarios:
                 env_config_for(policy, scenario(name).config)
         except ValueError as err:
-            notes.append(f"{label}: skipped for the {HTRANSRL} figure, its observation layout "
+            notes.append(f"{label}: skipped for the {figure} figure, its observation layout "
                          f"does not fit {name} ({err})")
             continue
         fit[label] = source

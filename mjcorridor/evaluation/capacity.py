@@ -210,6 +210,39 @@ def flow_setup(source: str, route: str, rate: float, horizon: int, safety: str =
     return policy or mjc.ScriptedPolicy(config), spec, config, test
 
 
+class WindowMetrics:
+    """SafetyMetrics of the steps from `warmup` on, and the UAV-steps flown in the measured
+    window [warmup, stop) (``airborne``): what a cell of continuous flow counts, updated
+    like a SafetyMetrics (``evaluate.run_episodes(..., metrics)``)."""
+
+    def __init__(self, batch, warmup: int, stop: int) -> None:
+        from mjcorridor.evaluation.safety_metrics import SafetyMetrics
+
+        self.safety = SafetyMetrics(batch)
+        self.warmup, self.stop = warmup, stop
+        self.step = 0
+        self.airborne = 0
+
+    def update(self, batch, info: dict) -> None:
+        if self.warmup <= self.step < self.stop:
+            self.airborne += int(info["active"].sum())
+        self.step += 1
+        if self.step > self.warmup:
+            self.safety.update(batch, info)
+
+
+def fly_flow(policy, batch, seed: int, horizon: int, warmup: int, cooldown: int
+             ) -> tuple[dict, WindowMetrics]:
+    """Fly continuous flow in every world of `batch` from reset(seed) to its horizon;
+    mjcorridor.evaluate.flow_metrics of the flights scheduled in [warmup, horizon -
+    cooldown) and the WindowMetrics of the run."""
+    from mjcorridor.evaluate import flow_metrics, run_episodes
+
+    metrics = WindowMetrics(batch, warmup, horizon - cooldown)
+    *_, records = run_episodes(policy, batch, seed, metrics)
+    return flow_metrics(records, batch.num_worlds, horizon, warmup, cooldown), metrics
+
+
 def run_cell(cell: Cell, backend: str = "numpy") -> dict:
     """Evaluate one cell (in a worker process) on the step `backend` ("numpy" or "numba":
     the same row); returns its row: the FlowResult columns of mjc.evaluate's run of it
@@ -219,10 +252,6 @@ def run_cell(cell: Cell, backend: str = "numpy") -> dict:
     import torch
 
     import mjcorridor as mjc
-    from mjcorridor.evaluate import _flying_actions, flow_metrics
-    from mjcorridor.evaluation.safety_metrics import SafetyMetrics
-    from mjcorridor.names import FLYING, WAITING
-    from mjcorridor.traffic import FlightRecords
 
     torch.set_num_threads(1)
     policy, spec, config, test = flow_setup(cell.source, cell.route, cell.rate, cell.horizon,
@@ -230,21 +259,9 @@ def run_cell(cell: Cell, backend: str = "numpy") -> dict:
     batch = mjc.CorridorBatch(cell.worlds, cell.uavs, spec, config=config, test=test,
                               backend=backend)
     # evaluate()'s one chunk of `worlds` worlds: seeded from SeedSequence(seed)
-    obs, _ = batch.reset(int(np.random.SeedSequence(cell.seed).generate_state(1)[0]))
-    metrics, records, step = SafetyMetrics(batch), [], 0
-    while ((batch.status == FLYING) | (batch.status == WAITING)).any():
-        try:
-            actions = batch.check_actions(_flying_actions(policy, obs, batch.status))
-        except ValueError as err:
-            raise ValueError(f"policy {cell.policy}: {err}") from None
-        obs, *_, info = batch.step(actions)
-        records.append(info["flights"])
-        step += 1
-        if step > cell.warmup:
-            metrics.update(batch, info)
-    flow = flow_metrics(FlightRecords.concatenate(records), cell.worlds, cell.horizon,
-                        cell.warmup, cell.cooldown)
-    safety = metrics.result()
+    seed = int(np.random.SeedSequence(cell.seed).generate_state(1)[0])
+    flow, metrics = fly_flow(policy, batch, seed, cell.horizon, cell.warmup, cell.cooldown)
+    safety = metrics.safety.result()
     return {**asdict(cell), **{k: flow[k] for k in COLUMNS},
             **{k: safety[k] for k in SAFETY_COLUMNS}}
 
@@ -573,6 +590,27 @@ def default_backend() -> str:
     return "numba" if AVAILABLE else "numpy"
 
 
+def add_backend_option(parser: argparse.ArgumentParser) -> None:
+    """--backend, the step's backend of every cell (read it with chosen_backend)."""
+    parser.add_argument("--backend", choices=("numpy", "numba"), default=None,
+                        help="the step's backend (the same cells; numba's compiled cell "
+                             "lists are O(N) per world, numpy compares all pairs); default "
+                             "numba when it is installed, else numpy")
+
+
+def chosen_backend(parser: argparse.ArgumentParser, backend: str | None) -> str:
+    """--backend's value, default_backend() when not given; one that cannot run here (numba
+    not installed) is a parser error."""
+    from mjcorridor.kernels import require
+
+    backend = backend or default_backend()
+    try:
+        require(backend)
+    except ValueError as err:
+        parser.error(f"--backend: {err}")
+    return backend
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = cli.ArgumentParser(prog="mjcorridor capacity", description=__doc__)
     parser.add_argument("--routes", nargs="+", default=["cttc"],
@@ -611,22 +649,14 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--no-run", action="store_true",
                         help="run no cell: write the tables from the cells already in --out "
                              "(a sweep not finished shows the rates it passed so far)")
-    parser.add_argument("--backend", choices=("numpy", "numba"), default=None,
-                        help="the step's backend (the same cells; numba's compiled cell "
-                             "lists are O(N) per world, numpy compares all pairs); default "
-                             "numba when it is installed, else numpy")
+    add_backend_option(parser)
     cells.add_parallel_options(parser)
     parser.add_argument("--out", type=Path, default=Path("out") / "capacity",
                         help="output folder (the shipped tables: --out results/capacity)")
     args = parser.parse_args(argv)
     if not 0.0 < args.target <= 1.0:
         parser.error(f"--target must be in (0, 1], got {args.target}")
-    from mjcorridor.kernels import require
-    args.backend = args.backend or default_backend()
-    try:
-        require(args.backend)
-    except ValueError as err:
-        parser.error(f"--backend: {err}")
+    args.backend = chosen_backend(parser, args.backend)
     if args.warmup + args.cooldown >= args.horizon:
         parser.error(f"--warmup ({args.warmup}) and --cooldown ({args.cooldown}) must leave "
                      f"part of --horizon ({args.horizon}) to measure")

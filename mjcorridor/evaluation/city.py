@@ -43,7 +43,9 @@ import numpy as np
 
 from mjcorridor import cli, shipped
 from mjcorridor.evaluation import cells, intervals
-from mjcorridor.evaluation.arrival import policy_arg, with_policies
+from mjcorridor.evaluation.arrival import fitting_models, policy_arg, with_policies
+from mjcorridor.evaluation.capacity import add_backend_option, chosen_backend, fly_flow
+from mjcorridor.evaluation.filter_figure import ci, plot, policy_name
 
 SCENARIO = "net-city"
 AIRBORNE = (40, 60, 100)
@@ -152,33 +154,14 @@ def run_cell(cell: Cell, source: str, backend: str = "numpy") -> dict:
     import torch
 
     import mjcorridor as mjc
-    from mjcorridor.evaluate import _flying_actions, flow_metrics
-    from mjcorridor.evaluation.safety_metrics import SafetyMetrics
-    from mjcorridor.names import FLYING, WAITING
-    from mjcorridor.traffic import FlightRecords
 
     torch.set_num_threads(1)
     policy, config, rate, slots = setup(source, cell.airborne, cell.horizon, cell.safety)
     batch = mjc.CorridorBatch(cell.worlds, slots, SCENARIO, config=config, test=True,
                               backend=backend)
-    obs, _ = batch.reset(chunk_seed(cell.seed, cell.chunk))
-    metrics, records, step, airborne = SafetyMetrics(batch), [], 0, 0
-    stop = cell.horizon - cell.cooldown
-    while ((batch.status == FLYING) | (batch.status == WAITING)).any():
-        try:
-            actions = batch.check_actions(_flying_actions(policy, obs, batch.status))
-        except ValueError as err:
-            raise ValueError(f"policy {cell.model}: {err}") from None
-        obs, *_, info = batch.step(actions)
-        records.append(info["flights"])
-        if cell.warmup <= step < stop:
-            airborne += int(np.sum(info["active"]))
-        step += 1
-        if step > cell.warmup:
-            metrics.update(batch, info)
-    flow = flow_metrics(FlightRecords.concatenate(records), cell.worlds, cell.horizon,
-                        cell.warmup, cell.cooldown)
-    safety = metrics.result()
+    flow, metrics = fly_flow(policy, batch, chunk_seed(cell.seed, cell.chunk), cell.horizon,
+                             cell.warmup, cell.cooldown)
+    safety = metrics.safety.result()
     n = flow["measured"]
 
     def count(name: str) -> int:
@@ -190,8 +173,9 @@ def run_cell(cell: Cell, source: str, backend: str = "numpy") -> dict:
             "obstacle": count("obstacle_rate"), "timeout": count("timeout_rate"),
             "unfinished": count("unfinished_rate"), "slot_bound": count("slot_bound"),
             "travel_sum": float(flow["mean_travel_time"] * arrived) if arrived else 0.0,
-            "airborne_sum": airborne, "window_steps": cell.worlds * (stop - cell.warmup),
-            "uav_steps": int(safety["uav_steps"]), "changed": metrics.changed,
+            "airborne_sum": metrics.airborne,
+            "window_steps": cell.worlds * (metrics.stop - cell.warmup),
+            "uav_steps": int(safety["uav_steps"]), "changed": metrics.safety.changed,
             "infeasible": int(safety["infeasible_steps"]), "min_pair": safety["min_pair"],
             "min_wall": safety["min_wall"], "min_obstacle": safety["min_obstacle"]}
 
@@ -211,20 +195,6 @@ def plan(models: dict[str, str], airborne: list[int], filters: list[str], episod
                  cells.fingerprint(source, scenario(SCENARIO)))
             for model, source in models.items() for safety in filters for n in airborne
             for c, size in enumerate(sizes)]
-
-
-def fitting(models: dict[str, str]) -> tuple[dict[str, str], list[str]]:
-    """The models whose observation layout fits net-city, and a note for each skipped."""
-    fit, notes = {}, []
-    for label, source in models.items():
-        try:
-            setup(source, AIRBORNE[0], HORIZON, "none")
-        except ValueError as err:
-            notes.append(f"{label}: skipped, its observation layout does not fit {SCENARIO} "
-                         f"({err})")
-            continue
-        fit[label] = source
-    return fit, notes
 
 
 # ---------------------------------------------------------------------- the figure
@@ -264,19 +234,9 @@ def summarise(rows: list[dict]) -> list[dict]:
                                       r["safety"] != "none", r["safety"], r["airborne"]))
 
 
-def name(row: dict) -> str:
-    """A figure row's policy as the tables name it: the label, '+cbf' with the filter."""
-    return row["model"] if row["safety"] == "none" else f"{row['model']}+{row['safety']}"
-
-
-def ci(row: dict, rate: str) -> str:
-    return (f"{row[rate]:.3f} [{row[rate + '_low']:.3f}, {row[rate + '_high']:.3f}]"
-            if row["measured"] else "-")
-
-
 def markdown(rows: list[dict], notes: list[str]) -> str:
     counts = sorted({r["airborne"] for r in rows})
-    names = list(dict.fromkeys(name(r) for r in rows))
+    names = list(dict.fromkeys(policy_name(r) for r in rows))
     windows = sorted({(r["episodes"], r["horizon"], r["warmup"], r["cooldown"], r["seed"])
                       for r in rows})
     lines = ["# net-city: arrival and violations at N airborne", "",
@@ -296,7 +256,7 @@ def markdown(rows: list[dict], notes: list[str]) -> str:
         lines += [f"## {title}", "", "| policy \\ N | " + " | ".join(map(str, counts)) + " |",
                   "|---|" + "---|" * len(counts)]
         for label in names:
-            cell = {r["airborne"]: r for r in rows if name(r) == label}
+            cell = {r["airborne"]: r for r in rows if policy_name(r) == label}
             lines.append(f"| {label} | " + " | ".join(
                 ci(cell[n], rate) if n in cell else "-" for n in counts) + " |")
         lines.append("")
@@ -309,46 +269,14 @@ def markdown(rows: list[dict], notes: list[str]) -> str:
         seps = " / ".join("-" if math.isinf(r[k]) else f"{r[k]:.3f}"
                           for k in ("min_pair", "min_wall", "min_obstacle"))
         lines.append(
-            f"| {name(r)} | {r['airborne']} | {r['rate']:.4f} | {r['slots']} | {r['episodes']} "
+            f"| {policy_name(r)} | {r['airborne']} | {r['rate']:.4f} | {r['slots']} | "
+            f"{r['episodes']} "
             f"| {r['measured']} | {r['airborne_measured']:.1f} | {ci(r, 'arrival_rate')} | "
             f"{ci(r, 'violation_rate')} | {r['collision_rate']:.4f} | {r['breach_rate']:.4f} | "
             f"{r['obstacle_rate']:.4f} | {r['timeout_rate']:.4f} | {r['unfinished_rate']:.4f} "
             f"| {r['slot_bound']:.3f} | {r['mean_travel_time']:.1f} | "
             f"{r['intervention_rate']:.4f} | {r['infeasible_rate']:.4f} | {seps} |")
     return "\n".join(lines) + "\n"
-
-
-def plot(rows: list[dict], path: Path) -> None:
-    """Arrival and violation rate against N, a colour per policy, dashed with the filter,
-    the 95% intervals as error bars."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    models = list(dict.fromkeys(r["model"] for r in rows))
-    for ax, rate, title in zip(axes, ("arrival_rate", "violation_rate"),
-                               ("arrival rate", "violation rate (collision, breach, "
-                                "obstacle)"), strict=True):
-        for k, model in enumerate(models):
-            for safety, style in (("none", "o-"), ("cbf", "s--"), ("rta", "^:")):
-                mine = [r for r in rows if (r["model"], r["safety"]) == (model, safety)
-                        and r["measured"]]
-                if not mine:
-                    continue
-                x = [r["airborne"] for r in mine]
-                y = np.array([r[rate] for r in mine])
-                err = np.array([[v - r[f"{rate}_low"], r[f"{rate}_high"] - v]
-                                for v, r in zip(y, mine, strict=True)]).T
-                ax.errorbar(x, y, yerr=err, fmt=style, ms=4, capsize=3, color=f"C{k}",
-                            label=name(mine[0]))
-        ax.set(title=f"net-city: {title}", xlabel="N airborne (inflow sized for it)",
-               ylabel=title.split(" (")[0])
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 CSV_FIELDS = ("model", "safety", "airborne", "rate", "slots", "episodes", "horizon", "warmup",
@@ -367,7 +295,8 @@ def write_figure(rows: list[dict], out: Path, notes: list[str]) -> None:
         w.writeheader()
         w.writerows({k: r[k] for k in CSV_FIELDS} for r in summary)
     (out / "net-city.md").write_text(markdown(summary, notes))
-    plot(summary, out / "net-city.png")
+    plot(summary, out / "net-city.png", "airborne", SCENARIO,
+         "N airborne (inflow sized for it)")
 
 
 # ---------------------------------------------------------------------- main
@@ -380,7 +309,6 @@ def default_models(policy_dir: Path) -> dict[str, str]:
 
 def main(argv: list[str] | None = None) -> Path:
     from mjcorridor.config import SAFETY_MODES
-    from mjcorridor.kernels import AVAILABLE, require
 
     parser = cli.ArgumentParser(prog="mjcorridor net-city", description=__doc__)
     parser.add_argument("--airborne", nargs="+", type=cli.positive_int, default=list(AIRBORNE),
@@ -404,9 +332,7 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--cooldown", type=cli.non_negative_int, default=COOLDOWN,
                         help="nor those scheduled in the last this many steps")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed of every cell")
-    parser.add_argument("--backend", choices=("numpy", "numba"), default=None,
-                        help="the step's backend (the same flights); default numba when it "
-                             "is installed, else numpy")
+    add_backend_option(parser)
     cells.add_parallel_options(parser)
     parser.add_argument("--out", type=Path, default=Path("out") / "net-city",
                         help="output folder (the shipped figure: --out results/net-city)")
@@ -414,11 +340,7 @@ def main(argv: list[str] | None = None) -> Path:
     if args.warmup + args.cooldown >= args.horizon:
         parser.error(f"--warmup ({args.warmup}) and --cooldown ({args.cooldown}) must leave "
                      f"part of --horizon ({args.horizon}) to measure")
-    args.backend = args.backend or ("numba" if AVAILABLE else "numpy")
-    try:
-        require(args.backend)
-    except ValueError as err:
-        parser.error(f"--backend: {err}")
+    args.backend = chosen_backend(parser, args.backend)
     found = default_models(shipped.policy_dir())
     if args.models:
         unknown = [m for m in args.models if m not in found]
@@ -431,7 +353,7 @@ def main(argv: list[str] | None = None) -> Path:
         parser.error(str(err))
     if args.ray is not None:
         from mjcorridor.evaluation import ray_backend  # noqa: F401  (no Ray: one error line, before any work)
-    models, notes = fitting(models)
+    models, notes = fitting_models(models, [SCENARIO], figure=SCENARIO)
     for note in notes:
         print(note)
     planned = plan(models, args.airborne, args.filters, args.episodes, args.chunk,
