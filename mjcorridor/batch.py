@@ -7,17 +7,17 @@ B = 1, and the trainer and evaluator use it directly. State arrays are exposed r
 from __future__ import annotations
 
 import os
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
 
+from . import stepping
 from .config import MODES, EnvConfig
-from .events import OwnPaths, StepEvents, detect
+from .events import OwnPaths
 from .geometry import CYLINDER, TORUS
-from .kernels import CELL_UAV_BYTES, kinematic_step, require, track
-from .kernels import own_state as own_state_kernel
-from .kinematics import KinematicBackend, action_to_acceleration
+from .kernels import CELL_UAV_BYTES, require
+from .kinematics import KinematicBackend
 from .names import (  # noqa: F401  (the status codes are part of the batch's API)
     ARRIVED,
     BREACHED,
@@ -41,35 +41,29 @@ from .networks import (
 from .networks import network as layout_network
 from .observations import (
     Observation,
-    Others,
-    PathPosition,
-    neighbor_tokens,
     no_tokens,
-    own_state,
     shape_features,
 )
 from .obstacles import (
     OBSTACLE_ARRAYS,
     ObstacleState,
-    advance,
     checked_state,
-    first_hit_substep,
     place,
 )
 from .obstacles import draw as draw_obstacles
-from .rewards import TERMS, reward_terms
 from .routes import (
-    Local,
-    Measure,
     PackedRoutes,
     Route,
     check_seed,
-    measure,
     parse_spec,
     saved_array,
 )
 from .spawn import check_capacity, spawn_positions
-from .traffic import FlightRecords, Traffic
+from .state import SAVED, BatchState, KernelConstants, Static
+from .traffic import Traffic
+
+STATE_FIELDS = frozenset(f.name for f in fields(BatchState))
+STATIC_FIELDS = frozenset(f.name for f in fields(Static))
 
 ROUTE_POOL = 256
 """Routes are drawn this many at a time (one vectorised draw) and handed out on resets."""
@@ -406,78 +400,63 @@ class CorridorBatch:
         self.test, self.auto_reset = test, auto_reset
         self._check_capacity()
         b, n = self.num_worlds, self.num_uavs
-        self._packed = PackedRoutes(b, self.num_corridors)
-        self._nets: PackedNetworks | None = None
-        self._own_paths: OwnPaths | None = None     # each UAV's path, on a network
+        packed = PackedRoutes(b, self.num_corridors)
+        nets: PackedNetworks | None = None
+        own_paths: OwnPaths | None = None     # each UAV's path, on a network
         self._world_networks: list[Network] | None = None
         if self.network is not None:
             net = self.network
-            self._nets = PackedNetworks(b, self.num_corridors, len(net.paths),
-                                        max(len(q.corridors) for q in net.paths),
-                                        len(net.origins))
-            self._nets.set_network(np.arange(b), net)
+            nets = PackedNetworks(b, self.num_corridors, len(net.paths),
+                                  max(len(q.corridors) for q in net.paths), len(net.origins))
+            nets.set_network(np.arange(b), net)
             self._world_networks = [net] * b
         elif self._random_networks is not None:
             spec = self._random_networks
-            self._nets = PackedNetworks(b, spec.corridors, spec.num_origins * (1 + spec.splits),
-                                        spec.corridors, spec.num_origins)
+            nets = PackedNetworks(b, spec.corridors, spec.num_origins * (1 + spec.splits),
+                                  spec.corridors, spec.num_origins)
             self._world_networks = [None] * b  # type: ignore[list-item]
-        if self._nets is not None:
-            self._packed = self._nets.corridors
-            self._own_paths = OwnPaths(  # corridor 0 for all until the first reset assigns
-                np.zeros((b, n, self._nets.paths.shape[-1]), dtype=np.int64),
+        if nets is not None:
+            packed = nets.corridors
+            own_paths = OwnPaths(  # corridor 0 for all until the first reset assigns
+                np.zeros((b, n, nets.paths.shape[-1]), dtype=np.int64),
                 np.ones((b, n), dtype=np.int64))
         self._path_index = np.zeros((b, n), dtype=np.int64)
         self._origin = np.zeros((b, n), dtype=np.int64)
         self._destination = np.zeros((b, n), dtype=np.int64)
         self._routes: list[Route] = [None] * b  # type: ignore[list-item]
-        self._pos = np.zeros((b, n, 3))
-        self._vel = np.zeros((b, n, 3))
-        self._status = np.zeros((b, n), dtype=np.int8)
-        self._index = np.zeros((b, n), dtype=np.int64)
-        self._steps = np.zeros(b, dtype=np.int64)
-        self._flight = np.zeros((b, n), dtype=np.int64)
         if not self.config.weather.calm:  # turbulence and gusts: mjcorridor/weather.py
             from .weather import weather_backend
-            self._backend = weather_backend(self.config, b, mode)
+            motion = weather_backend(self.config, b, mode)
         elif mode == "physics":
             from .physics import PhysicsBackend
-            self._backend = PhysicsBackend(b, n, self.config)
+            motion = PhysicsBackend(b, n, self.config)
         else:
-            self._backend = KinematicBackend(self.config.limits)
-        self._obstacles = (ObstacleState.empty(b, self.config.obstacles)
-                           if self.config.obstacles.count else None)
-        self._traffic = (Traffic(self.config.traffic, b, n, self.config.limits,
-                                 self.config.spawn, self._spawn_radius(),
-                                 1 if self._nets is None else self._nets.origin_center.shape[1])
-                         if self.config.traffic.staggered else None)
+            motion = KinematicBackend(self.config.limits)
+        # the compiled step is that of KinematicBackend (not of a backend standing in for it)
+        compiled = backend == "numba" and type(motion) is KinematicBackend
+        self._static = Static(
+            self.config, backend, mode, motion, self.num_corridors, packed, nets=nets,
+            own_paths=own_paths,
+            kernel=KernelConstants.of(self.config, b, n, self.num_corridors) if compiled
+            else None)
+        obstacles = (ObstacleState.empty(b, self.config.obstacles)
+                     if self.config.obstacles.count else None)
+        traffic = (Traffic(self.config.traffic, b, n, self.config.limits, self.config.spawn,
+                           self._spawn_radius(),
+                           1 if nets is None else nets.origin_center.shape[1])
+                   if self.config.traffic.staggered else None)
         self._pinned = None  # a scene's static obstacles, fixed in every episode
-        if scene is not None and self._obstacles is not None:
+        if scene is not None and obstacles is not None:
             from .scene import read_obstacles
             self._pinned = read_obstacles(scene, self._fixed_route)
         check_seed(seed, "CorridorBatch")
-        self.rng = np.random.default_rng(seed)
+        self._state = BatchState.zeros(b, n, np.random.default_rng(seed), obstacles, traffic)
         self._obs: Observation | None = None
-        # the compiled step is that of KinematicBackend (not of a backend standing in for it)
-        self._compiled = backend == "numba" and type(self._backend) is KinematicBackend
-        if self._compiled:           # kernels.kinematic_step's fixed arguments
-            cfg = self.config
-            self._packed_cache: tuple = (None, ())
-            self._no_obstacles = np.zeros((b, 0, 3))
-            self._no_paths = np.zeros((b, n, 0), dtype=np.int64)
-            self._last = np.full((b, n), self.num_corridors - 1, dtype=np.int64)
-            limits = cfg.limits
-            self._step_constants = (
-                cfg.limits.d_safe + cfg.obstacles.radius,
-                np.array([limits.a_max, limits.dt, limits.v_max, limits.d_safe], dtype=float),
-                np.array([getattr(cfg.rewards, name) for name in TERMS], dtype=float))
-            self._integer_terms = [name for name in TERMS
-                                   if isinstance(getattr(cfg.rewards, name), int)]
         self._safety = None          # config.safety's filter, flown inside step
         if self.config.safety.mode != "none":
             from .safety import SafetyFilter  # (it reads the batch: imported on demand)
             self._safety = SafetyFilter(self.config)
-        self._rebuild()
+        stepping.rebuild(self._static, self._state)
 
     @property
     def difficulty(self) -> float:
@@ -494,16 +473,42 @@ class CorridorBatch:
             self._pool = None          # routes drawn at the old difficulty are not used
         self._difficulty = value
 
+    @property
+    def rng(self) -> np.random.Generator:
+        """The generator of routes, spawn points, obstacles and traffic (the state's)."""
+        return self._state.rng
+
+    @property
+    def state(self) -> BatchState:
+        """The state of every world (state.BatchState), the one ``stepping.step`` advances;
+        the batch's own object, not a copy (``state.copy()`` gives one)."""
+        return self._state
+
+    @property
+    def static(self) -> Static:
+        """What the step reads and never writes (state.Static): the config, the motion
+        backend, the current episodes' corridor table, shape features and paths."""
+        return self._static
+
+    @property
+    def _backend(self):
+        """The motion backend (KinematicBackend, PhysicsBackend or the weather's)."""
+        return self._static.motion
+
+    @property
+    def _obstacles(self) -> ObstacleState | None:
+        return self._state.obstacles
+
     # ------------------------------------------------------------------ read-only state
     @property
     def positions(self) -> np.ndarray:
         """(B, N, 3) world-frame positions."""
-        return _read_only(self._pos)
+        return _read_only(self._state.positions)
 
     @property
     def velocities(self) -> np.ndarray:
         """(B, N, 3) world-frame velocities."""
-        return _read_only(self._vel)
+        return _read_only(self._state.velocities)
 
     @property
     def attitudes(self) -> np.ndarray:
@@ -511,7 +516,7 @@ class CorridorBatch:
         world: a quadrotor's attitude in physics mode (level at spawn and once ended);
         the identity for point bodies, which never turn, and in kinematic mode."""
         if self.mode == "physics":
-            return _read_only(self._backend.quaternions)
+            return _read_only(self._static.motion.quaternions)
         level = np.zeros((self.num_worlds, self.num_uavs, 4))
         level[..., 0] = 1.0
         return _read_only(level)
@@ -520,34 +525,34 @@ class CorridorBatch:
     def status(self) -> np.ndarray:
         """(B, N) int8 codes of STATUS_NAMES: FLYING, ARRIVED, COLLIDED, BREACHED, TIMEOUT,
         OBSTACLE or WAITING."""
-        return _read_only(self._status)
+        return _read_only(self._state.status)
 
     @property
     def due_steps(self) -> np.ndarray:
         """(B, N) step at which each slot's current flight is scheduled to depart (all 0 for
         the paper's traffic: together, not continuous)."""
-        if self._traffic is None:
-            return _read_only(np.zeros_like(self._steps, shape=self._status.shape))
-        return _read_only(self._traffic.due)
+        if self._state.traffic is None:
+            return _read_only(np.zeros_like(self._state.steps, shape=self._state.status.shape))
+        return _read_only(self._state.traffic.due)
 
     @property
     def departure_steps(self) -> np.ndarray:
         """(B, N) step at which each slot's current flight departed, -1 while it waits."""
-        if self._traffic is None:
-            return _read_only(np.zeros_like(self._steps, shape=self._status.shape))
-        return _read_only(self._traffic.departure)
+        if self._state.traffic is None:
+            return _read_only(np.zeros_like(self._state.steps, shape=self._state.status.shape))
+        return _read_only(self._state.traffic.departure)
 
     @property
     def corridor_index(self) -> np.ndarray:
         """(B, N) index of each UAV's current corridor in its world's route; on a network,
         its position on its own path (``current_corridor`` is the corridor's number)."""
-        return _read_only(self._index)
+        return _read_only(self._state.corridor_index)
 
     @property
     def current_corridor(self) -> np.ndarray:
         """(B, N) number of each UAV's current corridor in its world's corridor table (the
         corridor index on a route; on a network, the corridor of its own path it is in)."""
-        return _read_only(self._current(self._index))
+        return _read_only(stepping.current(self._static, self._state.corridor_index))
 
     @property
     def path_index(self) -> np.ndarray:
@@ -569,19 +574,19 @@ class CorridorBatch:
     def own_paths(self) -> OwnPaths | None:
         """On a network, each UAV's corridor numbers (B, N, P), padded with the corridor
         count, and its path length (B, N); None on a route."""
-        if self._own_paths is None:
+        if self._static.own_paths is None:
             return None
-        return OwnPaths(*(_read_only(a) for a in self._own_paths))
+        return OwnPaths(*(_read_only(a) for a in self._static.own_paths))
 
     @property
     def steps(self) -> np.ndarray:
         """(B,) env steps taken in each world's current episode."""
-        return _read_only(self._steps)
+        return _read_only(self._state.steps)
 
     @property
     def flight_steps(self) -> np.ndarray:
         """(B, N) steps each UAV has flown this episode (its travel time once it arrived)."""
-        return _read_only(self._flight)
+        return _read_only(self._state.flight_steps)
 
     @property
     def obstacle_positions(self) -> np.ndarray:
@@ -597,25 +602,25 @@ class CorridorBatch:
     def obstacle_kinds(self) -> np.ndarray:
         """(M,) kind of each obstacle: an index into obstacles.OBSTACLE_KINDS (static,
         mobile); the static ones come first."""
-        if self._obstacles is None:
+        if self._state.obstacles is None:
             return _read_only(np.zeros(0, dtype=np.int64))
-        return _read_only(self._obstacles.kinds)
+        return _read_only(self._state.obstacles.kinds)
 
     def _obstacle_array(self, name: str) -> np.ndarray:
-        if self._obstacles is None:
+        if self._state.obstacles is None:
             return np.zeros((self.num_worlds, 0, 3))
-        return getattr(self._obstacles, name)
+        return getattr(self._state.obstacles, name)
 
     @property
     def routes(self) -> tuple[Route, ...]:
         """One Route (corridor objects) per world, rebuilt from the packed arrays on demand;
         a batch on a network has none (ValueError: see ``networks``)."""
-        if self._nets is not None:
+        if self._static.nets is not None:
             raise ValueError("a batch on a corridor network has no route per world: its "
                              "corridors are those of batch.networks")
         for b, route in enumerate(self._routes):
             if route is None:
-                self._routes[b] = self._packed.route(b)
+                self._routes[b] = self._static.packed.route(b)
         return tuple(self._routes)
 
     @property
@@ -630,7 +635,7 @@ class CorridorBatch:
 
     @property
     def packed_routes(self) -> PackedRoutes:
-        return self._packed
+        return self._static.packed
 
     # ------------------------------------------------------------------ reset
     def _spawn_radius(self) -> float:
@@ -668,60 +673,58 @@ class CorridorBatch:
                              f"{self.num_worlds}), got {np.asarray(worlds).tolist()!r}")
         if seed is not None:
             check_seed(seed, "CorridorBatch.reset")
-            self.rng = np.random.default_rng(seed)
+            self._state.rng = np.random.default_rng(seed)
             self._pool = None
         if len(rows):
             self._reset_worlds(rows)
-            self._obs = self._observation()
+            self._obs = stepping.observation(self._static, self._state)
         return self._obs.as_dict(), {"status": self.status}
 
     def _reset_worlds(self, worlds: np.ndarray) -> None:
+        g, s = self._static, self._state
         if self._safety is not None:     # a new episode starts in the policies' hands
             self._safety.reset(worlds)
-        if self._nets is not None:
+        if g.nets is not None:
             self._assign_paths(worlds)
         elif self._fixed_route is not None:
-            self._packed.set_route(worlds, self._fixed_route)
+            g.packed.set_route(worlds, self._fixed_route)
         else:
             self._draw_routes(worlds)
         for b in worlds:
             self._routes[b] = self._fixed_route
-        if self._nets is not None and self._traffic is None:
-            self._pos[worlds] = self._network_spawn(worlds)
-            self._status[worlds] = FLYING
-        elif self._traffic is None:
-            self._pos[worlds] = spawn_positions(
-                self._packed.entry_center[worlds, 0], self._packed.entry_frame[worlds],
-                float(self._packed.radius[worlds[0], 0]), self.num_uavs, self.config.spawn,
-                self.rng)
-            self._status[worlds] = FLYING
+        if g.nets is not None and s.traffic is None:
+            s.positions[worlds] = self._network_spawn(worlds)
+            s.status[worlds] = FLYING
+        elif s.traffic is None:
+            s.positions[worlds] = spawn_positions(
+                g.packed.entry_center[worlds, 0], g.packed.entry_frame[worlds],
+                float(g.packed.radius[worlds[0], 0]), self.num_uavs, self.config.spawn, s.rng)
+            s.status[worlds] = FLYING
         else:               # every slot waits on its spawn point until its flight departs
-            self._traffic.reset(worlds, self.rng,
-                                None if self._nets is None else self._origin[worlds])
+            s.traffic.reset(worlds, s.rng, None if g.nets is None else self._origin[worlds])
             w, i = np.repeat(worlds, self.num_uavs), np.tile(np.arange(self.num_uavs),
                                                               len(worlds))
-            self._pos[w, i] = self._traffic.spawn_points(w, i, *self._stream_discs())
-            self._status[worlds] = WAITING
-        self._vel[worlds] = 0.0
-        self._index[worlds] = 0
-        self._steps[worlds] = 0
-        self._flight[worlds] = 0
-        self._backend.reset_worlds(worlds, self._pos[worlds], self._vel[worlds])
-        if self._obstacles is not None and (self._fixed_route is not None
-                                            or self._nets is not None):  # else pooled
-            origins = (None if self._nets is None
-                       else self._nets.origin_center[worlds, :self._nets.num_origins[worlds[0]]])
-            draw_obstacles(self._obstacles, worlds, self._packed, self.rng, origins)
+            s.positions[w, i] = s.traffic.spawn_points(w, i, *stepping.stream_discs(g))
+            s.status[worlds] = WAITING
+        s.velocities[worlds] = 0.0
+        s.corridor_index[worlds] = 0
+        s.steps[worlds] = 0
+        s.flight_steps[worlds] = 0
+        g.motion.reset_worlds(worlds, s.positions[worlds], s.velocities[worlds])
+        if s.obstacles is not None and (self._fixed_route is not None
+                                        or g.nets is not None):  # else pooled
+            origins = (None if g.nets is None
+                       else g.nets.origin_center[worlds, :g.nets.num_origins[worlds[0]]])
+            draw_obstacles(s.obstacles, worlds, g.packed, s.rng, origins)
             if self._pinned is not None:
-                self._pinned.pin(self._obstacles, worlds)
-        self._features[worlds] = shape_features(self._packed.shape_table(worlds),
-                                                self.config.observation)
-        self._track((worlds,))
-        if self._traffic is not None:
-            waiting = np.zeros(self._status.shape, dtype=bool)
+                self._pinned.pin(s.obstacles, worlds)
+        g.features[worlds] = shape_features(g.packed.shape_table(worlds), self.config.observation)
+        stepping.track(g, s, (worlds,))
+        if s.traffic is not None:
+            waiting = np.zeros(s.status.shape, dtype=bool)
             waiting[worlds] = True
-            self._backend.park(waiting)
-            self._depart(worlds)
+            g.motion.park(waiting)
+            stepping.depart(g, s, worlds)
 
     def _assign_paths(self, worlds: np.ndarray) -> None:
         """Each UAV of `worlds` an origin, destination and path of the network
@@ -731,17 +734,17 @@ class CorridorBatch:
         for b in worlds:        # at reset only: a network and a permutation of UAVs per world
             if spec is not None:
                 self._world_networks[b] = make_network(
-                    spec.corridors, spec.merges, spec.splits, rng=self.rng,
+                    spec.corridors, spec.merges, spec.splits, rng=self._state.rng,
                     difficulty=self.difficulty, test=bool(self.test),
                     sampling=self.config.corridors)
-                self._nets.set_network(np.array([b]), self._world_networks[b])
-            assignment = assign_paths(self._world_networks[b], self.num_uavs, self.rng)
+                self._static.nets.set_network(np.array([b]), self._world_networks[b])
+            assignment = assign_paths(self._world_networks[b], self.num_uavs, self._state.rng)
             self._path_index[b] = assignment.path
             self._origin[b] = assignment.origin
             self._destination[b] = assignment.destination
         rows, index = worlds[:, None], self._path_index[worlds]
-        self._own_paths.corridors[worlds] = self._nets.paths[rows, index]
-        self._own_paths.length[worlds] = self._nets.path_length[rows, index]
+        self._static.own_paths.corridors[worlds] = self._static.nets.paths[rows, index]
+        self._static.own_paths.length[worlds] = self._static.nets.path_length[rows, index]
 
     def _network_spawn(self, worlds: np.ndarray) -> np.ndarray:
         """(W, N, 3) start positions: the UAVs of origin o on the spawn grid of its disc
@@ -749,84 +752,15 @@ class CorridorBatch:
         positions = np.empty((len(worlds), self.num_uavs, 3))
         origin = self._origin[worlds]
         net = self._world_networks[worlds[0]]   # (origin radii are the same in all worlds)
+        nets = self._static.nets
         for o, disc in enumerate(net.origins):
             w, i = np.nonzero(origin == o)
             if len(w):
                 positions[w, i] = spawn_positions(
-                    self._nets.origin_center[worlds, o], self._nets.origin_frame[worlds, o],
+                    nets.origin_center[worlds, o], nets.origin_frame[worlds, o],
                     net.disc_radius[disc], len(w) // len(worlds), self.config.spawn,
-                    self.rng).reshape(-1, 3)
+                    self._state.rng).reshape(-1, 3)
         return positions
-
-    def _stream_discs(self) -> tuple[np.ndarray, np.ndarray]:
-        """Centre (B O, 3) and frame (B O, 3, 3) of each traffic stream's entry disc: every
-        world's first entry disc, or on a network each origin disc of each world."""
-        if self._nets is None:
-            return self._packed.entry_center[:, 0], self._packed.entry_frame
-        return (self._nets.origin_center.reshape(-1, 3),
-                self._nets.origin_frame.reshape(-1, 3, 3))
-
-    def _current(self, index: np.ndarray, rows: tuple | None = None) -> np.ndarray:
-        """The corridor numbers of path positions `index` of the UAVs at `rows` (None: all,
-        (worlds,) whole worlds, (worlds, uavs) single UAVs); on a route, `index` itself."""
-        if self._own_paths is None:
-            return index
-        corridors = self._own_paths.corridors
-        if rows is not None and len(rows) == 2:
-            return corridors[rows[0], rows[1], index]
-        if rows is not None:
-            corridors = corridors[rows[0]]
-        return np.take_along_axis(corridors, index[..., None], axis=-1)[..., 0]
-
-    def _path_position(self, sel) -> PathPosition | None:
-        """The own-path positions of the worlds `sel` selects, or of the UAVs (worlds, slots)
-        (then (C, 1) arrays); None on a route."""
-        if self._own_paths is None:
-            return None
-        rows = (None if isinstance(sel, slice) else sel if isinstance(sel, tuple)
-                else (sel,))
-        index = self._index[sel]
-        last = index == self._own_paths.length[sel] - 1
-        following = self._current(np.minimum(index + 1, self._own_paths.corridors.shape[-1] - 1),
-                                  rows)
-        position = PathPosition(self._current(index, rows),
-                                np.where(last, self.num_corridors, following), index == 0, last)
-        if isinstance(sel, tuple):        # single UAVs: (C, 1), as own_state takes them
-            position = PathPosition(*(a[:, None] for a in position))
-        return position
-
-    def _depart(self, worlds: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Start the flights that are due and clear (traffic.Traffic.departing), in `worlds`
-        (default all): flying at rest from their spawn points from the next step on. Returns
-        their (worlds, slots)."""
-        w, i = (self._departing(worlds) if self.backend == "numba"
-                else self._traffic.departing(self._status, self._pos, self._steps, worlds))
-        if len(w):
-            self._status[w, i] = FLYING
-            self._vel[w, i] = 0.0
-            self._index[w, i] = 0
-            self._flight[w, i] = 0
-            self._traffic.depart(w, i, self._steps)
-            self._backend.launch(w, i, self._pos[w, i])
-            self._track((w, i))
-        return w, i
-
-    def _departing(self, worlds: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """traffic.Traffic.departing by the compiled cell list of kernels.blocked_departures
-        (the same slots, in O(N) per world)."""
-        from .kernels import blocked_departures
-        traffic, (b, n) = self._traffic, self._status.shape
-        due = (self._status == WAITING) & (traffic.due <= self._steps[:, None])
-        if worlds is not None:
-            due &= np.isin(np.arange(b), worlds)[:, None]
-        w, i = np.nonzero(due)
-        if not len(w):
-            return w, i
-        blocked = blocked_departures(self._pos.reshape(-1, 3), (self._status == FLYING).ravel(),
-                                     due.ravel(), traffic.flight.ravel(), traffic.stream.ravel(),
-                                     b, n, traffic.clearance ** 2)
-        clear = ~blocked.reshape(b, n)[w, i]
-        return w[clear], i[clear]
 
     def _draw_routes(self, worlds: np.ndarray) -> None:
         """New routes for `worlds`, taken from a pool drawn ROUTE_POOL at a time, with their
@@ -835,19 +769,19 @@ class CorridorBatch:
         if self._pool is None or self._pool_next + count > len(self._pool.kind):
             size = max(ROUTE_POOL, count)
             self._pool = PackedRoutes(size, self.num_corridors)
-            self._pool.draw(np.arange(size), self.route_spec, rng=self.rng,
+            self._pool.draw(np.arange(size), self.route_spec, rng=self._state.rng,
                             difficulty=self.difficulty, test=self.test,
                             sampling=self.config.corridors)
             self._pool_next = 0
             self._pool_obstacles = None
-        if self._obstacles is not None and self._pool_obstacles is None:
+        if self._state.obstacles is not None and self._pool_obstacles is None:
             size = len(self._pool.kind)
             self._pool_obstacles = ObstacleState.empty(size, self.config.obstacles)
-            draw_obstacles(self._pool_obstacles, np.arange(size), self._pool, self.rng)
+            draw_obstacles(self._pool_obstacles, np.arange(size), self._pool, self._state.rng)
         rows = np.arange(self._pool_next, self._pool_next + count)
-        self._packed.copy_rows(self._pool, rows, worlds)
-        if self._obstacles is not None:
-            self._obstacles.copy_rows(self._pool_obstacles, rows, worlds)
+        self._static.packed.copy_rows(self._pool, rows, worlds)
+        if self._state.obstacles is not None:
+            self._state.obstacles.copy_rows(self._pool_obstacles, rows, worlds)
         self._pool_next += count
 
     # ------------------------------------------------------------------ setting the state
@@ -892,7 +826,7 @@ class CorridorBatch:
                                  f"got {np.asarray(worlds).tolist()!r}")
         w = len(rows)
         new: dict[str, np.ndarray] = {}
-        m = 0 if self._obstacles is None else self._obstacles.num_obstacles
+        m = 0 if self._state.obstacles is None else self._state.obstacles.num_obstacles
         if obstacle_positions is not None and not m:
             raise ValueError("obstacle_positions given, but the batch has no obstacles "
                              "(EnvConfig.obstacles)")
@@ -931,40 +865,37 @@ class CorridorBatch:
                 raise ValueError(f"{name} must hold integers ({what}), got dtype {array.dtype}")
             _check_codes(name, array, rows, high, what)
             new[name] = array
-        if "corridor_index" in new and self._own_paths is not None:
+        if "corridor_index" in new and self._static.own_paths is not None:
             _check_on_path("corridor_index", new["corridor_index"],
-                           self._own_paths.length[rows], rows)
+                           self._static.own_paths.length[rows], rows)
         if "status" in new:
-            was, now = self._status[rows] == WAITING, new["status"] == WAITING
+            was, now = self._state.status[rows] == WAITING, new["status"] == WAITING
             if (was != now).any():
                 r, i = map(int, np.argwhere(was != now)[0])
                 raise ValueError(f"status WAITING is the traffic schedule's: uav_{i} in world "
                                  f"{int(rows[r])} {'waits' if was[r, i] else 'does not wait'}"
                                  f" and must keep doing so")
-            revived = (self._traffic is not None) & (self._status[rows] != FLYING) & (
+            revived = (self._state.traffic is not None) & (self._state.status[rows] != FLYING) & (
                 new["status"] == FLYING)
             if revived.any():
                 r, i = map(int, np.argwhere(revived)[0])
+                ended = STATUS_NAMES[self._state.status[rows[r], i]]
                 raise ValueError(f"status FLYING for uav_{i} in world {int(rows[r])}, whose "
-                                 f"flight ended ({STATUS_NAMES[self._status[rows[r], i]]}): "
+                                 f"flight ended ({ended}): "
                                  f"under traffic a slot flies again only as the schedule's "
                                  f"next flight")
-        if "positions" in new:
-            self._pos[rows] = new["positions"]
-        if "velocities" in new:
-            self._vel[rows] = new["velocities"]
-        if "corridor_index" in new:
-            self._index[rows] = new["corridor_index"]
-        if "status" in new:
-            self._status[rows] = new["status"]
+        g, s = self._static, self._state
+        for name in ("positions", "velocities", "corridor_index", "status"):
+            if name in new:              # the arguments are the state's fields
+                getattr(s, name)[rows] = new[name]
         if "obstacle_positions" in new:
-            place(self._obstacles, rows, new["obstacle_positions"])
-        self._backend.reset_worlds(rows, self._pos[rows], self._vel[rows])
+            place(s.obstacles, rows, new["obstacle_positions"])
+        g.motion.reset_worlds(rows, s.positions[rows], s.velocities[rows])
         ended = np.zeros((b, n), dtype=bool)
-        ended[rows] = self._status[rows] != FLYING
-        self._backend.park(ended)
-        self._track((rows,))
-        self._obs = self._observation()
+        ended[rows] = s.status[rows] != FLYING
+        g.motion.park(ended)
+        stepping.track(g, s, (rows,))
+        self._obs = stepping.observation(g, s)
         return self.observation()
 
     # ------------------------------------------------------------------ step
@@ -982,7 +913,7 @@ class CorridorBatch:
             raise ValueError(f"actions must have shape {expected}, got {actions.shape}")
         if actions.min() >= 0.0 and actions.max() <= 1.0:    # NaN fails both
             return actions
-        flying = self._status == FLYING
+        flying = self._state.status == FLYING
         # NaN fails both comparisons, so it is caught here too
         bad = flying & ~np.all((actions >= 0.0) & (actions <= 1.0), axis=-1)
         if bad.any():
@@ -1016,241 +947,26 @@ class CorridorBatch:
         if self._safety is not None:     # the filtered actions are the ones flown
             safety = self._safety(self, actions)
             actions = safety.actions
-        cfg = self.config
-        flying = self._status == FLYING
-        moved, kept = None, None
-        if self._obstacles is not None:  # moved first: physics mode puts them into MuJoCo
-            if self.mode == "physics":   # a step MuJoCo refuses must leave them as they were
-                kept = ({name: getattr(self._obstacles, name).copy()
-                         for name in OBSTACLE_ARRAYS}, self.rng.bit_generator.state)
-            moved = advance(self._obstacles, self.rng, cfg.limits.dt, self._backend.substeps)
-        if self._compiled:
-            events, terms = self._compiled_step(actions, flying, moved)
-        else:
-            events = self._numpy_step(actions, flying, moved, kept)
-            terms = reward_terms(events, flying, cfg.rewards)
-        traffic = self._traffic
-        live_world = (flying.any(axis=1) if traffic is None
-                      else traffic.running(self._status, self._steps))
-        self._steps += live_world
-        self._flight += flying
-        self._status[events.collided] = COLLIDED
-        self._status[events.breached] = BREACHED
-        self._status[events.arrived] = ARRIVED
-        self._status[events.obstacle] = OBSTACLE
-        terminated = events.collided | events.breached | events.arrived | events.obstacle
-        if traffic is None:
-            truncated = (self._status == FLYING) & (self._steps >= cfg.limits.t_max)[:, None]
-        else:
-            truncated, censored = traffic.truncated(self._status, self._steps, self._flight)
-            never = truncated & (self._status == WAITING)
-        self._status[truncated] = TIMEOUT
-        rewards = sum(terms[name] for name in TERMS)
-        self._backend.park(self._status != FLYING)
-        own = self._own_state()
-        if traffic is None:
-            done = live_world & ~(self._status == FLYING).any(axis=1)
-        else:
-            done = live_world & traffic.finished(self._status, self._steps)
-            own[never] = 0.0
-            flights = self._traffic_step(terminated | truncated, censored, done, own)
-        info = {"reward_terms": terms, "status": self.status.copy(), "active": flying,
-                "done_worlds": done}
+        static, state = self._static, self._state
+        out = stepping.step(static, state, actions)
+        info = {"reward_terms": out.terms, "status": self.status.copy(), "active": out.active,
+                "done_worlds": out.done}
         if safety is not None:
             info["safety"] = {k: getattr(safety, k) for k in SAFETY_INFO}
-        if traffic is not None:
-            info["flights"] = flights
+        if out.flights is not None:
+            info["flights"] = out.flights
+        own, done = out.own, out.done
         if self.auto_reset and done.any():
             worlds = np.flatnonzero(done)
             # no UAV of a done world flies, so all its tokens are padding
-            tokens, mask = no_tokens(len(worlds), self.num_uavs, cfg.observation)
+            tokens, mask = no_tokens(len(worlds), self.num_uavs, self.config.observation)
             info["final_observation"] = Observation(own[worlds], tokens, mask).as_dict()
-            info["final_status"] = self._status[worlds]
-            info["final_flight_steps"] = self._flight[worlds]
+            info["final_status"] = state.status[worlds]
+            info["final_flight_steps"] = state.flight_steps[worlds]
             self._reset_worlds(worlds)
-            own[worlds] = self._own_state(worlds)
-        self._obs = Observation(own, *self._tokens())
-        return self._obs.as_dict(), rewards, terminated, truncated, info
-
-    def _numpy_step(self, actions: np.ndarray, flying: np.ndarray, moved: np.ndarray | None,
-                    kept: tuple | None) -> StepEvents:
-        """The reference step from the actions to the events (numpy, either mode): the
-        backend's path, the obstacle hits, events.detect; updates positions, velocities,
-        corridor indices and the corridor caches. kept: the obstacles' state and RNG state
-        before `moved`, restored if MuJoCo refuses the step."""
-        cfg = self.config
-        local = self._local
-        accel = np.einsum("...ji,...j->...i", local.rotation,   # standard -> world frame
-                          action_to_acceleration(actions, cfg.limits.a_max))
-        accel[~flying] = 0.0
-        hit = None
-        extra = {} if moved is None or self.mode != "physics" else {"obstacle_path": moved}
-        try:
-            path, vel, contacts = self._backend.advance(self._pos, self._vel, accel, flying,
-                                                        **extra)
-        except ValueError:
-            if kept is not None:
-                for name, value in kept[0].items():
-                    getattr(self._obstacles, name)[...] = value
-                self.rng.bit_generator.state = kept[1]
-            raise
-        if moved is not None:
-            hit = first_hit_substep(path, flying, moved,
-                                    cfg.limits.d_safe + cfg.obstacles.radius)
-            if extra:        # MuJoCo's UAV-obstacle contacts count too, as UAV-UAV ones do
-                hit = np.minimum(hit, self._backend.obstacle_hit_substeps())
-        events = detect(path, self._index, flying, self._packed, cfg.limits.d_safe, contacts,
-                        local, hit, self._own_paths, self.backend)
-        self._pos = np.where(flying[..., None], path[-1], self._pos)
-        self._vel = np.where(flying[..., None], vel, self._vel)
-        self._index = events.corridor_index
-        self._where = events.where
-        self._track(np.nonzero(events.exits))
-        return events
-
-    def _compiled_step(self, actions: np.ndarray, flying: np.ndarray, moved: np.ndarray | None
-                       ) -> tuple[StepEvents, dict[str, np.ndarray]]:
-        """What _numpy_step and rewards.reward_terms give, in one call of the compiled
-        kernels.kinematic_step (kinematic mode, backend "numba"): the events and the reward
-        terms, the state and corridor caches updated (the events' `where` is the measure
-        after the exits' corridor changes, which is what the caches hold)."""
-        start, end = (self._no_obstacles, self._no_obstacles) if moved is None else moved
-        paths = self._own_paths
-        out = kinematic_step(
-            np.ascontiguousarray(actions), self._pos, self._vel, flying, self._index,
-            tuple(self._local), self._packed_arrays(),
-            self._no_paths if paths is None else paths.corridors,
-            self._last if paths is None else paths.length - 1, start, end,
-            *self._step_constants)
-        self._pos, self._vel, self._index = out[:3]
-        self._where = Measure(*out[3:7])
-        events = StepEvents(*out[7:14], self._index, self._where)
-        terms = dict(zip(TERMS, out[14], strict=True))
-        for name in self._integer_terms:   # an int coefficient gives numpy's integer term
-            terms[name] = terms[name].astype(np.int64)
-        return events, terms
-
-    def _packed_arrays(self) -> tuple[np.ndarray, ...]:
-        """The corridor table's arrays in routes.Local's order, as the kernels take them
-        (kept while the table is the same object: its arrays are written in place)."""
-        if self._packed_cache[0] is not self._packed:
-            self._packed_cache = (self._packed,
-                                  tuple(getattr(self._packed, f) for f in Local._fields))
-        return self._packed_cache[1]
-
-    def _traffic_step(self, ended: np.ndarray, censored: np.ndarray, done: np.ndarray,
-                      own: np.ndarray) -> FlightRecords:
-        """Close the flights that `ended` this step (their records), queue the next flight of
-        each of their slots (continuous flow, worlds not `done`) and start the flights that
-        can depart; the own-state rows of the slots that changed are rewritten in `own`."""
-        traffic = self._traffic
-        w, i = np.nonzero(ended)
-        if traffic.cfg.continuous:  # a flight not yet due at the horizon was never a flight
-            real = traffic.due[w, i] < self._steps[w]
-            flights = traffic.records(w[real], i[real], self._status[w[real], i[real]],
-                                      self._steps, censored[w[real], i[real]])
-        else:
-            flights = traffic.records(w, i, self._status[w, i], self._steps, censored[w, i])
-        if traffic.cfg.continuous:
-            again = ~done[w]
-            w, i = w[again], i[again]
-            traffic.queue(w, i, self._steps[w], self.rng)
-            self._status[w, i] = WAITING
-            self._pos[w, i] = traffic.spawn_points(w, i, *self._stream_discs())
-            self._vel[w, i] = 0.0
-            self._index[w, i] = 0
-            self._track((w, i))
-            own[w, i] = 0.0
-        w, i = self._depart()
-        if len(w):
-            own[w, i] = self._own_rows(w, i)
-        return flights
-
-    def _rebuild(self) -> None:
-        """Derive the shape features and the kept corridors from the routes and state."""
-        self._features = shape_features(self._packed.shape_table(), self.config.observation)
-        self._local = self._packed.local(self._current(self._index))
-        self._where = measure(self._local, self._pos)
-
-    def _track(self, rows: tuple[np.ndarray] | tuple[np.ndarray, np.ndarray]) -> None:
-        """Gather the current corridor of the UAVs at `rows` (whole worlds as a 1-tuple, or
-        (worlds, uavs)) and measure their positions in it, into the per-UAV caches that the
-        next step and observation read."""
-        if not len(rows[0]):
-            return
-        if self._compiled:               # the same, in one call of kernels.track
-            worlds, uavs = ((np.repeat(rows[0], self.num_uavs),
-                             np.tile(np.arange(self.num_uavs), len(rows[0])))
-                            if len(rows) == 1 else rows)
-            paths = self._own_paths
-            track(tuple(self._local), self._packed_arrays(),
-                  self._no_paths if paths is None else paths.corridors, self._index, self._pos,
-                  *self._where, np.asarray(worlds, dtype=np.int64),
-                  np.asarray(uavs, dtype=np.int64))
-            return
-        index = self._current(self._index[rows], rows)
-        local = (self._packed.local(index, rows[0]) if len(rows) == 1
-                 else self._packed.local_at(rows[0], index))
-        where = measure(local, self._pos[rows])
-        for cache, new in zip(self._local + self._where, local + where, strict=True):
-            cache[rows] = new
-
-    def _own_state(self, worlds: np.ndarray | None = None) -> np.ndarray:
-        """Own-state rows of all worlds or of `worlds`; waiting slots see zeros (their
-        corridor kind flags are both 0, which no UAV in a corridor has)."""
-        if self._compiled:
-            b, n = self._status.shape
-            rows = np.arange(b) if worlds is None else np.asarray(worlds, dtype=np.int64)
-            return self._compiled_own(np.repeat(rows, n), np.arange(len(rows) * n) % n,
-                                      self._traffic is not None).reshape(len(rows), n, -1)
-        sel = slice(None) if worlds is None else worlds
-        local, where = ((self._local, self._where) if worlds is None else
-                        (Local(*(a[sel] for a in self._local)),
-                         Measure(*(a[sel] for a in self._where))))
-        own = own_state(self._vel[sel], self._index[sel], local, where, self._features[sel],
-                        self.config.observation, self.config.limits.v_max,
-                        self._path_position(sel))
-        if self._traffic is not None:
-            own[self._status[sel] == WAITING] = 0.0
-        return own
-
-    def _own_rows(self, worlds: np.ndarray, slots: np.ndarray) -> np.ndarray:
-        """(C, SELF_DIM) own-state rows of the slots (worlds, slots)."""
-        if self._compiled:
-            return self._compiled_own(np.asarray(worlds, dtype=np.int64),
-                                      np.asarray(slots, dtype=np.int64), False)
-        rows = (worlds, slots)
-        return own_state(self._vel[rows][:, None], self._index[rows][:, None],
-                         Local(*(a[rows][:, None] for a in self._local)),
-                         Measure(*(a[rows][:, None] for a in self._where)),
-                         self._features[worlds], self.config.observation,
-                         self.config.limits.v_max, self._path_position(rows))[:, 0]
-
-    def _compiled_own(self, worlds: np.ndarray, uavs: np.ndarray, zero_waiting: bool
-                      ) -> np.ndarray:
-        """(C, SELF_DIM) own states of the UAVs (worlds, uavs) by kernels.own_state (the bits
-        of observations.own_state); waiting slots zeros if `zero_waiting`."""
-        paths, local, where, cfg = self._own_paths, self._local, self._where, self.config
-        return own_state_kernel(
-            worlds, uavs, self._vel, self._index, local.rotation, local.radius, where.q,
-            where.wall, where.progress, self._features,
-            self._no_paths if paths is None else paths.corridors,
-            self._last if paths is None else paths.length, paths is not None,
-            cfg.observation.lookahead, 1.0 / cfg.observation.position_scale,
-            1.0 / cfg.limits.v_max, self._status, WAITING if zero_waiting else -1)
-
-    def _tokens(self) -> tuple[np.ndarray, np.ndarray]:
-        cfg = self.config
-        others = None
-        if self._obstacles is not None:
-            others = Others(self._obstacles.positions, self._obstacles.velocities,
-                            self._obstacles.kinds + 1)
-        return neighbor_tokens(self._pos, self._vel, self._status == FLYING,
-                               self._local.rotation, cfg.observation, cfg.limits.v_max, others,
-                               self.backend)
-
-    def _observation(self) -> Observation:
-        return Observation(self._own_state(), *self._tokens())
+            own[worlds] = stepping.own_states(static, state, worlds)
+        self._obs = stepping.observation(static, state, own)
+        return self._obs.as_dict(), out.rewards, out.terminated, out.truncated, info
 
     def observation(self) -> dict[str, np.ndarray]:
         """The current observation (copies)."""
@@ -1260,9 +976,6 @@ class CorridorBatch:
 
     # ------------------------------------------------------------------ saving
     STATE_VERSION = 1
-    _SAVED = (("positions", "_pos"), ("velocities", "_vel"), ("status", "_status"),
-              ("corridor_index", "_index"), ("steps", "_steps"), ("flight_steps", "_flight"))
-    """The per-UAV and per-world state arrays of ``state_dict``, by name and attribute."""
 
     def state_dict(self) -> dict:
         """The batch's episode state as arrays and plain values (what a training checkpoint
@@ -1274,27 +987,27 @@ class CorridorBatch:
             raise ValueError("call reset() before state_dict()")
         return {"version": self.STATE_VERSION, "num_worlds": self.num_worlds,
                 "num_uavs": self.num_uavs, "num_corridors": self.num_corridors,
-                **{name: getattr(self, attr).copy() for name, attr in self._SAVED},
-                "routes": {k: v.copy() for k, v in self._packed.arrays().items()},
+                **{name: getattr(self._state, name).copy() for name in SAVED},
+                "routes": {k: v.copy() for k, v in self._static.packed.arrays().items()},
                 "pool": None if self._pool is None else self._pool.arrays(),
                 "pool_next": self._pool_next, "difficulty": self._difficulty,
-                "rng": self.rng.bit_generator.state,
-                "obstacles": None if self._obstacles is None else {
-                    name: getattr(self._obstacles, name).copy() for name in OBSTACLE_ARRAYS},
+                "rng": self._state.rng.bit_generator.state,
+                "obstacles": None if self._state.obstacles is None else {
+                    name: getattr(self._state.obstacles, name).copy() for name in OBSTACLE_ARRAYS},
                 "pool_obstacles": None if self._pool_obstacles is None else {
                     name: getattr(self._pool_obstacles, name).copy()
                     for name in OBSTACLE_ARRAYS},
-                "traffic": None if self._traffic is None else self._traffic.arrays(),
-                "paths": None if self._own_paths is None else {
+                "traffic": None if self._state.traffic is None else self._state.traffic.arrays(),
+                "paths": None if self._static.own_paths is None else {
                     "path_index": self._path_index.copy(), "origin": self._origin.copy(),
                     "destination": self._destination.copy(),
-                    "corridors": self._own_paths.corridors.copy(),
-                    "length": self._own_paths.length.copy(),
+                    "corridors": self._static.own_paths.corridors.copy(),
+                    "length": self._static.own_paths.length.copy(),
                     "graphs": None if self._random_networks is None else [
                         graph_arrays(net) for net in self._world_networks]}}
 
     _REQUIRED = ("version", "num_worlds", "num_uavs", "num_corridors",
-                 *(name for name, _ in _SAVED), "routes", "pool", "pool_next", "difficulty",
+                 *SAVED, "routes", "pool", "pool_next", "difficulty",
                  "rng")
     """The keys of every saved state (obstacles, pool_obstacles, traffic and paths may be
     absent: states saved before they existed)."""
@@ -1310,7 +1023,8 @@ class CorridorBatch:
         self._write_state(self._checked_state(state))
 
     def _checked_state(self, state) -> dict:
-        """The validated copies load_state_dict writes, by attribute name."""
+        """The validated copies load_state_dict writes, by name: fields of the state
+        (state.BatchState) and of the static (state.Static), else the batch's attributes."""
         if self.mode != "kinematic":
             raise ValueError("only a kinematic-mode batch can load an episode state")
         if not isinstance(state, dict):
@@ -1329,26 +1043,26 @@ class CorridorBatch:
                 raise ValueError(f"saved batch has {name}={value!r}, this batch "
                                  f"{getattr(self, name)}")
         b, k = self.num_worlds, self.num_corridors
-        new = {attr: _saved_array(state, name, getattr(self, attr).shape,
-                                  getattr(self, attr).dtype, name not in ("positions",
-                                                                          "velocities"))
-               for name, attr in self._SAVED}
+        new = {name: _saved_array(state, name, getattr(self._state, name).shape,
+                                  getattr(self._state, name).dtype,
+                                  name not in ("positions", "velocities"))
+               for name in SAVED}
         every = np.arange(b)      # the same value checks as set_state's
-        _check_finite("saved batch positions", new["_pos"], every)
-        _check_finite("saved batch velocities", new["_vel"], every, bound=np.inf)
-        _check_speeds("saved batch velocities", new["_vel"], every,
+        _check_finite("saved batch positions", new["positions"], every)
+        _check_finite("saved batch velocities", new["velocities"], every, bound=np.inf)
+        _check_speeds("saved batch velocities", new["velocities"], every,
                       SPEED_BOUND * self.config.limits.v_max)
-        _check_codes("saved batch corridor_index", new["_index"], every, k,
+        _check_codes("saved batch corridor_index", new["corridor_index"], every, k,
                      f"corridor indices in [0, {k})")
-        _check_codes("saved batch status", new["_status"], every, len(STATUS_NAMES),
+        _check_codes("saved batch status", new["status"], every, len(STATUS_NAMES),
                      f"status codes in [0, {len(STATUS_NAMES)}) (STATUS_NAMES)")
-        if self._traffic is None and (new["_status"] == WAITING).any():
+        if self._state.traffic is None and (new["status"] == WAITING).any():
             raise ValueError("saved batch status has WAITING slots, but this batch has no "
                              "traffic (EnvConfig.traffic)")
-        for name, attr in (("steps", "_steps"), ("flight_steps", "_flight")):
-            if (new[attr] < 0).any():
+        for name in ("steps", "flight_steps"):
+            if (new[name] < 0).any():
                 raise ValueError(f"saved batch {name} must be >= 0")
-        new["_packed"] = _checked_routes("saved batch routes", state["routes"], b, k)
+        new["packed"] = _checked_routes("saved batch routes", state["routes"], b, k)
         new["_pool"] = (None if state["pool"] is None
                         else _checked_routes("saved batch pool", state["pool"], None, k))
         size = 0 if new["_pool"] is None else len(new["_pool"].kind)
@@ -1373,23 +1087,23 @@ class CorridorBatch:
         new.update(self._checked_obstacles(state, size))
         new.update(self._checked_paths(state.get("paths"), new))
         traffic = state.get("traffic")
-        if (traffic is None) != (self._traffic is None):
+        if (traffic is None) != (self._state.traffic is None):
             raise ValueError("saved batch and this batch differ in having traffic "
                              "(EnvConfig.traffic)")
         if traffic is not None:
-            new["traffic"] = self._traffic.check(
-                traffic, new["_status"], None if self._nets is None else new["_origin"])
+            new["traffic"] = self._state.traffic.check(
+                traffic, new["status"], None if self._static.nets is None else new["_origin"])
         return new
 
     def _checked_obstacles(self, state: dict, pool_size: int) -> dict:
         saved = state.get("obstacles")
-        if (saved is None) != (self._obstacles is None):
+        if (saved is None) != (self._state.obstacles is None):
             raise ValueError("saved batch and this batch differ in having obstacles")
         if saved is None:
             return {}
         cfg, k = self.config.obstacles, self.num_corridors
         bounds = (POSITION_BOUND, SPEED_BOUND * max(self.config.limits.v_max, cfg.speed_max))
-        out = {"_obstacles": checked_state(saved, cfg, self.num_worlds, k, *bounds,
+        out = {"obstacles": checked_state(saved, cfg, self.num_worlds, k, *bounds,
                                            "saved batch obstacles"),
                "_pool_obstacles": None}
         pool = state.get("pool_obstacles")
@@ -1401,7 +1115,7 @@ class CorridorBatch:
     def _checked_paths(self, paths, new: dict) -> dict:
         """The saved paths (and, with random networks, each world's network rebuilt from its
         saved graph over the saved corridor table), checked against the networks."""
-        if (paths is None) != (self._own_paths is None):
+        if (paths is None) != (self._static.own_paths is None):
             raise ValueError("saved batch and this batch differ in flying a corridor network")
         if paths is None:
             return {}
@@ -1409,15 +1123,15 @@ class CorridorBatch:
             raise ValueError(f"saved batch paths must be a dict, got {type(paths).__name__}")
         b, n = self.num_worlds, self.num_uavs
         shapes = {"path_index": (b, n), "origin": (b, n), "destination": (b, n),
-                  "corridors": self._own_paths.corridors.shape, "length": (b, n)}
+                  "corridors": self._static.own_paths.corridors.shape, "length": (b, n)}
         missing = [key for key in shapes if key not in paths]
         if missing:
             raise ValueError(f"saved batch paths miss the array {missing[0]!r}")
         out = {key: _saved_array(paths, key, shape, np.int64, True)
                for key, shape in shapes.items()}
-        nets, networks = self._nets, self._world_networks
+        nets, networks = self._static.nets, self._world_networks
         if self._random_networks is not None:
-            nets, networks = self._checked_graphs(paths.get("graphs"), new["_packed"])
+            nets, networks = self._checked_graphs(paths.get("graphs"), new["packed"])
         index = out["path_index"]
         rows = np.arange(b)[:, None]
         if ((index < 0) | (index >= nets.num_paths[:, None])).any():
@@ -1434,12 +1148,12 @@ class CorridorBatch:
                 w, i = map(int, np.argwhere(bad)[0])
                 raise ValueError(f"saved batch paths {key} of uav_{i} in world {w} is not "
                                  f"that of its path {int(index[w, i])}")
-        _check_on_path("saved batch corridor_index", new["_index"], out["length"],
+        _check_on_path("saved batch corridor_index", new["corridor_index"], out["length"],
                        np.arange(b))
         return {"_path_index": index, "_origin": out["origin"],
                 "_destination": out["destination"],
-                "_own_paths": OwnPaths(out["corridors"], out["length"]),
-                "_nets": nets, "_world_networks": networks}
+                "own_paths": OwnPaths(out["corridors"], out["length"]),
+                "nets": nets, "_world_networks": networks}
 
     def _checked_graphs(self, graphs, packed: PackedRoutes
                         ) -> tuple[PackedNetworks, list[Network]]:
@@ -1449,7 +1163,7 @@ class CorridorBatch:
         if not isinstance(graphs, list | tuple) or len(graphs) != b:
             raise ValueError(f"saved batch paths graphs must be a list of {b} network graphs "
                              f"(networks.graph_arrays)")
-        q, p = self._nets.paths.shape[1:]
+        q, p = self._static.nets.paths.shape[1:]
         nets = PackedNetworks(b, spec.corridors, q, p, spec.num_origins)
         networks = []
         for w, graph in enumerate(graphs):
@@ -1473,16 +1187,17 @@ class CorridorBatch:
     def _write_state(self, new: dict) -> None:
         """Write what _checked_state returned (nothing here can fail)."""
         traffic = new.pop("traffic", None)
-        if self._nets is not None and self._random_networks is None:
-            self._nets.corridors.copy_rows(new["_packed"], np.arange(self.num_worlds),
-                                           np.arange(self.num_worlds))
-            new["_packed"] = self._nets.corridors   # the table later resets write to
-        elif self._nets is not None:
-            new["_packed"] = new["_nets"].corridors
-        for attr, value in new.items():
-            setattr(self, attr, value)
+        if self._static.nets is not None and self._random_networks is None:
+            self._static.nets.corridors.copy_rows(new["packed"], np.arange(self.num_worlds),
+                                                  np.arange(self.num_worlds))
+            new["packed"] = self._static.nets.corridors   # the table later resets write to
+        elif self._static.nets is not None:
+            new["packed"] = new["nets"].corridors
+        for name, value in new.items():   # the state's fields, the static's, the batch's
+            setattr(self._state if name in STATE_FIELDS else self._static
+                    if name in STATIC_FIELDS else self, name, value)
         if traffic is not None:
-            self._traffic.load(traffic)
+            self._state.traffic.load(traffic)
         self._routes = [self._fixed_route] * self.num_worlds
-        self._rebuild()
-        self._obs = self._observation()
+        stepping.rebuild(self._static, self._state)
+        self._obs = stepping.observation(self._static, self._state)

@@ -34,6 +34,7 @@ and its delay grows.
 
 from __future__ import annotations
 
+import copy
 from typing import NamedTuple
 
 import numpy as np
@@ -279,6 +280,13 @@ class Traffic:
                              np.asarray(censored, dtype=bool))
 
     # ------------------------------------------------------------------ saving
+    def copy(self) -> Traffic:
+        """An independent copy: its own arrays, the schedule's constants shared."""
+        other = copy.copy(self)
+        for name in TRAFFIC_ARRAYS:
+            setattr(other, name, getattr(self, name).copy())
+        return other
+
     def arrays(self) -> dict[str, np.ndarray]:
         return {name: getattr(self, name).copy() for name in TRAFFIC_ARRAYS}
 
