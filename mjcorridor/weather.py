@@ -25,16 +25,19 @@ wind would meet an air that never changes (T = L / V infinite); the floor stands
 eddies' own decay and the UAVs' motion through the air.
 
 Draws: world b has its own generator, PCG64 of SeedSequence(WeatherConfig.seed,
-spawn_key=(b,)); its e-th episode (counted by ``reset``) draws from that stream advanced by
-e * EPISODE_SPAN (``PCG64.advance``: no episode comes near that many draws, and restarting
-a stream is cheaper than seeding a new one), in blocks of BLOCK steps. So the draws are
-bitwise the same whatever the number of worlds, the other worlds' resets and threads, and
-the same air comes back in the same world and episode under any policy (paired
-comparisons).
+spawn_key=(b,)) (SeedSequence((WeatherConfig.seed, seed), ...) once ``reseed`` gave it a
+seed); its e-th episode (counted by ``reset`` since the stream was seeded) draws from that
+stream advanced by e * EPISODE_SPAN (``PCG64.advance``: no episode comes near that many
+draws, and restarting a stream is cheaper than seeding a new one), in blocks of BLOCK
+steps. So the draws are bitwise the same whatever the number of worlds, the other worlds'
+resets and threads, and the same air comes back in the same world and episode under any
+policy (paired comparisons). ``state_dict`` holds all of it: a state that loads it flies on
+bit for bit.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -59,6 +62,14 @@ EPISODE_SPAN = 2**96
 """Draws between the starts of a world's episodes in its PCG64 stream (period 2^128)."""
 STATES = 5
 """Filter states per world: u (1), v (2), w (2)."""
+STATE_VERSION = 1
+"""Version of ``WeatherState.state_dict``."""
+
+
+def _check_seed(seed: object) -> None:
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)
+                             or seed < 0):
+        raise ValueError(f"WeatherState: seed must be None or an integer >= 0, got {seed!r}")
 
 
 def dryden_scales(altitude: float, intensity: str) -> tuple[FloatArray, FloatArray]:
@@ -162,6 +173,15 @@ class DrydenFilter:
         self.stationary_factor = np.linalg.cholesky(self.stationary)
 
 
+def _product(rows: FloatArray, matrix: FloatArray) -> FloatArray:
+    """rows (R, J) @ matrix (J, K) summed over j in order: a row's bits whatever R (a BLAS
+    product picks its kernel, and with it the rounding, by the shapes)."""
+    out = rows[:, 0, None] * matrix[0]
+    for j in range(1, matrix.shape[0]):
+        out = out + rows[:, j, None] * matrix[j]
+    return out
+
+
 def turbulence_axes(wind: tuple[float, float, float]) -> FloatArray:
     """Rows: the world-frame unit vectors of u (along the horizontal mean wind, world x
     without one), v (horizontal, w x u) and w (up)."""
@@ -179,21 +199,24 @@ class WeatherState:
     world's current time. gust_onset (B,): the time (s, since the world's reset) of the
     world's latest gust onset (NaN: none yet); gust_direction (B, 3): its unit direction.
     A world starts (``reset``) with the filters drawn from their stationary distribution
-    and no gust.
+    and no gust. seed: the worlds' streams come from (WeatherConfig.seed, seed) (None: from
+    WeatherConfig.seed alone); ``reseed`` changes it world by world.
     """
 
     def __init__(self, config: WeatherConfig, wind: tuple[float, float, float], dt: float,
-                 num_worlds: int):
+                 num_worlds: int, seed: int | None = None):
         if isinstance(num_worlds, bool) or not isinstance(num_worlds, int) or num_worlds < 1:
             raise ValueError(f"WeatherState: num_worlds must be an integer >= 1, got "
                              f"{num_worlds!r}")
         if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"WeatherState: dt must be a positive number of seconds, got {dt!r}")
+        _check_seed(seed)
         self.config, self.dt, self.num_worlds = config, float(dt), num_worlds
         self.airspeed = max(math.hypot(*wind), config.airspeed_floor)
         lengths, sigmas = dryden_scales(config.altitude, config.intensity)
         self.filter = DrydenFilter(lengths, sigmas, self.airspeed, self.dt)
         self.axes = turbulence_axes(wind)
+        self._to_world = self.filter.output.T @ self.axes     # (STATES, 3): state -> air
         self.gust_duration = 2 * config.gust_length / self.airspeed
         if config.gust_rate > 0 and config.gust_amplitude > 0 and self.gust_duration < 2 * dt:
             raise ValueError(f"WeatherConfig.gust_length: a gust lasts 2 d_m / V = "
@@ -209,8 +232,27 @@ class WeatherState:
         self._normals = np.zeros((b, BLOCK, NORMALS))
         self._waits = np.zeros((b, BLOCK))
         self._cursor = np.full(b, -1, dtype=np.int64)   # -1: never reset
+        self._seeds: list[int | None] = [seed] * b
         self._generators: list[np.random.Generator | None] = [None] * b
-        self._origins: list[dict | None] = [None] * b   # each stream's state at episode 0
+        # each stream's state at episode 0; None: the next reset seeds a new stream
+        self._origins: list[dict | None] = [None] * b
+        self._previous: tuple | None = None             # what undo_step restores
+
+    def reseed(self, seed: int | None, worlds: np.ndarray | None = None) -> None:
+        """The next episode of each of `worlds` (default: all) is episode 0 of the stream of
+        (WeatherConfig.seed, seed) (None: WeatherConfig.seed alone), as in a new
+        WeatherState of that seed; their current episodes fly on."""
+        _check_seed(seed)
+        for b in (range(self.num_worlds) if worlds is None else np.asarray(worlds).tolist()):
+            self._seeds[b], self._origins[b] = seed, None
+            self.episodes[b] = 0
+
+    def _stream(self, b: int) -> np.random.Generator:
+        """A new generator at the start of world b's stream."""
+        seed = self._seeds[b]
+        entropy = self.config.seed if seed is None else (self.config.seed, seed)
+        return np.random.Generator(np.random.PCG64(
+            np.random.SeedSequence(entropy, spawn_key=(b,))))
 
     def reset(self, worlds: np.ndarray | None = None) -> None:
         """Start the next episode of each of `worlds` (default: all): its own generator,
@@ -218,9 +260,8 @@ class WeatherState:
         rows = np.arange(self.num_worlds) if worlds is None else np.asarray(worlds)
         for b in rows.tolist():
             rng = self._generators[b]
-            if rng is None:
-                rng = np.random.Generator(np.random.PCG64(
-                    np.random.SeedSequence(self.config.seed, spawn_key=(b,))))
+            if self._origins[b] is None:
+                rng = self._stream(b)
                 self._generators[b], self._origins[b] = rng, rng.bit_generator.state
             else:
                 rng.bit_generator.state = self._origins[b]
@@ -228,6 +269,7 @@ class WeatherState:
             self.state[b] = self.filter.stationary_factor @ rng.standard_normal(STATES)
             self._refill(b)
         self.episodes[rows] += 1
+        self._previous = None
         self.time[rows] = 0.0
         self.gust_onset[rows] = np.nan
         self.gust_direction[rows] = 0.0
@@ -248,6 +290,8 @@ class WeatherState:
         """Advance every world by dt; returns the new ``velocity`` (B, 3)."""
         if not self.started.all():
             raise RuntimeError("WeatherState: call reset() for every world before step()")
+        self._previous = (self.state, self.time, self.gust_onset.copy(),
+                          self.gust_direction.copy(), self.velocity)
         for b in np.flatnonzero(self._cursor == BLOCK).tolist():
             self._refill(b)
         rows = np.arange(self.num_worlds)
@@ -255,7 +299,8 @@ class WeatherState:
         waits = self._waits[rows, self._cursor]
         self._cursor += 1
         f = self.filter
-        self.state = self.state @ f.transition.T + normals[:, :STATES] @ f.noise_factor.T
+        self.state = (_product(self.state, f.transition.T)
+                      + _product(normals[:, :STATES], f.noise_factor.T))
         start, end = self.time, self.time + self.dt
         cfg = self.config
         if cfg.gust_rate > 0 and cfg.gust_amplitude > 0:
@@ -271,8 +316,108 @@ class WeatherState:
         self.velocity = self._velocity(rows)
         return self.velocity
 
+    def undo_step(self) -> None:
+        """Take back the last ``step`` (a physics step that MuJoCo refused): the worlds fly
+        on as if it had not been made. A block drawn by that step stays, its cursor at 0:
+        the same draws as drawing it again."""
+        if self._previous is None:
+            raise RuntimeError("WeatherState.undo_step: no step to undo")
+        self.state, self.time, self.gust_onset, self.gust_direction, self.velocity = (
+            self._previous)
+        self._cursor -= 1
+        self._previous = None
+
+    _ARRAYS = (("episodes", np.int64, ()), ("time", np.float64, ()),
+               ("state", np.float64, (STATES,)), ("gust_onset", np.float64, ()),
+               ("gust_direction", np.float64, (3,)), ("velocity", np.float64, (3,)),
+               ("_normals", np.float64, (BLOCK, NORMALS)), ("_waits", np.float64, (BLOCK,)),
+               ("_cursor", np.int64, ()))
+    """The per-world arrays of ``state_dict``: attribute, dtype, shape after (B,)."""
+
+    def state_dict(self) -> dict:
+        """Everything the worlds' next steps draw from, as arrays, lists and plain values
+        (copies): the filters, gusts, clocks, episode counts, the current blocks of draws
+        and each world's generator state and seed. ``load_state_dict`` flies on from it
+        bit for bit."""
+        return {"version": STATE_VERSION, "num_worlds": self.num_worlds,
+                "config": dataclasses.asdict(self.config), "dt": self.dt,
+                "airspeed": self.airspeed, "axes": self.axes.copy(),
+                **{name.lstrip("_"): getattr(self, name).copy() for name, _, _ in self._ARRAYS},
+                "seeds": list(self._seeds),
+                "seeded": [origin is not None for origin in self._origins],
+                "generators": [None if rng is None else rng.bit_generator.state
+                               for rng in self._generators]}
+
+    def load_state_dict(self, saved: dict) -> None:
+        """Fly on from a ``state_dict`` of a WeatherState of the same config, wind, dt and
+        number of worlds. Everything is checked before anything is written: a state of
+        another weather, a missing key, an array of another shape or type or a generator
+        state that PCG64 refuses is one ValueError naming it, and nothing changes."""
+        if not isinstance(saved, dict):
+            raise ValueError(f"a weather state is a dict (from state_dict), got "
+                             f"{type(saved).__name__}")
+        if saved.get("version") != STATE_VERSION:
+            raise ValueError(f"weather state version {saved.get('version')!r} is not "
+                             f"{STATE_VERSION}")
+        keys = ("num_worlds", "config", "dt", "airspeed", "axes", "seeds", "seeded",
+                "generators", *(name.lstrip("_") for name, _, _ in self._ARRAYS))
+        missing = [key for key in keys if key not in saved]
+        if missing:
+            raise ValueError(f"saved weather misses the key {missing[0]!r}")
+        b = self.num_worlds
+        mine = {"num_worlds": b, "config": dataclasses.asdict(self.config), "dt": self.dt,
+                "airspeed": self.airspeed}
+        for key, value in mine.items():
+            if saved[key] != value:
+                raise ValueError(f"saved weather has {key}={saved[key]!r}, this weather "
+                                 f"{value!r}")
+        if not np.array_equal(np.asarray(saved["axes"]), self.axes):
+            raise ValueError("saved weather has other turbulence axes (another mean wind)")
+        arrays = {}
+        for name, dtype, shape in self._ARRAYS:
+            value = saved[name.lstrip("_")]
+            if (not isinstance(value, np.ndarray) or value.dtype != dtype
+                    or value.shape != (b, *shape)):
+                raise ValueError(f"saved weather {name.lstrip('_')} must be a {dtype.__name__} "
+                                 f"array of shape {(b, *shape)}")
+            arrays[name] = value.copy()
+        if not ((arrays["_cursor"] >= -1) & (arrays["_cursor"] <= BLOCK)).all():
+            raise ValueError(f"saved weather cursor must lie in [-1, {BLOCK}]")
+        lists = {key: saved[key] for key in ("seeds", "seeded", "generators")}
+        for key, value in lists.items():
+            if not isinstance(value, list) or len(value) != b:
+                raise ValueError(f"saved weather {key} must be a list of {b} entries")
+        for seed in lists["seeds"]:
+            _check_seed(seed)
+        generators: list[np.random.Generator | None] = []
+        origins: list[dict | None] = []
+        for world, (state, seeded) in enumerate(zip(lists["generators"], lists["seeded"],
+                                                    strict=True)):
+            if (state is None) != (arrays["_cursor"][world] < 0) or (state is None and seeded):
+                raise ValueError(f"saved weather world {world}: its generator, cursor and "
+                                 "seeding disagree")
+            if state is None:
+                generators.append(None)
+                origins.append(None)
+                continue
+            rng = np.random.Generator(np.random.PCG64())
+            try:
+                rng.bit_generator.state = state
+            except (TypeError, ValueError, KeyError) as error:
+                raise ValueError(f"saved weather world {world}: not a PCG64 state "
+                                 f"({' '.join(str(error).split())})") from None
+            generators.append(rng)
+            origins.append(None)
+        self._seeds = list(lists["seeds"])
+        for world, seeded in enumerate(lists["seeded"]):
+            if seeded:
+                origins[world] = self._stream(world).bit_generator.state
+        for name, value in arrays.items():
+            setattr(self, name, value)
+        self._generators, self._origins, self._previous = generators, origins, None
+
     def _velocity(self, rows: np.ndarray) -> FloatArray:
-        air = self.state[rows] @ self.filter.output.T @ self.axes              # (rows, 3)
+        air = _product(self.state[rows], self._to_world)                       # (rows, 3)
         onset = self.gust_onset[rows]
         blowing = np.isfinite(onset)
         if blowing.any():

@@ -514,3 +514,122 @@ def test_two_pettingzoo_envs_of_one_seed_fly_the_same_weather():
         assert first.keys() == second.keys()
         for agent in first:
             np.testing.assert_array_equal(first[agent], second[agent])
+
+
+# ------------------------------------------------------------- the weather's own state
+
+def stepped(state, steps):
+    return np.array([state.step().copy() for _ in range(steps)])
+
+
+@pytest.mark.parametrize("saved_at", [1, 37, BLOCK, BLOCK + 1])
+def test_a_loaded_state_dict_flies_on_bit_for_bit(saved_at):
+    """Saved mid-block, at a block's end and just after a refill, with a world reset in
+    its second episode and one never reset: the loaded copy flies on with the source's
+    bits (filters, gusts, blocks of draws, generators)."""
+    source = WeatherState(GUSTY, (2.0, 1.0, 0.0), 0.5, 3)
+    source.reset(np.array([0, 1]))
+    stepped_worlds = WeatherState(GUSTY, (2.0, 1.0, 0.0), 0.5, 3)
+    assert not stepped_worlds.started[2]
+    source.reset(np.array([2]))
+    stepped(source, 5)
+    source.reset(np.array([1]))
+    stepped(source, saved_at)
+    saved = source.state_dict()
+    copy = WeatherState(GUSTY, (2.0, 1.0, 0.0), 0.5, 3)
+    copy.load_state_dict(saved)
+    np.testing.assert_array_equal(copy.velocity, source.velocity)
+    np.testing.assert_array_equal(stepped(copy, 150), stepped(source, 150))
+    copy.reset(np.array([0]))
+    source.reset(np.array([0]))
+    np.testing.assert_array_equal(stepped(copy, 70), stepped(source, 70))
+    assert copy.state_dict()["episodes"].tolist() == source.state_dict()["episodes"].tolist()
+
+
+def test_a_state_dict_is_a_copy_and_keeps_never_reset_worlds_unstarted():
+    state = WeatherState(GUSTY, (0.0, 0.0, 0.0), 1.0, 2)
+    state.reset(np.array([0]))
+    saved = state.state_dict()
+    saved["state"][:] = 99.0
+    assert not (state.state == 99.0).any()
+    copy = WeatherState(GUSTY, (0.0, 0.0, 0.0), 1.0, 2)
+    copy.load_state_dict(state.state_dict())
+    np.testing.assert_array_equal(copy.started, [True, False])
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda s: s.pop("waits"), "misses the key 'waits'"),
+    (lambda s: s.update(version=9), "version 9"),
+    (lambda s: s.update(num_worlds=3), "num_worlds=3"),
+    (lambda s: s.update(dt=0.25), "dt=0.25"),
+    (lambda s: s["config"].update(intensity="light"), "config="),
+    (lambda s: s.update(state=s["state"][:1]), "state must be a float64 array of shape"),
+    (lambda s: s.update(cursor=s["cursor"].astype(float)), "cursor must be a int64 array"),
+    (lambda s: s["cursor"].__setitem__(0, BLOCK + 1), "cursor must lie in"),
+    (lambda s: s.update(seeds=[None]), "seeds must be a list of 2"),
+    (lambda s: s["seeds"].__setitem__(1, -2), "seed must be None or an integer"),
+    (lambda s: s["generators"].__setitem__(0, None), "world 0: its generator, cursor"),
+    (lambda s: s["generators"].__setitem__(1, {"state": 3}), "world 1: not a PCG64 state"),
+])
+def test_a_bad_weather_state_is_one_line_and_changes_nothing(change, message):
+    state = WeatherState(GUSTY, (0.0, 0.0, 0.0), 1.0, 2)
+    state.reset()
+    stepped(state, 3)
+    saved = state.state_dict()
+    change(saved)
+    target = WeatherState(GUSTY, (0.0, 0.0, 0.0), 1.0, 2)
+    with pytest.raises(ValueError, match=message) as caught:
+        target.load_state_dict(saved)
+    assert "\n" not in str(caught.value)
+    assert not target.started.any()
+    with pytest.raises(ValueError, match="^a weather state is a dict"):
+        target.load_state_dict([saved])
+    with pytest.raises(ValueError, match="other turbulence axes"):
+        WeatherState(GUSTY, (0.0, 3.0, 0.0), 1.0, 2).load_state_dict(state.state_dict())
+
+
+def test_reseeding_starts_episode_zero_of_the_seeds_stream_world_by_world():
+    """reseed(s) then reset flies what a new WeatherState of seed s flies; a reseeded world's
+    current episode goes on until its reset; the other worlds keep their streams."""
+    fresh = WeatherState(GUSTY, (0.0, 0.0, 0.0), 1.0, 3, seed=5)
+    fresh.reset()
+    want = np.concatenate([fresh.velocity[None], stepped(fresh, 80)])
+    plain = series(GUSTY, 80, worlds=3)
+    state = WeatherState(GUSTY, (0.0, 0.0, 0.0), 1.0, 3)
+    state.reset()
+    stepped(state, 10)
+    state.reset()
+    state.reseed(5)
+    state.reset()
+    got = np.concatenate([state.velocity[None], stepped(state, 80)])
+    np.testing.assert_array_equal(got, want)
+    assert not np.array_equal(want, plain)
+    state.reseed(None, worlds=np.array([1]))
+    going_on = stepped(state, 5)
+    fresh_world = stepped(fresh, 5)
+    np.testing.assert_array_equal(going_on, fresh_world)        # until world 1's reset
+    state.reset(np.array([1]))
+    np.testing.assert_array_equal(state.velocity[1], plain[0, 1])
+    np.testing.assert_array_equal(state.episodes, [1, 1, 1])
+    with pytest.raises(ValueError, match="^WeatherState: seed must be None or an integer"):
+        state.reseed(-1)
+    with pytest.raises(ValueError, match="^WeatherState: seed must be None or an integer"):
+        WeatherState(GUSTY, (0.0, 0.0, 0.0), 1.0, 3, seed=1.5)
+
+
+def test_an_undone_step_is_as_if_it_had_not_been_made():
+    """undo_step (a physics step MuJoCo refused) at any point of a block, the refill's step
+    among them: the next steps are the uninterrupted run's."""
+    want = series(GUSTY, 140, worlds=2)[1:]
+    state = WeatherState(GUSTY, (0.0, 0.0, 0.0), 1.0, 2)
+    state.reset()
+    got = []
+    for k in range(140):
+        if k in (0, 5, BLOCK, BLOCK + 1, 2 * BLOCK):
+            state.step()
+            state.undo_step()
+        got.append(state.step().copy())
+    np.testing.assert_array_equal(np.array(got), want)
+    with pytest.raises(RuntimeError, match="no step to undo"):
+        state.undo_step()
+        state.undo_step()
