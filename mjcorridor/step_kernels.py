@@ -107,11 +107,11 @@ def _gather(local, packed, w, i, c):
 @_jit
 def kinematic_step(actions, pos, vel, flying, index, local, packed, corridors, last,
                    obstacle_start, obstacle_end, obstacle_threshold, limits, rewards):
-    """One kinematic env step of every world: what CorridorBatch.step's numpy path does
+    """One kinematic env step of every world: what the numpy path of stepping.step does
     from the actions to the reward terms (kinematics.action_to_acceleration, the rotation to
     the world frame, KinematicBackend.advance, obstacles.first_hit_substep, events.detect
-    with one substep and the cell lists' swept pairs, the corridor caches of _track,
-    rewards.reward_terms).
+    with one substep and the cell lists' swept pairs, the corridor caches of
+    stepping.track, rewards.reward_terms).
 
     actions, pos, vel (B, N, 3); flying (B, N) bool; index (B, N) corridor index (a position
     on the own path where `corridors` (B, N, P) is not empty); local: the 9 routes.Local
@@ -218,7 +218,7 @@ def kinematic_step(actions, pos, vel, flying, index, local, packed, corridors, l
 
 @_jit
 def track(local, packed, corridors, index, pos, q, wall, inside, progress, worlds, uavs):
-    """CorridorBatch._track of the UAVs (worlds[m], uavs[m]): gather the current corridor
+    """stepping.track of the UAVs (worlds[m], uavs[m]): gather the current corridor
     (corridor index, or its corridor number on the own path where `corridors` (B, N, P) is
     not empty) into the caches `local` (the 9 routes.Local arrays, (B, N, ...)) and measure
     the position there into q, wall, inside and progress (B, N, ...), in place."""
