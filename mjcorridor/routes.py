@@ -31,6 +31,11 @@ from .geometry import (
 )
 
 DISC_TOLERANCE = 1e-6
+MAX_CORRIDORS = 1000
+"""The most corridors a route spec may give (letters or a count); the paper's and HTransRL's
+longest routes have 10. A longer spec is refused in one line before anything is drawn: a
+route's draws and packed arrays grow with its corridors in every world, so a count such as
+10**9 would otherwise fill the machine's memory."""
 
 
 @dataclass(frozen=True)
@@ -68,13 +73,16 @@ def parse_spec(spec: str | int, rng: np.random.Generator) -> str:
     if isinstance(spec, str):
         if not spec:
             raise ValueError("route '' is empty: give letters like 'cttc'")
+        if len(spec) > MAX_CORRIDORS:
+            raise ValueError(f"route has {len(spec)} letters, more than the {MAX_CORRIDORS} "
+                             "corridors a route may have")
         bad = sorted(set(spec) - set(KIND_LETTERS))
         if bad:
             raise ValueError(f"unknown corridor letter {bad[0]!r} in route {spec!r} "
                              "(use 'c' for a cylinder, 't' for a torus)")
         return spec
-    if spec < 1:
-        raise ValueError(f"route corridor count must be >= 1, got {spec}")
+    if not 1 <= spec <= MAX_CORRIDORS:
+        raise ValueError(f"route corridor count must be in [1, {MAX_CORRIDORS}], got {spec}")
     return "".join(rng.choice(["c", "t"], size=int(spec)))
 
 

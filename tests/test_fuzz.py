@@ -4,6 +4,13 @@ Every case ends one of two ways: one clear error (ValueError or TypeError; NotAC
 ValueError, for files), on one line, and nothing changed (a batch's saved state and its next
 step are bit for bit what they were); or the input is accepted, and what comes out is finite.
 The case counts per test are the ``max_examples`` below (README "Testing").
+
+Derandomised means the same cases for the same imported code, not in every run: Hypothesis
+also draws constants found in the source of the project's modules imported so far (not
+tests), so a test run alone, in a subset of files or in the whole suite (where every module
+is imported by then) draws different cases, and an edit to any module can change them. The
+whole suite once drew ``route=1133228231`` here (a route of that many corridors filled 24 GB);
+``test_a_route_spec_is_bounded_before_anything_is_drawn`` keeps that door shut in every run.
 """
 
 from __future__ import annotations
@@ -11,6 +18,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +29,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import mjcorridor as mjc
+from mjcorridor.routes import MAX_CORRIDORS, make_route
 from mjcorridor.scene import read_layout
 from mjcorridor.transrl import NotACheckpoint, load_checkpoint
 
@@ -135,7 +144,8 @@ def test_env_config_sections_must_be_their_classes(section, value):
 @fuzz(300)
 @given(st.fixed_dictionaries({}, optional={
     "num_worlds": JUNK | st.integers(1, 3), "num_uavs": JUNK | st.integers(1, 4),
-    "route": JUNK | st.sampled_from(["cttc", "x", "", "net-merge", "net-nowhere", 0, -2, 3]),
+    "route": JUNK | st.sampled_from(["cttc", "x", "", "net-merge", "net-nowhere", 0, -2, 3,
+                                     MAX_CORRIDORS + 1, 2**40, "c" * (MAX_CORRIDORS + 1)]),
     "mode": JUNK | st.sampled_from(["kinematic", "physic"]),
     "seed": JUNK | st.integers(0, 9), "difficulty": JUNK | st.floats(0, 1),
     "test": JUNK, "auto_reset": JUNK, "scenario": JUNK | st.sampled_from(["htransrl-l20"]),
@@ -145,6 +155,31 @@ def test_batch_constructor_refuses_bad_arguments_in_one_line(kwargs):
     if batch is not None:
         obs, _ = batch.reset()
         assert all_finite(obs)
+
+
+@pytest.mark.parametrize("route", [MAX_CORRIDORS + 1, 2**62, np.int64(10**12),
+                                   "c" * (MAX_CORRIDORS + 1)])
+def test_a_route_spec_is_bounded_before_anything_is_drawn(route):
+    """A route of more than MAX_CORRIDORS corridors is refused in one line naming the bound,
+    by the batch and by make_route, and the refusal allocates nothing of the route's size
+    (before the bound, CorridorBatch(route=1133228231) drew that many letters: 8 GB at once,
+    then a Python string of them; the counts here fail at once without the bound)."""
+    tracemalloc.start()
+    try:
+        with pytest.raises(ValueError, match=f"route .*{MAX_CORRIDORS}") as refused:
+            mjc.CorridorBatch(2, 3, route)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    one_clear_error(refused.value, "route")
+    assert peak < 2**20, peak
+    with pytest.raises(ValueError, match=f"route .*{MAX_CORRIDORS}"):
+        make_route(route, rng=np.random.default_rng(0))
+
+
+def test_a_route_of_max_corridors_is_taken():
+    assert mjc.CorridorBatch(1, 2, "c" * MAX_CORRIDORS).num_corridors == MAX_CORRIDORS
+    assert len(make_route(MAX_CORRIDORS, rng=np.random.default_rng(0))) == MAX_CORRIDORS
 
 
 # ---------------------------------------------------------------------- stepping
