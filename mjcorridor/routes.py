@@ -81,8 +81,10 @@ def parse_spec(spec: str | int, rng: np.random.Generator) -> str:
             raise ValueError(f"unknown corridor letter {bad[0]!r} in route {spec!r} "
                              "(use 'c' for a cylinder, 't' for a torus)")
         return spec
-    if not 1 <= spec <= MAX_CORRIDORS:
-        raise ValueError(f"route corridor count must be in [1, {MAX_CORRIDORS}], got {spec}")
+    if spec < 1:
+        raise ValueError(f"route corridor count must be >= 1, got {spec}")
+    if spec > MAX_CORRIDORS:
+        raise ValueError(f"route corridor count must be <= {MAX_CORRIDORS}, got {spec}")
     return "".join(rng.choice(["c", "t"], size=int(spec)))
 
 
