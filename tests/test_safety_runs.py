@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 
+import numpy as np
 import pytest
 
 import mjcorridor as mjc
@@ -85,6 +86,20 @@ def test_sweep_writes_a_consistent_csv_tables_and_plot_and_resumes(tmp_path, cap
     safety_runs.main(argv)                                 # every cell is there: none run
     assert "[1/" not in capsys.readouterr().out
     assert (tmp_path / "sweep.csv").read_text() == before
+
+
+def test_the_default_cells_write_their_table_and_minima(tmp_path, capsys):
+    safety_runs.main(["--where", "cttc", "--cttc-episodes", "1", "--backend", "numpy",
+                      "--out", str(tmp_path)])
+    rows = list(csv.DictReader((tmp_path / "safety.csv").open()))
+    assert [(r["where"], r["policy"], r["safety"], r["num_uavs"], r["episodes"], r["seed"])
+            for r in rows] == [("cttc", "transrl-4", "cbf", "5", "1", "2905")]
+    minima = np.load(tmp_path / "minima.npz")
+    assert sorted(minima) == [f"cttc|transrl-4|cbf|5|1|2905|{kind}"
+                              for kind in ("obstacle", "pair", "wall")]
+    assert minima["cttc|transrl-4|cbf|5|1|2905|pair"].shape == (1,)
+    assert "| cttc | transrl-4 | cbf | 5 | 1 |" in (tmp_path / "safety.md").read_text()
+    assert not (tmp_path / "cdf.png").exists()       # the CDF is of the htransrl cells
 
 
 @pytest.mark.parametrize(("argv", "match"), [

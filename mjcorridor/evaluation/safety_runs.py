@@ -11,8 +11,9 @@ transrl-4 and cbf. Seeds 2900 + cell group (used for nothing else). Written to O
 safety.csv (one row per cell, appended as each cell finishes: a rerun skips the cells
 already there), safety.md (arrival with its 95% Wilson interval, violations per UAV =
 collision + obstacle + breach rates, mean travel time, the safety figures of
-mjcorridor.evaluate's SafetyFigures) and cdf.png (the per-episode minimum separations,
-evaluation.safety_metrics.plot_cdf; the minima kept in minima.npz).
+mjcorridor.evaluate's SafetyFigures) and cdf.png (the per-episode minimum separations of
+the htransrl cells, evaluation.safety_metrics.plot_cdf; not written without one; the
+minima kept in minima.npz).
 
 --sweep N ... measures arrival and violations against N instead: on htransrl-l21 the
 scripted baseline and transrl-obstacles, on cttc (test mode) transrl-4, each at every N
@@ -249,6 +250,7 @@ def main(argv: list[str] | None = None) -> Path:
         runs[f"{r['where']} {r['policy']} {r['safety']} ({r['episodes']} ep.)"] = {
             f"world_min_{kind}": minima[f"{prefix}|{kind}"] for kind in ("pair", "wall",
                                                                          "obstacle")}
-    plot_cdf(runs, args.out / "cdf.png", d_safe=mjc.EnvConfig().limits.d_safe)
+    if runs:
+        plot_cdf(runs, args.out / "cdf.png", d_safe=mjc.EnvConfig().limits.d_safe)
     print((args.out / "safety.md").read_text())
     return args.out
