@@ -249,6 +249,15 @@ Limits.delivery(). The physics backend scales the Crazyflie's inertia to the mas
 are not modelled, so its attitude responds as fast as a Crazyflie's."""
 POINT_DEFAULTS = {"timestep": 0.05, "substeps": 20, "integrator": "RK4", "mass": 1.0,
                   "lag": 0.0, "max_thrust": None}
+CRAZYFLIE_DRAG = {"body_drag": 1.0e-3, "rotor_drag": 7.0e-3}
+"""The air-relative drag (PhysicsConfig fields, N per m/s) of the Crazyflie 2 class airframe
+(docs/weather.md): rotor drag 4 k_d omega_hover = 4 x 1.025e-6 x 1,697 rad/s (RotorPy's
+Crazyflie k_d, from Forster's system identification, at the hover speed of 27 g with k_eta
+= 2.3e-8); body drag 1/2 rho C_D A |v| with C_D = 1 and A = 1.5 cm^2 at 1 m/s."""
+IRIS_DRAG = {"body_drag": 0.075, "rotor_drag": 0.258}
+"""The same of the PX4 SITL Iris (DELIVERY_QUADROTOR): rotor drag 4 x 8.06428e-5 (the sdf's
+rotorDragCoefficient) x 799 rad/s (hover: sqrt(m g / (4 x 5.84e-6))); body drag PX4 SIH's
+parasitic 0.01 N/(m/s)^2 (RotorPy's sihsim_quadx) linearised at 7.5 m/s, half v_max."""
 
 
 @dataclass(frozen=True)
@@ -262,9 +271,15 @@ class PhysicsConfig:
       should equal Limits.dt. integrator: one of INTEGRATORS. mass: UAV mass.
     lag: actuator time constant (0 = none; first-order filter on the force, on each rotor's
       thrust for a quadrotor).
-    drag: fluid density for MuJoCo's inertia-box drag model (0 = none).
+    drag: fluid density for MuJoCo's inertia-box drag model (0 = none), against the
+      constant wind only.
     wind: wind velocity (x, y, z) of the medium (any sequence of 3 numbers, kept as a tuple
       of floats).
+    body_drag: the air-relative drag of the body, F = -body_drag (v - v_air), N per m/s
+      (0 = none), v_air the wind plus EnvConfig.weather (docs/weather.md).
+    rotor_drag: quadrotor only, the rotor drag of the four rotors together, F = -rotor_drag
+      R diag(1, 1, 0) R^T (v - v_air), N per m/s (0 = none). CRAZYFLIE_DRAG and IRIS_DRAG
+      hold both of the airframes; PhysicsConfig.delivery() has the Iris's.
     threads: rollout threads stepping the worlds (0 = os.cpu_count(); never more than
       the number of worlds). Results do not depend on it.
     max_thrust: quadrotor only, the thrust limit of each rotor (N); 4 max_thrust must lift
@@ -285,6 +300,8 @@ class PhysicsConfig:
     body: str = "point"
     max_thrust: float | None = None
     max_tilt: float = 30.0
+    body_drag: float = 0.0
+    rotor_drag: float = 0.0
 
     def __post_init__(self) -> None:
         _choice(self, "body", BODIES)
@@ -295,7 +312,10 @@ class PhysicsConfig:
         _real(self, "timestep", "mass")
         _integer(self, "substeps")
         _choice(self, "integrator", INTEGRATORS)
-        _real(self, "lag", "drag", sign="non-negative")
+        _real(self, "lag", "drag", "body_drag", "rotor_drag", sign="non-negative")
+        if self.rotor_drag > 0 and self.body != "quadrotor":
+            raise ValueError(f"PhysicsConfig.rotor_drag: a point body has no rotors (got "
+                             f"{self.rotor_drag!r}); use body_drag")
         _integer(self, "threads", low=0, want="an integer >= 0 (0 = all cores)")
         self._check_wind()
         if self.max_thrust is not None:
@@ -338,11 +358,13 @@ class PhysicsConfig:
 
     @classmethod
     def delivery(cls, body: str = "quadrotor") -> PhysicsConfig:
-        """Physics for Limits.delivery() (env step 0.5 s): the DELIVERY_QUADROTOR airframe,
-        or a point body of the same mass in 20 RK4 substeps of 0.025 s."""
+        """Physics for Limits.delivery() (env step 0.5 s): the DELIVERY_QUADROTOR airframe
+        with IRIS_DRAG, or a point body of the same mass in 20 RK4 substeps of 0.025 s whose
+        body drag is the level Iris's horizontal drag (body and rotors)."""
         if body == "quadrotor":
-            return cls(body="quadrotor", **DELIVERY_QUADROTOR)
-        return cls(body=body, timestep=0.025, substeps=20, mass=DELIVERY_QUADROTOR["mass"])
+            return cls(body="quadrotor", **DELIVERY_QUADROTOR, **IRIS_DRAG)
+        return cls(body=body, timestep=0.025, substeps=20, mass=DELIVERY_QUADROTOR["mass"],
+                   body_drag=IRIS_DRAG["body_drag"] + IRIS_DRAG["rotor_drag"])
 
     @classmethod
     def preset(cls, name: str) -> PhysicsConfig:
@@ -505,7 +527,8 @@ class WeatherConfig:
     The constant wind stays ``PhysicsConfig.wind`` (the medium of MuJoCo); it also sets the
     speed at which the frozen turbulence passes (V = max(|wind|, airspeed_floor)) and the
     direction of its longitudinal axis u. Kinematic mode flies the turbulence and gusts as a
-    velocity disturbance; physics mode does not fly them yet (refused).
+    velocity disturbance; physics mode through the UAVs' air-relative drag
+    (PhysicsConfig.body_drag, rotor_drag).
     intensity: Dryden turbulence, one of INTENSITIES ("none": no turbulence).
     altitude: height above ground (m) of the scale lengths and intensities, within
       LOW_ALTITUDE (the paper's corridors fly at CorridorSampling.altitude = 12).
