@@ -59,6 +59,15 @@ env step: at B = 64, N = 5 two threads took longer than one (measured), so the n
 uses about one core, where the compiled one keeps both busy (docs/design.md section 6 has
 the figures).
 
+Air-relative drag (``PhysicsConfig.body_drag``, ``rotor_drag``; docs/weather.md): three more
+actuators per UAV on its free joint's world axes whose force is ctrl - k v (k = body_drag +
+rotor_drag), so MuJoCo evaluates the velocity term at every integrator stage; their controls
+(``drag_controls``) bring in the air of each world and substep: the constant wind plus the
+world's ``EnvConfig.weather`` (``weather.WeatherState``, linear over the env step), and for a
+quadrotor the part of the rotor drag along its rotor axis (taken at the substep's start), so
+that the force is -body_drag v_rel - rotor_drag R diag(1, 1, 0) R^T v_rel. A weather that is
+not calm needs that drag (``check_weather``). Without drag the model is as before.
+
 Instability: MuJoCo answers a NaN, Inf or huge value in qpos, qvel or qacc by resetting the
 world (its UAVs would jump to their parking spots, which the swept checks read as breaches),
 and ``rollout`` stops stepping a world after any warning. ``advance`` refuses such a step
@@ -131,6 +140,56 @@ os.register_at_fork(after_in_child=_keep_pools_in_child)
 
 def actuator_name(i: int, axis: int) -> str:
     return f"uav_{i}_{AXES[axis]}"
+
+
+def drag_name(i: int, axis: int) -> str:
+    """Drag actuator of UAV i along world axis `axis` (``add_drag``)."""
+    return f"uav_{i}_drag_{AXES[axis]}"
+
+
+def add_drag(spec: mujoco.MjSpec, num_uavs: int, physics: PhysicsConfig) -> None:
+    """The air-relative drag of each UAV as three actuators on its free joint's world axes,
+    added after every UAV's own actuators (their controls come after the drive's, N x 3):
+    force = ctrl - k v with k = body_drag + rotor_drag, so that MuJoCo evaluates the
+    velocity term at every stage of its integrator, and the control (``drag_controls``)
+    brings in the air."""
+    k = physics.body_drag + physics.rotor_drag
+    for i in range(num_uavs):
+        for axis in range(3):
+            spec.add_actuator(
+                name=drag_name(i, axis), trntype=mujoco.mjtTrn.mjTRN_JOINT, target=names.uav(i),
+                gear=[float(axis == c) for c in range(3)] + [0.0, 0.0, 0.0],
+                gaintype=mujoco.mjtGain.mjGAIN_FIXED, gainprm=[1.0] + [0.0] * 9,
+                biastype=mujoco.mjtBias.mjBIAS_AFFINE, biasprm=[0.0, 0.0, -k] + [0.0] * 7,
+                ctrllimited=mujoco.mjtLimited.mjLIMITED_FALSE)
+
+
+def has_drag(physics: PhysicsConfig) -> bool:
+    """Whether the UAVs feel the air-relative drag (``add_drag``)."""
+    return physics.body_drag > 0 or physics.rotor_drag > 0
+
+
+def drag_controls(physics: PhysicsConfig, air: FloatArray, quat: FloatArray | None = None,
+                  velocity: FloatArray | None = None) -> FloatArray:
+    """(..., 3) the controls of the drag actuators for the air (..., 3): k air, k = body_drag
+    + rotor_drag; for quadrotors (orientations quat (..., 4) (w, x, y, z) and velocities
+    (..., 3) at the substep's start) plus rotor_drag b3 (b3 . (v - air)), b3 the body z
+    axis. With the actuators' -k v, the force is -body_drag (v - air) - rotor_drag (I - b3
+    b3^T) (v - air): the rotor drag's part along b3 is taken at the substep's start.
+    ``flight.fly_worlds`` computes the same, operation for operation."""
+    k = physics.body_drag + physics.rotor_drag
+    if quat is None:
+        return k * air
+    qw, qx, qy, qz = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    b3x, b3y, b3z = 2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)
+    rx, ry, rz = (velocity[..., 0] - air[..., 0], velocity[..., 1] - air[..., 1],
+                  velocity[..., 2] - air[..., 2])
+    along = physics.rotor_drag * (b3x * rx + b3y * ry + b3z * rz)
+    out = np.empty(air.shape)
+    out[..., 0] = k * air[..., 0] + along * b3x
+    out[..., 1] = k * air[..., 1] + along * b3y
+    out[..., 2] = k * air[..., 2] + along * b3z
+    return out
 
 
 def rotor_name(i: int, k: int) -> str:
@@ -314,6 +373,8 @@ def uav_spec(num_uavs: int, physics: PhysicsConfig, limits: Limits,
             if physics.lag > 0:
                 actuator.dyntype = filter_dynamics(physics)
                 actuator.dynprm = [physics.lag] + [0.0] * 9
+    if has_drag(physics):
+        add_drag(spec, num_uavs, physics)
     found_only = [1, 0, 1]  # contact sensor intprm: data "found" (a count), no reduction, 1 slot
     for i in range(num_uavs):
         for j in range(i + 1, num_uavs):
@@ -390,6 +451,20 @@ def check_forces(physics: PhysicsConfig, limits: Limits) -> None:
                          "control MuJoCo applies")
 
 
+def check_weather(physics: PhysicsConfig) -> None:
+    """Raise ValueError unless the UAVs can feel turbulence and gusts: the air moves them
+    through the air-relative drag (body_drag, rotor_drag), and MuJoCo's fluid model
+    (PhysicsConfig.drag) knows only the constant wind."""
+    if not has_drag(physics):
+        raise ValueError("EnvConfig.weather in physics mode needs PhysicsConfig.body_drag "
+                         "(or rotor_drag) > 0: the air moves the UAVs through their drag "
+                         "(config.CRAZYFLIE_DRAG, IRIS_DRAG; PhysicsConfig.delivery() has it)")
+    if physics.drag > 0:
+        raise ValueError("EnvConfig.weather in physics mode: PhysicsConfig.drag (MuJoCo's "
+                         "fluid model) feels the constant wind only; set it to 0 and use "
+                         "body_drag")
+
+
 class PhysicsBackend:
     """Backend of CorridorBatch for physics mode: S MuJoCo substeps per env step.
 
@@ -407,6 +482,14 @@ class PhysicsBackend:
         check_timing(physics, config.limits)
         check_forces(physics, config.limits)
         self.limits, self.physics = config.limits, physics
+        self.weather = None
+        if not config.weather.calm:
+            check_weather(physics)
+            from .weather import WeatherState
+            self.weather = WeatherState(config.weather, physics.wind, config.limits.dt,
+                                        num_worlds)
+        self._drag = has_drag(physics)
+        self._wind = np.array(physics.wind)
         self.substeps = physics.substeps
         obstacles: ObstacleConfig = config.obstacles
         self.num_obstacles = obstacles.count
@@ -417,6 +500,7 @@ class PhysicsBackend:
         threads = min(physics.threads or os.cpu_count() or 1, b)
         self._nthread = threads if threads > 1 else 0
         self.quadrotor = physics.body == "quadrotor"
+        self._drive = (4 if self.quadrotor else 3) * n   # the thrust or force actuators
         self._compiled = self.quadrotor and config.backend == "numba"
         self._pool = self._new_pool()
         self._data = [mujoco.MjData(m) for _ in range(max(threads, 1))]
@@ -483,6 +567,10 @@ class PhysicsBackend:
         self._ranges = np.linspace(0, b, len(self._data) + 1).round().astype(int)
         self._thrusts = np.empty((b, n, 4))
         self._no_obstacles = np.empty((self.substeps + 1, b, 0, 3))
+        self._no_air = np.empty((b, self.substeps, n, 0))
+        physics = self.physics
+        self._drag_constants = np.array([physics.body_drag + physics.rotor_drag,
+                                         physics.rotor_drag])
         # written by a step and swapped in only once it is stable
         self._spare = (np.empty_like(self._trajectory), np.empty_like(self._sensors))
 
@@ -498,8 +586,11 @@ class PhysicsBackend:
 
     def reset_worlds(self, worlds: np.ndarray, positions: FloatArray,
                      velocities: FloatArray) -> None:
-        """Start the listed worlds at rest-state MuJoCo data with the given (W, N, 3) states."""
+        """Start the listed worlds at rest-state MuJoCo data with the given (W, N, 3) states
+        (and their next weather episode)."""
         worlds = np.asarray(worlds)
+        if self.weather is not None:
+            self.weather.reset(worlds)
         state = np.tile(self._rest, (len(worlds), 1))
         state[:, self._pos_cols] = positions
         state[:, self._vel_cols] = velocities
@@ -548,10 +639,16 @@ class PhysicsBackend:
         v = self._state[:, self._vel_cols]
         command = commanded_acceleration(v, accel, self.limits)
         command *= flying[..., None]
-        if self.quadrotor:
-            self._fly(command, obstacle_path)
-        else:
-            self._push(command, obstacle_path)
+        air = self._air(flying)
+        try:
+            if self.quadrotor:
+                self._fly(command, obstacle_path, air)
+            else:
+                self._push(command, obstacle_path, air)
+        except ValueError:
+            if self.weather is not None:
+                self.weather.undo_step()
+            raise
         keep = ~flying[..., None]
         path = np.empty((self.substeps + 1,) + positions.shape)
         path[0] = positions
@@ -560,31 +657,56 @@ class PhysicsBackend:
         new_velocities = np.where(keep, velocities, self._state[:, self._vel_cols])
         return path, new_velocities, self._contacts()
 
-    def _push(self, accel: FloatArray, obstacle_path: FloatArray | None) -> None:
-        """Point bodies: the force m * accel held over all S substeps, one rollout call."""
+    def _air(self, flying: np.ndarray) -> FloatArray | None:
+        """(B, S, N, 3) the air's velocity at the middle of each substep for the flying UAVs
+        (0 for the others, which wait in still air), or None without drag: the constant wind
+        plus the weather, linear between its values at the ends of the env step (so its
+        mean over the step is kinematic mode's (w_k + w_k+1) / 2). Steps the weather."""
+        if not self._drag:
+            return None
+        s = self.substeps
+        air = np.broadcast_to(self._wind, (flying.shape[0], s, 3))
+        if self.weather is not None:
+            if not self.weather.started.all():   # worlds a loaded batch never reset
+                self.weather.reset(np.flatnonzero(~self.weather.started))
+            before = self.weather.velocity
+            change = self.weather.step() - before
+            fraction = (np.arange(s) + 0.5) / s
+            air = air + (before[:, None, :] + fraction[None, :, None] * change[:, None, :])
+        return np.where(flying[:, None, :, None], air[:, :, None, :], 0.0)
+
+    def _push(self, accel: FloatArray, obstacle_path: FloatArray | None,
+              air: FloatArray | None) -> None:
+        """Point bodies: the force m * accel held over all S substeps, one rollout call; the
+        drag actuators' controls are the air of each substep."""
         force = self.physics.mass * accel
-        b, s = force.shape[0], self.substeps
+        b, s, drive = force.shape[0], self.substeps, self._drive
+        self._control[:, :, :drive] = force.reshape(b, 1, -1)
+        if air is not None:
+            controls = drag_controls(self.physics, air)
+            self._control[:, :, drive:2 * drive] = controls.reshape(b, s, -1)
         if self.num_obstacles:
             nu = self.model.nu
-            self._control[:, :, :nu] = force.reshape(b, 1, -1)
             self._control[:, :, nu:] = np.moveaxis(obstacle_path[:-1], 0, 1).reshape(b, s, -1)
-        else:
-            self._control[:] = force.reshape(b, 1, -1)
         self._pool.rollout(self._models, self._data, self._state, self._control,
                            control_spec=self._control_spec, skip_checks=True,
                            nstep=self.substeps, state=self._trajectory, sensordata=self._sensors)
         self._check_stable(self._state[:, CLOCK], self._trajectory)
         self._state[:] = self._trajectory[:, -1]
 
-    def _fly(self, accel: FloatArray, obstacle_path: FloatArray | None) -> None:
+    def _fly(self, accel: FloatArray, obstacle_path: FloatArray | None,
+             air: FloatArray | None) -> None:
         """Quadrotors: the flight controller sets the rotor thrusts from the state at the
         start of every substep (one rollout call of one MuJoCo step each), tracking the
-        kinematic path of the command accel from the state at the start of the env step."""
+        kinematic path of the command accel from the state at the start of the env step.
+        With drag, its controls (``drag_controls``) from the substep's air and the state at
+        the substep's start."""
         if self._compiled:
-            self._fly_compiled(accel, obstacle_path)
+            self._fly_compiled(accel, obstacle_path, air)
             return
         b, s, h = accel.shape[0], self.substeps, self.physics.timestep
         nu, control, ctl = self.model.nu, self._step_control, self._controller
+        drive = self._drive
         state = self._state
         p0, v0 = state[:, self._pos_cols], state[:, self._vel_cols]
         # one chunk of worlds per thread: the default (10 per thread) costs more in
@@ -596,7 +718,11 @@ class PhysicsBackend:
             thrust = ctl(state[:, self._pos_cols], state[:, self._vel_cols],
                          state[:, self._quat_cols], state[:, self._omega_cols], accel,
                          p0 + t * v0 + (0.5 * t * t) * accel, v0 + t * accel)
-            control[:, 0, :nu] = thrust.reshape(b, nu)
+            control[:, 0, :drive] = thrust.reshape(b, drive)
+            if air is not None:
+                control[:, 0, drive:nu] = drag_controls(
+                    self.physics, air[:, k], state[:, self._quat_cols],
+                    state[:, self._vel_cols]).reshape(b, -1)
             if self.num_obstacles:
                 control[:, 0, nu:] = obstacle_path[k].reshape(b, -1)
             out = self._substates[k]
@@ -613,7 +739,8 @@ class PhysicsBackend:
         self._sensors[:] = np.moveaxis(self._subsensors[:, :, 0], 0, 1)
         self._state[:] = state
 
-    def _fly_compiled(self, accel: FloatArray, obstacle_path: FloatArray | None) -> None:
+    def _fly_compiled(self, accel: FloatArray, obstacle_path: FloatArray | None,
+                      air: FloatArray | None) -> None:
         """`_fly` of the numba backend, the same bits: ``flight.fly_worlds`` flies each
         thread's range of worlds through all S substeps (one dispatch per env step, where
         a rollout call per substep costs more in thread wake-ups than it gains: measured).
@@ -623,11 +750,13 @@ class PhysicsBackend:
         path = (np.ascontiguousarray(obstacle_path, dtype=float) if self.num_obstacles
                 else self._no_obstacles)
         accel = np.ascontiguousarray(accel, dtype=float)
+        air = self._no_air if air is None else np.ascontiguousarray(air)
         state, (trajectory, sensors) = self._state, self._spare
 
         def fly(t: int) -> None:
             fly_worlds(self._mujoco_c, self.model._address, self._data[t]._address,
-                       self._views[t], int(STATE), state, accel, path, self._columns,
+                       self._views[t], int(STATE), state, accel, path, air, self._drag_constants,
+                       self._columns,
                        self._flight_constants, self.physics.timestep, trajectory, sensors,
                        self._thrusts, self._ranges[t], self._ranges[t + 1])
 
@@ -641,8 +770,7 @@ class PhysicsBackend:
             clock = trajectory[:, k, CLOCK]
         self._spare = self._trajectory, self._sensors
         self._trajectory, self._sensors = trajectory, sensors
-        nu = self.model.nu
-        self._step_control[:, 0, :nu] = self._thrusts.reshape(-1, nu)
+        self._step_control[:, 0, :self._drive] = self._thrusts.reshape(-1, self._drive)
         self._state[:] = trajectory[:, -1]
 
     def _check_stable(self, clock: FloatArray, states: FloatArray, first: int = 0) -> None:
@@ -684,7 +812,7 @@ class PhysicsBackend:
         n = self._pos_cols.shape[0]
         if self.model.na:
             return self._state[:, self._uav_cols[:, -4:]].reshape(-1, n, 4)
-        return self._step_control[:, 0, :self.model.nu].reshape(-1, n, 4)
+        return self._step_control[:, 0, :self._drive].reshape(-1, n, 4)
 
     @property
     def obstacle_contacts(self) -> np.ndarray:

@@ -313,3 +313,26 @@ def test_the_bench_quick_run_prints_both_backends_side_by_side():
         assert min(rates) > 0
         assert float(ratio.rstrip("x")) == pytest.approx(rates[1] / rates[0], abs=0.01)
         assert all(float(m.replace(",", "")) > 0 for m in memory)
+
+
+@needs_numba
+def test_the_compiled_drag_controls_are_the_numpy_ones():
+    """flight._drag_controls writes the quadrotors' drag controls as the numpy flight does
+    (physics.drag_controls), bit for bit on random (unnormalised too) orientations,
+    velocities and airs, into the N x 3 controls after the 4 N rotors'."""
+    from mjcorridor.config import CRAZYFLIE_DRAG, PhysicsConfig
+    from mjcorridor.flight import _drag_controls
+    from mjcorridor.physics import drag_controls
+
+    physics = replace(PhysicsConfig.quadrotor(), **CRAZYFLIE_DRAG)
+    drag = np.array([physics.body_drag + physics.rotor_drag, physics.rotor_drag])
+    rng = np.random.default_rng(9)
+    n = 200
+    quat, v, air = (rng.normal(size=(n, 4)), rng.normal(scale=5.0, size=(n, 3)),
+                    rng.normal(scale=5.0, size=(n, 3)))
+    quat[: n // 2] /= np.linalg.norm(quat[: n // 2], axis=1, keepdims=True)
+    ctrl = np.full(7 * n, np.nan)
+    for i in range(n):
+        _drag_controls(quat[i], v[i], air[i], drag, ctrl, n, i)
+    np.testing.assert_array_equal(ctrl[4 * n:], drag_controls(physics, air, quat, v).ravel())
+    assert np.isnan(ctrl[:4 * n]).all()

@@ -16,11 +16,17 @@ import pytest
 import mjcorridor as mjc
 from mjcorridor import kernels
 from mjcorridor.batch import ARRIVED, FLYING, OBSTACLE
-from mjcorridor.config import EnvConfig, ObstacleConfig, PhysicsConfig
+from mjcorridor.config import EnvConfig, ObstacleConfig, PhysicsConfig, WeatherConfig
 from mjcorridor.events import detect
 from mjcorridor.geometry import PartialTorus
 from mjcorridor.obstacles import OBSTACLE_ARRAYS
-from mjcorridor.physics import PARK_DEPTH, PhysicsBackend, parking_spots, uav_model
+from mjcorridor.physics import (
+    PARK_DEPTH,
+    PhysicsBackend,
+    drag_controls,
+    parking_spots,
+    uav_model,
+)
 from mjcorridor.policies import ScriptedPolicy
 from mjcorridor.routes import PackedRoutes, Route, measure
 from mjcorridor.scenarios import scenario
@@ -642,3 +648,153 @@ def test_a_refused_step_leaves_the_obstacles_and_the_rng_as_they_were(mujoco_log
     for name, value in obstacles.items():
         np.testing.assert_array_equal(getattr(batch._obstacles, name), value, err_msg=name)
     assert batch.rng.bit_generator.state == rng
+
+
+# ------------------------------------------- the air-relative drag (docs/weather.md)
+
+BODY_DRAG = 0.4
+"""N per m/s on the paper's unit mass: a drag time constant of 2.5 s."""
+TURBULENT = WeatherConfig(intensity="severe", gust_rate=0.2, gust_amplitude=3.0,
+                              gust_length=12.0, seed=3)
+
+
+def drag_backend(num_uavs=2, num_worlds=1, wind=(0.0, 0.0, 0.0), weather=None,
+                 limits=None, **physics):
+    p = dataclasses.replace(PhysicsConfig(), wind=wind, **{"body_drag": BODY_DRAG, **physics})
+    cfg = EnvConfig(physics=p, weather=weather or WeatherConfig(),
+                    limits=limits or mjc.Limits())
+    return PhysicsBackend(num_worlds, num_uavs, cfg)
+
+
+def test_the_drag_force_is_minus_k_times_the_air_relative_velocity():
+    """MuJoCo's force on each UAV (mj_forward, its drag actuators' controls those of the
+    air) is -body_drag (v - v_air), component by component (a plain loop), and turns
+    nobody; a config without drag has the model of before (three force actuators per UAV)."""
+    be = drag_backend(3)
+    m = be.model
+    assert m.nu == 2 * 3 * 3 and backend(3).model.nu == 3 * 3
+    data = mujoco.MjData(m)
+    rng = np.random.default_rng(4)
+    v, air = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+    data.qvel[:] = rng.normal(size=m.nv)
+    for i in range(3):
+        data.qvel[6 * i:6 * i + 3] = v[i]
+    data.ctrl[9:] = drag_controls(be.physics, air).ravel()
+    mujoco.mj_forward(m, data)
+    for i in range(3):
+        for c in range(3):
+            assert data.qfrc_actuator[6 * i + c] == pytest.approx(
+                -BODY_DRAG * (v[i, c] - air[i, c]), rel=1e-12, abs=1e-15)
+        np.testing.assert_array_equal(data.qfrc_actuator[6 * i + 3:6 * i + 6], 0.0)
+
+
+def test_in_still_air_a_gliding_uav_slows_down_exponentially():
+    """No command, v0 below v_max: m dv/dt = -k v, so v = v0 e^(-k t / m) and the UAV
+    glides v0 m / k (1 - e^(-k t / m)); to RK4's error, (k h / m)^5 / 120 per substep."""
+    be = drag_backend(1)
+    p0, v0 = start(be, [[0.0, 0.0, 12.0]], [[0.9, -0.5, 0.3]])
+    p, v, mass, dt = p0, v0, be.physics.mass, be.limits.dt
+    for step in range(1, 6):
+        path, v, _ = be.advance(p, v, np.zeros((1, 1, 3)), np.ones((1, 1), bool))
+        p = path[-1]
+        decay = math.exp(-BODY_DRAG * step * dt / mass)
+        np.testing.assert_allclose(v, v0 * decay, rtol=1e-8)
+        np.testing.assert_allclose(p, p0 + v0 * mass / BODY_DRAG * (1 - decay), rtol=1e-8)
+    assert np.abs(v).max() < 0.15 * np.abs(v0).max()
+
+
+def test_a_constant_wind_carries_a_uav_at_rest_up_to_its_own_velocity():
+    """Without a command the UAV's velocity relative to the air decays to zero:
+    v = w (1 - e^(-k t / m)); ended (parked) UAVs wait in still air, at rest."""
+    wind = np.array([0.6, -0.4, 0.1])
+    be = drag_backend(2, wind=tuple(wind))
+    p, v = start(be, [[0.0, 0.0, 12.0], [5.0, 0.0, 12.0]])
+    flying = np.array([[True, False]])
+    for step in range(1, 31):
+        path, v, _ = be.advance(p, v, np.zeros((1, 2, 3)), flying)
+        p = path[-1]
+        np.testing.assert_allclose(v[0, 0], wind * (1 - math.exp(-BODY_DRAG * step)),
+                                   rtol=1e-8)
+    np.testing.assert_allclose(v[0, 0], wind, rtol=1e-5)
+    np.testing.assert_allclose(be.qvel[0, 6:9], 0.0, atol=1e-15)
+
+
+def test_turbulence_enters_the_drag_as_the_air_of_each_substep():
+    """The air of substep s is the wind plus the weather, linear between its values at the
+    step's ends (taken at the substep's middle); MuJoCo's trajectory is the exact solution
+    of m dv/dt = -k (v - a_s) over each substep (a plain loop over worlds and substeps).
+    v_max is raised above the air's speeds: no command, so no speed limit acts."""
+    be = drag_backend(1, num_worlds=3, wind=(1.5, 0.5, 0.0), weather=TURBULENT,
+                      limits=mjc.Limits(v_max=100.0))
+    p = np.array([[[0.0, 0.0, 12.0]]] * 3)
+    v = np.array([[[0.2, 0.0, -0.1]]] * 3)
+    be.reset_worlds(np.arange(3), p, v)
+    np.testing.assert_array_equal(be.weather.episodes, [1, 1, 1])
+    s, h, mass = be.substeps, be.physics.timestep, be.physics.mass
+    decay = math.exp(-BODY_DRAG * h / mass)
+    for _ in range(8):
+        before = be.weather.velocity.copy()
+        path, new_v, _ = be.advance(p, v, np.zeros_like(p), np.ones((3, 1), bool))
+        after = be.weather.velocity
+        for b in range(3):
+            x, u = p[b, 0].copy(), v[b, 0].copy()
+            for k in range(s):
+                a = np.array(be.physics.wind) + before[b] + (k + 0.5) / s * (after[b] - before[b])
+                x = x + a * h + (u - a) * mass / BODY_DRAG * (1 - decay)
+                u = a + (u - a) * decay
+                np.testing.assert_allclose(path[k + 1, b, 0], x, rtol=1e-8, atol=1e-8)
+            np.testing.assert_allclose(new_v[b, 0], u, rtol=1e-8, atol=1e-8)
+        p, v = path[-1], new_v
+    assert not np.allclose(v[0], v[1])                        # each world its own air
+
+
+def test_turbulent_physics_is_the_same_on_every_run_and_thread_count():
+    runs = []
+    for threads in (1, 2, 1):
+        be = drag_backend(3, num_worlds=4, wind=(2.0, 0.0, 0.0), weather=TURBULENT,
+                          threads=threads)
+        rng = np.random.default_rng(8)
+        p = rng.uniform(-1.0, 1.0, (4, 3, 3)) + [0.0, 0.0, 12.0]
+        v = np.zeros_like(p)
+        be.reset_worlds(np.arange(4), p, v)
+        flying = rng.random((4, 3)) < 0.8
+        out = []
+        for _ in range(6):
+            path, v, _ = be.advance(p, v, rng.uniform(-0.3, 0.3, p.shape), flying)
+            p = path[-1]
+            out.append((path, v, be.qpos, be.qvel, be.weather.velocity.copy()))
+        runs.append(out)
+    for other in runs[1:]:
+        for got, want in zip(other, runs[0], strict=True):
+            for g, w in zip(got, want, strict=True):
+                np.testing.assert_array_equal(g, w)
+
+
+@pytest.mark.parametrize("physics, message", [
+    (PhysicsConfig(), "needs PhysicsConfig.body_drag \\(or rotor_drag\\) > 0"),
+    (PhysicsConfig(body_drag=0.1, drag=0.05), "feels the constant wind only")])
+def test_weather_without_air_relative_drag_is_refused_in_one_line(physics, message):
+    with pytest.raises(ValueError, match=message) as caught:
+        PhysicsBackend(1, 2, EnvConfig(physics=physics, weather=TURBULENT))
+    assert "\n" not in str(caught.value)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"body_drag": -0.1}, "^PhysicsConfig.body_drag must be a non-negative number"),
+    ({"rotor_drag": float("nan")}, "^PhysicsConfig.rotor_drag must be a non-negative number"),
+    ({"rotor_drag": 0.1}, "^PhysicsConfig.rotor_drag: a point body has no rotors")])
+def test_bad_drag_coefficients_are_one_line_errors(kwargs, message):
+    with pytest.raises(ValueError, match=message) as caught:
+        PhysicsConfig(**kwargs)
+    assert "\n" not in str(caught.value)
+
+
+def test_a_refused_step_takes_back_the_weathers_step(mujoco_log_in_tmp):
+    be = drag_backend(2, num_worlds=2, weather=TURBULENT, body_drag=1e9)
+    p = np.array([[[0.0, 0.0, 12.0], [2.0, 0.0, 12.0]]] * 2)
+    be.reset_worlds(np.arange(2), p, np.zeros_like(p))
+    saved = be.weather.state_dict()
+    with pytest.raises(ValueError, match="became unstable"):
+        be.advance(p, np.zeros_like(p), np.ones_like(p), np.ones((2, 2), bool))
+    for key, value in be.weather.state_dict().items():
+        np.testing.assert_equal(value, saved[key], err_msg=key)

@@ -14,7 +14,7 @@ from pettingzoo.test import parallel_api_test
 import mjcorridor as mjc
 from mjcorridor import kernels, names
 from mjcorridor.batch import FLYING
-from mjcorridor.config import GRAVITY, EnvConfig, PhysicsConfig
+from mjcorridor.config import CRAZYFLIE_DRAG, GRAVITY, EnvConfig, PhysicsConfig, WeatherConfig
 from mjcorridor.control import (
     CF2_INERTIA,
     CF2_MASS,
@@ -613,3 +613,96 @@ def test_compiled_flight_without_mujocos_c_library_is_a_one_line_error(monkeypat
         PhysicsBackend(2, 2, EnvConfig(physics=QUAD, backend="numba"))
     assert "\n" not in str(err.value)
     PhysicsBackend(2, 2, EnvConfig(physics=QUAD))         # the numpy path needs no library
+
+
+# ------------------------------------------ body and rotor drag (docs/weather.md)
+
+DRAGGED = dataclasses.replace(QUAD, **CRAZYFLIE_DRAG)
+TURBULENT = WeatherConfig(intensity="severe", gust_rate=0.2, gust_amplitude=3.0,
+                              gust_length=12.0, seed=3)
+
+
+def test_body_and_rotor_drag_are_the_formula_at_any_attitude():
+    """MuJoCo's force on a quadrotor with its rotors off (mj_forward) is the body drag
+    -k_b (v - w) plus the rotor drag -k_r R diag(1, 1, 0) R^T (v - w), with no torque,
+    against a plain loop, at random attitudes and body rates (the drag actuators'
+    controls physics.drag_controls of that state and air)."""
+    from mjcorridor.physics import drag_controls
+
+    n, be = 3, backend(1, 3, DRAGGED)
+    m = be.model
+    assert m.nu == (4 + 3) * n
+    data = mujoco.MjData(m)
+    rng = np.random.default_rng(2)
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    v, air = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    for i in range(n):
+        data.qpos[7 * i + 3:7 * i + 7] = q[i]
+        data.qvel[6 * i:6 * i + 6] = np.concatenate([v[i], rng.normal(size=3)])
+    data.act[:] = 0.0
+    data.ctrl[4 * n:] = drag_controls(DRAGGED, air, q, v).ravel()
+    mujoco.mj_forward(m, data)
+    kb, kr = DRAGGED.body_drag, DRAGGED.rotor_drag
+    for i in range(n):
+        r = quat_to_matrix(q[i])
+        rel = v[i] - air[i]
+        for c in range(3):
+            plane = sum(r[c, j] * sum(r[k, j] * rel[k] for k in range(3)) for j in range(2))
+            assert data.qfrc_actuator[6 * i + c] == pytest.approx(-kb * rel[c] - kr * plane,
+                                                                  rel=1e-9, abs=1e-15)
+        np.testing.assert_allclose(data.qfrc_actuator[6 * i + 3:6 * i + 6], 0.0, atol=1e-15)
+
+
+def test_a_hovering_quadrotor_drifts_with_a_constant_wind():
+    """No command: the controller holds each step's start velocity, the drag pushes the
+    quadrotor towards the wind's; it moves downwind ever faster, level within degrees, and
+    climbs or sinks by a few per cent of its way downwind (the rotor drag of its rotor plane,
+    tilted against the wind, has a vertical part)."""
+    wind = (1.0, 0.0, 0.0)
+    be = backend(1, 1, dataclasses.replace(DRAGGED, wind=wind))
+    p, v = start(be, [[[0.0, 0.0, 12.0]]])
+    speeds, tilts = [], []
+    for _ in range(30):
+        path, v, _ = be.advance(p, v, np.zeros((1, 1, 3)), np.ones((1, 1), bool))
+        p = path[-1]
+        speeds.append(v[0, 0, 0])
+        tilts.append(tilt(be.quaternions[0, 0]))
+    assert np.all(np.diff(speeds) > 0) and 0.0 < speeds[-1] < wind[0]
+    assert abs(p[0, 0, 2] - 12.0) < 0.05 * p[0, 0, 0] and max(np.degrees(tilts)) < 5.0
+    assert abs(p[0, 0, 1]) < 1e-3 * p[0, 0, 0]
+
+
+def flown_in_weather(backend_name, threads=0, steps=8, lag=QUAD.lag):
+    """Backend outputs of 4 worlds of 3 quadrotors in turbulence and wind (random commands,
+    one UAV parked), the MuJoCo state, trajectories, sensors, thrusts and air of each step."""
+    physics = dataclasses.replace(DRAGGED, threads=threads, wind=(2.0, -1.0, 0.0), lag=lag)
+    be = PhysicsBackend(4, 3, EnvConfig(physics=physics, weather=TURBULENT,
+                                        backend=backend_name))
+    rng = np.random.default_rng(6)
+    p = rng.uniform(-2.0, 2.0, (4, 3, 3)) + [0.0, 0.0, 12.0]
+    v = np.zeros_like(p)
+    be.reset_worlds(np.arange(4), p, v)
+    flying = np.ones((4, 3), bool)
+    flying[2, 1] = False
+    record = []
+    for _ in range(steps):
+        path, v, contacts = be.advance(p, v, rng.uniform(-0.3, 0.3, p.shape), flying)
+        p = path[-1]
+        record.append((path, v, contacts, be.qpos, be.qvel, be.rotor_thrusts.copy(),
+                       be._trajectory.copy(), be._sensors.copy(), be.weather.velocity.copy()))
+    return record
+
+
+@needs_numba
+@pytest.mark.parametrize("lag", [QUAD.lag, 0.0], ids=["lag", "no-lag"])
+def test_numba_backend_flies_quadrotors_in_weather_bit_for_bit(lag):
+    """Body and rotor drag under turbulence and wind: the compiled flight sets the drag
+    actuators' controls with the numpy path's bits, on any thread count."""
+    want = flown_in_weather("numpy", lag=lag)
+    runs = [flown_in_weather("numba", threads=t, lag=lag) for t in (1, 2, 3)]
+    for got in runs:
+        for step_got, step_want in zip(got, want, strict=True):
+            for g, w in zip(step_got, step_want, strict=True):
+                np.testing.assert_array_equal(g, w)
+    assert np.abs(want[-1][-1]).max() > 1.0                     # severe turbulence blew
