@@ -247,9 +247,8 @@ class WeatherState:
             self._seeds[b], self._origins[b] = seed, None
             self.episodes[b] = 0
 
-    def _stream(self, b: int) -> np.random.Generator:
-        """A new generator at the start of world b's stream."""
-        seed = self._seeds[b]
+    def _stream(self, b: int, seed: int | None) -> np.random.Generator:
+        """A new generator at the start of world b's stream of `seed`."""
         entropy = self.config.seed if seed is None else (self.config.seed, seed)
         return np.random.Generator(np.random.PCG64(
             np.random.SeedSequence(entropy, spawn_key=(b,))))
@@ -261,7 +260,7 @@ class WeatherState:
         for b in rows.tolist():
             rng = self._generators[b]
             if self._origins[b] is None:
-                rng = self._stream(b)
+                rng = self._stream(b, self._seeds[b])
                 self._generators[b], self._origins[b] = rng, rng.bit_generator.state
             else:
                 rng.bit_generator.state = self._origins[b]
@@ -350,9 +349,14 @@ class WeatherState:
 
     def load_state_dict(self, saved: dict) -> None:
         """Fly on from a ``state_dict`` of a WeatherState of the same config, wind, dt and
-        number of worlds. Everything is checked before anything is written: a state of
-        another weather, a missing key, an array of another shape or type or a generator
-        state that PCG64 refuses is one ValueError naming it, and nothing changes."""
+        number of worlds: ``write_state(checked_state(saved))``."""
+        self.write_state(self.checked_state(saved))
+
+    def checked_state(self, saved: dict) -> dict:
+        """What ``write_state`` writes, checked (a caller that loads more than the weather
+        checks everything before it writes anything): a state of another weather, a missing
+        key, an array of another shape or type or a generator state that PCG64 refuses is
+        one ValueError naming it, and nothing changes."""
         if not isinstance(saved, dict):
             raise ValueError(f"a weather state is a dict (from state_dict), got "
                              f"{type(saved).__name__}")
@@ -408,13 +412,18 @@ class WeatherState:
                                  f"({' '.join(str(error).split())})") from None
             generators.append(rng)
             origins.append(None)
-        self._seeds = list(lists["seeds"])
+        seeds = list(lists["seeds"])
         for world, seeded in enumerate(lists["seeded"]):
             if seeded:
-                origins[world] = self._stream(world).bit_generator.state
-        for name, value in arrays.items():
+                origins[world] = self._stream(world, seeds[world]).bit_generator.state
+        return {"arrays": arrays, "seeds": seeds, "generators": generators, "origins": origins}
+
+    def write_state(self, checked: dict) -> None:
+        """Fly on from a ``checked_state``."""
+        for name, value in checked["arrays"].items():
             setattr(self, name, value)
-        self._generators, self._origins, self._previous = generators, origins, None
+        self._seeds, self._generators = checked["seeds"], checked["generators"]
+        self._origins, self._previous = checked["origins"], None
 
     def _velocity(self, rows: np.ndarray) -> FloatArray:
         air = _product(self.state[rows], self._to_world)                       # (rows, 3)

@@ -633,3 +633,14 @@ def test_an_undone_step_is_as_if_it_had_not_been_made():
     with pytest.raises(RuntimeError, match="no step to undo"):
         state.undo_step()
         state.undo_step()
+
+
+def test_checking_a_state_writes_nothing_until_it_is_written():
+    source = WeatherState(GUSTY, (0.0, 0.0, 0.0), 1.0, 2)
+    source.reset()
+    stepped(source, 9)
+    target = WeatherState(GUSTY, (0.0, 0.0, 0.0), 1.0, 2)
+    checked = target.checked_state(source.state_dict())
+    assert not target.started.any()
+    target.write_state(checked)
+    np.testing.assert_array_equal(stepped(target, 80), stepped(source, 80))
