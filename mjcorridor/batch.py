@@ -2,6 +2,9 @@
 
 This is the simulator core; ``env.CorridorParallelEnv`` is a thin named view over it with
 B = 1, and the trainer and evaluator use it directly. State arrays are exposed read-only.
+The batch is the stateful shell over the functions of ``mjcorridor.stepping``: it holds one
+``state.BatchState`` (what a step reads and writes) and one ``state.Static`` (what it only
+reads), checks what it is given, resets worlds and saves and loads the state.
 """
 
 from __future__ import annotations
@@ -62,8 +65,8 @@ from .spawn import check_capacity, spawn_positions
 from .state import SAVED, BatchState, KernelConstants, Static
 from .traffic import Traffic
 
-STATE_FIELDS = frozenset(f.name for f in fields(BatchState))
-STATIC_FIELDS = frozenset(f.name for f in fields(Static))
+_STATE_FIELDS = frozenset(f.name for f in fields(BatchState))
+_STATIC_FIELDS = frozenset(f.name for f in fields(Static))
 
 ROUTE_POOL = 256
 """Routes are drawn this many at a time (one vectorised draw) and handed out on resets."""
@@ -1194,8 +1197,8 @@ class CorridorBatch:
         elif self._static.nets is not None:
             new["packed"] = new["nets"].corridors
         for name, value in new.items():   # the state's fields, the static's, the batch's
-            setattr(self._state if name in STATE_FIELDS else self._static
-                    if name in STATIC_FIELDS else self, name, value)
+            setattr(self._state if name in _STATE_FIELDS else self._static
+                    if name in _STATIC_FIELDS else self, name, value)
         if traffic is not None:
             self._state.traffic.load(traffic)
         self._routes = [self._fixed_route] * self.num_worlds
