@@ -114,17 +114,18 @@ def _rotor_thrusts(controller, p, v, q, w, a, ref_p, ref_v, out, work):
 
 
 @_jit
-def _drag_controls(q, v, air, drag, ctrl, n, i):
-    """The controls of UAV i's drag actuators, ``physics.drag_controls`` of its orientation
-    q (4,), velocity v (3,) and air (3,), drag = (body_drag + rotor_drag, rotor_drag)."""
+def _air_force(q, v, air, drag, applied, i):
+    """The force on UAV i's translational dofs in applied (qfrc_applied), ``physics.air_force``
+    of its orientation q (4,), velocity v (3,) and air (3,), drag = (body_drag + rotor_drag,
+    rotor_drag)."""
     k, rotor = drag[0], drag[1]
     qw, qx, qy, qz = q[0], q[1], q[2], q[3]
     b3x, b3y, b3z = 2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)
     rx, ry, rz = v[0] - air[0], v[1] - air[1], v[2] - air[2]
     along = rotor * (b3x * rx + b3y * ry + b3z * rz)
-    ctrl[4 * n + 3 * i] = k * air[0] + along * b3x
-    ctrl[4 * n + 3 * i + 1] = k * air[1] + along * b3y
-    ctrl[4 * n + 3 * i + 2] = k * air[2] + along * b3z
+    applied[6 * i] = k * air[0] + along * b3x
+    applied[6 * i + 1] = k * air[1] + along * b3y
+    applied[6 * i + 2] = k * air[2] + along * b3z
 
 
 @_jit
@@ -146,23 +147,24 @@ def fly_worlds(mujoco_c, model, data, views, spec, state0, accel, obstacle_path,
     """Fly worlds first..last-1 through all S substeps of an env step on one MjData.
 
     mujoco_c: ``mujoco_functions()``; model, data: MjModel and MjData addresses; views: that
-    MjData's ctrl, mocap_pos, sensordata, qacc_warmstart and warning.number arrays;
+    MjData's ctrl, mocap_pos, sensordata, qacc_warmstart, warning.number and qfrc_applied
+    arrays;
     spec: the mjtState of the states, state0 (B, nstate); accel (B, N, 3) commands;
-    obstacle_path (S+1, B, M, 3); air (B, S, N, 3) the air at each UAV and substep for the
-    drag actuators (``physics.add_drag``; (B, S, N, 0) without drag), drag (body_drag +
-    rotor_drag, rotor_drag); columns: the state
+    obstacle_path (S+1, B, M, 3); air (B, S, N, 3) the air at each UAV and substep
+    (``physics.air_force``; (B, S, N, 0) without drag), drag (body_drag + rotor_drag,
+    rotor_drag); columns: the state
     columns of the UAVs' positions, velocities, quaternions and body rates, (N, 3), (N, 3),
     (N, 4), (N, 3); controller:
     ``constants``. Writes trajectory (B, S, nstate), sensors (B, S, nsensordata) and the
     last substep's thrusts (B, N, 4). Per substep it does what a ``mujoco.rollout`` call of
     one step does: clear the warning counters and the warm start, set the controls (the
     flight controller's, from the state at the start of the substep and the kinematic
-    path of the command from the env step's start; with drag, ``physics.drag_controls``
-    of the air and the state at the substep's start) and the obstacle
+    path of the command from the env step's start), with drag the air's force
+    (``physics.air_force`` of the air and the state at the substep's start) and the obstacle
     positions, mj_step, read the state and the sensors.
     """
     mj_step, mj_set_state, mj_get_state = mujoco_c
-    ctrl, mocap_pos, sensordata, warmstart, warnings = views
+    ctrl, mocap_pos, sensordata, warmstart, warnings, applied = views
     pos_cols, vel_cols, quat_cols, omega_cols = columns
     n, s = accel.shape[1], trajectory.shape[1]
     ref_p, ref_v, work = np.empty(3), np.empty(3), np.empty((2, 4))
@@ -187,7 +189,7 @@ def fly_worlds(mujoco_c, model, data, views, spec, state0, accel, obstacle_path,
                 for r in range(4):
                     ctrl[4 * i + r] = thrusts[world, i, r]
                 if air.shape[3]:
-                    _drag_controls(q, v, air[world, k, i], drag, ctrl, n, i)
+                    _air_force(q, v, air[world, k, i], drag, applied, i)
             for j in range(mocap_pos.shape[0]):
                 for c in range(3):
                     mocap_pos[j, c] = obstacle_path[k, world, j, c]

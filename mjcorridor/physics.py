@@ -59,14 +59,15 @@ env step: at B = 64, N = 5 two threads took longer than one (measured), so the n
 uses about one core, where the compiled one keeps both busy (docs/design.md section 6 has
 the figures).
 
-Air-relative drag (``PhysicsConfig.body_drag``, ``rotor_drag``; docs/weather.md): three more
-actuators per UAV on its free joint's world axes whose force is ctrl - k v (k = body_drag +
-rotor_drag), so MuJoCo evaluates the velocity term at every integrator stage; their controls
-(``drag_controls``) bring in the air of each world and substep: the constant wind plus the
-world's ``EnvConfig.weather`` (``weather.WeatherState``, linear over the env step), and for a
-quadrotor the part of the rotor drag along its rotor axis (taken at the substep's start), so
-that the force is -body_drag v_rel - rotor_drag R diag(1, 1, 0) R^T v_rel. A weather that is
-not calm needs that drag (``check_weather``). Without drag the model is as before.
+Air-relative drag (``PhysicsConfig.body_drag``, ``rotor_drag``; docs/weather.md): each UAV's
+free joint has damping k = body_drag + rotor_drag on its translational dofs, -k v, which
+MuJoCo evaluates at every integrator stage, and a force applied to them (qfrc_applied, in the
+rollout control vector: ``air_force``) brings in the air of each world and substep: the
+constant wind plus the world's ``EnvConfig.weather`` (``weather.WeatherState``, linear over
+the env step), and for a quadrotor the part of the rotor drag along its rotor axis (taken at
+the substep's start), so that the force is -body_drag v_rel - rotor_drag R diag(1, 1, 0) R^T
+v_rel. A weather that is not calm needs that drag (``check_weather``). Without drag the model
+is as before.
 
 Instability: MuJoCo answers a NaN, Inf or huge value in qpos, qvel or qacc by resetting the
 world (its UAVs would jump to their parking spots, which the swept checks read as breaches),
@@ -142,40 +143,21 @@ def actuator_name(i: int, axis: int) -> str:
     return f"uav_{i}_{AXES[axis]}"
 
 
-def drag_name(i: int, axis: int) -> str:
-    """Drag actuator of UAV i along world axis `axis` (``add_drag``)."""
-    return f"uav_{i}_drag_{AXES[axis]}"
-
-
-def add_drag(spec: mujoco.MjSpec, num_uavs: int, physics: PhysicsConfig) -> None:
-    """The air-relative drag of each UAV as three actuators on its free joint's world axes,
-    added after every UAV's own actuators (their controls come after the drive's, N x 3):
-    force = ctrl - k v with k = body_drag + rotor_drag, so that MuJoCo evaluates the
-    velocity term at every stage of its integrator, and the control (``drag_controls``)
-    brings in the air."""
-    k = physics.body_drag + physics.rotor_drag
-    for i in range(num_uavs):
-        for axis in range(3):
-            spec.add_actuator(
-                name=drag_name(i, axis), trntype=mujoco.mjtTrn.mjTRN_JOINT, target=names.uav(i),
-                gear=[float(axis == c) for c in range(3)] + [0.0, 0.0, 0.0],
-                gaintype=mujoco.mjtGain.mjGAIN_FIXED, gainprm=[1.0] + [0.0] * 9,
-                biastype=mujoco.mjtBias.mjBIAS_AFFINE, biasprm=[0.0, 0.0, -k] + [0.0] * 7,
-                ctrllimited=mujoco.mjtLimited.mjLIMITED_FALSE)
-
-
 def has_drag(physics: PhysicsConfig) -> bool:
-    """Whether the UAVs feel the air-relative drag (``add_drag``)."""
+    """Whether the UAVs feel the air-relative drag: their free joints' translational dofs
+    are damped by k = body_drag + rotor_drag (``uav_model``), and ``air_force`` is applied
+    to them."""
     return physics.body_drag > 0 or physics.rotor_drag > 0
 
 
-def drag_controls(physics: PhysicsConfig, air: FloatArray, quat: FloatArray | None = None,
-                  velocity: FloatArray | None = None) -> FloatArray:
-    """(..., 3) the controls of the drag actuators for the air (..., 3): k air, k = body_drag
-    + rotor_drag; for quadrotors (orientations quat (..., 4) (w, x, y, z) and velocities
-    (..., 3) at the substep's start) plus rotor_drag b3 (b3 . (v - air)), b3 the body z
-    axis. With the actuators' -k v, the force is -body_drag (v - air) - rotor_drag (I - b3
-    b3^T) (v - air): the rotor drag's part along b3 is taken at the substep's start.
+def air_force(physics: PhysicsConfig, air: FloatArray, quat: FloatArray | None = None,
+              velocity: FloatArray | None = None) -> FloatArray:
+    """(..., 3) the world-frame force applied to the UAVs (qfrc_applied of their free joints'
+    translational dofs) in the air (..., 3): k air, k = body_drag + rotor_drag; for
+    quadrotors (orientations quat (..., 4) (w, x, y, z) and velocities (..., 3) at the
+    substep's start) plus rotor_drag b3 (b3 . (v - air)), b3 the body z axis. With the
+    joints' damping -k v, the force is -body_drag (v - air) - rotor_drag (I - b3 b3^T)
+    (v - air): the rotor drag's part along b3 is taken at the substep's start.
     ``flight.fly_worlds`` computes the same, operation for operation."""
     k = physics.body_drag + physics.rotor_drag
     if quat is None:
@@ -357,7 +339,9 @@ def uav_spec(num_uavs: int, physics: PhysicsConfig, limits: Limits,
     for i, spot in enumerate(parking_spots(num_uavs)):
         body = spec.worldbody.add_body(name=names.uav(i), pos=spot.tolist(),
                                        gravcomp=0.0 if quadrotor else 1.0)
-        body.add_freejoint(name=names.uav(i))
+        joint = body.add_freejoint(name=names.uav(i))
+        if has_drag(physics):        # the drag's -k v (the rotational dofs: uav_model)
+            joint.damping = [physics.body_drag + physics.rotor_drag, 0.0, 0.0]
         body.add_geom(name=names.uav(i), type=mujoco.mjtGeom.mjGEOM_SPHERE,
                       size=[radius, 0.0, 0.0], mass=physics.mass,
                       margin=-limits.d_safe, gap=limits.d_safe)
@@ -373,8 +357,6 @@ def uav_spec(num_uavs: int, physics: PhysicsConfig, limits: Limits,
             if physics.lag > 0:
                 actuator.dyntype = filter_dynamics(physics)
                 actuator.dynprm = [physics.lag] + [0.0] * 9
-    if has_drag(physics):
-        add_drag(spec, num_uavs, physics)
     found_only = [1, 0, 1]  # contact sensor intprm: data "found" (a count), no reduction, 1 slot
     for i in range(num_uavs):
         for j in range(i + 1, num_uavs):
@@ -404,9 +386,12 @@ def uav_spec(num_uavs: int, physics: PhysicsConfig, limits: Limits,
 @functools.lru_cache(maxsize=16)
 def uav_model(num_uavs: int, physics: PhysicsConfig, limits: Limits, num_obstacles: int = 0,
               obstacle_radius: float = 0.0) -> mujoco.MjModel:
-    """The compiled model, cached per (N, PhysicsConfig, Limits, M, obstacle radius).
-    Shared: do not modify it."""
-    return uav_spec(num_uavs, physics, limits, num_obstacles, obstacle_radius).compile()
+    """The compiled model, cached per (N, PhysicsConfig, Limits, M, obstacle radius), the
+    drag's damping on the free joints' translational dofs only. Shared: do not modify it."""
+    model = uav_spec(num_uavs, physics, limits, num_obstacles, obstacle_radius).compile()
+    rotational = 6 * np.arange(num_uavs)[:, None] + np.arange(3, 6)
+    model.dof_damping[rotational.ravel()] = 0.0
+    return model
 
 
 MAX_CONTROL_PERIOD = {"RK4": 0.05}
@@ -521,7 +506,10 @@ class PhysicsBackend:
         self._trajectory = np.empty((b, s, rest.size))
         self._sensors = np.empty((b, s, m.nsensordata))
         self._control_spec = CONTROL_AND_MOCAP if self.num_obstacles else CONTROL
-        self._control = np.zeros((b, s, m.nu + 3 * self.num_obstacles))
+        if self._drag:       # the air's force on each dof, after the controls
+            self._control_spec |= mujoco.mjtState.mjSTATE_QFRC_APPLIED
+        self._applied = slice(m.nu, m.nu + m.nv if self._drag else m.nu)
+        self._control = np.zeros((b, s, self._applied.stop + 3 * self.num_obstacles))
         self._obstacle_contacts = np.zeros((s, b, n, self.num_obstacles), dtype=bool)
         self._qpos_cols, self._qvel_cols = np.arange(qpos, qvel), np.arange(qvel, act)
         self._pos_cols = qpos + 7 * np.arange(n)[:, None] + np.arange(3)
@@ -561,8 +549,8 @@ class PhysicsBackend:
         b, n = self._state.shape[0], self._pos_cols.shape[0]
         self._mujoco_c = flight.mujoco_functions()
         self._flight_constants = flight.constants(self._controller)
-        self._views = [(d.ctrl, d.mocap_pos, d.sensordata, d.qacc_warmstart, d.warning.number)
-                       for d in self._data]
+        self._views = [(d.ctrl, d.mocap_pos, d.sensordata, d.qacc_warmstart, d.warning.number,
+                        d.qfrc_applied) for d in self._data]
         self._columns = (self._pos_cols, self._vel_cols, self._quat_cols, self._omega_cols)
         self._ranges = np.linspace(0, b, len(self._data) + 1).round().astype(int)
         self._thrusts = np.empty((b, n, 4))
@@ -677,17 +665,18 @@ class PhysicsBackend:
 
     def _push(self, accel: FloatArray, obstacle_path: FloatArray | None,
               air: FloatArray | None) -> None:
-        """Point bodies: the force m * accel held over all S substeps, one rollout call; the
-        drag actuators' controls are the air of each substep."""
+        """Point bodies: the force m * accel held over all S substeps, one rollout call; with
+        drag, the air's force of each substep (``air_force``) on the translational dofs."""
         force = self.physics.mass * accel
-        b, s, drive = force.shape[0], self.substeps, self._drive
-        self._control[:, :, :drive] = force.reshape(b, 1, -1)
+        b, s, n = force.shape[0], self.substeps, force.shape[1]
+        self._control[:, :, :self._drive] = force.reshape(b, 1, -1)
         if air is not None:
-            controls = drag_controls(self.physics, air)
-            self._control[:, :, drive:2 * drive] = controls.reshape(b, s, -1)
+            applied = self._control[:, :, self._applied].reshape(b, s, n, 6)
+            applied[..., :3] = air_force(self.physics, air)
+            self._control[:, :, self._applied] = applied.reshape(b, s, -1)
         if self.num_obstacles:
-            nu = self.model.nu
-            self._control[:, :, nu:] = np.moveaxis(obstacle_path[:-1], 0, 1).reshape(b, s, -1)
+            self._control[:, :, self._applied.stop:] = np.moveaxis(
+                obstacle_path[:-1], 0, 1).reshape(b, s, -1)
         self._pool.rollout(self._models, self._data, self._state, self._control,
                            control_spec=self._control_spec, skip_checks=True,
                            nstep=self.substeps, state=self._trajectory, sensordata=self._sensors)
@@ -699,14 +688,14 @@ class PhysicsBackend:
         """Quadrotors: the flight controller sets the rotor thrusts from the state at the
         start of every substep (one rollout call of one MuJoCo step each), tracking the
         kinematic path of the command accel from the state at the start of the env step.
-        With drag, its controls (``drag_controls``) from the substep's air and the state at
+        With drag, the air's force (``air_force``) from the substep's air and the state at
         the substep's start."""
         if self._compiled:
             self._fly_compiled(accel, obstacle_path, air)
             return
         b, s, h = accel.shape[0], self.substeps, self.physics.timestep
-        nu, control, ctl = self.model.nu, self._step_control, self._controller
-        drive = self._drive
+        control, ctl, drive = self._step_control, self._controller, self._drive
+        n = accel.shape[1]
         state = self._state
         p0, v0 = state[:, self._pos_cols], state[:, self._vel_cols]
         # one chunk of worlds per thread: the default (10 per thread) costs more in
@@ -720,11 +709,12 @@ class PhysicsBackend:
                          p0 + t * v0 + (0.5 * t * t) * accel, v0 + t * accel)
             control[:, 0, :drive] = thrust.reshape(b, drive)
             if air is not None:
-                control[:, 0, drive:nu] = drag_controls(
-                    self.physics, air[:, k], state[:, self._quat_cols],
-                    state[:, self._vel_cols]).reshape(b, -1)
+                applied = control[:, 0, self._applied].reshape(b, n, 6)
+                applied[..., :3] = air_force(self.physics, air[:, k], state[:, self._quat_cols],
+                                             state[:, self._vel_cols])
+                control[:, 0, self._applied] = applied.reshape(b, -1)
             if self.num_obstacles:
-                control[:, 0, nu:] = obstacle_path[k].reshape(b, -1)
+                control[:, 0, self._applied.stop:] = obstacle_path[k].reshape(b, -1)
             out = self._substates[k]
             self._pool.rollout(self._models, self._data, state, control,
                                control_spec=self._control_spec, skip_checks=True, nstep=1,

@@ -316,13 +316,13 @@ def test_the_bench_quick_run_prints_both_backends_side_by_side():
 
 
 @needs_numba
-def test_the_compiled_drag_controls_are_the_numpy_ones():
-    """flight._drag_controls writes the quadrotors' drag controls as the numpy flight does
-    (physics.drag_controls), bit for bit on random (unnormalised too) orientations,
-    velocities and airs, into the N x 3 controls after the 4 N rotors'."""
+def test_the_compiled_air_force_is_the_numpy_one():
+    """flight._air_force applies the air's force on the quadrotors as the numpy flight does
+    (physics.air_force), bit for bit on random (unnormalised too) orientations, velocities
+    and airs, into each UAV's three translational dofs of qfrc_applied."""
     from mjcorridor.config import CRAZYFLIE_DRAG, PhysicsConfig
-    from mjcorridor.flight import _drag_controls
-    from mjcorridor.physics import drag_controls
+    from mjcorridor.flight import _air_force
+    from mjcorridor.physics import air_force
 
     physics = replace(PhysicsConfig.quadrotor(), **CRAZYFLIE_DRAG)
     drag = np.array([physics.body_drag + physics.rotor_drag, physics.rotor_drag])
@@ -331,8 +331,8 @@ def test_the_compiled_drag_controls_are_the_numpy_ones():
     quat, v, air = (rng.normal(size=(n, 4)), rng.normal(scale=5.0, size=(n, 3)),
                     rng.normal(scale=5.0, size=(n, 3)))
     quat[: n // 2] /= np.linalg.norm(quat[: n // 2], axis=1, keepdims=True)
-    ctrl = np.full(7 * n, np.nan)
+    applied = np.full((n, 6), np.nan)
     for i in range(n):
-        _drag_controls(quat[i], v[i], air[i], drag, ctrl, n, i)
-    np.testing.assert_array_equal(ctrl[4 * n:], drag_controls(physics, air, quat, v).ravel())
-    assert np.isnan(ctrl[:4 * n]).all()
+        _air_force(quat[i], v[i], air[i], drag, applied.reshape(-1), i)
+    np.testing.assert_array_equal(applied[:, :3], air_force(physics, air, quat, v))
+    assert np.isnan(applied[:, 3:]).all()

@@ -23,7 +23,7 @@ from mjcorridor.obstacles import OBSTACLE_ARRAYS
 from mjcorridor.physics import (
     PARK_DEPTH,
     PhysicsBackend,
-    drag_controls,
+    air_force,
     parking_spots,
     uav_model,
 )
@@ -667,25 +667,26 @@ def drag_backend(num_uavs=2, num_worlds=1, wind=(0.0, 0.0, 0.0), weather=None,
 
 
 def test_the_drag_force_is_minus_k_times_the_air_relative_velocity():
-    """MuJoCo's force on each UAV (mj_forward, its drag actuators' controls those of the
-    air) is -body_drag (v - v_air), component by component (a plain loop), and turns
-    nobody; a config without drag has the model of before (three force actuators per UAV)."""
+    """MuJoCo's force on each UAV (mj_forward: its joint's damping and the applied
+    physics.air_force) is -body_drag (v - v_air), component by component (a plain loop),
+    and turns nobody; a config without drag has the model of before (no damping)."""
     be = drag_backend(3)
     m = be.model
-    assert m.nu == 2 * 3 * 3 and backend(3).model.nu == 3 * 3
+    assert m.nu == backend(3).model.nu == 3 * 3 and not backend(3).model.dof_damping.any()
     data = mujoco.MjData(m)
     rng = np.random.default_rng(4)
     v, air = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
     data.qvel[:] = rng.normal(size=m.nv)
     for i in range(3):
         data.qvel[6 * i:6 * i + 3] = v[i]
-    data.ctrl[9:] = drag_controls(be.physics, air).ravel()
+        data.qfrc_applied[6 * i:6 * i + 3] = air_force(be.physics, air[i])
     mujoco.mj_forward(m, data)
+    force = data.qfrc_damper + data.qfrc_applied
     for i in range(3):
         for c in range(3):
-            assert data.qfrc_actuator[6 * i + c] == pytest.approx(
-                -BODY_DRAG * (v[i, c] - air[i, c]), rel=1e-12, abs=1e-15)
-        np.testing.assert_array_equal(data.qfrc_actuator[6 * i + 3:6 * i + 6], 0.0)
+            assert force[6 * i + c] == pytest.approx(-BODY_DRAG * (v[i, c] - air[i, c]),
+                                                     rel=1e-12, abs=1e-15)
+        np.testing.assert_array_equal(force[6 * i + 3:6 * i + 6], 0.0)
 
 
 def test_in_still_air_a_gliding_uav_slows_down_exponentially():

@@ -625,13 +625,13 @@ TURBULENT = WeatherConfig(intensity="severe", gust_rate=0.2, gust_amplitude=3.0,
 def test_body_and_rotor_drag_are_the_formula_at_any_attitude():
     """MuJoCo's force on a quadrotor with its rotors off (mj_forward) is the body drag
     -k_b (v - w) plus the rotor drag -k_r R diag(1, 1, 0) R^T (v - w), with no torque,
-    against a plain loop, at random attitudes and body rates (the drag actuators'
-    controls physics.drag_controls of that state and air)."""
-    from mjcorridor.physics import drag_controls
+    against a plain loop, at random attitudes and body rates (the joints' damping and the
+    applied physics.air_force of that state and air)."""
+    from mjcorridor.physics import air_force
 
     n, be = 3, backend(1, 3, DRAGGED)
     m = be.model
-    assert m.nu == (4 + 3) * n
+    assert m.nu == 4 * n
     data = mujoco.MjData(m)
     rng = np.random.default_rng(2)
     q = rng.normal(size=(n, 4))
@@ -641,17 +641,19 @@ def test_body_and_rotor_drag_are_the_formula_at_any_attitude():
         data.qpos[7 * i + 3:7 * i + 7] = q[i]
         data.qvel[6 * i:6 * i + 6] = np.concatenate([v[i], rng.normal(size=3)])
     data.act[:] = 0.0
-    data.ctrl[4 * n:] = drag_controls(DRAGGED, air, q, v).ravel()
+    for i in range(n):
+        data.qfrc_applied[6 * i:6 * i + 3] = air_force(DRAGGED, air[i], q[i], v[i])
     mujoco.mj_forward(m, data)
+    force = data.qfrc_damper + data.qfrc_applied + data.qfrc_actuator
     kb, kr = DRAGGED.body_drag, DRAGGED.rotor_drag
     for i in range(n):
         r = quat_to_matrix(q[i])
         rel = v[i] - air[i]
         for c in range(3):
             plane = sum(r[c, j] * sum(r[k, j] * rel[k] for k in range(3)) for j in range(2))
-            assert data.qfrc_actuator[6 * i + c] == pytest.approx(-kb * rel[c] - kr * plane,
-                                                                  rel=1e-9, abs=1e-15)
-        np.testing.assert_allclose(data.qfrc_actuator[6 * i + 3:6 * i + 6], 0.0, atol=1e-15)
+            assert force[6 * i + c] == pytest.approx(-kb * rel[c] - kr * plane, rel=1e-9,
+                                                     abs=1e-15)
+        np.testing.assert_allclose(force[6 * i + 3:6 * i + 6], 0.0, atol=1e-15)
 
 
 def test_a_hovering_quadrotor_drifts_with_a_constant_wind():
@@ -697,8 +699,8 @@ def flown_in_weather(backend_name, threads=0, steps=8, lag=QUAD.lag):
 @needs_numba
 @pytest.mark.parametrize("lag", [QUAD.lag, 0.0], ids=["lag", "no-lag"])
 def test_numba_backend_flies_quadrotors_in_weather_bit_for_bit(lag):
-    """Body and rotor drag under turbulence and wind: the compiled flight sets the drag
-    actuators' controls with the numpy path's bits, on any thread count."""
+    """Body and rotor drag under turbulence and wind: the compiled flight applies the air's
+    force with the numpy path's bits, on any thread count."""
     want = flown_in_weather("numpy", lag=lag)
     runs = [flown_in_weather("numba", threads=t, lag=lag) for t in (1, 2, 3)]
     for got in runs:
