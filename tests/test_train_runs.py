@@ -5,6 +5,7 @@ resumed run continues progress.csv without duplicates, the printed time split st
 install lines)."""
 
 import csv
+import dataclasses
 import os
 import re
 import signal
@@ -19,8 +20,8 @@ import pytest
 
 import mjcorridor
 from mjcorridor.training.logs import expected_end, summary
-from mjcorridor.training.options import Args, check_args
-from mjcorridor.training.transrl import main
+from mjcorridor.training.options import Args, check_args, parse_args
+from mjcorridor.training.transrl import cli_main, main
 from mjcorridor.transrl import load_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -106,6 +107,23 @@ def test_resume_in_its_own_folder_continues_progress_without_duplicate_rows(tmp_
     assert "its 2 later rows were dropped" in capsys.readouterr().out
     steps = [int(r["global_step"]) for r in csv.DictReader((out / "progress.csv").open())]
     assert steps == [STEPS * u for u in range(1, 6)]
+
+
+def test_resume_without_total_steps_keeps_the_checkpoints_and_with_it_takes_the_given(
+        tmp_path):
+    out = tmp_path / "run"
+    main(tiny(out, total_steps=3 * STEPS, checkpoint_every=1))
+    first = str(out / "checkpoints" / "update_000001.pt")
+    common = ["--resume", first, "--no-progress", "--no-tensorboard", "--max-minutes", "2"]
+    kept = cli_main([*common, "--out", str(tmp_path / "kept")])
+    assert kept["updates"] == 3 and kept["global_step"] == 3 * STEPS
+    assert load_checkpoint(kept["checkpoint"])["args"]["total_steps"] == 3 * STEPS
+    longer = cli_main([*common, "--out", str(tmp_path / "longer"), "--total-steps",
+                       str(4 * STEPS)])
+    assert longer["updates"] == 4
+    assert parse_args([]).total_steps is None          # a new run's: DEFAULT_TOTAL_STEPS
+    assert "the checkpoint's own with --resume" in dict(
+        (f.name, f.metadata["help"]) for f in dataclasses.fields(Args))["total_steps"]
 
 
 def test_a_run_with_nothing_left_to_do_prints_no_nan(tmp_path, capsys):

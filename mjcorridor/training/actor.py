@@ -37,10 +37,16 @@ import torch
 
 from mjcorridor.batch import ARRIVED, FLYING, STATUS_NAMES, CorridorBatch
 from mjcorridor.config import EnvConfig
-from mjcorridor.rewards import TERMS
 from mjcorridor.scenarios import scenario
-from mjcorridor.training.mixture import PADDING, MixtureBatch, mixture_config
-from mjcorridor.training.options import Args, uav_counts
+from mjcorridor.training.mixture import (
+    PADDING,
+    MixtureBatch,
+    merge_obs,
+    mixture_config,
+    pad_merge,
+    step_groups,
+)
+from mjcorridor.training.options import Args, flown_config, training_terms, uav_counts
 from mjcorridor.training.ppo import Curriculum, compute_gae
 from mjcorridor.transrl.model import (
     ModelConfig,
@@ -65,6 +71,8 @@ class Rollout:
     final_values: np.ndarray
     next_values: np.ndarray | None = None
     episodes: list[dict] = field(default_factory=list)
+    safety: np.ndarray = field(default_factory=lambda: np.zeros(len(SAFETY_COUNTS), np.int64))
+    """The rollout's SAFETY_COUNTS (all 0 without a safety filter)."""
 
 
 @dataclass
@@ -88,6 +96,8 @@ class Transitions:
     steps: dict[str, np.ndarray] | None = None
     """The (T, W, N) arrays GAE needs but the values: rewards, active, terminated,
     truncated, final_values, next_values."""
+    safety: np.ndarray | None = None
+    """The rollout's SAFETY_COUNTS."""
 
     def __len__(self) -> int:
         return len(self.logp)
@@ -125,6 +135,25 @@ class Transitions:
         return groups
 
 
+SAFETY_COUNTS = ("uav_steps", "changed", "infeasible")
+"""What a rollout counts of the safety filter: the UAV-steps flown, those whose action the
+filter changed and those it found infeasible (progress.csv: their rates per update)."""
+
+
+def intervention_penalty(info: dict, weight: float, a_max: float) -> np.ndarray:
+    """The trainer's reward term "intervention" of a step, (B, N): -weight x
+    |a_flown - a_policy| / a_max (info["safety"]["correction"], in acceleration units) for
+    each UAV that flew it, 0 for the others."""
+    return -weight * info["safety"]["correction"] / a_max * info["active"]
+
+
+def safety_counts(info: dict) -> np.ndarray:
+    """A step's SAFETY_COUNTS (over the UAVs that flew it)."""
+    active = info["active"]
+    return np.array([active.sum(), (info["safety"]["changed"] & active).sum(),
+                     (info["safety"]["infeasible"] & active).sum()], np.int64)
+
+
 def transitions(buf: Rollout, gamma: float, lam: float, compact: bool = False,
                 gae: bool = True) -> Transitions:
     """The rollout's active transitions, flattened, with GAE over the rollout (gae=False:
@@ -137,7 +166,8 @@ def transitions(buf: Rollout, gamma: float, lam: float, compact: bool = False,
 
     data = Transitions(own=flat(buf.obs["self"]), tokens=flat(buf.obs["neighbors"]),
                        mask=flat(buf.obs["mask"], bool), actions=flat(buf.actions),
-                       logp=flat(buf.logp), adv=None, ret=None, episodes=buf.episodes)
+                       logp=flat(buf.logp), adv=None, ret=None, episodes=buf.episodes,
+                       safety=buf.safety)
     if gae:
         adv, ret = compute_gae(buf.rewards, buf.values, buf.active, buf.terminated,
                                buf.truncated, buf.final_values, buf.next_values, gamma, lam)
@@ -182,21 +212,9 @@ class MixedBatch:
         self.num_worlds, self.num_uavs = len(counts), max(counts)
         self.config = self.batches[0].config
 
-    def _merge(self, parts: list[np.ndarray], fill=0) -> np.ndarray:
-        """Per-group arrays (W_g, N_g, ...) -> (sum W_g, max N, ...), padded with fill."""
-        out = []
-        for x in parts:
-            wide = np.full((x.shape[0], self.num_uavs, *x.shape[2:]), fill, x.dtype)
-            wide[:, :x.shape[1]] = x
-            out.append(wide)
-        return np.concatenate(out)
-
-    def _merge_obs(self, parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
-        return {k: self._merge([p[k] for p in parts]) for k in parts[0]}
-
     @property
     def status(self) -> np.ndarray:
-        return self._merge([b.status for b in self.batches], PADDING)
+        return pad_merge([b.status for b in self.batches], self.num_uavs, PADDING)
 
     @property
     def difficulty(self) -> float:
@@ -211,30 +229,14 @@ class MixedBatch:
         """Reset every world (seed: group g reseeded with seed + g)."""
         obs = [b.reset(seed=None if seed is None else seed + g)[0]
                for g, b in enumerate(self.batches)]
-        return self._merge_obs(obs), {"status": self.status}
+        return merge_obs(obs, self.num_uavs), {"status": self.status}
 
     def observation(self) -> dict[str, np.ndarray]:
-        return self._merge_obs([b.observation() for b in self.batches])
+        return merge_obs([b.observation() for b in self.batches], self.num_uavs)
 
     def step(self, actions: np.ndarray):
-        """CorridorBatch.step over all groups; "final_*" rows in world order."""
-        results, start = [], 0
-        for b in self.batches:
-            results.append(b.step(actions[start:start + b.num_worlds, :b.num_uavs]))
-            start += b.num_worlds
-        obs, rewards, term, trunc, infos = zip(*results, strict=True)
-        info = {"reward_terms": {k: self._merge([i["reward_terms"][k] for i in infos])
-                                 for k in infos[0]["reward_terms"]},
-                "status": self._merge([i["status"] for i in infos], PADDING),
-                "active": self._merge([i["active"] for i in infos], False),
-                "done_worlds": np.concatenate([i["done_worlds"] for i in infos])}
-        done = [i for i in infos if "final_status" in i]
-        if done:
-            info["final_observation"] = self._merge_obs([i["final_observation"] for i in done])
-            info["final_status"] = self._merge([i["final_status"] for i in done], PADDING)
-            info["final_flight_steps"] = self._merge([i["final_flight_steps"] for i in done])
-        return (self._merge_obs(obs), self._merge(rewards), self._merge(term, False),
-                self._merge(trunc, False), info)
+        """CorridorBatch.step over all groups (``mixture.step_groups``)."""
+        return step_groups(self.batches, actions, self.num_uavs)
 
     def state_dict(self) -> dict:
         return {"groups": [b.state_dict() for b in self.batches]}
@@ -265,6 +267,8 @@ class Collector:
     def __init__(self, args: Args, env_config: EnvConfig, net: TransRLNet,
                  device: torch.device, part: tuple[int, int] = (0, 1)):
         self.args, self.net, self.device = args, net, device
+        env_config = flown_config(args, env_config)   # every scheme collects here
+        self.terms, self.a_max = training_terms(args), env_config.limits.a_max
         self.curriculum = Curriculum(args.zeta_start, args.zeta_step, args.promote_rate,
                                      args.promote_window)
         self.live_curriculum = part[1] == 1
@@ -299,7 +303,7 @@ class Collector:
             self.streams = np.full(self.num_worlds, self.batch.config.traffic.continuous)
         shape = (self.num_worlds, self.batch.num_uavs)
         self.ep_return, self.ep_discount = np.zeros(shape), np.ones(shape)
-        self.ep_terms = np.zeros((*shape, len(TERMS)))
+        self.ep_terms = np.zeros((*shape, len(self.terms)))
         self.world_zeta = np.full(self.num_worlds, self.curriculum.zeta)
 
     def advance(self, episodes: list[dict]) -> None:
@@ -351,7 +355,15 @@ class Collector:
             for k, v in self.obs.items():
                 buf.obs[k][step] = v
             buf.actions[step], buf.logp[step], buf.values[step] = self._policy(self.obs)
+            # the batch flies the safety filter's action (config.safety); the rollout keeps
+            # the policy's own and its log-probability, which PPO learns from
             self.obs, rewards, term, trunc, info = self.batch.step(buf.actions[step])
+            if "safety" in info:
+                penalty = intervention_penalty(info, a.safety_penalty, self.a_max)
+                rewards = rewards + penalty
+                info = {**info, "reward_terms": {**info["reward_terms"],
+                                                 "intervention": penalty}}
+                buf.safety += safety_counts(info)
             buf.rewards[step] = rewards * a.reward_scale
             buf.active[step], buf.terminated[step], buf.truncated[step] = (
                 info["active"], term, trunc)
@@ -370,7 +382,7 @@ class Collector:
         active = info["active"]
         self.ep_return += self.ep_discount * rewards * active
         self.ep_discount = np.where(active, self.ep_discount * self.args.gamma, self.ep_discount)
-        self.ep_terms += np.stack([info["reward_terms"][k] for k in TERMS], axis=-1)
+        self.ep_terms += np.stack([info["reward_terms"][k] for k in self.terms], axis=-1)
         if self.streams.any():
             self._track_flights(info["flights"], episodes)
         done = np.flatnonzero(info["done_worlds"])

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from mjcorridor.batch import STATUS_NAMES
-from mjcorridor.rewards import TERMS
 from mjcorridor.training.mixture import mixture_config
+from mjcorridor.training.options import training_terms
 
 STATS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction")
 """What each minibatch of an update gives (the row has their means over the update)."""
@@ -22,6 +22,9 @@ LOSSES = STATS + ("lag_kl", "lag_truncated")
 """... and, for a rollout collected one update behind, the approx KL from the weights that
 collected it to those the update starts from, and the fraction of its importance weights
 truncated (both 0 with --sync)."""
+SAFETY_RATES = ("intervention_rate", "infeasible_rate")
+"""With a safety filter in the loop: the shares of the rollout's flying UAV-steps whose
+action it changed and that it found infeasible."""
 TIMING = ("collect_s", "update_s", "wait_s", "validate_s", "env_steps_per_s")
 """Seconds the rollout took to collect (in the actor process: alongside the update), the
 update, the learner's wait for the rollout (0 with --sync) and the validation; env steps
@@ -30,11 +33,12 @@ per second of the learner's loop (collection or wait, and update)."""
 
 def tensorboard_tag(column: str) -> str:
     """CSV column -> grouped TensorBoard tag: reward/<term>, outcome/<status>, losses/...,
-    perf/..., the rest under charts/."""
+    perf/..., safety/... (the filter's rates), the rest under charts/."""
     for prefix, group in (("reward_", "reward/"), ("rate_", "outcome/")):
         if column.startswith(prefix):
             return group + column[len(prefix):]
-    group = "losses/" if column in LOSSES else "perf/" if column in TIMING else "charts/"
+    group = ("losses/" if column in LOSSES else "perf/" if column in TIMING
+             else "safety/" if column in SAFETY_RATES else "charts/")
     return group + column
 
 
@@ -54,8 +58,10 @@ class Logger:
                                         purge_step=global_step + 1 if global_step else None)
 
     def row(self, trainer, episodes: list[dict], stats: dict[str, float],
-            times: dict[str, float]) -> dict[str, float]:
-        """The CSV row of an update; times are TIMING's seconds and "spent", the loop's."""
+            times: dict[str, float], safety: np.ndarray) -> dict[str, float]:
+        """The CSV row of an update; times are TIMING's seconds and "spent", the loop's;
+        safety the rollout's actor.SAFETY_COUNTS (with a filter: the rates of its changed
+        and infeasible UAV-steps)."""
         zeta = trainer.curriculum.zeta
         ep = {k: np.array([e[k] for e in episodes]) for k in ("zeta", "return", "arrival")}
         row = {"update": trainer.updates, "global_step": trainer.global_step, "zeta": zeta,
@@ -67,8 +73,12 @@ class Logger:
         for name, c in zip(STATUS_NAMES[1:], counts[1:], strict=True):
             row[f"rate_{name}"] = float(c / max(counts.sum(), 1))
         terms = np.mean([e["terms"] for e in episodes], axis=0) if episodes else None
-        for k, name in enumerate(TERMS):
+        for k, name in enumerate(training_terms(trainer.args)):
             row[f"reward_{name}"] = float(terms[k]) if terms is not None else float("nan")
+        if trainer.args.safety != "none":
+            uav_steps, changed, infeasible = (int(x) for x in safety)
+            row["intervention_rate"] = changed / uav_steps if uav_steps else float("nan")
+            row["infeasible_rate"] = infeasible / uav_steps if uav_steps else float("nan")
         row.update(stats)
         row.update({k: v for k, v in times.items() if k in TIMING})
         row["env_steps_per_s"] = (trainer.args.rollout_steps * trainer.args.num_worlds

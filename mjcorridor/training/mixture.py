@@ -186,7 +186,7 @@ def validate(policy, mix: MixtureConfig, base: EnvConfig, episodes: int,
     return float(np.mean(rates))
 
 
-def _merge(parts: list[np.ndarray], width: int, fill=0) -> np.ndarray:
+def pad_merge(parts: list[np.ndarray], width: int, fill=0) -> np.ndarray:
     """Per-group arrays (W_g, N_g, ...) -> (sum W_g, width, ...), padded with fill."""
     out = []
     for x in parts:
@@ -194,6 +194,45 @@ def _merge(parts: list[np.ndarray], width: int, fill=0) -> np.ndarray:
         wide[:, :x.shape[1]] = x
         out.append(wide)
     return np.concatenate(out)
+
+
+def merge_obs(parts: list[dict[str, np.ndarray]], width: int) -> dict[str, np.ndarray]:
+    """Per-group observations -> one batch's of `width` slots (padding rows zero)."""
+    return {k: pad_merge([p[k] for p in parts], width) for k in parts[0]}
+
+
+def step_groups(batches: list[CorridorBatch], actions: np.ndarray, width: int):
+    """CorridorBatch.step of groups of worlds side by side, as one batch of `width` slots
+    (group g: the next batches[g].num_worlds worlds of `actions`, its first num_uavs slots;
+    the other slots are padding: status PADDING, never active, zero rows). "final_*" rows in
+    world order, the streams' "flights" with world indices of the whole, and a safety
+    filter's "safety" (padding: nothing changed)."""
+    results, start, offsets = [], 0, []
+    for b in batches:
+        results.append(b.step(actions[start:start + b.num_worlds, :b.num_uavs]))
+        offsets.append(start)
+        start += b.num_worlds
+    obs, rewards, term, trunc, infos = zip(*results, strict=True)
+    info = {"reward_terms": {k: pad_merge([i["reward_terms"][k] for i in infos], width)
+                             for k in infos[0]["reward_terms"]},
+            "status": pad_merge([i["status"] for i in infos], width, PADDING),
+            "active": pad_merge([i["active"] for i in infos], width, False),
+            "done_worlds": np.concatenate([i["done_worlds"] for i in infos])}
+    if "safety" in infos[0]:
+        info["safety"] = {k: pad_merge([i["safety"][k] for i in infos], width)
+                          for k in infos[0]["safety"]}
+    done = [i for i in infos if "final_status" in i]
+    if done:
+        info["final_observation"] = merge_obs([i["final_observation"] for i in done], width)
+        info["final_status"] = pad_merge([i["final_status"] for i in done], width, PADDING)
+        info["final_flight_steps"] = pad_merge([i["final_flight_steps"] for i in done], width)
+    flights = [(i["flights"], o) for i, o in zip(infos, offsets, strict=True) if "flights" in i]
+    if flights:
+        info["flights"] = FlightRecords(*(
+            np.concatenate([getattr(f, name) + o if name == "world" else getattr(f, name)
+                            for f, o in flights]) for name in FlightRecords._fields))
+    return (merge_obs(obs, width), pad_merge(rewards, width), pad_merge(term, width, False),
+            pad_merge(trunc, width, False), info)
 
 
 class MixtureBatch:
@@ -241,7 +280,7 @@ class MixtureBatch:
 
     @property
     def status(self) -> np.ndarray:
-        return _merge([b.status for b in self.batches], self.num_uavs, PADDING)
+        return pad_merge([b.status for b in self.batches], self.num_uavs, PADDING)
 
     @property
     def difficulty(self) -> float:
@@ -253,46 +292,18 @@ class MixtureBatch:
         for b in self.batches:
             b.difficulty = value
 
-    def _merge_obs(self, parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
-        return {k: _merge([p[k] for p in parts], self.num_uavs) for k in parts[0]}
-
     def reset(self, seed: int | None = None) -> tuple[dict[str, np.ndarray], dict]:
         """Reset every world (seed: group g reseeded with seed + g)."""
         obs = [b.reset(seed=None if seed is None else seed + g)[0]
                for g, b in enumerate(self.batches)]
-        return self._merge_obs(obs), {"status": self.status}
+        return merge_obs(obs, self.num_uavs), {"status": self.status}
 
     def observation(self) -> dict[str, np.ndarray]:
-        return self._merge_obs([b.observation() for b in self.batches])
+        return merge_obs([b.observation() for b in self.batches], self.num_uavs)
 
     def step(self, actions: np.ndarray):
-        """CorridorBatch.step over all groups; "final_*" rows in world order, the streams'
-        "flights" with world indices of this batch."""
-        results, start, offsets = [], 0, []
-        for b in self.batches:
-            results.append(b.step(actions[start:start + b.num_worlds, :b.num_uavs]))
-            offsets.append(start)
-            start += b.num_worlds
-        obs, rewards, term, trunc, infos = zip(*results, strict=True)
-        width = self.num_uavs
-        info = {"reward_terms": {k: _merge([i["reward_terms"][k] for i in infos], width)
-                                 for k in infos[0]["reward_terms"]},
-                "status": _merge([i["status"] for i in infos], width, PADDING),
-                "active": _merge([i["active"] for i in infos], width, False),
-                "done_worlds": np.concatenate([i["done_worlds"] for i in infos])}
-        done = [i for i in infos if "final_status" in i]
-        if done:
-            info["final_observation"] = self._merge_obs([i["final_observation"] for i in done])
-            info["final_status"] = _merge([i["final_status"] for i in done], width, PADDING)
-            info["final_flight_steps"] = _merge([i["final_flight_steps"] for i in done], width)
-        flights = [(i["flights"], o) for i, o in zip(infos, offsets, strict=True)
-                   if "flights" in i]
-        if flights:
-            info["flights"] = FlightRecords(*(
-                np.concatenate([getattr(f, name) + o if name == "world" else getattr(f, name)
-                                for f, o in flights]) for name in FlightRecords._fields))
-        return (self._merge_obs(obs), _merge(rewards, width), _merge(term, width, False),
-                _merge(trunc, width, False), info)
+        """CorridorBatch.step over all groups (``step_groups``)."""
+        return step_groups(self.batches, actions, self.num_uavs)
 
     def state_dict(self) -> dict:
         return {"families": [dict(f) for f in self.families], "rollouts": self.rollouts,

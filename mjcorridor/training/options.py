@@ -10,22 +10,34 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
 
 from mjcorridor import cli
-from mjcorridor.config import BACKENDS, MODES, PHYSICS_PRESETS, SCHEDULES, Limits, TrafficConfig
+from mjcorridor.config import (
+    BACKENDS,
+    MODES,
+    PHYSICS_PRESETS,
+    SAFETY_MODES,
+    SCHEDULES,
+    EnvConfig,
+    Limits,
+    SafetyConfig,
+    TrafficConfig,
+)
+from mjcorridor.rewards import TERMS
 from mjcorridor.scenarios import scenario
 
 PARALLEL = ("actor", "data")
 """--parallel's choices (train.parallel, train.actor)."""
 
 
-def option(default, help: str, choices: tuple[str, ...] | None = None):
-    """A field of Args: its default, the help text of its flag and its allowed values."""
-    return field(default=default, metadata={"help": help, "choices": choices})
+def option(default, help: str, choices: tuple[str, ...] | None = None, kind: type | None = None):
+    """A field of Args: its default, the help text of its flag, its allowed values and the
+    type of its value (kind: only where the default does not say, e.g. None)."""
+    return field(default=default, metadata={"help": help, "choices": choices, "kind": kind})
 
 
 @dataclass(frozen=True)
@@ -59,9 +71,10 @@ class Args:
         choices=PARALLEL)
 
     # how long
-    total_steps: int = option(
-        3_000_000,
-        "training length in env steps (one step of one world = the paper's time step)")
+    total_steps: int | None = option(
+        None,
+        "training length in env steps (one step of one world = the paper's time step); "
+        "not given: 3,000,000 for a new run, the checkpoint's own with --resume", kind=int)
     max_minutes: float = option(
         0.0,
         "also stop after this many minutes of wall-clock time (0 = no limit); the final "
@@ -108,6 +121,18 @@ class Args:
         500,
         "--traffic waves / poisson: steps a world runs before it is reset, at most T_max "
         "(1000), so that only the horizon cuts a flight inside a world")
+    safety: str = option(
+        "none",
+        "the safety filter in the training loop (docs/safety.md): the worlds fly the "
+        "filtered action of each UAV (SafetyConfig(mode) with its defaults), PPO learns "
+        "from the policy's own sampled action and its log-probability, and the reward gets "
+        "the term \"intervention\" (--safety-penalty); validation flies the policy without "
+        "the filter", choices=SAFETY_MODES)
+    safety_penalty: float = option(
+        1.0,
+        "--safety cbf / rta: the reward term intervention = -this x |a_flown - a_policy| / "
+        "a_max for each UAV at each step it flew (0 when the filter passed its action; a "
+        "full a_max of correction costs this / 0.2 steps of the time penalty)")
 
     # PPO
     rollout_steps: int = option(64, "env steps per world between two PPO updates")
@@ -174,8 +199,9 @@ class Args:
     resume: str | None = option(
         None,
         "checkpoint to continue from: its hyperparameters, weights, optimiser, curriculum and "
-        "counters are kept (only total_steps, max_minutes, out, checkpoint_every, device, "
-        "threads, progress and tensorboard are taken from these options); episodes go on where "
+        "counters are kept (only max_minutes, out, checkpoint_every, device, threads, "
+        "progress and tensorboard are taken from these options, and total_steps when given: "
+        "otherwise the checkpoint's); episodes go on where "
         "they were (kinematic mode; physics: they restart); in the run's own --out, "
         "progress.csv goes on from the checkpoint's update (later rows are dropped)")
     progress: bool = option(True, "show a tqdm progress bar")
@@ -187,9 +213,13 @@ def scheme(args: Args) -> str:
     return "sync" if args.sync else args.parallel
 
 
+DEFAULT_TOTAL_STEPS = 3_000_000
+"""--total-steps of a new run that gives none."""
+
 RESUME_OVERRIDES = ("total_steps", "max_minutes", "out", "checkpoint_every", "device",
                     "threads", "progress", "tensorboard", "resume", "overwrite")
-"""The options a resumed run takes from the command line; the rest come from the checkpoint."""
+"""The options a resumed run takes from the command line (total_steps only when given); the
+rest come from the checkpoint."""
 
 _AT_LEAST_1 = ("corridors", "total_steps", "num_worlds", "num_uavs", "rollout_steps", "epochs",
                "minibatch_size", "threads", "promote_window", "validate_episodes", "d_model",
@@ -227,7 +257,7 @@ def check_args(args: Args) -> None:
         raise ValueError("--overwrite and --resume exclude each other (a resumed run goes on "
                          "in its --out)")
     for name in _AT_LEAST_1:
-        if getattr(args, name) < 1:
+        if getattr(args, name) is not None and getattr(args, name) < 1:
             raise ValueError(f"{flag(name)} must be >= 1, got {getattr(args, name)}")
     if scheme(args) == "data" and args.num_worlds < 2:
         raise ValueError(f"--parallel data needs --num-worlds >= 2 (half for each process), "
@@ -240,6 +270,9 @@ def check_args(args: Args) -> None:
         raise ValueError(f"--horizon must be <= T_max = {Limits().t_max}, got {args.horizon}")
     if args.scenario is not None:
         scenario(args.scenario)  # an unknown name raises, listing the known ones
+    if args.safety not in SAFETY_MODES:
+        raise ValueError(f"--safety must be one of {', '.join(SAFETY_MODES)}, got "
+                         f"{args.safety!r}")
     if args.backend not in BACKENDS:
         raise ValueError(f"--backend must be one of {', '.join(BACKENDS)}, got "
                          f"{args.backend!r}")
@@ -262,7 +295,8 @@ def check_args(args: Args) -> None:
     for name in ("gamma", "gae_lambda"):
         if not 0.0 <= getattr(args, name) <= 1.0:
             raise ValueError(f"{flag(name)} must be in [0, 1], got {getattr(args, name)}")
-    for name in ("max_minutes", "checkpoint_every", "validate_every", "ent_coef", "vf_coef"):
+    for name in ("max_minutes", "checkpoint_every", "validate_every", "ent_coef", "vf_coef",
+                 "safety_penalty"):
         if not 0 <= getattr(args, name) < math.inf:
             raise ValueError(f"{flag(name)} must be a finite number >= 0, got "
                              f"{getattr(args, name)}")
@@ -295,6 +329,18 @@ def traffic_config(args: Args) -> TrafficConfig:
                          horizon=args.horizon)
 
 
+def flown_config(args: Args, env_config: EnvConfig) -> EnvConfig:
+    """The env config the training worlds fly: `env_config` (the policy's, what a checkpoint
+    records) with --safety's filter."""
+    return replace(env_config, safety=SafetyConfig(mode=args.safety))
+
+
+def training_terms(args: Args) -> tuple[str, ...]:
+    """The reward terms a run's episodes sum and progress.csv logs: the env's, and with a
+    safety filter the trainer's "intervention" (``actor.intervention_penalty``)."""
+    return TERMS if args.safety == "none" else (*TERMS, "intervention")
+
+
 def uav_counts(args: Args) -> list[int]:
     """Each world's UAV count (--uav-mix split evenly over the worlds, in blocks, or
     --num-uavs everywhere); ValueError for a bad --uav-mix."""
@@ -324,7 +370,7 @@ def add_arguments(parser: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -
             parser.add_argument(flag(f.name), action=argparse.BooleanOptionalAction,
                                 default=f.default, help=helptext)
         else:
-            kind = str if f.default is None else type(f.default)
+            kind = f.metadata["kind"] or (str if f.default is None else type(f.default))
             parser.add_argument(flag(f.name), type=kind, default=f.default, help=helptext,
                                 choices=f.metadata["choices"])
 

@@ -167,7 +167,8 @@ class SharedBlock:
 
 class Partner(Worker):
     """The learner's handle on the partner process: ``collect(zeta)`` starts its rollout,
-    ``receive()`` waits for it (its size, episodes, snapshot and collection seconds),
+    ``receive()`` waits for it (its size, episodes, safety filter counts, snapshot and
+    collection seconds),
     ``update(parts, index)`` starts its side of the update, and the learner's side runs
     ``lockstep_update`` with this as the peer (``moments``, ``step``)."""
 
@@ -189,9 +190,9 @@ class Partner(Worker):
     def collect(self, zeta: float) -> None:
         self._send(("collect", zeta))
 
-    def receive(self) -> tuple[int, list[dict], dict, float]:
-        _, size, episodes, snapshot, seconds = self._receive()
-        return size, episodes, _from_pipe(snapshot), seconds
+    def receive(self) -> tuple[int, list[dict], np.ndarray, dict, float]:
+        _, size, episodes, safety, snapshot, seconds = self._receive()
+        return size, episodes, safety, _from_pipe(snapshot), seconds
 
     def update(self, parts: int, index: int) -> None:
         self._send(("update", parts, index))
@@ -278,7 +279,7 @@ def _partner_main(conn, setup: dict) -> None:
                 collector.set_zeta(message[1])
                 data = transitions(collector.collect(), args.gamma, args.gae_lambda,
                                    compact=True)
-                conn.send(("rollout", len(data), data.episodes,
+                conn.send(("rollout", len(data), data.episodes, data.safety,
                            _to_pipe(collector.snapshot()), time.perf_counter() - start))
             else:  # "update"
                 lockstep_update(net, args, data, partner_rng(args.seed, message[2]),

@@ -61,6 +61,7 @@ from mjcorridor.training.actor import (
 )
 from mjcorridor.training.logs import STATS, Logger, expected_end, plot_fig3, summary
 from mjcorridor.training.options import (
+    DEFAULT_TOTAL_STEPS,
     RESUME_OVERRIDES,
     Args,
     check_args,
@@ -195,8 +196,8 @@ class Trainer:
         a = self.args
         data = transitions(self.collect(), a.gamma, a.gae_lambda, compact=self.net.fast)
         collect_s = time.perf_counter() - start
-        self.partner_size, episodes, self.partner_snapshot, _ = self.partner.receive()
-        data.episodes = data.episodes + episodes
+        self.partner_size, episodes, safety, self.partner_snapshot, _ = self.partner.receive()
+        data.episodes, data.safety = data.episodes + episodes, data.safety + safety
         self.collector.advance(data.episodes)
         return data, collect_s, time.perf_counter() - start - collect_s
 
@@ -427,7 +428,7 @@ def one_update(trainer: Trainer, logger: Logger, bar: tqdm, out: Path, done: flo
              "spent": t2 - t0}
     for k, v in times.items():
         trainer.time[k] += v
-    row = logger.row(trainer, data.episodes, stats, times)
+    row = logger.row(trainer, data.episodes, stats, times, data.safety)
     row["validation_arrival"] = validation
     logger.write(row)
     if validation > trainer.best:
@@ -536,9 +537,13 @@ def main(args: Args) -> dict:
     ckpt = load_checkpoint(args.resume, kind="training") if args.resume else None
     init = None
     if ckpt is not None:
-        args = Args(**{**ckpt["args"], **{k: getattr(args, k) for k in RESUME_OVERRIDES}})
+        given = {k: getattr(args, k) for k in RESUME_OVERRIDES
+                 if k != "total_steps" or args.total_steps is not None}
+        args = Args(**{**ckpt["args"], **given})
         env_config = env_config_from_dict(ckpt["env_config"])
     else:
+        if args.total_steps is None:
+            args = dataclasses.replace(args, total_steps=DEFAULT_TOTAL_STEPS)
         args, init = initial_policy(args)
         env_config = training_env_config(args)
     check_args(args)
