@@ -51,15 +51,6 @@ cmd=${1:-}
 [ $# -gt 0 ] && shift
 case "$cmd" in
   demo) ensure_gl; ensure_python dev; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m eval.demo "$@" ;;
-  test) ensure_gl $DISPLAY_TEST_PKGS; ensure_python dev,distributed,torchrl,fast
-    export MUJOCO_GL=${MUJOCO_GL:-egl}
-    [ $# -gt 0 ] && exec "$python" -m pytest "$@"
-    # The whole suite: one pytest process per test file. In one process for all files, the
-    # run of 2026-12-22 (f87a102) grew to 24 GB in tests/test_fuzz.py's constructor test
-    # and was OOM-killed, in two fresh clones, while every file passes on its own
-    # (docs/design.md section 15; the cause is not found yet).
-    rc=0
-    for file in tests/test_*.py; do "$python" -m pytest "$file" || rc=1; done
-    exit $rc ;;
+  test) ensure_gl $DISPLAY_TEST_PKGS; ensure_python dev,distributed,torchrl,fast; MUJOCO_GL=${MUJOCO_GL:-egl} exec "$python" -m pytest "$@" ;;
   *) echo "usage: bash run.sh demo|test [ARGS]" >&2; exit 2 ;;
 esac

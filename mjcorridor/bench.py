@@ -24,7 +24,11 @@ Physics mode (MuJoCo substeps; default 50 steps, 3 repeats, the --preset Physics
 B in {1, 64} and N in {5, 10}, timed in wall time: MuJoCo steps the worlds on all visible
 cpus (``mujoco.rollout`` threads). Then one row of quadrotors (``PhysicsConfig.quadrotor()``,
 the flight controller at every substep) at B = 64, N = 5, unless --preset quadrotor already
-gave the whole table of them.
+gave the whole table of them. Then the weather rows (WEATHER_ROWS), per body of the SI
+delivery regime (``EnvConfig.delivery``, its air-relative drag): calm air without the drag,
+calm air with it, and moderate turbulence with gusts, timed in turns (a round of steps of
+each in every repeat) in CPU time (all threads of the process: steadier than wall time on
+a loaded machine), each row's time per step over the first's.
 
 Scaling (--mode scaling), B = 1 world of N = 36 ... 10,000 UAVs in continuous Poisson
 traffic (N / 50 departures per step) on a long route (8 cylinders of radius 10, 40 to 80
@@ -59,7 +63,7 @@ import numpy as np
 
 from . import cli
 from .batch import CorridorBatch
-from .config import CorridorSampling, EnvConfig, PhysicsConfig, TrafficConfig
+from .config import CorridorSampling, EnvConfig, PhysicsConfig, TrafficConfig, WeatherConfig
 from .kernels import AVAILABLE
 from .scenarios import HTRANSRL
 from .training import speed
@@ -68,6 +72,11 @@ PRESETS = {"default": PhysicsConfig, "ideal": PhysicsConfig.ideal,
            "realistic": PhysicsConfig.realistic, "quadrotor": PhysicsConfig.quadrotor}
 QUADROTOR_ROW = (64, 5)
 """(B, N) of the physics table's quadrotor row."""
+WEATHER_ROWS = (64, 5)
+"""(B, N) of the physics table's weather rows."""
+WEATHER = WeatherConfig(intensity="moderate", gust_rate=0.05, gust_amplitude=5.0,
+                        gust_length=30.0)
+"""The turbulence of the weather rows (at the delivery regime's 90 m)."""
 MODES = ("kinematic", "physics", "both", "scaling", "train", "all")
 TABLES = {"both": ("kinematic", "physics"), "all": ("kinematic", "physics", "scaling", "train")}
 """The tables of the modes that print several (any other mode prints its own)."""
@@ -287,6 +296,66 @@ def bench_physics(steps: int, repeats: int, preset: str, choice: str = "numpy") 
                  for backend in backends(choice)]
         print(f"{b:>5} {n:>4} {_cells(rates)}  quadrotor ({quad.integrator}, {quad.substeps} "
               f"x {quad.timestep:g}, controller every substep)", flush=True)
+    bench_weather(steps, repeats, choice)
+
+
+def interleaved(configs: list[EnvConfig], num_worlds: int, num_uavs: int, steps: int,
+                repeats: int, backend: str, seed: int = 0) -> list[float]:
+    """Median physics-mode UAV-steps/s (CPU time of the process, all its threads) of a batch
+    per config (random 4-corridor routes, auto-reset, throughput's random actions, one
+    untimed step), timed in turns: `steps` steps of each batch in every one of `repeats`
+    rounds, so that a change of the machine's load falls on every config alike."""
+    batches = []
+    for config in configs:
+        batch = CorridorBatch(num_worlds, num_uavs, 4, "physics", seed=seed, config=config,
+                              auto_reset=True, backend=backend)
+        batch.reset()
+        batches.append(batch)
+    rng = np.random.default_rng(seed)
+
+    def actions() -> np.ndarray:
+        a = rng.random((num_worlds, num_uavs, 3))
+        a[..., 0] *= 0.3
+        a[..., 1] *= 0.1
+        return a
+
+    rates: list[list[float]] = [[] for _ in batches]
+    for batch in batches:
+        batch.step(actions())
+    for _ in range(repeats):
+        for batch, done in zip(batches, rates, strict=True):
+            drawn = [actions() for _ in range(steps)]
+            start = time.process_time()
+            for a in drawn:
+                batch.step(a)
+            done.append(num_worlds * num_uavs * steps / (time.process_time() - start))
+    return [float(np.median(done)) for done in rates]
+
+
+def bench_weather(steps: int, repeats: int, choice: str) -> None:
+    """Print the weather rows: per body of EnvConfig.delivery, calm air without drag, calm
+    air with the preset's drag, and WEATHER with it, timed in turns (``interleaved``); step
+    time over the first row's."""
+    b, n = WEATHER_ROWS
+    print(f"physics mode, SI delivery regime (EnvConfig.delivery), weather: {WEATHER.intensity}"
+          f" turbulence at {EnvConfig.delivery().weather.altitude:g} m, gusts of "
+          f"{WEATHER.gust_amplitude:g} m/s at {WEATHER.gust_rate:g}/s; {steps} steps x {repeats} "
+          "rounds, the rows of a body in turns, CPU time of the process; step time over the "
+          "calm row without drag, per backend")
+    labels = ("calm, no drag", "calm, drag", "turbulence and gusts, drag")
+    for body in ("point", "quadrotor"):
+        base = EnvConfig.delivery(body)
+        still = dataclasses.replace(base.physics, body_drag=0.0, rotor_drag=0.0)
+        weather = dataclasses.replace(WEATHER, altitude=base.weather.altitude)
+        configs = [dataclasses.replace(base, physics=still), base,
+                   dataclasses.replace(base, weather=weather)]
+        table = [interleaved(configs, b, n, steps, repeats, backend)
+                 for backend in backends(choice)]
+        for row, label in enumerate(labels):
+            rates = [column[row] for column in table]
+            cost = " ".join(f"{column[0] / column[row]:.3f}x" for column in table)
+            print(f"{b:>5} {n:>4} {_cells(rates)}  {body}, {label} (step time {cost})",
+                  flush=True)
 
 
 def main(argv: list[str] | None = None) -> None:
