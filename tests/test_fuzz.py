@@ -8,8 +8,9 @@ The case counts per test are the ``max_examples`` below (README "Testing").
 Derandomised means the same cases for the same imported code, not in every run: Hypothesis
 also draws constants found in the source of the project's modules imported so far (not
 tests), so a test run alone, in a subset of files or in the whole suite (where every module
-is imported by then) draws different cases, and an edit to any module can change them. The
-whole suite once drew ``route=1133228231`` here (a route of that many corridors filled 24 GB);
+is imported by then) draws different cases, and an edit to any module can change them. With
+every mjcorridor module imported the constructor test drew ``route=1133228231`` (the batch
+drew that many letters: the whole suite's OOM at 24 GB); the test
 ``test_a_route_spec_is_bounded_before_anything_is_drawn`` keeps that door shut in every run.
 """
 
