@@ -57,13 +57,14 @@ def test_sweep_cells_are_every_place_policy_mode_and_n():
 
 
 def test_sweep_writes_a_consistent_csv_tables_and_plot_and_resumes(tmp_path, capsys):
-    argv = ["--sweep", "3", "2", "--episodes", "2", "--where", "cttc", "--backend", "numpy",
-            "--out", str(tmp_path)]
-    safety_runs.main(argv)
-    assert "[4/4]" in capsys.readouterr().out
+    argv = ["--episodes", "2", "--where", "cttc", "--backend", "numpy", "--out", str(tmp_path)]
+    safety_runs.main(["--sweep", "2", *argv])
+    assert "[2/2]" in capsys.readouterr().out
+    safety_runs.main(["--sweep", "3", "2", *argv])     # the N = 2 rows are read back
+    assert "[2/2]" in capsys.readouterr().out
     rows = list(csv.DictReader((tmp_path / "sweep.csv").open()))
     assert [(r["safety"], int(r["num_uavs"])) for r in rows] == [
-        ("none", 2), ("none", 3), ("cbf", 2), ("cbf", 3)]
+        ("none", 2), ("cbf", 2), ("none", 3), ("cbf", 3)]
     for r in rows:
         uavs = int(r["num_uavs"]) * int(r["episodes"])
         rate = {k: float(r[f"{k}_rate"]) for k in ("arrival", "collision", "obstacle",
@@ -83,7 +84,7 @@ def test_sweep_writes_a_consistent_csv_tables_and_plot_and_resumes(tmp_path, cap
     assert "| cttc: transrl-4+cbf | " in text and "| policy \\ N | 2 | 3 |" in text
     assert (tmp_path / "sweep.png").stat().st_size > 0
     before = (tmp_path / "sweep.csv").read_text()
-    safety_runs.main(argv)                                 # every cell is there: none run
+    safety_runs.main(["--sweep", "2", "3", *argv])     # every cell is there: none run
     assert "[1/" not in capsys.readouterr().out
     assert (tmp_path / "sweep.csv").read_text() == before
 

@@ -136,10 +136,12 @@ def with_intervals(row: dict) -> dict:
 
 
 def sweep_rows(rows: list[dict]) -> list[dict]:
-    """sweep.csv's rows as the figure reads them: numbers, the policy labelled by place."""
+    """sweep.csv's rows as the figure reads them (those read back from the CSV and those
+    just run alike): numbers, the policy labelled by place."""
     rates = SWEEP_COLUMNS[len(COLUMNS):]
     return [{**r, "label": f"{r['where']}: {r['policy']}", "num_uavs": int(r["num_uavs"]),
-             "episodes": int(r["episodes"]), **{k: float(r[k]) for k in RATES + rates}}
+             "episodes": int(r["episodes"]), "seed": int(r["seed"]),
+             **{k: float(r[k]) for k in RATES + rates}}
             for r in rows]
 
 
