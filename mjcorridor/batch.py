@@ -427,12 +427,12 @@ class CorridorBatch:
         self._origin = np.zeros((b, n), dtype=np.int64)
         self._destination = np.zeros((b, n), dtype=np.int64)
         self._routes: list[Route] = [None] * b  # type: ignore[list-item]
-        if not self.config.weather.calm:  # turbulence and gusts: mjcorridor/weather.py
-            from .weather import weather_backend
-            motion = weather_backend(self.config, b, mode)
-        elif mode == "physics":
+        if mode == "physics":    # it flies config.weather itself (docs/weather.md)
             from .physics import PhysicsBackend
             motion = PhysicsBackend(b, n, self.config)
+        elif not self.config.weather.calm:  # turbulence and gusts: mjcorridor/weather.py
+            from .weather import WeatherKinematicBackend
+            motion = WeatherKinematicBackend(self.config, b)
         else:
             motion = KinematicBackend(self.config.limits)
         # the compiled step is that of KinematicBackend (not of a backend standing in for it)
@@ -453,6 +453,8 @@ class CorridorBatch:
             from .scene import read_obstacles
             self._pinned = read_obstacles(scene, self._fixed_route)
         check_seed(seed, "CorridorBatch")
+        if getattr(motion, "weather", None) is not None and seed is not None:
+            motion.weather.reseed(seed)   # the weather of reset(seed=seed)
         self._state = BatchState.zeros(b, n, np.random.default_rng(seed), obstacles, traffic)
         self._obs: Observation | None = None
         self._safety = None          # config.safety's filter, flown inside step
@@ -677,6 +679,8 @@ class CorridorBatch:
         if seed is not None:
             check_seed(seed, "CorridorBatch.reset")
             self._state.rng = np.random.default_rng(seed)
+            if getattr(self._backend, "weather", None) is not None:
+                self._backend.weather.reseed(seed)
             self._pool = None
         if len(rows):
             self._reset_worlds(rows)
@@ -1001,6 +1005,8 @@ class CorridorBatch:
                     name: getattr(self._pool_obstacles, name).copy()
                     for name in OBSTACLE_ARRAYS},
                 "traffic": None if self._state.traffic is None else self._state.traffic.arrays(),
+                "weather": (None if getattr(self._backend, "weather", None) is None
+                            else self._backend.weather.state_dict()),
                 "paths": None if self._static.own_paths is None else {
                     "path_index": self._path_index.copy(), "origin": self._origin.copy(),
                     "destination": self._destination.copy(),
@@ -1096,6 +1102,13 @@ class CorridorBatch:
         if traffic is not None:
             new["traffic"] = self._state.traffic.check(
                 traffic, new["status"], None if self._static.nets is None else new["_origin"])
+        weather = getattr(self._backend, "weather", None)
+        saved = state.get("weather")      # absent, None: saved before it was held
+        if saved is not None and weather is None:
+            raise ValueError("saved batch has a weather state, this batch a calm "
+                             "EnvConfig.weather")
+        if saved is not None:
+            new["weather"] = weather.checked_state(saved)
         return new
 
     def _checked_obstacles(self, state: dict, pool_size: int) -> dict:
@@ -1190,6 +1203,9 @@ class CorridorBatch:
     def _write_state(self, new: dict) -> None:
         """Write what _checked_state returned (nothing here can fail)."""
         traffic = new.pop("traffic", None)
+        weather = new.pop("weather", None)
+        if weather is not None:
+            self._backend.weather.write_state(weather)
         if self._static.nets is not None and self._random_networks is None:
             self._static.nets.corridors.copy_rows(new["packed"], np.arange(self.num_worlds),
                                                   np.arange(self.num_worlds))

@@ -440,8 +440,8 @@ class WeatherKinematicBackend(KinematicBackend):
     """Kinematic backend under weather: a UAV's velocity is relative to the air, which
     carries it by the world's air velocity averaged over the step's ends (the trapezoid of
     the integrator): c' = c + ((v + v') / 2 + (w_k + w_k+1) / 2) dt. Each reset world
-    starts its next weather episode; a world never reset (a batch that loaded a state dict,
-    which does not hold the weather) starts its first one at its first step."""
+    starts its next weather episode; a world never reset (a batch that loaded a state saved
+    without the weather) starts its first one at its first step."""
 
     def __init__(self, config: EnvConfig, num_worlds: int):
         super().__init__(config.limits)
@@ -462,13 +462,3 @@ class WeatherKinematicBackend(KinematicBackend):
         path, v1, contacts = super().advance(positions, velocities, accel, flying)
         path[1] = np.where(flying[..., None], path[1] + drift[:, None, :], path[1])
         return path, v1, contacts
-
-
-def weather_backend(config: EnvConfig, num_worlds: int, mode: str) -> WeatherKinematicBackend:
-    """The backend of a CorridorBatch whose config.weather is not calm (one-line ValueError
-    in physics mode, which does not fly the weather yet)."""
-    if mode != "kinematic":
-        raise ValueError("EnvConfig.weather: turbulence and gusts are flown in kinematic mode "
-                         "only (physics mode has the constant PhysicsConfig.wind); use "
-                         "WeatherConfig() there")
-    return WeatherKinematicBackend(config, num_worlds)

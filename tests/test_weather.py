@@ -357,25 +357,58 @@ def test_each_reset_starts_the_worlds_next_weather_episode():
     assert not np.array_equal(weather.velocity[1], first[1])
 
 
-def test_a_batch_that_loads_a_state_dict_starts_its_weather_afresh():
-    """The state dict does not hold the weather: a fresh batch that loads one flies on, its
-    worlds' weather starting their first episode at the first step."""
+def test_a_batch_that_loads_a_state_dict_flies_on_with_the_same_weather():
+    """The state dict holds the weather: a fresh batch that loads one flies the source's
+    steps bit for bit; a state saved before it held the weather (no key) starts the
+    worlds' weather afresh at the first step."""
     config = EnvConfig(weather=GUSTY)
     source = CorridorBatch(2, 3, "cttc", seed=0, config=config)
     source.reset()
-    source.step(np.full((2, 3, 3), 0.5))
-    fresh = CorridorBatch(2, 3, "cttc", seed=0, config=config)
-    fresh.load_state_dict(source.state_dict())
-    start = fresh.positions.copy()
-    fresh.step(np.full((2, 3, 3), 0.5))
-    weather = fresh._backend.weather
-    np.testing.assert_array_equal(weather.episodes, [1, 1])
-    np.testing.assert_array_equal(weather.time, [config.limits.dt] * 2)
-    assert not np.array_equal(fresh.positions, start)
+    for _ in range(3):
+        source.step(np.full((2, 3, 3), 0.5))
+    saved = source.state_dict()
+    fresh = CorridorBatch(2, 3, "cttc", seed=1, config=config)
+    fresh.load_state_dict(saved)
+    for _ in range(10):
+        source.step(np.full((2, 3, 3), 0.5))
+        fresh.step(np.full((2, 3, 3), 0.5))
+        np.testing.assert_array_equal(fresh.positions, source.positions)
+    old = CorridorBatch(2, 3, "cttc", seed=0, config=config)
+    old.load_state_dict({k: v for k, v in saved.items() if k != "weather"})
+    old.step(np.full((2, 3, 3), 0.5))
+    np.testing.assert_array_equal(old._backend.weather.time, [config.limits.dt] * 2)
+    calm = CorridorBatch(2, 3, "cttc", seed=0)
+    with pytest.raises(ValueError, match="^saved batch has a weather state, this batch a calm"):
+        calm.load_state_dict(saved)
 
 
-def test_physics_mode_refuses_turbulence_in_one_line():
-    with pytest.raises(ValueError, match="kinematic mode only") as caught:
+def test_a_seed_restarts_the_weather_as_a_new_batch_of_that_seed():
+    """reset(seed=s) flies the weather of a new batch of seed s, twice alike."""
+    config = EnvConfig(weather=GUSTY)
+    new = CorridorBatch(2, 3, "cttc", seed=4, config=config)
+    new.reset()
+    want = new._backend.weather.velocity.copy()
+    other = CorridorBatch(2, 3, "cttc", seed=9, config=config)
+    other.reset()
+    assert not np.array_equal(other._backend.weather.velocity, want)
+    for _ in range(2):
+        other.reset(seed=4)
+        np.testing.assert_array_equal(other._backend.weather.velocity, want)
+        other.step(np.full((2, 3, 3), 0.5))
+
+
+def test_a_physics_batch_flies_the_weather_through_the_drag():
+    from mjcorridor.physics import PhysicsBackend
+
+    for body in ("point", "quadrotor"):
+        si = EnvConfig.delivery(body)
+        config = replace(si, weather=replace(si.weather, intensity="light"))
+        batch = CorridorBatch(2, 3, "cttc", mode="physics", seed=0, config=config)
+        assert isinstance(batch._backend, PhysicsBackend) and batch._backend.weather is not None
+        batch.reset()
+        batch.step(np.full((2, 3, 3), 0.5))
+        np.testing.assert_array_equal(batch._backend.weather.episodes, [1, 1])
+    with pytest.raises(ValueError, match="needs PhysicsConfig.body_drag") as caught:
         CorridorBatch(1, 2, "cttc", mode="physics",
                       config=EnvConfig(weather=WeatherConfig(intensity="light")))
     assert "\n" not in str(caught.value)
