@@ -53,9 +53,11 @@ def own_state(worlds, uavs, vel, index, rotation, radius, q, wall, progress, fea
         nxt = num_corridors if (last or not lookahead) else following
         for a in range(3):
             out[c, a] = np.float32(q[w, i, a] * inv_position)
-            out[c, 3 + a] = np.float32(((rotation[w, i, a, 0] * vel[w, i, 0]
-                                         + rotation[w, i, a, 2] * vel[w, i, 2])
-                                        + rotation[w, i, a, 1] * vel[w, i, 1]) * inv_speed)
+            # einsum's order; its sum starts from +0.0, so "+ 0.0" gives its zero's sign
+            out[c, 3 + a] = np.float32((((rotation[w, i, a, 0] * vel[w, i, 0]
+                                          + rotation[w, i, a, 2] * vel[w, i, 2])
+                                         + rotation[w, i, a, 1] * vel[w, i, 1]) + 0.0)
+                                       * inv_speed)
         for e in range(5):
             out[c, 6 + e] = np.float32(features[w, corridor, e])
             out[c, 15 + e] = np.float32(features[w, nxt, e])

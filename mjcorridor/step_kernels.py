@@ -33,8 +33,8 @@ def _measure(rot, anchor, kind, radius, length, major, mu, p, out_q):
     d0 = p[0] - anchor[0]
     d1 = p[1] - anchor[1]
     d2 = p[2] - anchor[2]
-    for a in range(3):
-        out_q[a] = (rot[a, 0] * d0 + rot[a, 2] * d2) + rot[a, 1] * d1
+    for a in range(3):    # numpy's order; its sum starts from +0.0 (the sign of a zero)
+        out_q[a] = ((rot[a, 0] * d0 + rot[a, 2] * d2) + rot[a, 1] * d1) + 0.0
     q0, q1, q2 = out_q[0], out_q[1], out_q[2]
     axial = math.hypot(q0, q1)
     if kind == TORUS:               # (numpy takes the angle of every point, and drops it)

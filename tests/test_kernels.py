@@ -72,6 +72,15 @@ def outputs(batch: mjc.CorridorBatch, steps: int, seed: int, dense: bool) -> lis
     return got
 
 
+def assert_bits(got: np.ndarray, want: np.ndarray, where: str = "") -> None:
+    """Equal shapes, dtypes and bits: assert_array_equal, and the signs of zeros too (which
+    it does not compare: -0.0 == 0.0)."""
+    np.testing.assert_array_equal(got, want, err_msg=where, strict=True)
+    if want.dtype.kind in "fc":
+        np.testing.assert_array_equal(np.signbit(got.real), np.signbit(want.real),
+                                      err_msg=f"{where}: the signs of zeros differ", strict=True)
+
+
 def assert_same(want, got, where: str = "") -> None:
     """Equal structure, equal bits (arrays with their dtypes)."""
     if isinstance(want, dict):
@@ -83,7 +92,7 @@ def assert_same(want, got, where: str = "") -> None:
         for k, (a, b) in enumerate(zip(want, got, strict=True)):
             assert_same(a, b, f"{where}[{k}]")
     elif isinstance(want, np.ndarray):
-        np.testing.assert_array_equal(got, want, err_msg=where, strict=True)
+        assert_bits(got, want, where)
     else:
         assert want == got, where
 
@@ -181,7 +190,7 @@ def test_the_token_kernels_are_neighbor_tokens_on_dense_random_states(n, k, obst
     want, got = (neighbor_tokens(positions, velocities, flying, rotation, cfg, 3.0, others,
                                  backend) for backend in kernels.BACKENDS)
     for a, c in zip(want, got, strict=True):
-        np.testing.assert_array_equal(c, a, strict=True)
+        assert_bits(c, a)
     mask = want[1]
     assert 0 < mask.sum() < mask.size
     if obstacles:
@@ -225,7 +234,7 @@ def test_the_own_state_kernel_is_own_state_on_random_corridors_and_paths():
                                 where.q, where.wall, where.progress, features, corridors,
                                 length, paths, lookahead, 1.0 / cfg.position_scale, 1.0 / 3.0,
                                 status, -1)
-        np.testing.assert_array_equal(got.reshape(b, n, -1), want, strict=True)
+        assert_bits(got.reshape(b, n, -1), want)
     assert 0 < (local.kind == TORUS).sum() < local.kind.size
 
 
