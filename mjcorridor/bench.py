@@ -104,6 +104,16 @@ def scaling_config(num_uavs: int) -> EnvConfig:
         schedule="poisson", rate=num_uavs / 50, continuous=True, horizon=10 ** 6))
 
 
+def random_actions(rng: np.random.Generator, num_worlds: int, num_uavs: int) -> np.ndarray:
+    """Random actions (B, N, 3) with the thrust biased along the flow: unbiased ones breach
+    within a few steps, and the episodes must last long enough for the step, not the reset,
+    to dominate, as in training."""
+    a = rng.random((num_worlds, num_uavs, 3))
+    a[..., 0] *= 0.3
+    a[..., 1] *= 0.1
+    return a
+
+
 def throughput(num_worlds: int, num_uavs: int, steps: int, repeats: int, mode: str = "kinematic",
                route: str | int = 4, seed: int = 0, config: EnvConfig | None = None,
                clock=time.perf_counter, scenario: str | None = None, backend: str = "numpy",
@@ -122,12 +132,7 @@ def throughput(num_worlds: int, num_uavs: int, steps: int, repeats: int, mode: s
     rng = np.random.default_rng(seed)
 
     def actions() -> np.ndarray:
-        # Random actions breach within a few steps; bias thrust along the flow so that
-        # episodes last long enough for the step, not the reset, to dominate as in training.
-        a = rng.random((num_worlds, num_uavs, 3))
-        a[..., 0] *= 0.3
-        a[..., 1] *= 0.1
-        return a
+        return random_actions(rng, num_worlds, num_uavs)
 
     for _ in range(warmup):
         batch.step(actions())
@@ -314,10 +319,7 @@ def interleaved(configs: list[EnvConfig], num_worlds: int, num_uavs: int, steps:
     rng = np.random.default_rng(seed)
 
     def actions() -> np.ndarray:
-        a = rng.random((num_worlds, num_uavs, 3))
-        a[..., 0] *= 0.3
-        a[..., 1] *= 0.1
-        return a
+        return random_actions(rng, num_worlds, num_uavs)
 
     rates: list[list[float]] = [[] for _ in batches]
     for batch in batches:

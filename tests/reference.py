@@ -8,6 +8,24 @@ from mjcorridor.batch import ARRIVED, BREACHED, COLLIDED, FLYING
 from mjcorridor.geometry import TORUS
 
 
+def assert_same_bits(want, got, where: str = "") -> None:
+    """Equal structure, equal bits: arrays of the same dtype and shape with the same bytes
+    (so the signs of zeros count, which assert_array_equal does not compare: -0.0 == 0.0)."""
+    if isinstance(want, dict):
+        assert isinstance(got, dict) and sorted(want) == sorted(got), where
+        for key in want:
+            assert_same_bits(want[key], got[key], f"{where}/{key}")
+    elif isinstance(want, tuple | list):
+        assert type(want) is type(got) and len(want) == len(got), where
+        for k, (a, b) in enumerate(zip(want, got, strict=True)):
+            assert_same_bits(a, b, f"{where}[{k}]")
+    elif isinstance(want, np.ndarray):
+        np.testing.assert_array_equal(got, want, err_msg=where, strict=True)
+        assert want.tobytes() == got.tobytes(), f"{where}: the bits differ (signs of zeros?)"
+    else:
+        assert want == got, where
+
+
 def assert_same_episodes(first, *others):
     """Recorded episodes (lists of per-step tuples of arrays or dicts of arrays) are equal
     step by step, bit for bit, and equally long."""

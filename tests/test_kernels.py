@@ -19,6 +19,7 @@ from mjcorridor.obstacles import first_hit_substep
 from mjcorridor.routes import PackedRoutes, measure
 from mjcorridor.scenarios import HTRANSRL
 from mjcorridor.transrl.checkpoint import env_config_from_dict, env_config_to_dict
+from tests.reference import assert_same_bits
 
 needs_numba = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
 
@@ -72,31 +73,6 @@ def outputs(batch: mjc.CorridorBatch, steps: int, seed: int, dense: bool) -> lis
     return got
 
 
-def assert_bits(got: np.ndarray, want: np.ndarray, where: str = "") -> None:
-    """Equal shapes, dtypes and bits: assert_array_equal, and the signs of zeros too (which
-    it does not compare: -0.0 == 0.0)."""
-    np.testing.assert_array_equal(got, want, err_msg=where, strict=True)
-    if want.dtype.kind in "fc":
-        np.testing.assert_array_equal(np.signbit(got.real), np.signbit(want.real),
-                                      err_msg=f"{where}: the signs of zeros differ", strict=True)
-
-
-def assert_same(want, got, where: str = "") -> None:
-    """Equal structure, equal bits (arrays with their dtypes)."""
-    if isinstance(want, dict):
-        assert sorted(want) == sorted(got), where
-        for key in want:
-            assert_same(want[key], got[key], f"{where}/{key}")
-    elif isinstance(want, tuple | list):
-        assert type(want) is type(got) and len(want) == len(got), where
-        for k, (a, b) in enumerate(zip(want, got, strict=True)):
-            assert_same(a, b, f"{where}[{k}]")
-    elif isinstance(want, np.ndarray):
-        assert_bits(got, want, where)
-    else:
-        assert want == got, where
-
-
 @needs_numba
 @pytest.mark.parametrize("case", sorted(CASES))
 @pytest.mark.parametrize("n, dense", [(5, False), (6, True), (50, True)])
@@ -109,7 +85,7 @@ def test_the_numba_backend_gives_the_numpy_steps_bit_for_bit(case, n, dense):
     batches = [mjc.CorridorBatch(3, n, seed=0, auto_reset=True, backend=backend, **options)
                for backend in kernels.BACKENDS]
     results = [outputs(batch, 30, 7, dense) for batch in batches]
-    assert_same(*results)
+    assert_same_bits(*results)
     collided = sum(int((step[4]["status"] == COLLIDED).sum()) for step in results[0][2:])
     if dense and not batches[0].config.traffic.staggered:
         assert collided > 0
@@ -190,7 +166,7 @@ def test_the_token_kernels_are_neighbor_tokens_on_dense_random_states(n, k, obst
     want, got = (neighbor_tokens(positions, velocities, flying, rotation, cfg, 3.0, others,
                                  backend) for backend in kernels.BACKENDS)
     for a, c in zip(want, got, strict=True):
-        assert_bits(c, a)
+        assert_same_bits(a, c)
     mask = want[1]
     assert 0 < mask.sum() < mask.size
     if obstacles:
@@ -234,7 +210,7 @@ def test_the_own_state_kernel_is_own_state_on_random_corridors_and_paths():
                                 where.q, where.wall, where.progress, features, corridors,
                                 length, paths, lookahead, 1.0 / cfg.position_scale, 1.0 / 3.0,
                                 status, -1)
-        assert_bits(got.reshape(b, n, -1), want)
+        assert_same_bits(want, got.reshape(b, n, -1))
     assert 0 < (local.kind == TORUS).sum() < local.kind.size
 
 
@@ -243,7 +219,7 @@ def test_physics_mode_tokens_are_the_same_with_the_numba_backend():
     results = [outputs(mjc.CorridorBatch(2, 6, "cttc", mode="physics", seed=0,
                                          backend=backend), 5, 3, True)
                for backend in kernels.BACKENDS]
-    assert_same(*results)
+    assert_same_bits(*results)
 
 
 def test_a_bad_or_missing_backend_is_one_line_and_builds_nothing(monkeypatch):

@@ -13,6 +13,7 @@ from mjcorridor.obstacles import OBSTACLE_ARRAYS
 from mjcorridor.scenarios import HTRANSRL
 from mjcorridor.state import SAVED, BatchState
 from mjcorridor.traffic import TRAFFIC_ARRAYS
+from tests.reference import assert_same_bits
 
 POISSON = mjc.TrafficConfig(schedule="poisson", rate=2.0, continuous=True, horizon=60)
 CASES = {
@@ -36,23 +37,6 @@ def arrays(state: BatchState) -> dict:
         out.update({f"traffic.{k}": getattr(state.traffic, k) for k in TRAFFIC_ARRAYS})
     out["rng"] = state.rng.bit_generator.state
     return out
-
-
-def assert_same(want, got, where: str = "") -> None:
-    """Equal structure, equal bits (arrays with their dtypes)."""
-    if isinstance(want, dict):
-        assert sorted(want) == sorted(got), where
-        for key in want:
-            assert_same(want[key], got[key], f"{where}/{key}")
-    elif isinstance(want, tuple | list):
-        assert type(want) is type(got) and len(want) == len(got), where
-        for k, (a, b) in enumerate(zip(want, got, strict=True)):
-            assert_same(a, b, f"{where}[{k}]")
-    elif isinstance(want, np.ndarray):
-        assert isinstance(got, np.ndarray) and want.dtype == got.dtype, where
-        assert want.shape == got.shape and want.tobytes() == got.tobytes(), where
-    else:
-        assert want == got, where
 
 
 def actions(rng: np.random.Generator, b: int, n: int) -> np.ndarray:
@@ -83,14 +67,14 @@ def test_functional_step_is_the_batch_step(case, backend):
         a = actions(rng, shell.num_worlds, shell.num_uavs)
         obs, rewards, terminated, truncated, info = shell.step(a)
         out = stepping.step(bare.static, bare.state, bare.check_actions(a))
-        assert_same(obs, stepping.observation(bare.static, bare.state, out.own).as_dict())
-        assert_same((rewards, terminated, truncated), (out.rewards, out.terminated,
+        assert_same_bits(obs, stepping.observation(bare.static, bare.state, out.own).as_dict())
+        assert_same_bits((rewards, terminated, truncated), (out.rewards, out.terminated,
                                                        out.truncated))
-        assert_same(info["reward_terms"], out.terms)
-        assert_same((info["active"], info["done_worlds"]), (out.active, out.done))
+        assert_same_bits(info["reward_terms"], out.terms)
+        assert_same_bits((info["active"], info["done_worlds"]), (out.active, out.done))
         if "flights" in info:
-            assert_same(info["flights"], out.flights)
-        assert_same(arrays(shell.state), arrays(bare.state))
+            assert_same_bits(info["flights"], out.flights)
+        assert_same_bits(arrays(shell.state), arrays(bare.state))
         ended += int(terminated.sum())
     assert ended        # some flights ended by an event: the events were compared too
 
@@ -122,12 +106,12 @@ def test_step_touches_only_the_state_it_is_given(case, backend):
         stepping.step(static, together[0], a)
         stepping.step(static, together[1], b)
     for want, got in zip(alone, together, strict=True):
-        assert_same(arrays(want), arrays(got))
+        assert_same_bits(arrays(want), arrays(got))
     now = {name: a for name, a in static.packed.arrays().items()}
     now["features"] = static.features
     if static.own_paths is not None:
         now["paths"] = np.concatenate([a.ravel() for a in static.own_paths])
-    assert_same(fixed, now)
+    assert_same_bits(fixed, now)
 
 
 def test_copy_is_independent():
@@ -136,7 +120,7 @@ def test_copy_is_independent():
     batch.reset()
     state = batch.state
     copy = state.copy()
-    assert_same(arrays(state), arrays(copy))
+    assert_same_bits(arrays(state), arrays(copy))
     mine, theirs = arrays(state), arrays(copy)
     for name in mine:
         if isinstance(mine[name], np.ndarray):
@@ -158,9 +142,9 @@ def test_state_round_trip_through_state_dict(case, backend):
     other = mjc.CorridorBatch(3, 6, seed=11, auto_reset=True, backend=backend, **CASES[case])
     other.reset(seed=11)
     other.load_state_dict(batch.state_dict())
-    assert_same(arrays(batch.state), arrays(other.state))
-    assert_same(batch.observation(), other.observation())
+    assert_same_bits(arrays(batch.state), arrays(other.state))
+    assert_same_bits(batch.observation(), other.observation())
     for _ in range(30):
         a = actions(rng, 3, 6)
-        assert_same(batch.step(a)[:4], other.step(a)[:4])
-    assert_same(arrays(batch.state), arrays(other.state))
+        assert_same_bits(batch.step(a)[:4], other.step(a)[:4])
+    assert_same_bits(arrays(batch.state), arrays(other.state))
