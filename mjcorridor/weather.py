@@ -437,11 +437,16 @@ class WeatherState:
 
 
 class WeatherKinematicBackend(KinematicBackend):
-    """Kinematic backend under weather: a UAV's velocity is relative to the air, which
-    carries it by the world's air velocity averaged over the step's ends (the trapezoid of
-    the integrator): c' = c + ((v + v') / 2 + (w_k + w_k+1) / 2) dt. Each reset world
-    starts its next weather episode; a world never reset (a batch that loaded a state saved
-    without the weather) starts its first one at its first step."""
+    """Kinematic backend under weather: a UAV's velocity state (what it observes, as a
+    multirotor's GNSS/INS does) is over the ground; its commanded acceleration and v_max
+    act on its velocity relative to the air, which carries it by the world's air velocity
+    averaged over the step's ends (the trapezoid of the integrator):
+    u = v - w_k, u' = limit(u + a dt), c' = c + ((u + u') / 2 + (w_k + w_k+1) / 2) dt,
+    v' = u' + w_k+1. So a policy's velocity feedback sees the air's drift and can cancel it
+    (an air-relative state hid it: the scripted controller arrived 0.33 under light SI
+    turbulence, 1.00 now). Each reset world starts its next weather episode; a world never
+    reset (a batch that loaded a state saved without the weather) starts its first one at
+    its first step."""
 
     def __init__(self, config: EnvConfig, num_worlds: int):
         super().__init__(config.limits)
@@ -454,11 +459,15 @@ class WeatherKinematicBackend(KinematicBackend):
 
     def advance(self, positions: FloatArray, velocities: FloatArray, accel: FloatArray,
                 flying: np.ndarray) -> tuple[FloatArray, FloatArray, None]:
-        """As KinematicBackend.advance, the flying UAVs displaced by the air."""
+        """As KinematicBackend.advance on the flying UAVs' air-relative velocities, the
+        flying UAVs displaced by the air and given back their velocities over the ground."""
         if not self.weather.started.all():
             self.weather.reset(np.flatnonzero(~self.weather.started))
         before = self.weather.velocity
-        drift = 0.5 * (before + self.weather.step()) * self.limits.dt           # (B, 3)
-        path, v1, contacts = super().advance(positions, velocities, accel, flying)
-        path[1] = np.where(flying[..., None], path[1] + drift[:, None, :], path[1])
-        return path, v1, contacts
+        after = self.weather.step()
+        drift = 0.5 * (before + after) * self.limits.dt                           # (B, 3)
+        air = flying[..., None]
+        relative = np.where(air, velocities - before[:, None, :], velocities)
+        path, v1, contacts = super().advance(positions, relative, accel, flying)
+        path[1] = np.where(air, path[1] + drift[:, None, :], path[1])
+        return path, np.where(air, v1 + after[:, None, :], velocities), contacts

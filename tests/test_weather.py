@@ -311,9 +311,11 @@ def test_calm_weather_leaves_the_kinematic_step_as_it_was():
 
 
 def test_the_air_carries_each_flying_uav_by_its_worlds_mean_air_velocity():
-    """Step by step with the same actions, from the same state, with and without weather:
-    positions differ by (w_k + w_k+1) / 2 dt per world (UAV by UAV), velocities (relative
-    to the air) not. The SI regime and the scripted policy keep the UAVs flying."""
+    """Step by step with the same actions, with and without weather, the calm batch set to
+    the windy one's air-relative velocities (v - w_k): positions differ by
+    (w_k + w_k+1) / 2 dt per world (UAV by UAV), and the windy velocities (over the ground)
+    are the calm ones plus w_k+1. The SI regime and the scripted policy keep the UAVs
+    flying."""
     from mjcorridor.policies import ScriptedGains, ScriptedPolicy
 
     si = EnvConfig.delivery()
@@ -329,7 +331,8 @@ def test_the_air_carries_each_flying_uav_by_its_worlds_mean_air_velocity():
         before = weather.velocity.copy()
         flying = windy.status == FLYING
         actions = policy.act(obs)
-        calm.set_state(positions=windy.positions, velocities=windy.velocities,
+        calm.set_state(positions=windy.positions,
+                       velocities=windy.velocities - before[:, None, :],
                        corridor_index=windy.corridor_index, status=windy.status)
         calm.step(actions)
         obs, *_ = windy.step(actions)
@@ -340,7 +343,8 @@ def test_the_air_carries_each_flying_uav_by_its_worlds_mean_air_velocity():
                     drift = 0.5 * (before[b] + after[b]) * config.limits.dt
                     np.testing.assert_allclose(windy.positions[b, i],
                                                calm.positions[b, i] + drift, atol=1e-9)
-                    np.testing.assert_allclose(windy.velocities[b, i], calm.velocities[b, i])
+                    np.testing.assert_allclose(windy.velocities[b, i],
+                                               calm.velocities[b, i] + after[b], atol=1e-12)
                     moved += 1
     assert moved > 100
 
