@@ -75,7 +75,7 @@ QUADROTOR_ROW = (64, 5)
 WEATHER_ROWS = (64, 5)
 """(B, N) of the physics table's weather rows."""
 WEATHER = WeatherConfig(intensity="moderate", gust_rate=0.05, gust_amplitude=5.0,
-                        gust_length=30.0)
+                        gust_length=30.0, units="si")
 """The turbulence of the weather rows (at the delivery regime's 90 m)."""
 MODES = ("kinematic", "physics", "both", "scaling", "train", "all")
 TABLES = {"both": ("kinematic", "physics"), "all": ("kinematic", "physics", "scaling", "train")}

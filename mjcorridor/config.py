@@ -518,11 +518,13 @@ INTENSITIES = ("none", "light", "moderate", "severe")
 speed at 20 ft is 15, 30 and 45 knots for light, moderate and severe)."""
 LOW_ALTITUDE = (3.048, 304.8)
 """m: the heights (10 to 1000 ft) where MIL-F-8785C's low-altitude model holds."""
+WEATHER_UNITS = ("paper", "si")
+"""How ``WeatherConfig.units`` reads the env's lengths, speeds and times."""
 
 
 @dataclass(frozen=True)
 class WeatherConfig:
-    """Turbulence and gusts (``mjcorridor.weather``, docs/weather.md), in m, s and m/s.
+    """Turbulence and gusts (``mjcorridor.weather``, docs/weather.md): inputs in m, s and m/s.
 
     The constant wind stays ``PhysicsConfig.wind`` (the medium of MuJoCo); it also sets the
     speed at which the frozen turbulence passes (V = max(|wind|, airspeed_floor)) and the
@@ -531,7 +533,7 @@ class WeatherConfig:
     (PhysicsConfig.body_drag, rotor_drag).
     intensity: Dryden turbulence, one of INTENSITIES ("none": no turbulence).
     altitude: height above ground (m) of the scale lengths and intensities, within
-      LOW_ALTITUDE (the paper's corridors fly at CorridorSampling.altitude = 12).
+      LOW_ALTITUDE (12 m by default; EnvConfig.delivery() has its corridors' 90 m).
     airspeed_floor: the smallest V (m/s) of the shaping filters: with the UAVs hovering and no
       mean wind the frozen field would not change at all (docs/weather.md).
     gust_rate: mean onsets of discrete 1-cosine gusts per second in a world without a gust
@@ -540,6 +542,13 @@ class WeatherConfig:
     seed: the weather's own seed: world b's e-th episode draws from its own stream (PCG64
       of SeedSequence(seed, spawn_key=(b,)), advanced by e * 2^96), whatever the batch's
       seed, its other worlds and its threads.
+    units: how the weather reads the env's lengths, speeds and times (Limits.dt,
+      PhysicsConfig.wind) and gives back its air velocity, one of WEATHER_UNITS. "paper"
+      (the default): the env is the SI delivery regime shrunk by DELIVERY_SCALE in length
+      and DELIVERY_SPEED_SCALE in speed (a paper time unit is DELIVERY_SCALE /
+      DELIVERY_SPEED_SCALE = 0.75 s, a paper speed unit 10 m/s); the field is computed in
+      SI and its velocity divided by DELIVERY_SPEED_SCALE. "si": the env is in m and s
+      (EnvConfig.delivery()).
     """
 
     intensity: str = "none"
@@ -549,9 +558,11 @@ class WeatherConfig:
     gust_amplitude: float = 2.0
     gust_length: float = 10.0
     seed: int = 0
+    units: str = "paper"
 
     def __post_init__(self) -> None:
         _choice(self, "intensity", INTENSITIES)
+        _choice(self, "units", WEATHER_UNITS)
         low, high = LOW_ALTITUDE
         _real(self, "altitude", want=f"a height in [{low}, {high}] m (10 to 1000 ft)",
               within=LOW_ALTITUDE)
@@ -602,9 +613,14 @@ class EnvConfig:
         the default config times DELIVERY_SCALE (corridor radius 15 m, lengths 37.5 to 150
         m, tori of 37.5 to 75 m, first entry disc at 90 m, spawn pitch 4.5 m, sensing radius
         45 m and the observation's divisors), obstacle speeds times DELIVERY_SPEED_SCALE, and
-        PhysicsConfig.delivery(body), and a calm WeatherConfig at the corridors' 90 m.
-        `sections` replace whole sections (``weather=replace(c.weather, ...)``)."""
+        PhysicsConfig.delivery(body), and a calm WeatherConfig in SI units (units="si") at
+        the corridors' 90 m. `sections` replace whole sections (``weather=replace(c.weather,
+        ...)``); a weather section in paper units is refused."""
         k = DELIVERY_SCALE
+        weather = sections.get("weather")
+        if isinstance(weather, WeatherConfig) and weather.units != "si":
+            raise ValueError(f"EnvConfig.delivery: the weather section must have units='si' "
+                             f"(the regime is in m and s), got {weather.units!r}")
 
         def scaled(section, *names: str, factor: float = k):
             return replace(section, **{n: getattr(section, n) * factor for n in names})
@@ -620,7 +636,7 @@ class EnvConfig:
             obstacles=scaled(scaled(ObstacleConfig(), "radius", "clearance", "jitter",
                                     "margin"),
                              "speed_min", "speed_max", factor=DELIVERY_SPEED_SCALE),
-            weather=WeatherConfig(altitude=CorridorSampling().altitude * k))
+            weather=WeatherConfig(altitude=CorridorSampling().altitude * k, units="si"))
         return cls(**{**base, **sections})
 
     def __post_init__(self) -> None:

@@ -1,6 +1,6 @@
 """Weather of the worlds: Dryden turbulence and discrete 1-cosine gusts (docs/weather.md).
 
-Models after MIL-F-8785C (and MIL-HDBK-1797), low altitude, in m, s and m/s:
+Models after MIL-F-8785C (and MIL-HDBK-1797), low altitude, computed in m, s and m/s:
 
 - Dryden turbulence: the components u (longitudinal: along the horizontal mean wind, world
   x without one), v (lateral, horizontal) and w (vertical, up) are white noise through the
@@ -24,6 +24,15 @@ the UAVs: one field per world has one V). Without the floor, hovering UAVs in ca
 wind would meet an air that never changes (T = L / V infinite); the floor stands for the
 eddies' own decay and the UAVs' motion through the air.
 
+Units: the config's inputs are SI. With WeatherConfig.units "si" the env's dt and wind are
+read as s and m/s and the air velocity given back in m/s. With "paper" (the default) the env
+is the SI delivery regime shrunk by DELIVERY_SCALE in length and DELIVERY_SPEED_SCALE in
+speed: its step is dt DELIVERY_SCALE / DELIVERY_SPEED_SCALE seconds (0.75 s for the paper's
+dt = 1) and its wind times DELIVERY_SPEED_SCALE m/s, the field is computed in SI from them
+(the filters' discretisation, the gusts' onsets per second and the frozen field's V) and its
+velocity divided by DELIVERY_SPEED_SCALE: the same samples as the "si" field of that scaled
+config, over DELIVERY_SPEED_SCALE.
+
 Draws: world b has its own generator, PCG64 of SeedSequence(WeatherConfig.seed,
 spawn_key=(b,)) (SeedSequence((WeatherConfig.seed, seed), ...) once ``reseed`` gave it a
 seed); its e-th episode (counted by ``reset`` since the stream was seeded) draws from that
@@ -42,7 +51,7 @@ import math
 
 import numpy as np
 
-from .config import EnvConfig, WeatherConfig
+from .config import DELIVERY_SCALE, DELIVERY_SPEED_SCALE, EnvConfig, WeatherConfig
 from .geometry import FloatArray
 from .kinematics import KinematicBackend
 
@@ -193,11 +202,15 @@ def turbulence_axes(wind: tuple[float, float, float]) -> FloatArray:
 
 
 class WeatherState:
-    """The turbulence and gusts of B worlds, advanced one step of `dt` (s) at a time.
+    """The turbulence and gusts of B worlds, advanced one env step of `dt` at a time.
 
-    velocity (B, 3): the air's velocity (m/s, world frame, about the mean wind) at each
-    world's current time. gust_onset (B,): the time (s, since the world's reset) of the
-    world's latest gust onset (NaN: none yet); gust_direction (B, 3): its unit direction.
+    dt and wind (the mean wind, ``PhysicsConfig.wind``) are in the env's units, read as
+    config.units says (the module's docstring): step_seconds is dt in seconds, speed_scale
+    the m/s of the env's speed unit, airspeed (V) and axes come from the wind in m/s.
+    velocity (B, 3): the air's velocity (the env's units, world frame, about the mean wind)
+    at each world's current time. time (B,): seconds since the world's reset. gust_onset
+    (B,): the time (s) of the world's latest gust onset (NaN: none yet); gust_direction
+    (B, 3): its unit direction.
     A world starts (``reset``) with the filters drawn from their stationary distribution
     and no gust. seed: the worlds' streams come from (WeatherConfig.seed, seed) (None: from
     WeatherConfig.seed alone); ``reseed`` changes it world by world.
@@ -209,19 +222,25 @@ class WeatherState:
             raise ValueError(f"WeatherState: num_worlds must be an integer >= 1, got "
                              f"{num_worlds!r}")
         if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-            raise ValueError(f"WeatherState: dt must be a positive number of seconds, got {dt!r}")
+            raise ValueError(f"WeatherState: dt must be a positive step (the env's time "
+                             f"units), got {dt!r}")
         _check_seed(seed)
         self.config, self.dt, self.num_worlds = config, float(dt), num_worlds
+        paper = config.units == "paper"
+        self.speed_scale = DELIVERY_SPEED_SCALE if paper else 1.0
+        self.step_seconds = self.dt * (DELIVERY_SCALE / DELIVERY_SPEED_SCALE if paper else 1.0)
+        wind = tuple(w * self.speed_scale for w in wind)
         self.airspeed = max(math.hypot(*wind), config.airspeed_floor)
         lengths, sigmas = dryden_scales(config.altitude, config.intensity)
-        self.filter = DrydenFilter(lengths, sigmas, self.airspeed, self.dt)
+        self.filter = DrydenFilter(lengths, sigmas, self.airspeed, self.step_seconds)
         self.axes = turbulence_axes(wind)
         self._to_world = self.filter.output.T @ self.axes     # (STATES, 3): state -> air
         self.gust_duration = 2 * config.gust_length / self.airspeed
-        if config.gust_rate > 0 and config.gust_amplitude > 0 and self.gust_duration < 2 * dt:
+        if (config.gust_rate > 0 and config.gust_amplitude > 0
+                and self.gust_duration < 2 * self.step_seconds):
             raise ValueError(f"WeatherConfig.gust_length: a gust lasts 2 d_m / V = "
-                             f"{self.gust_duration:g} s, less than two steps of {dt:g} s "
-                             "(the field is sampled once per step)")
+                             f"{self.gust_duration:g} s, less than two steps of "
+                             f"{self.step_seconds:g} s (the field is sampled once per step)")
         b = num_worlds
         self.episodes = np.zeros(b, dtype=np.int64)
         self.time = np.zeros(b)
@@ -286,7 +305,7 @@ class WeatherState:
         self._cursor[b] = 0
 
     def step(self) -> FloatArray:
-        """Advance every world by dt; returns the new ``velocity`` (B, 3)."""
+        """Advance every world by one step; returns the new ``velocity`` (B, 3)."""
         if not self.started.all():
             raise RuntimeError("WeatherState: call reset() for every world before step()")
         self._previous = (self.state, self.time, self.gust_onset.copy(),
@@ -300,7 +319,7 @@ class WeatherState:
         f = self.filter
         self.state = (_product(self.state, f.transition.T)
                       + _product(normals[:, :STATES], f.noise_factor.T))
-        start, end = self.time, self.time + self.dt
+        start, end = self.time, self.time + self.step_seconds
         cfg = self.config
         if cfg.gust_rate > 0 and cfg.gust_amplitude > 0:
             # the world is free of a gust from the end of its last one (memoryless onsets)
@@ -426,6 +445,8 @@ class WeatherState:
         self._origins, self._previous = checked["origins"], None
 
     def _velocity(self, rows: np.ndarray) -> FloatArray:
+        """The air's velocity of `rows` in the env's units: the field in m/s over
+        speed_scale."""
         air = _product(self.state[rows], self._to_world)                       # (rows, 3)
         onset = self.gust_onset[rows]
         blowing = np.isfinite(onset)
@@ -433,7 +454,7 @@ class WeatherState:
             x = np.where(blowing, self.airspeed * (self.time[rows] - onset), -1.0)
             speed = gust_profile(x, self.config.gust_amplitude, self.config.gust_length)
             air = air + speed[:, None] * self.gust_direction[rows]
-        return air
+        return air / self.speed_scale
 
 
 class WeatherKinematicBackend(KinematicBackend):

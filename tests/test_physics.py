@@ -655,7 +655,7 @@ def test_a_refused_step_leaves_the_obstacles_and_the_rng_as_they_were(mujoco_log
 BODY_DRAG = 0.4
 """N per m/s on the paper's unit mass: a drag time constant of 2.5 s."""
 TURBULENT = WeatherConfig(intensity="severe", gust_rate=0.2, gust_amplitude=3.0,
-                              gust_length=12.0, seed=3)
+                              gust_length=12.0, seed=3, units="si")
 
 
 def drag_backend(num_uavs=2, num_worlds=1, wind=(0.0, 0.0, 0.0), weather=None,

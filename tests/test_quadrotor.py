@@ -619,7 +619,7 @@ def test_compiled_flight_without_mujocos_c_library_is_a_one_line_error(monkeypat
 
 DRAGGED = dataclasses.replace(QUAD, **CRAZYFLIE_DRAG)
 TURBULENT = WeatherConfig(intensity="severe", gust_rate=0.2, gust_amplitude=3.0,
-                              gust_length=12.0, seed=3)
+                              gust_length=12.0, seed=3, units="si")
 
 
 def test_body_and_rotor_drag_are_the_formula_at_any_attitude():

@@ -11,6 +11,7 @@ import pytest
 from mjcorridor.batch import FLYING, CorridorBatch
 from mjcorridor.config import (
     DELIVERY_SCALE,
+    DELIVERY_SPEED_SCALE,
     EnvConfig,
     Limits,
     PhysicsConfig,
@@ -138,8 +139,10 @@ def test_welch_gives_white_noise_its_flat_psd():
     assert psd[1:-1].mean() == pytest.approx(s**2 * dt / math.pi, rel=0.01)
 
 
-PSD_CASES = [(WeatherConfig(intensity="light", altitude=12.0), (0.0, 0.0, 0.0), 1.0),
-             (WeatherConfig(intensity="severe", altitude=90.0), (6.0, 8.0, 0.0), 0.5)]
+PSD_CASES = [(WeatherConfig(intensity="light", altitude=12.0, units="si"), (0.0, 0.0, 0.0),
+              1.0),
+             (WeatherConfig(intensity="severe", altitude=90.0, units="si"), (6.0, 8.0, 0.0),
+              0.5)]
 PSD_TOLERANCE = 0.08
 """Largest relative error allowed in a band of 8 frequency bins. The estimate averages 128
 worlds x 15 segments: over seeds 0-7 of both cases a band's error has a standard deviation
@@ -168,12 +171,16 @@ def test_the_sampled_series_has_the_dryden_psd(config, wind, dt):
 
 
 def test_the_airspeed_is_the_mean_wind_with_a_floor_and_u_lies_along_it():
-    state = WeatherState(WeatherConfig(intensity="light"), (3.0, 4.0, 0.0), 1.0, 1)
+    light = WeatherConfig(intensity="light", units="si")
+    state = WeatherState(light, (3.0, 4.0, 0.0), 1.0, 1)
     assert state.airspeed == 5.0
-    assert WeatherState(WeatherConfig(intensity="light", airspeed_floor=7.0), (3.0, 4.0, 0.0),
+    assert WeatherState(replace(light, airspeed_floor=7.0), (3.0, 4.0, 0.0),
                         1.0, 1).airspeed == 7.0
-    assert WeatherState(WeatherConfig(intensity="light"), (0.0, 12.0, 0.0), 1.0, 1
-                        ).airspeed == 12.0
+    assert WeatherState(light, (0.0, 12.0, 0.0), 1.0, 1).airspeed == 12.0
+    # a paper wind of 0.3 x 0.4 units: 3 x 4 m/s, under the floor
+    paper = WeatherState(replace(light, units="paper"), (0.3, 0.4, 0.0), 1.0, 1)
+    assert paper.airspeed == 5.0 and paper.step_seconds == 0.75
+    np.testing.assert_allclose(paper.axes, state.axes, atol=1e-15)
     np.testing.assert_allclose(state.axes, [[0.6, 0.8, 0], [-0.8, 0.6, 0], [0, 0, 1]])
     np.testing.assert_allclose(state.axes @ state.axes.T, np.eye(3), atol=1e-15)
     assert np.linalg.det(state.axes) == pytest.approx(1.0)
@@ -196,7 +203,7 @@ def test_the_one_cosine_gust_rises_to_its_amplitude_at_d_m_and_falls_back():
 
 
 def test_gusts_blow_the_profile_along_their_direction_at_the_configured_rate():
-    config = WeatherConfig(gust_rate=0.05, gust_amplitude=3.0, gust_length=20.0)
+    config = WeatherConfig(gust_rate=0.05, gust_amplitude=3.0, gust_length=20.0, units="si")
     worlds, steps, dt = 8, 10000, 0.5
     state = WeatherState(config, (0.0, 0.0, 0.0), dt, worlds)
     state.reset()
@@ -262,7 +269,10 @@ def reference_series(config, wind, dt, world, episode, steps):
 
 
 GUSTY = WeatherConfig(intensity="moderate", gust_rate=0.2, gust_amplitude=4.0,
-                      gust_length=15.0, seed=7)
+                      gust_length=15.0, seed=7, units="si")
+"""An SI weather (its state's tests and the SI regime's)."""
+PAPER_GUSTY = replace(GUSTY, units="paper")
+"""The same inputs for the paper-unit EnvConfig()."""
 
 
 def test_the_vectorised_worlds_match_a_plain_loop_per_world():
@@ -298,6 +308,46 @@ def test_step_before_reset_is_refused():
         state.step()
 
 
+# -------------------------------------------------------------------- paper units
+
+def test_the_paper_field_is_the_si_field_of_the_scaled_env_over_the_speed_scale():
+    """A paper-unit weather at dt = 1 under a wind w flies the SI weather of the same inputs
+    at dt = 0.75 s under 10 w (DELIVERY_SCALE / DELIVERY_SPEED_SCALE, DELIVERY_SPEED_SCALE),
+    divided by DELIVERY_SPEED_SCALE, sample for sample: the same filters, gust onsets and
+    frozen distances, in seconds and m/s."""
+    wind = (0.7, -0.4, 0.1)
+    scaled = tuple(DELIVERY_SPEED_SCALE * w for w in wind)
+    paper = WeatherState(PAPER_GUSTY, wind, 1.0, 3)
+    si = WeatherState(GUSTY, scaled, 0.75, 3)
+    assert paper.airspeed == si.airspeed == math.hypot(*scaled) > GUSTY.airspeed_floor
+    np.testing.assert_array_equal(paper.axes, si.axes)
+    paper.reset()
+    si.reset()
+    onsets = 0
+    for _ in range(400):
+        np.testing.assert_array_equal(paper.velocity, si.velocity / DELIVERY_SPEED_SCALE)
+        np.testing.assert_array_equal(paper.gust_onset, si.gust_onset)
+        paper.step()
+        si.step()
+        onsets += np.isfinite(si.gust_onset).sum()
+    np.testing.assert_array_equal(paper.time, si.time)
+    np.testing.assert_array_equal(paper.time, [400 * 0.75] * 3)
+    assert onsets > 0
+
+
+def test_light_turbulence_in_paper_units_is_a_tenth_of_its_si_sigma():
+    """Light turbulence at 12 m has sigma_u = 1.44 m/s: 0.144 paper speed units (0.1 of
+    v_max), not 1.44 (about v_max). Over 64 worlds x 3000 paper steps (2250 s each, 144
+    time constants L_u / V)."""
+    light = WeatherConfig(intensity="light")
+    air = series(light, 3000, worlds=64)                             # paper dt = 1
+    uvw = air @ WeatherState(light, (0.0, 0.0, 0.0), 1.0, 1).axes.T
+    sigmas = dryden_scales(light.altitude, "light")[1]
+    assert sigmas[0] == pytest.approx(1.44, abs=0.005)
+    np.testing.assert_allclose(uvw.std(axis=(0, 1)), sigmas / DELIVERY_SPEED_SCALE, rtol=0.05)
+    assert uvw[:, :, 0].std() < 0.1 * EnvConfig().limits.v_max * 1.05
+
+
 # ---------------------------------------------------- the kinematic mode's disturbance
 
 def test_calm_weather_leaves_the_kinematic_step_as_it_was():
@@ -306,7 +356,7 @@ def test_calm_weather_leaves_the_kinematic_step_as_it_was():
     for config in (EnvConfig(), gustless):
         batch = CorridorBatch(2, 4, "cttc", seed=3, config=config)
         assert type(batch._backend) is KinematicBackend
-    windy = CorridorBatch(2, 4, "cttc", seed=3, config=EnvConfig(weather=GUSTY))
+    windy = CorridorBatch(2, 4, "cttc", seed=3, config=EnvConfig(weather=PAPER_GUSTY))
     assert isinstance(windy._backend, WeatherKinematicBackend)
 
 
@@ -350,7 +400,7 @@ def test_the_air_carries_each_flying_uav_by_its_worlds_mean_air_velocity():
 
 
 def test_each_reset_starts_the_worlds_next_weather_episode():
-    batch = CorridorBatch(2, 3, "cttc", seed=0, config=EnvConfig(weather=GUSTY))
+    batch = CorridorBatch(2, 3, "cttc", seed=0, config=EnvConfig(weather=PAPER_GUSTY))
     batch.reset()
     weather = batch._backend.weather
     first = weather.velocity.copy()
@@ -365,7 +415,7 @@ def test_a_batch_that_loads_a_state_dict_flies_on_with_the_same_weather():
     """The state dict holds the weather: a fresh batch that loads one flies the source's
     steps bit for bit; a state saved before it held the weather (no key) starts the
     worlds' weather afresh at the first step."""
-    config = EnvConfig(weather=GUSTY)
+    config = EnvConfig(weather=PAPER_GUSTY)
     source = CorridorBatch(2, 3, "cttc", seed=0, config=config)
     source.reset()
     for _ in range(3):
@@ -380,7 +430,8 @@ def test_a_batch_that_loads_a_state_dict_flies_on_with_the_same_weather():
     old = CorridorBatch(2, 3, "cttc", seed=0, config=config)
     old.load_state_dict({k: v for k, v in saved.items() if k != "weather"})
     old.step(np.full((2, 3, 3), 0.5))
-    np.testing.assert_array_equal(old._backend.weather.time, [config.limits.dt] * 2)
+    seconds = config.limits.dt * DELIVERY_SCALE / DELIVERY_SPEED_SCALE   # 0.75 s a step
+    np.testing.assert_array_equal(old._backend.weather.time, [seconds] * 2)
     calm = CorridorBatch(2, 3, "cttc", seed=0)
     with pytest.raises(ValueError, match="^saved batch has a weather state, this batch a calm"):
         calm.load_state_dict(saved)
@@ -388,7 +439,7 @@ def test_a_batch_that_loads_a_state_dict_flies_on_with_the_same_weather():
 
 def test_a_seed_restarts_the_weather_as_a_new_batch_of_that_seed():
     """reset(seed=s) flies the weather of a new batch of seed s, twice alike."""
-    config = EnvConfig(weather=GUSTY)
+    config = EnvConfig(weather=PAPER_GUSTY)
     new = CorridorBatch(2, 3, "cttc", seed=4, config=config)
     new.reset()
     want = new._backend.weather.velocity.copy()
@@ -418,6 +469,39 @@ def test_a_physics_batch_flies_the_weather_through_the_drag():
     assert "\n" not in str(caught.value)
 
 
+def test_physics_mode_drags_the_uavs_by_the_paper_field_in_paper_units():
+    """A paper-unit point body with body drag k: its weather is the SI field of the scaled
+    env over DELIVERY_SPEED_SCALE, sample for sample (as in kinematic mode), and MuJoCo's
+    trajectory is the exact solution of m dv/dt = -k (v - a_s) in the env's units, a_s the
+    wind plus that field, linear over the step (a plain loop over the substeps)."""
+    from mjcorridor.physics import PhysicsBackend
+
+    drag, wind = 0.4, (0.3, 0.1, 0.0)
+    physics = PhysicsConfig(body_drag=drag, wind=wind)
+    be = PhysicsBackend(1, 1, EnvConfig(physics=physics, weather=PAPER_GUSTY,
+                                        limits=Limits(v_max=100.0)))
+    si = WeatherState(GUSTY, tuple(DELIVERY_SPEED_SCALE * w for w in wind), 0.75, 1)
+    p, v = np.array([[[0.0, 0.0, 12.0]]]), np.array([[[0.2, 0.0, -0.1]]])
+    be.reset_worlds(np.arange(1), p, v)
+    si.reset()
+    s, h, mass = be.substeps, be.physics.timestep, be.physics.mass
+    decay = math.exp(-drag * h / mass)
+    for _ in range(6):
+        before = be.weather.velocity.copy()
+        np.testing.assert_array_equal(before, si.velocity / DELIVERY_SPEED_SCALE)
+        path, v1, _ = be.advance(p, v, np.zeros_like(p), np.ones((1, 1), bool))
+        si.step()
+        after = be.weather.velocity
+        x, u = p[0, 0].copy(), v[0, 0].copy()
+        for k in range(s):
+            a = np.array(wind) + before[0] + (k + 0.5) / s * (after[0] - before[0])
+            x = x + a * h + (u - a) * mass / drag * (1 - decay)
+            u = a + (u - a) * decay
+            np.testing.assert_allclose(path[k + 1, 0, 0], x, rtol=1e-8, atol=1e-8)
+        np.testing.assert_allclose(v1[0, 0], u, rtol=1e-8, atol=1e-8)
+        p, v = path[-1], v1
+
+
 # ------------------------------------------------------------------- configuration
 
 @pytest.mark.parametrize("name, value", [
@@ -425,7 +509,7 @@ def test_a_physics_batch_flies_the_weather_through_the_drag():
     ("altitude", float("nan")), ("airspeed_floor", 0.0), ("airspeed_floor", "5"),
     ("gust_rate", -0.1), ("gust_rate", float("inf")), ("gust_amplitude", -1.0),
     ("gust_length", 0.0), ("gust_length", True), ("seed", -1), ("seed", 1.5),
-    ("seed", True)])
+    ("seed", True), ("units", "SI"), ("units", None)])
 def test_a_bad_weather_field_is_one_value_error_line_naming_it(name, value):
     with pytest.raises(ValueError, match=f"^WeatherConfig.{name} must be ") as caught:
         WeatherConfig(**{name: value})
@@ -447,10 +531,14 @@ def test_a_bad_weather_state_argument_is_one_line(name, value):
 
 
 def test_a_gust_shorter_than_two_steps_is_refused_in_one_line():
-    short = WeatherConfig(gust_rate=0.1, gust_length=4.0)       # 8 m / 5 m/s = 1.6 s
+    short = WeatherConfig(gust_rate=0.1, gust_length=4.0, units="si")  # 8 m / 5 m/s = 1.6 s
     with pytest.raises(ValueError, match="^WeatherConfig.gust_length: a gust lasts 2 d_m / V"):
         WeatherState(short, (0.0, 0.0, 0.0), 1.0, 1)
     WeatherState(short, (0.0, 0.0, 0.0), 0.5, 1)                 # 3.2 steps: flown
+    paper = replace(short, units="paper")                        # a paper step is 0.75 s
+    WeatherState(paper, (0.0, 0.0, 0.0), 1.0, 1)
+    with pytest.raises(ValueError, match="less than two steps of 0.825 s"):
+        WeatherState(paper, (0.0, 0.0, 0.0), 1.1, 1)
 
 
 def test_a_checkpoints_env_config_keeps_the_weather():
@@ -478,6 +566,11 @@ def test_the_delivery_regime_scales_the_papers_lengths_to_its_limits():
         assert getattr(getattr(si, section), name) == pytest.approx(
             DELIVERY_SCALE * getattr(getattr(paper, section), name))
     assert si.weather.altitude == si.corridors.altitude == 90.0
+    assert si.weather.units == "si" and paper.weather.units == "paper"
+    with pytest.raises(ValueError, match="^EnvConfig.delivery: the weather section must have "
+                                         "units='si'") as caught:
+        EnvConfig.delivery(weather=WeatherConfig(intensity="light"))
+    assert "\n" not in str(caught.value)
 
 
 def test_the_delivery_airframes_fit_the_regime():
@@ -501,7 +594,7 @@ def test_the_compiled_backend_flies_the_weather_as_the_numpy_one():
     pytest.importorskip("numba")
     runs = []
     for backend in ("numpy", "numba"):
-        batch = CorridorBatch(3, 6, "cttc", seed=5, config=EnvConfig(weather=GUSTY),
+        batch = CorridorBatch(3, 6, "cttc", seed=5, config=EnvConfig(weather=PAPER_GUSTY),
                               backend=backend, auto_reset=True)
         batch.reset()
         rng = np.random.default_rng(1)
@@ -537,7 +630,7 @@ def test_two_pettingzoo_envs_of_one_seed_fly_the_same_weather():
 
     runs = []
     for _ in range(2):
-        env = parallel_env(route="cttc", num_uavs=3, config=EnvConfig(weather=GUSTY))
+        env = parallel_env(route="cttc", num_uavs=3, config=EnvConfig(weather=PAPER_GUSTY))
         obs, _ = env.reset(seed=4)
         runs.append([])
         for _ in range(8):
@@ -600,6 +693,7 @@ def test_a_state_dict_is_a_copy_and_keeps_never_reset_worlds_unstarted():
     (lambda s: s.update(num_worlds=3), "num_worlds=3"),
     (lambda s: s.update(dt=0.25), "dt=0.25"),
     (lambda s: s["config"].update(intensity="light"), "config="),
+    (lambda s: s["config"].update(units="paper"), "config="),
     (lambda s: s.update(state=s["state"][:1]), "state must be a float64 array of shape"),
     (lambda s: s.update(cursor=s["cursor"].astype(float)), "cursor must be a int64 array"),
     (lambda s: s["cursor"].__setitem__(0, BLOCK + 1), "cursor must lie in"),
