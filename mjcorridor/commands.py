@@ -35,6 +35,8 @@ COMMANDS = {
     "render": ("mjcorridor.evaluation.render_rollout", "main",
                "render one rollout to an MP4 and a PNG still"),
     "train": ("mjcorridor.training.transrl", "cli_main", "train TransRL"),
+    "clone": ("mjcorridor.training.clone", "main",
+              "a TransRL-G warm start: the scripted controller cloned on the mixture (DAgger)"),
     "sweep": ("mjcorridor.training.sweep", "cli_main", "several training runs (seeds x routes)"),
     "speed": ("mjcorridor.training.speed", "main", "the trainer schemes' env steps/s"),
     "benchmarl": ("mjcorridor.training.benchmarl", "main",

@@ -306,10 +306,10 @@ def check_mixture(args: Args) -> None:
     """--mixture draws its own routes, obstacles, UAV counts and schedules: ValueError naming
     an option that would set one of them, or a split of the worlds it cannot fly."""
     for name, default in (("scenario", None), ("uav_mix", ""), ("traffic", "together"),
-                          ("mode", "kinematic"), ("init_policy", None)):
+                          ("mode", "kinematic")):
         if getattr(args, name) != default:
             raise ValueError(f"--mixture and {flag(name)} exclude each other (the mixture "
-                             "draws its own scenarios; kinematic mode, from scratch)")
+                             "draws its own scenarios, in kinematic mode)")
     if scheme(args) == "data":
         raise ValueError("--mixture runs with --sync or --parallel actor, not --parallel data")
     if args.num_worlds < args.mixture_groups:
