@@ -2,13 +2,14 @@
 left alone, the vectorised QP against reference solvers and a plain loop, determinism,
 infeasible states counted without NaN, SafetyConfig's checks."""
 
+from dataclasses import replace
 from itertools import combinations
 
 import numpy as np
 import pytest
 
 import mjcorridor as mjc
-from mjcorridor.geometry import Cylinder
+from mjcorridor.geometry import Cylinder, PartialTorus
 from mjcorridor.routes import Route
 from mjcorridor.safety import SafePolicy, SafetyFilter, safe_set, solve
 from mjcorridor.safety.qp import violation
@@ -75,8 +76,9 @@ def adversarial(batch, rng):
 LOSSES = (mjc.COLLIDED, mjc.BREACHED, mjc.OBSTACLE)
 
 
-def flown(worlds, steps, seed, static=3):
-    cfg = _config(static=static)
+def flown(worlds, steps, seed, static=3, sensing=6.0):
+    cfg = replace(_config(static=static), observation=mjc.ObservationConfig(
+        sensing_radius=sensing))
     batch = mjc.CorridorBatch(worlds, 12, route=LONG, seed=seed, config=cfg)
     batch.reset(seed=seed)
     rng = np.random.default_rng(seed)
@@ -97,12 +99,18 @@ def flown(worlds, steps, seed, static=3):
     return uav_steps, changed, infeasible, counts
 
 
-def test_forward_invariance_over_100k_uav_steps():
-    uav_steps, changed, infeasible, counts = flown(64, 131, seed=29)
+@pytest.mark.parametrize("sensing", [11.0, 6.0])
+def test_forward_invariance_over_100k_uav_steps(sensing):
+    """From random states of the safe set, under random and adversarial actions: no
+    collision, breach or obstacle hit. With the sensing radius the proof assumes (>= 10.95:
+    every pair that can meet within a step is sensed) no UAV ever leaves the safe set; at
+    the default 6 a pair closing head-on can first be sensed already outside it (counted
+    infeasible, a few in 10^5 UAV-steps; docs/safety.md, assumptions)."""
+    uav_steps, changed, infeasible, counts = flown(64, 131, seed=29, sensing=sensing)
     assert uav_steps >= 100_000
     assert changed > 0.1 * uav_steps          # the adversary really was pushing
     assert counts["collided"] == counts["breached"] == counts["obstacle"] == 0, counts
-    assert infeasible == 0
+    assert infeasible <= (0 if sensing >= 10.95 else 1e-4 * uav_steps), infeasible
 
 
 def test_unfiltered_adversary_does_lose_uavs():
@@ -128,6 +136,70 @@ def test_safe_action_is_left_unchanged():
     assert np.array_equal(res.actions, actions)
     assert not res.changed.any() and not res.infeasible.any()
     assert np.all(res.correction == 0.0)
+
+
+def _world_to_action(batch, accel):
+    """Actions (B, N, 3) whose world-frame accelerations are `accel` (B, N, 3)."""
+    local = batch.packed_routes.local(batch.current_corridor)
+    std = np.einsum("...ij,...j->...i", local.rotation, accel)
+    return mjc.kinematics.acceleration_to_action(std, A)
+
+
+ARC = Route((PartialTorus(np.array([0.0, 0.0, 12.0]), np.array([0.0, 0.0, 1.0]),
+                          np.array([10.0, 0.0, 12.0]), np.array([0.0, 10.0, 12.0]), 2.0),))
+"""A quarter torus, major radius 10, tube radius 2, flown counter-clockwise about z."""
+
+
+def test_a_lone_uav_at_rest_on_the_wall_margin_is_not_frozen():
+    """At rest on the outer wall's margin of a torus, half way round, with a nominal action
+    that thrusts forward (along the tangent) and outward: every blend of it with the brake
+    (0 at rest) is refused, so is its along-flow part (a straight step off a curved wall),
+    and the brake is certified (it stays put). The filter flies a certified action with the
+    nominal's progress along the flow and a pull inward instead of the brake, and over 20
+    steps of the same nominal the UAV moves on round the arc and never breaches."""
+    batch = mjc.CorridorBatch(1, 1, route=ARC, seed=0, config=_config())
+    batch.reset(seed=0)
+    out = np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0])
+    ahead = np.array([-out[1], out[0], 0.0])
+    rim = 10.0 + 2.0 - batch.config.safety.margin - 1e-9
+    batch.set_state(positions=(np.array([0.0, 0.0, 12.0]) + rim * out)[None, None],
+                    velocities=np.zeros((1, 1, 3)))
+    assert safe_set(batch).all()
+    nominal = _world_to_action(batch, (0.2 * ahead + 0.2 * out)[None, None])
+    filt = SafetyFilter(batch.config)
+    res = filt(batch, nominal)
+    accel = mjc.kinematics.action_to_acceleration(res.actions, A)
+    local = batch.packed_routes.local(batch.current_corridor)
+    world = np.einsum("...ji,...j->...i", local.rotation, accel)[0, 0]
+    assert res.changed[0, 0] and not res.fallback[0, 0] and not res.infeasible[0, 0]
+    assert world @ ahead > 0.1 and world @ out < 0.0          # on along the flow, inward
+    for _ in range(20):
+        res = filt(batch, nominal)
+        assert not res.infeasible.any()
+        batch.step(res.actions)
+    assert batch.status[0, 0] == mjc.FLYING
+    p = batch.positions[0, 0]
+    assert np.degrees(np.arctan2(p[1], p[0])) > 45.0 + 10.0   # moved on round the arc
+
+
+def test_followers_in_line_at_v_max_closer_than_their_braking_path_keep_their_actions():
+    """Two UAVs in line on the axis, 4 apart (each one's braking path is 3.75 long: the
+    whole-path condition wants about 7.2), both at v_max along the flow and both holding
+    their velocity: every braking step of the one behind stays D behind the same step of the
+    one ahead, so both are in the safe set and the filter leaves both actions unchanged,
+    step after step."""
+    batch = mjc.CorridorBatch(1, 2, route=LONG, seed=0, config=_config())
+    batch.reset(seed=0)
+    batch.set_state(positions=np.array([[[50.0, 0.0, 12.0], [54.0, 0.0, 12.0]]]),
+                    velocities=np.tile([V, 0.0, 0.0], (1, 2, 1)))
+    hold = _world_to_action(batch, np.zeros((1, 2, 3)))
+    filt = SafetyFilter(batch.config)
+    for _ in range(10):
+        assert safe_set(batch).all()
+        res = filt(batch, hold)
+        assert np.array_equal(res.actions, hold) and not res.changed.any()
+        batch.step(res.actions)
+    np.testing.assert_allclose(batch.positions[0, :, 0], [65.0, 69.0])
 
 
 def _random_rows(rng, count, k=4):

@@ -11,13 +11,16 @@ from mjcorridor.kinematics import integrate
 from mjcorridor.routes import Route
 from mjcorridor.safety import SafetyFilter, safe_set
 from mjcorridor.safety.certificate import (
+    ROUNDING,
+    SPLIT,
     brake,
     braking_distances,
+    braking_steps,
     check,
     point_segment_distance,
     segment_distance,
 )
-from mjcorridor.safety.filter import certified_state
+from mjcorridor.safety.filter import along_flow, certified_state
 
 LIM = mjc.Limits()
 LONG = Route((Cylinder(np.array([100.0, 0.0, 12.0]), np.array([1.0, 0.0, 0.0]), 2.0, 200.0),))
@@ -54,6 +57,16 @@ def test_segment_distance_is_never_above_brute_force_and_reaches_it():
     d = point_segment_distance(point, p[:100, 0], p[:100, 1])
     grid = np.min(np.linalg.norm(point[None] - a[:, :100], axis=-1), axis=0)
     assert np.all(d <= grid + 1e-12) and np.all(d >= grid - 0.03)
+
+
+def _braking(c, v, lim):
+    """Where (c, v) is after each braking step, the brake's own steps one by one (K + 1 of
+    them: the last at rest), and then the point of rest again."""
+    points = [c]
+    for _ in range(braking_steps(lim)):
+        c, v = integrate(c, v, brake(v, lim), lim)
+        points.append(c)
+    return [*points, points[-1]]
 
 
 def _plain_check(batch, accel, margin):
@@ -96,19 +109,25 @@ def _plain_check(batch, accel, margin):
                 prev = q
             out["wall"][b, i] = ok
             stop = points[-1]
+            motion = [p[b, i], *points]                   # the step, then the new braking
             for j in range(n_):
                 if j == i or not flying[b, j] or np.linalg.norm(p[b, j] - p[b, i]) > radius:
                     continue
                 lo, hi = min(i, j), max(i, j)
-                ends = [p[b, u] + braking_distances(np.array(np.linalg.norm(v[b, u])), lim)[-1]
-                        * (v[b, u] / max(np.linalg.norm(v[b, u]), 1e-300)) for u in (lo, hi)]
-                x, y = segment_distance(p[b, lo], ends[0], p[b, hi], ends[1])
-                if i == hi:
-                    x, y = y, x
-                normal = (y - x) / np.linalg.norm(y - x)
-                bound = normal @ (0.5 * (x + y)) - 0.5 * clear_pair
-                if max(normal @ c1, normal @ stop) > bound:
-                    out["pair"][b, i] = False
+                paths = [_braking(p[b, u], v[b, u], lim) for u in (lo, hi)]
+                for k in range(len(motion) - 1):
+                    x, y = segment_distance(paths[0][k], paths[0][k + 1], paths[1][k],
+                                            paths[1][k + 1])
+                    if i == hi:
+                        x, y = y, x
+                    gap = np.linalg.norm(y - x)
+                    normal = (y - x) / gap
+                    own = max(float(v[b, i] @ normal), 0.0) + SPLIT * lim.v_max
+                    other = max(-float(v[b, j] @ normal), 0.0) + SPLIT * lim.v_max
+                    share = own / (own + other)
+                    bound = normal @ x + ROUNDING + share * (gap - clear_pair - 2 * ROUNDING)
+                    if max(normal @ motion[k], normal @ motion[k + 1]) > bound:
+                        out["pair"][b, i] = False
             for o, w in zip(batch.obstacle_positions[b], batch.obstacle_velocities[b],
                             strict=True):
                 if np.linalg.norm(o - p[b, i]) > radius:
@@ -155,6 +174,86 @@ def test_vectorised_check_equals_a_plain_loop_on_routes_with_tori():
             seen[name] |= set(want[name].ravel()[sel].tolist())
         batch.step(SafetyFilter(cfg)(batch, rng.uniform(0, 1, flying.shape + (3,))).actions)
     assert all(s == {True, False} for s in seen.values()), seen
+
+
+def random_pairs(seed, worlds=4, uavs=10):
+    """A batch on LONG with UAVs packed within 1.7 of the axis, 40 to 60 along it (most
+    pairs sensed), at random velocities up to v_max, mostly along the flow and some of them
+    back against it."""
+    cfg = mjc.EnvConfig(safety=mjc.SafetyConfig(mode="cbf"))
+    batch = mjc.CorridorBatch(worlds, uavs, route=LONG, seed=seed, config=cfg)
+    batch.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    r, phi = 1.7 * np.sqrt(rng.uniform(size=(worlds, uavs))), rng.uniform(0, 2 * np.pi,
+                                                                            (worlds, uavs))
+    pos = np.stack([rng.uniform(40, 60, (worlds, uavs)), r * np.cos(phi),
+                    12 + r * np.sin(phi)], axis=-1)
+    vel = np.concatenate([rng.uniform(-0.5, 1.5, (worlds, uavs, 1)),
+                          rng.uniform(-0.3, 0.3, (worlds, uavs, 2))], axis=-1)
+    vel *= np.minimum(1.0, LIM.v_max / np.linalg.norm(vel, axis=-1, keepdims=True))
+    batch.set_state(positions=pos, velocities=vel)
+    return batch, rng
+
+
+def test_time_indexed_pair_check_equals_a_plain_loop_on_random_pairs():
+    """Dense random pairs: the pair verdicts of random candidates, the brake and holding the
+    velocity equal the plain loop's (the braking steps of the same time index, plane by
+    plane), both verdicts occur, and the planes of each pair leave the clearance between
+    the two UAVs' sides (normals opposite, bounds summing to at most -D)."""
+    seen = set()
+    for seed in range(5):
+        batch, rng = random_pairs(seed)
+        cfg = batch.config
+        state, sel = certified_state(batch, cfg.safety)
+        v = np.asarray(batch.velocities)
+        for accel in (rng.normal(size=v.shape) * LIM.a_max, brake(v, LIM), np.zeros_like(v)):
+            got = check(state, accel.reshape(-1, 3)[sel][None], LIM, cfg.safety.margin)
+            want = _plain_check(batch, accel, cfg.safety.margin)
+            np.testing.assert_array_equal(got.pair[0], want["pair"].ravel()[sel])
+            seen |= set(want["pair"].ravel().tolist())
+        n = batch.num_uavs
+        normal = state.normal.reshape(batch.num_worlds, n, n, -1, 3)
+        bound = state.bound.reshape(batch.num_worlds, n, n, -1)
+        np.testing.assert_array_equal(normal, -np.swapaxes(normal, 1, 2))
+        sensed = np.linalg.norm(normal, axis=-1) > 0.0
+        total = (bound + np.swapaxes(bound, 1, 2))[sensed]
+        assert len(total) and np.all(total <= -(LIM.d_safe + cfg.safety.margin) + 1e-12)
+    assert seen == {True, False}
+
+
+def test_along_flow_candidates_equal_a_plain_loop_on_routes_with_tori():
+    """The two along-flow candidates of every flying UAV, on random routes of cylinders and
+    tori, equal a plain computation from the corridor objects: the wanted action's component
+    along the axis or the torus tangent (the axis x the radial direction), and that plus
+    a_max x (the centre-line point - p) / r, clipped to a_max."""
+    cfg = mjc.EnvConfig(safety=mjc.SafetyConfig(mode="cbf"))
+    batch = mjc.CorridorBatch(6, 6, route=4, seed=12, config=cfg)
+    batch.reset(seed=12)
+    rng = np.random.default_rng(12)
+    kinds = set()
+    for _ in range(30):
+        batch.step(SafetyFilter(cfg)(batch, rng.uniform(0, 1, (6, 6, 3))).actions)
+        state, sel = certified_state(batch, cfg.safety)
+        wanted = rng.normal(size=(len(sel), 3)) * LIM.a_max
+        along, both = along_flow(state, wanted, LIM)
+        for row, flat in enumerate(sel):
+            b, i = divmod(int(flat), batch.num_uavs)
+            cor = batch.packed_routes.route(b).corridors[batch.corridor_index[b, i]]
+            p = batch.positions[b, i]
+            if isinstance(cor, Cylinder):
+                flow = cor.direction
+                centre = cor.anchor + ((p - cor.anchor) @ flow) * flow
+            else:
+                out = p - cor.anchor - ((p - cor.anchor) @ cor.axis) * cor.axis
+                out /= np.linalg.norm(out)
+                flow, centre = np.cross(cor.axis, out), cor.anchor + cor.major * out
+            kinds.add(type(cor).__name__)
+            want_along = (wanted[row] @ flow) * flow
+            pull = want_along + LIM.a_max * (centre - p) / cor.radius
+            pull *= min(1.0, LIM.a_max / np.linalg.norm(pull))
+            np.testing.assert_allclose(along[row], want_along, atol=1e-12)
+            np.testing.assert_allclose(both[row], pull, atol=1e-12)
+    assert kinds == {"Cylinder", "PartialTorus"}
 
 
 def test_the_brake_is_certified_from_every_state_of_the_safe_set():

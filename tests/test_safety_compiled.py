@@ -3,10 +3,11 @@ certificate's verdicts, the QP's Dykstra sweeps, and the whole filter's actions.
 
 import numpy as np
 import pytest
+from test_safety_certificate import random_pairs
 
 import mjcorridor as mjc
 from mjcorridor.safety import SafetyFilter
-from mjcorridor.safety.certificate import check
+from mjcorridor.safety.certificate import brake, check
 from mjcorridor.safety.filter import certified_state
 from mjcorridor.safety.qp import project
 
@@ -32,6 +33,25 @@ def test_compiled_check_gives_the_numpy_verdicts():
         for value in (True, False):
             both[value] += int((want.all == value).sum())
     assert min(both.values()) > 100, both
+
+
+def test_compiled_time_indexed_pair_check_gives_the_numpy_verdicts():
+    """Dense random pairs: the compiled check's verdicts of random
+    candidates, the brake and holding the velocity are numpy's, and both occur."""
+    both = {True: 0, False: 0}
+    for seed in range(5):
+        batch, rng = random_pairs(seed)
+        state, sel = certified_state(batch, CFG.safety)
+        v = state.v
+        accel = np.stack([rng.normal(size=v.shape) * 0.3, brake(v, CFG.limits),
+                          np.zeros_like(v)])
+        want = check(state, accel, CFG.limits, CFG.safety.margin)
+        got = check(state, accel, CFG.limits, CFG.safety.margin, "numba")
+        for name in ("wall", "obstacle", "pair"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+        for value in (True, False):
+            both[value] += int((want.pair == value).sum())
+    assert min(both.values()) > 20, both
 
 
 def test_compiled_dykstra_matches_numpy():

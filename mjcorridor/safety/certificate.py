@@ -14,19 +14,24 @@ every flying UAV,
 - obstacles: its braking path keeps d_safe + radius + margin (the clearance) from where
   every sensed obstacle goes, at its present velocity, until the UAV has stopped, and the
   path's end keeps it from the obstacle's whole future ray (a static obstacle: a point);
-- pairs: the braking paths of every sensed pair are at least d_safe + margin apart.
+- pairs: for every sensed pair and every braking step k = 0..K, the segments the two UAVs
+  run along in step k of their braking (the same time index; after K steps both are at
+  rest) are at least d_safe + margin apart.
 
 An action is *certified* when the step it gives (the batch's integrator, speed clip
 included) ends in S *and* the step's straight segment keeps the same clearances: for a
-pair, the segment and the new braking path both stay on the UAV's own side of the plane
-that bisects the closest points of the pair's current braking paths, by half the pair
-clearance (both UAVs compute the same plane from the same two paths, so whatever each of
-them flies, their segments and their new paths stay the full clearance apart).
+pair, the step's segment and each step of the new braking path stay on the UAV's own side
+of the plane of the braking step of the same time index (the step: k = 0; the new path's
+step m: k = m + 1), the plane through the closest points of the pair's two braking segments
+of step k, with the slack over the clearance split between the two in proportion to their
+closing speeds (pair_planes; both UAVs compute the same plane and split from the same two
+states, so whatever each of them flies, at every time index their segments stay the full
+clearance apart).
 
-Braking is always certified from a state in S: its step runs along the braking path and
-its new braking path is the rest of the old one, so every condition above carries over.
-That is the invariance proof the filter rests on: it flies the nominal action if it is
-certified, else the closest certified candidate, and the brake when no other is.
+Braking is always certified from a state in S: its step is the braking path's step 0 and
+its new braking path's step m is the old one's step m + 1, so every condition above
+carries over. That is the invariance proof the filter rests on: it flies the nominal action
+if it is certified, else the closest certified candidate, and the brake when no other is.
 """
 
 from __future__ import annotations
@@ -42,6 +47,14 @@ from ..routes import Local, measure
 
 RAY = 1e4
 """Steps of an obstacle's future taken as its whole ray."""
+SPLIT = 1e-3
+"""Closing speed (x v_max) added to both of a pair's closing speeds before the slack is
+split in their proportion (pair_planes): half each where neither closes, and a split that
+changes continuously with the velocities (a rounding error cannot swing it)."""
+ROUNDING = 1e-9
+"""Length of a pair's slack each of its UAVs keeps before the rest is split (pair_planes):
+a UAV that does not close has a share of 0, its own braking segment touches its bound, and
+this keeps the brake certified through the rounding of the check's sums."""
 
 
 def braking_steps(limits: Limits) -> int:
@@ -68,12 +81,6 @@ def brake(v: np.ndarray, limits: Limits) -> np.ndarray:
 def _unit(d: np.ndarray) -> np.ndarray:
     norm = np.linalg.norm(d, axis=-1, keepdims=True)
     return np.where(norm > 0.0, d / np.where(norm > 0.0, norm, 1.0), 0.0)
-
-
-def path_end(c: np.ndarray, v: np.ndarray, limits: Limits) -> np.ndarray:
-    """(..., 3) where the braking path of (c, v) ends."""
-    stop = braking_distances(np.linalg.norm(v, axis=-1), limits)[..., -1]
-    return c + stop[..., None] * _unit(v)
 
 
 def segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
@@ -108,10 +115,11 @@ class State(NamedTuple):
     """What the check needs of R flying UAVs (flat rows): position c, velocity v (R, 3); the
     corridor they are in (here) and the next one on their route or own path (there; R rows
     of Local each), whether there is a next one (has_next) and whether here / there is the
-    final corridor (R,); the bisecting planes of their sensed pairs (normal (R, P, 3), bound
-    (R, P): a point x is on the UAV's side when normal . x <= bound; padded rows have a
-    zero normal and bound 0) and the sensed obstacles (position and velocity (R, M, 3),
-    clearance (R, M): d_safe + radius + margin, -inf where none)."""
+    final corridor (R,); the separating planes of their sensed pairs per braking step
+    (pair_planes: normal (R, P, K+1, 3), bound (R, P, K+1): a point x is on the UAV's side
+    of plane k when normal . x <= bound; padded rows have a zero normal and bound 0) and
+    the sensed obstacles (position and velocity (R, M, 3), clearance (R, M): d_safe +
+    radius + margin, -inf where none)."""
 
     c: np.ndarray
     v: np.ndarray
@@ -132,25 +140,52 @@ class State(NamedTuple):
                        else part[idx] for part in self))
 
 
+def braking_trajectory(c: np.ndarray, v: np.ndarray, limits: Limits) -> np.ndarray:
+    """(..., K+2, 3) where (c, v) is at the end of each of K+1 braking steps from now and
+    one more: c + s_k v/|v| for k = 0..K, then the point of rest again (P_{K+1} = P_K), so
+    that step k of the braking runs along the segment P_k-P_{k+1} for k = 0..K."""
+    s = braking_distances(np.linalg.norm(v, axis=-1), limits)
+    s = np.concatenate([s, s[..., -1:]], axis=-1)
+    return c[..., None, :] + s[..., None] * _unit(v)[..., None, :]
+
+
 def pair_planes(c: np.ndarray, v: np.ndarray, sensed: np.ndarray, clearance: float,
                 limits: Limits) -> tuple[np.ndarray, np.ndarray]:
-    """The planes of every pair (B, N, N): normal (B, N, N, 3) from UAV i towards UAV j
-    through the midpoint of the closest points of their braking paths, and the bound
-    normal . midpoint - clearance / 2; zero normal and bound 0 where not `sensed`. Where
-    the two paths touch (not in S) the normal is that of the centres. Both UAVs of a pair
-    get the same plane (the lower-numbered one's closest points), its normal reversed."""
-    end = path_end(c, v, limits)
-    x, y = segment_distance(c[:, :, None], end[:, :, None], c[:, None], end[:, None])
-    # the pair's two UAVs must find the same plane: the closest points of two parallel
-    # paths are not unique, so both take those of the lower-numbered UAV's computation
-    n = c.shape[1]
-    upper = (np.arange(n)[:, None] < np.arange(n)[None, :])[..., None]
-    x, y = (np.where(upper, x, np.swapaxes(y, 1, 2)), np.where(upper, y, np.swapaxes(x, 1, 2)))
+    """The separating planes of every pair (B, N, N) and braking step k = 0..K (K =
+    braking_steps): normal (B, N, N, K+1, 3) from UAV i towards UAV j along the closest
+    points x (i's) and y (j's) of the two UAVs' braking segments of step k (the same time
+    index: braking_trajectory), and the bound n . x + ROUNDING + alpha (|y - x| -
+    clearance - 2 ROUNDING) of UAV i (n . point <= bound: its side). The slack
+    |y - x| - clearance goes to the two (after ROUNDING each) in proportion to how fast
+    each closes along n (alpha = w_i / (w_i + w_j), w_i = max(v_i . n, 0) + SPLIT v_max,
+    w_j = max(-v_j . n, 0) + SPLIT v_max: a half each where neither closes), so the two
+    bounds leave the clearance between them. Zero normal and bound 0 where not `sensed`;
+    where the two segments touch (not in S) the normal is that of the centres. Both UAVs
+    of a pair get the same plane (the lower-numbered one's closest points), its normal
+    reversed."""
+    path = braking_trajectory(c, v, limits)                        # (B, N, K+2, 3)
+    either = sensed | np.swapaxes(sensed, 1, 2)
+    b, i, j = np.nonzero(either & (np.arange(c.shape[1])[:, None]
+                                   < np.arange(c.shape[1])[None, :]))
+    # each pair once, from its lower-numbered UAV i: the closest points of two parallel
+    # segments are not unique, and both UAVs must find the same plane
+    x, y = segment_distance(path[b, i, :-1], path[b, i, 1:], path[b, j, :-1],
+                            path[b, j, 1:])                        # (M, K+1, 3)
     gap = y - x
-    touch = np.linalg.norm(gap, axis=-1, keepdims=True) <= 1e-12
-    normal = _unit(np.where(touch, c[:, None] - c[:, :, None], gap))
-    bound = np.sum(normal * 0.5 * (x + y), axis=-1) - 0.5 * clearance
-    return (np.where(sensed[..., None], normal, 0.0), np.where(sensed, bound, 0.0))
+    size = np.linalg.norm(gap, axis=-1)
+    touch = (size <= 1e-12)[..., None]
+    centres = np.broadcast_to((c[b, j] - c[b, i])[:, None], gap.shape)
+    normal = _unit(np.where(touch, centres, gap))
+    floor = SPLIT * limits.v_max
+    own = np.maximum(np.einsum("mi,mki->mk", v[b, i], normal), 0.0) + floor
+    other = np.maximum(-np.einsum("mi,mki->mk", v[b, j], normal), 0.0) + floor
+    slack = size - clearance - 2 * ROUNDING
+    out_n = np.zeros(sensed.shape + gap.shape[1:])
+    out_b = np.zeros(sensed.shape + gap.shape[1:2])
+    out_n[b, i, j], out_n[b, j, i] = normal, -normal
+    out_b[b, i, j] = np.sum(normal * x, axis=-1) + ROUNDING + own / (own + other) * slack
+    out_b[b, j, i] = np.sum(-normal * y, axis=-1) + ROUNDING + other / (own + other) * slack
+    return np.where(sensed[..., None, None], out_n, 0.0), np.where(sensed[..., None], out_b, 0.0)
 
 
 class Verdict(NamedTuple):
@@ -174,7 +209,8 @@ def check(state: State, accel: np.ndarray, limits: Limits, margin: float,
           backend: str = "numpy") -> Verdict:
     """The exact check of candidate accelerations accel (C, R, 3) of the rows of `state`:
     the step each gives (the batch's integrator) and its new braking path, against the
-    walls (with the disc transitions), the sensed obstacles and the pairs' planes.
+    walls (with the disc transitions), the sensed obstacles and the pairs' planes (step m
+    of the new motion against the plane of braking step m).
     backend "numba": the same, compiled row by row (safety.compiled)."""
     if backend == "numba":
         from .compiled import check_rows
@@ -210,9 +246,11 @@ def check(state: State, accel: np.ndarray, limits: Limits, margin: float,
         done |= arrive_here | arrive_there
         moved = now_there
     stop = points[-1]
-    side = np.maximum(np.einsum("rpi,cri->crp", state.normal, c1),
-                      np.einsum("rpi,cri->crp", state.normal, stop))
-    pair = np.all(side <= state.bound[None], axis=-1)
+    # step m of the new motion (the step itself, then the new braking steps) runs along
+    # starts[m]-points[m]: it keeps to the side of the pair's plane of braking step m
+    side = np.maximum(np.einsum("rpmi,mcri->crpm", state.normal, starts),
+                      np.einsum("rpmi,mcri->crpm", state.normal, points))
+    pair = np.all(side <= state.bound[None], axis=(-2, -1))
     obstacle = np.ones_like(ok)
     if state.obstacle.shape[1]:
         dt = limits.dt

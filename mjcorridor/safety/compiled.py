@@ -151,11 +151,17 @@ def check_rows(c0, v0, accel, h_kind, h_anchor, h_rot, h_radius, h_length, h_maj
                 moved = now_there
             wall[ci, r] = ok
             sx, sy, sz = pts[steps + 1, 0], pts[steps + 1, 1], pts[steps + 1, 2]
+            # step m of the new motion runs along pts[m]-pts[m + 1]: it keeps to the side
+            # of the pair's plane of braking step m
             for j in range(normal.shape[1]):
-                nx, ny, nz = normal[r, j, 0], normal[r, j, 1], normal[r, j, 2]
-                side = max(nx * c1x + ny * c1y + nz * c1z, nx * sx + ny * sy + nz * sz)
-                if not side <= bound[r, j]:
-                    pair[ci, r] = False
+                for m in range(steps + 1):
+                    nx, ny, nz = normal[r, j, m, 0], normal[r, j, m, 1], normal[r, j, m, 2]
+                    side = max(nx * pts[m, 0] + ny * pts[m, 1] + nz * pts[m, 2],
+                               nx * pts[m + 1, 0] + ny * pts[m + 1, 1] + nz * pts[m + 1, 2])
+                    if not side <= bound[r, j, m]:
+                        pair[ci, r] = False
+                        break
+                if not pair[ci, r]:
                     break
             left = math.ceil(speed / (a_max * dt) - 1e-9)
             for m in range(obstacle.shape[1]):

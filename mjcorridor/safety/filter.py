@@ -235,24 +235,53 @@ BLENDS = (0.75, 0.5, 0.25)
 """Shares of the wanted acceleration mixed with the brake's in the candidates (the QP's
 answer is mixed half and half)."""
 PENALTY = 1e6
-"""Cost of each priority tier missed (walls, then obstacles, then pairs) when choosing."""
+"""Cost of each priority tier missed (walls, then obstacles, then pairs) when choosing; a
+brake that leaves the UAV at rest (|v| <= a_max dt) costs half of it more, so that it is
+flown only when no other candidate of its tier is: at rest the brake (0) is closer to an
+outward action than any move along the flow, and a UAV it holds at rest stays there."""
+
+
+def along_flow(state: State, wanted: np.ndarray, limits: Limits
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Two candidates per row (R, 3) that keep the wanted acceleration's progress: its
+    component along the flow direction of the UAV's corridor (the cylinder's axis, the
+    torus' tangent at the UAV), and that plus a pull toward the centre line (a_max x the
+    distance from it / the tube radius: a_max at the wall, 0 on the line), clipped to
+    a_max. At rest on the wall's margin with an outward wanted action the blends are
+    multiples of it and refused, and the brake (0) holds the UAV at rest: these move it on
+    (choose flies them before a brake that halts)."""
+    here = state.here
+    flow = _flow(here, state.c)
+    along = np.einsum("...i,...i->...", flow, wanted)[..., None] * flow
+    wall = wall_barrier(here, state.c, np.zeros_like(state.c), limits.dt, 0.0, limits.a_max,
+                        1.0, np.ones(len(state.c), dtype=bool))
+    pull = -(limits.a_max * (here.radius - wall.gap0) / here.radius)[..., None] * wall.n
+    both = along + pull
+    norm = np.linalg.norm(both, axis=-1, keepdims=True)
+    return along, both * np.minimum(1.0, limits.a_max / np.maximum(norm, 1e-300))
 
 
 def choose(state: State, wanted: np.ndarray, qp: np.ndarray, limits: Limits,
            margin: float, backend: str = "numpy") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For rows whose wanted acceleration (R, 3) is not certified: the certified candidate
-    closest to it among the QP's answer `qp`, blends of both with the brake, and the brake
-    (certificate.brake); where none is certified (the state is outside the safe set), the
-    one that keeps the walls, then the obstacles, then the pairs, and the brake where none
-    keeps the walls. Returns the accelerations, infeasible (none certified) and fallback
-    (the brake flown)."""
+    closest to it among the QP's answer `qp`, blends of both with the brake, the wanted
+    action's along-flow part with and without a pull to the centre line (along_flow), and
+    the brake (certificate.brake), the brake last where it would leave the UAV at rest
+    (PENALTY); where none is certified (the state is outside the safe set), the one that
+    keeps the walls, then the obstacles, then the pairs, and the brake where none keeps
+    the walls. Returns the accelerations, infeasible (none certified) and fallback (the
+    brake flown)."""
     stop = brake(state.v, limits)
     cands = np.stack([qp, *(stop + s * (qp - stop) for s in BLENDS[1:2]),
-                      *(stop + s * (wanted - stop) for s in BLENDS), stop])
+                      *(stop + s * (wanted - stop) for s in BLENDS),
+                      *along_flow(state, wanted, limits), stop])
     verdict = check(state, cands, limits, margin, backend)
     tier = np.where(verdict.all, 0, np.where(verdict.wall & verdict.obstacle, 1,
                                              np.where(verdict.wall, 2, 3)))
-    cost = tier * PENALTY + np.linalg.norm(cands - wanted[None], axis=-1)
+    last = (np.arange(len(cands)) == len(cands) - 1)[:, None]
+    halts = np.linalg.norm(state.v, axis=-1) <= limits.a_max * limits.dt
+    cost = ((tier + 0.5 * (last & halts)) * PENALTY
+            + np.linalg.norm(cands - wanted[None], axis=-1))
     pick = np.argmin(cost, axis=0)
     rows = np.arange(len(wanted))
     best = tier[pick, rows]
@@ -266,7 +295,8 @@ class SafetyFilter:
     mode "cbf": every flying UAV's commanded acceleration is kept when the certificate
     (``certificate.check``: the step and the braking path after it, against walls, discs,
     obstacles and pairs) passes it; otherwise it is replaced by the closest certified one
-    among the QP's minimiser (``barrier_rows``, ``qp.project``), blends with the brake and the
+    among the QP's minimiser (``barrier_rows``, ``qp.project``), blends with the brake, its
+    along-flow part with and without a pull to the centre line (``along_flow``) and the
     brake itself, which is certified from every state of the safe set (docs/safety.md).
     mode "rta" (ASTM F3269 pattern): a monitor trips on an uncertified nominal action or a
     predicted loss of separation or wall crossing within ``horizon`` steps at constant
