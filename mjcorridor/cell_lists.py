@@ -173,17 +173,18 @@ def nearest_neighbours(pos, flying, num_worlds, num_uavs, m, grid_from=ALL_PAIRS
 def _swept_close(start, end, i, j, d_safe2):
     """Pair (i, j) moving straight from `start` to `end` rows comes closer than d_safe:
     events.swept_close_pairs, operation for operation."""
-    d0 = np.empty(3)
-    dd = np.empty(3)
-    for a in range(3):
-        d0[a] = start[i, a] - start[j, a]
-        dd[a] = (end[i, a] - end[j, a]) - d0[a]
-    dd2 = dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]
-    t = (d0[0] * dd[0] + d0[1] * dd[1] + d0[2] * dd[2]) / (-dd2 if dd2 > 0 else -1.0)
+    d0 = start[i, 0] - start[j, 0]    # scalars: an array here is a heap allocation per pair
+    d1 = start[i, 1] - start[j, 1]
+    d2 = start[i, 2] - start[j, 2]
+    e0 = (end[i, 0] - end[j, 0]) - d0
+    e1 = (end[i, 1] - end[j, 1]) - d1
+    e2 = (end[i, 2] - end[j, 2]) - d2
+    dd2 = e0 * e0 + e1 * e1 + e2 * e2
+    t = (d0 * e0 + d1 * e1 + d2 * e2) / (-dd2 if dd2 > 0 else -1.0)
     t = min(max(t, 0.0), 1.0)
-    c0 = d0[0] + t * dd[0]
-    c1 = d0[1] + t * dd[1]
-    c2 = d0[2] + t * dd[2]
+    c0 = d0 + t * e0
+    c1 = d1 + t * e1
+    c2 = d2 + t * e2
     return c0 * c0 + c1 * c1 + c2 * c2 < d_safe2
 
 

@@ -1,7 +1,7 @@
 """Compiled kernels of the step (docs/design.md section 16): the observation neighbours,
 the swept collision pairs and the traffic departures' clearance, found in O(N) per world
-with a cell list, the kinematic step from the actions to the reward terms in one call, and
-the observation (own states, neighbour tokens) in three.
+with a cell list, the kinematic step from the actions to the statuses, rewards and own
+states in one call, and the neighbour tokens in two.
 
 The numpy step compares every pair of UAVs of a world (its arrays grow as N^2); these
 kernels hash each flying UAV into a uniform grid of cells at least as wide as the search
@@ -21,6 +21,8 @@ this.
 
 from __future__ import annotations
 
+from functools import cache
+from importlib import import_module
 from importlib.util import find_spec
 
 from .config import BACKENDS
@@ -40,52 +42,51 @@ def require(backend: str) -> None:
                          "(pip install numba), or use backend='numpy'")
 
 
+@cache
+def _compiled(module: str):
+    """The compiled module `module` of this package (imported once: importing it at every
+    call costs more than a small kernel)."""
+    return import_module(f".{module}", __package__)
+
+
 def nearest_neighbours(*args):
     """cell_lists.nearest_neighbours(*args): each flying UAV's m nearest flying UAVs."""
-    from .cell_lists import nearest_neighbours as kernel
-    return kernel(*args)
+    return _compiled("cell_lists").nearest_neighbours(*args)
 
 
 def swept_pairs(*args):
     """cell_lists.swept_pairs(*args): the flying pairs that come within d_safe."""
-    from .cell_lists import swept_pairs as kernel
-    return kernel(*args)
+    return _compiled("cell_lists").swept_pairs(*args)
 
 
 def blocked_departures(*args):
     """cell_lists.blocked_departures(*args): the due slots whose spawn point is not clear."""
-    from .cell_lists import blocked_departures as kernel
-    return kernel(*args)
+    return _compiled("cell_lists").blocked_departures(*args)
 
 
 def kinematic_step(*args):
     """step_kernels.kinematic_step(*args): a kinematic env step of every world, from the
-    actions to the reward terms."""
-    from .step_kernels import kinematic_step as kernel
-    return kernel(*args)
+    actions to the statuses, reward terms and own states."""
+    return _compiled("step_kernels").kinematic_step(*args)
 
 
 def own_state(*args):
     """obs_kernels.own_state(*args): the own states of some UAVs (observations.own_state)."""
-    from .obs_kernels import own_state as kernel
-    return kernel(*args)
+    return _compiled("obs_kernels").own_state(*args)
 
 
 def pair_gaps(*args):
     """obs_kernels.pair_gaps(*args): the scaled state, the observation neighbours and the
     state differences that neighbour tokens turn into the observer's frame."""
-    from .obs_kernels import pair_gaps as kernel
-    return kernel(*args)
+    return _compiled("obs_kernels").pair_gaps(*args)
 
 
 def tokens(*args):
     """obs_kernels.tokens(*args): the neighbour tokens and mask, obstacles merged in
     (observations.neighbor_tokens)."""
-    from .obs_kernels import tokens as kernel
-    return kernel(*args)
+    return _compiled("obs_kernels").tokens(*args)
 
 
 def track(*args):
     """step_kernels.track(*args): the UAVs' current corridors gathered and measured."""
-    from .step_kernels import track as kernel
-    return kernel(*args)
+    return _compiled("step_kernels").track(*args)

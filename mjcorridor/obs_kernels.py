@@ -38,34 +38,42 @@ def own_state(worlds, uavs, vel, index, rotation, radius, q, wall, progress, fea
     num_corridors = features.shape[1] - 1
     for c in range(len(worlds)):
         w, i = worlds[c], uavs[c]
-        if status[w, i] == zero_status:
-            continue
-        k = index[w, i]
-        if has_paths:
-            last = k == length[w, i] - 1
-            corridor = corridors[w, i, k]
-            following = (num_corridors if last
-                         else corridors[w, i, min(k + 1, corridors.shape[2] - 1)])
-        else:
-            last = k == num_corridors - 1
-            corridor = k
-            following = k + 1
-        nxt = num_corridors if (last or not lookahead) else following
-        for a in range(3):
-            out[c, a] = np.float32(q[w, i, a] * inv_position)
-            # einsum's order; its sum starts from +0.0, so "+ 0.0" gives its zero's sign
-            out[c, 3 + a] = np.float32((((rotation[w, i, a, 0] * vel[w, i, 0]
-                                          + rotation[w, i, a, 2] * vel[w, i, 2])
-                                         + rotation[w, i, a, 1] * vel[w, i, 1]) + 0.0)
-                                       * inv_speed)
-        for e in range(5):
-            out[c, 6 + e] = np.float32(features[w, corridor, e])
-            out[c, 15 + e] = np.float32(features[w, nxt, e])
-        out[c, 11] = 1.0 if k == 0 else 0.0
-        out[c, 12] = 1.0 if last else 0.0
-        out[c, 13] = np.float32(wall[w, i] / radius[w, i])
-        out[c, 14] = np.float32(1.0 - progress[w, i])
+        if status[w, i] != zero_status:
+            own_row(out[c], w, i, vel, index, rotation, radius, q, wall, progress, features,
+                    corridors, length[w, i] - 1 if has_paths else num_corridors - 1,
+                    has_paths, lookahead, inv_position, inv_speed)
     return out
+
+
+@_jit
+def own_row(out, w, i, vel, index, rotation, radius, q, wall, progress, features, corridors,
+            last_index, has_paths, lookahead, inv_position, inv_speed):
+    """Write UAV (w, i)'s own state into out (SELF_DIM,) (every column); last_index: the
+    corridor index of the end of its route or path (see own_state)."""
+    num_corridors = features.shape[1] - 1
+    k = index[w, i]
+    last = k == last_index
+    if has_paths:
+        corridor = corridors[w, i, k]
+        following = (num_corridors if last
+                     else corridors[w, i, min(k + 1, corridors.shape[2] - 1)])
+    else:
+        corridor = k
+        following = k + 1
+    nxt = num_corridors if (last or not lookahead) else following
+    for a in range(3):
+        out[a] = np.float32(q[w, i, a] * inv_position)
+        # einsum's order; its sum starts from +0.0, so "+ 0.0" gives its zero's sign
+        out[3 + a] = np.float32((((rotation[w, i, a, 0] * vel[w, i, 0]
+                                   + rotation[w, i, a, 2] * vel[w, i, 2])
+                                  + rotation[w, i, a, 1] * vel[w, i, 1]) + 0.0) * inv_speed)
+    for e in range(5):
+        out[6 + e] = np.float32(features[w, corridor, e])
+        out[15 + e] = np.float32(features[w, nxt, e])
+    out[11] = 1.0 if k == 0 else 0.0
+    out[12] = 1.0 if last else 0.0
+    out[13] = np.float32(wall[w, i] / radius[w, i])
+    out[14] = np.float32(1.0 - progress[w, i])
 
 
 @_jit

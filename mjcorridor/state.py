@@ -92,8 +92,9 @@ class KernelConstants(NamedTuple):
     """The fixed arguments of kernels.kinematic_step and kernels.own_state (backend "numba",
     kinematic mode): empty obstacle and path arrays, each UAV's last corridor on a route,
     the obstacle reach (d_safe + obstacle radius), the limits (a_max, dt, v_max, d_safe) and
-    the reward coefficients in TERMS order, and the terms whose coefficient is an int (numpy
-    then gives an integer term)."""
+    the reward coefficients in TERMS order, the terms whose coefficient is an int (numpy
+    then gives an integer term), the episode limit t_max, and the observation's lookahead
+    and 1 / position_scale."""
 
     no_obstacles: np.ndarray
     no_paths: np.ndarray
@@ -102,6 +103,9 @@ class KernelConstants(NamedTuple):
     limits: np.ndarray
     rewards: np.ndarray
     integer_terms: tuple[str, ...]
+    t_max: int
+    lookahead: bool
+    inv_position: float
 
     @classmethod
     def of(cls, config: EnvConfig, num_worlds: int, num_uavs: int, num_corridors: int
@@ -113,7 +117,9 @@ class KernelConstants(NamedTuple):
                    np.array([limits.a_max, limits.dt, limits.v_max, limits.d_safe], dtype=float),
                    np.array([getattr(config.rewards, name) for name in TERMS], dtype=float),
                    tuple(name for name in TERMS
-                         if isinstance(getattr(config.rewards, name), int)))
+                         if isinstance(getattr(config.rewards, name), int)),
+                   int(limits.t_max), bool(config.observation.lookahead),
+                   1.0 / config.observation.position_scale)
 
 
 @dataclass(eq=False)

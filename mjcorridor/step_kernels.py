@@ -17,6 +17,8 @@ import numpy as np
 from numba import njit
 
 from .cell_lists import swept_pairs
+from .names import ARRIVED, BREACHED, COLLIDED, FLYING, OBSTACLE, TIMEOUT
+from .obs_kernels import SELF_DIM, own_row
 
 _jit = njit(cache=True, nogil=True)
 
@@ -105,35 +107,43 @@ def _gather(local, packed, w, i, c):
 
 
 @_jit
-def kinematic_step(actions, pos, vel, flying, index, local, packed, corridors, last,
-                   obstacle_start, obstacle_end, obstacle_threshold, limits, rewards):
+def kinematic_step(actions, pos, vel, status, index, steps, flight_steps, local, where, packed,
+                   corridors, last, obstacle_start, obstacle_end, obstacle_threshold, limits,
+                   rewards, t_max, finish, features, has_paths, lookahead, inv_position,
+                   zero_status):
     """One kinematic env step of every world: what the numpy path of stepping.step does
-    from the actions to the reward terms (kinematics.action_to_acceleration, the rotation to
+    from the actions to the own states (kinematics.action_to_acceleration, the rotation to
     the world frame, KinematicBackend.advance, obstacles.first_hit_substep, events.detect
     with one substep and the cell lists' swept pairs, the corridor caches of
-    stepping.track, rewards.reward_terms).
+    stepping.track, rewards.reward_terms, the statuses and counters, observations.own_state).
 
-    actions, pos, vel (B, N, 3); flying (B, N) bool; index (B, N) corridor index (a position
-    on the own path where `corridors` (B, N, P) is not empty); local: the 9 routes.Local
-    arrays of the UAVs' current corridors (B, N, ...), updated in place for the UAVs that
-    cross an exit; packed: the same 9 arrays of the corridor table (B, K, ...); last (B, N)
-    the last corridor index of each UAV's route or path; obstacle_start/_end (B, M, 3) the
-    obstacles' path of the step (M = 0: none) and the hit distance; limits (a_max, dt,
-    v_max, d_safe); rewards: the 7 coefficients in rewards.TERMS order.
+    actions, pos, vel (B, N, 3); status (B, N) int8, written in place: the events' statuses,
+    and if `finish` TIMEOUT at t_max; index (B, N) corridor index (a position on the own
+    path where `corridors` (B, N, P) is not empty); steps (B,) and flight_steps (B, N), in
+    place: flight_steps counts the step of the flying UAVs, steps (if `finish`) that of the
+    worlds where one flew; local: the 9 routes.Local arrays of the UAVs' current corridors
+    (B, N, ...), updated in place for the UAVs that cross an exit, and where: the 4
+    routes.Measure arrays (B, N, ...), the measure of pos' in them, in place; packed: the 9
+    Local arrays of the corridor table (B, K, ...); last (B, N) the last corridor index of
+    each UAV's route or path; obstacle_start/_end (B, M, 3) the obstacles' path of the step
+    (M = 0: none) and the hit distance; limits (a_max, dt, v_max, d_safe); rewards: the 7
+    coefficients in rewards.TERMS order. finish: no traffic (the truncations at t_max, the
+    steps and the done worlds are this kernel's; under traffic the caller's). features
+    (B, K+1, 5), has_paths, lookahead, inv_position and zero_status as obs_kernels.own_state
+    takes them.
 
-    Returns (pos', vel', index', q (B, N, 3), wall, inside, progress (the measure of pos'
-    in the current corridors after the exits), collided, breached, arrived, obstacle,
-    exits, partners, pairs (B,), terms (7, B, N)); the measure of a UAV
-    that crossed an exit is in its new corridor, the others' in their old one.
+    Returns (pos', vel', index', flags (6, B, N): collided, breached, arrived, obstacle,
+    terminated, truncated (False unless `finish`); counts (2, B, N): exits, partners; pairs
+    (B,); done (B,) (False unless `finish`); sums (8, B, N): the 7 terms and the reward; own
+    (B, N, SELF_DIM)); the measure of a UAV that crossed an exit is in its new corridor, the
+    others' in their old one.
     """
-    b, n = flying.shape
+    b, n = status.shape
     a_max, dt, v_max, d_safe = limits[0], limits[1], limits[2], limits[3]
     new_pos = pos.copy()
     new_vel = vel.copy()
-    q = np.empty((b, n, 3))
-    wall = np.empty((b, n))
-    inside = np.empty((b, n), dtype=np.bool_)
-    progress = np.empty((b, n))
+    q, wall, inside, progress = where
+    flying = status == FLYING
     crossed = np.zeros((b, n), dtype=np.bool_)
     own_end = np.zeros((b, n), dtype=np.bool_)      # breach or arrival on the substep
     arrives = np.zeros((b, n), dtype=np.bool_)
@@ -179,41 +189,80 @@ def kinematic_step(actions, pos, vel, flying, index, local, packed, corridors, l
                                                obstacle_end[w], threshold2)
     first, second = swept_pairs(pos.reshape(b * n, 3), new_pos.reshape(b * n, 3),
                                 flying.reshape(b * n), b, n, d_safe)
-    partners = np.zeros((b, n), dtype=np.int64)
+    counts = np.zeros((2, b, n), dtype=np.int64)
+    exits, partners = counts[0], counts[1]
     pairs = np.zeros(b, dtype=np.int64)
     for p in range(len(first)):
         partners[first[p] // n, first[p] % n] += 1
         partners[second[p] // n, second[p] % n] += 1
         pairs[first[p] // n] += 1
-    collided = partners > 0
-    obstacle = hit & ~collided
-    alone = own_end & ~collided & ~obstacle
-    breached = alone & ~arrives
-    arrived = alone & arrives
-    exits = (crossed & ~own_end & ~hit & ~collided).astype(np.int64)
-    new_index = index + exits
+    flags = np.zeros((6, b, n), dtype=np.bool_)
+    collided, breached, arrived, obstacle, terminated, truncated = (
+        flags[0], flags[1], flags[2], flags[3], flags[4], flags[5])
+    new_index = index.copy()
     for w in range(b):
         for i in range(n):
-            if exits[w, i]:
+            collided[w, i] = partners[w, i] > 0
+            obstacle[w, i] = hit[w, i] and not collided[w, i]
+            alone = own_end[w, i] and not collided[w, i] and not obstacle[w, i]
+            breached[w, i] = alone and not arrives[w, i]
+            arrived[w, i] = alone and arrives[w, i]
+            if crossed[w, i] and not own_end[w, i] and not hit[w, i] and not collided[w, i]:
+                exits[w, i] = 1
+                new_index[w, i] += 1
                 c = (new_index[w, i] if corridors.shape[2] == 0
                      else corridors[w, i, new_index[w, i]])
                 _gather(local, packed, w, i, c)
                 wall[w, i], inside[w, i], progress[w, i] = _measure(
                     rot[w, i], anchor[w, i], kind[w, i], radius[w, i], length[w, i],
                     major[w, i], mu[w, i], new_pos[w, i], q[w, i])
-    terms = np.empty((7, b, n))
+    sums = np.empty((8, b, n))
     for w in range(b):
         for i in range(n):
             charged = 1.0 if flying[w, i] and not arrived[w, i] else 0.0
-            terms[0, w, i] = rewards[0] * (1.0 if arrived[w, i] else 0.0)
-            terms[1, w, i] = rewards[1] * float(exits[w, i])
-            terms[2, w, i] = rewards[2] * (1.0 if breached[w, i] else 0.0)
-            terms[3, w, i] = rewards[3] * (1.0 if collided[w, i] else 0.0)
-            terms[4, w, i] = rewards[4] * (1.0 if flying[w, i] else 0.0)
-            terms[5, w, i] = rewards[5] * float(pairs[w] - partners[w, i]) * charged
-            terms[6, w, i] = rewards[6] * (1.0 if obstacle[w, i] else 0.0)
-    return (new_pos, new_vel, new_index, q, wall, inside, progress, collided, breached,
-            arrived, obstacle, exits, partners, pairs, terms)
+            sums[0, w, i] = rewards[0] * (1.0 if arrived[w, i] else 0.0)
+            sums[1, w, i] = rewards[1] * float(exits[w, i])
+            sums[2, w, i] = rewards[2] * (1.0 if breached[w, i] else 0.0)
+            sums[3, w, i] = rewards[3] * (1.0 if collided[w, i] else 0.0)
+            sums[4, w, i] = rewards[4] * (1.0 if flying[w, i] else 0.0)
+            sums[5, w, i] = rewards[5] * float(pairs[w] - partners[w, i]) * charged
+            sums[6, w, i] = rewards[6] * (1.0 if obstacle[w, i] else 0.0)
+            total = 0.0               # the Python sum of the terms in TERMS order, from 0
+            for t in range(7):
+                total = total + sums[t, w, i]
+            sums[7, w, i] = total
+    done = np.zeros(b, dtype=np.bool_)
+    for w in range(b):
+        live = False
+        for i in range(n):
+            live = live or flying[w, i]
+            flight_steps[w, i] += flying[w, i]
+            if collided[w, i]:
+                status[w, i] = COLLIDED
+            elif breached[w, i]:
+                status[w, i] = BREACHED
+            elif arrived[w, i]:
+                status[w, i] = ARRIVED
+            elif obstacle[w, i]:
+                status[w, i] = OBSTACLE
+            terminated[w, i] = (collided[w, i] or breached[w, i] or arrived[w, i]
+                                or obstacle[w, i])
+        if finish:
+            steps[w] += live
+            done[w] = live
+            for i in range(n):
+                if status[w, i] == FLYING and steps[w] >= t_max:
+                    status[w, i] = TIMEOUT
+                    truncated[w, i] = True
+                done[w] = done[w] and status[w, i] != FLYING
+    own = np.zeros((b, n, SELF_DIM), dtype=np.float32)
+    for w in range(b):
+        for i in range(n):
+            if status[w, i] != zero_status:
+                own_row(own[w, i], w, i, new_vel, new_index, rot, radius, q, wall, progress,
+                        features, corridors, last[w, i], has_paths, lookahead, inv_position,
+                        1.0 / v_max)
+    return new_pos, new_vel, new_index, flags, counts, pairs, done, sums, own
 
 
 @_jit

@@ -75,37 +75,49 @@ def step(static: Static, state: BatchState, actions: np.ndarray) -> StepResult:
                     s.rng.bit_generator.state)
         moved = advance(s.obstacles, s.rng, cfg.limits.dt, static.motion.substeps)
     if static.compiled:
-        events, terms = compiled_events(static, s, actions, flying, moved)
-    else:
-        events = numpy_events(static, s, actions, flying, moved, kept)
-        terms = reward_terms(events, flying, cfg.rewards)
+        return compiled_step(static, s, actions, flying, moved)
+    events = numpy_events(static, s, actions, flying, moved, kept)
+    terms = reward_terms(events, flying, cfg.rewards)
     traffic = s.traffic
     live_world = (flying.any(axis=1) if traffic is None
                   else traffic.running(s.status, s.steps))
-    s.steps += live_world
     s.flight_steps += flying
     s.status[events.collided] = COLLIDED
     s.status[events.breached] = BREACHED
     s.status[events.arrived] = ARRIVED
     s.status[events.obstacle] = OBSTACLE
     terminated = events.collided | events.breached | events.arrived | events.obstacle
-    if traffic is None:
-        truncated = (s.status == FLYING) & (s.steps >= cfg.limits.t_max)[:, None]
-    else:
-        truncated, censored = traffic.truncated(s.status, s.steps, s.flight_steps)
-        never = truncated & (s.status == WAITING)
-    s.status[truncated] = TIMEOUT
     rewards = sum(terms[name] for name in TERMS)
+    if traffic is not None:
+        return traffic_end(static, s, StepResult(events, terms, rewards, terminated, None,
+                                                 flying, None, own_states(static, s), None),
+                           live_world)
+    s.steps += live_world
+    truncated = (s.status == FLYING) & (s.steps >= cfg.limits.t_max)[:, None]
+    s.status[truncated] = TIMEOUT
     static.motion.park(s.status != FLYING)
-    own = own_states(static, s)
-    flights = None
-    if traffic is None:
-        done = live_world & ~(s.status == FLYING).any(axis=1)
-    else:
-        done = live_world & traffic.finished(s.status, s.steps)
-        own[never] = 0.0
-        flights = traffic_step(static, s, terminated | truncated, censored, done, own)
-    return StepResult(events, terms, rewards, terminated, truncated, flying, done, own, flights)
+    done = live_world & ~(s.status == FLYING).any(axis=1)
+    return StepResult(events, terms, rewards, terminated, truncated, flying, done,
+                      own_states(static, s), None)
+
+
+def traffic_end(static: Static, state: BatchState, result: StepResult,
+                live_world: np.ndarray) -> StepResult:
+    """The end of a step under traffic, after the events' statuses and the own states
+    (`result`, its truncated, done and flights to come; waiting slots' own rows zeros):
+    the steps of the `live_world`s, the limits (TIMEOUT), the done worlds, and
+    traffic_step's records and departures."""
+    s, traffic = state, state.traffic
+    s.steps += live_world
+    truncated, censored = traffic.truncated(s.status, s.steps, s.flight_steps)
+    never = truncated & (s.status == WAITING)
+    s.status[truncated] = TIMEOUT
+    static.motion.park(s.status != FLYING)
+    done = live_world & traffic.finished(s.status, s.steps)
+    own = result.own
+    own[never] = 0.0
+    flights = traffic_step(static, s, result.terminated | truncated, censored, done, own)
+    return result._replace(truncated=truncated, done=done, flights=flights)
 
 
 def numpy_events(static: Static, state: BatchState, actions: np.ndarray, flying: np.ndarray,
@@ -143,28 +155,35 @@ def numpy_events(static: Static, state: BatchState, actions: np.ndarray, flying:
     return events
 
 
-def compiled_events(static: Static, state: BatchState, actions: np.ndarray,
-                    flying: np.ndarray, moved: np.ndarray | None
-                    ) -> tuple[StepEvents, dict[str, np.ndarray]]:
-    """What numpy_events and rewards.reward_terms give, in one call of the compiled
-    kernels.kinematic_step (kinematic mode, backend "numba"): the events and the reward
-    terms, the state and corridor caches updated (the events' `where` is the measure after
-    the exits' corridor changes, which is what the caches hold)."""
-    s, k, paths = state, static.kernel, static.own_paths
+def compiled_step(static: Static, state: BatchState, actions: np.ndarray, flying: np.ndarray,
+                  moved: tuple | None) -> StepResult:
+    """What step gives, by one call of the compiled kernels.kinematic_step (kinematic mode,
+    backend "numba"): the events, reward terms, statuses, counters, truncations at t_max,
+    done worlds and own states; under traffic its limits, records and departures are
+    traffic_step's, as in the numpy step. The events' `where` is the measure after the exits'
+    corridor changes, which is what the caches hold."""
+    s, k, paths, traffic = state, static.kernel, static.own_paths, state.traffic
+    live_world = None if traffic is None else traffic.running(s.status, s.steps)
     start, end = (k.no_obstacles, k.no_obstacles) if moved is None else moved
-    out = kinematic_step(
-        np.ascontiguousarray(actions), s.positions, s.velocities, flying, s.corridor_index,
-        tuple(s.local), static.packed_arrays(),
-        k.no_paths if paths is None else paths.corridors,
-        k.last if paths is None else paths.length - 1, start, end,
-        k.obstacle_reach, k.limits, k.rewards)
-    s.positions, s.velocities, s.corridor_index = out[:3]
-    s.where = Measure(*out[3:7])
-    events = StepEvents(*out[7:14], s.corridor_index, s.where)
-    terms = dict(zip(TERMS, out[14], strict=True))
-    for name in k.integer_terms:   # an int coefficient gives numpy's integer term
-        terms[name] = terms[name].astype(np.int64)
-    return events, terms
+    s.positions, s.velocities, s.corridor_index, flags, counts, pairs, done, sums, own = (
+        kinematic_step(
+            np.ascontiguousarray(actions), s.positions, s.velocities, s.status,
+            s.corridor_index, s.steps, s.flight_steps, tuple(s.local), tuple(s.where),
+            static.packed_arrays(), k.no_paths if paths is None else paths.corridors,
+            k.last if paths is None else paths.length - 1, start, end, k.obstacle_reach,
+            k.limits, k.rewards, k.t_max, traffic is None, static.features, paths is not None,
+            k.lookahead, k.inv_position, -1 if traffic is None else WAITING))
+    collided, breached, arrived, obstacle, terminated, truncated = flags
+    events = StepEvents(collided, breached, arrived, obstacle, *counts, pairs, s.corridor_index,
+                        s.where)
+    terms = dict(zip(TERMS, sums, strict=False))
+    rewards = sums[-1]
+    if k.integer_terms:     # an int coefficient gives numpy's integer term (and sum)
+        for name in k.integer_terms:
+            terms[name] = terms[name].astype(np.int64)
+        rewards = sum(terms[name] for name in TERMS)
+    result = StepResult(events, terms, rewards, terminated, truncated, flying, done, own, None)
+    return result if traffic is None else traffic_end(static, s, result, live_world)
 
 
 # ---------------------------------------------------------------------- traffic
