@@ -7,8 +7,8 @@ from test_safety_certificate import random_pairs
 
 import mjcorridor as mjc
 from mjcorridor.safety import SafetyFilter
-from mjcorridor.safety.certificate import brake, check
-from mjcorridor.safety.filter import certified_state
+from mjcorridor.safety.certificate import brake, check, pair_planes
+from mjcorridor.safety.filter import barrier_rows, certified_state
 from mjcorridor.safety.qp import project
 
 pytest.importorskip("numba", reason="numba not installed: the compiled filter is not built")
@@ -52,6 +52,53 @@ def test_compiled_time_indexed_pair_check_gives_the_numpy_verdicts():
         for value in (True, False):
             both[value] += int((want.pair == value).sum())
     assert min(both.values()) > 20, both
+
+
+def test_compiled_pair_planes_match_numpy():
+    """Dense random pairs, some sensed one way only: the compiled planes are numpy's (the
+    normals exactly; the bounds to rounding), zero where not sensed."""
+    for seed in range(5):
+        batch, rng = random_pairs(seed)
+        p, v = np.asarray(batch.positions), np.asarray(batch.velocities)
+        sensed = (rng.random(p.shape[:2] + p.shape[1:2]) < 0.7) & ~np.eye(p.shape[1], dtype=bool)
+        want = pair_planes(p, v, sensed, 0.45, CFG.limits)
+        got = pair_planes(p, v, sensed, 0.45, CFG.limits, "numba")
+        np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-12)
+        assert not got[0][~sensed].any() and not got[1][~sensed].any()
+        np.testing.assert_allclose(np.linalg.norm(got[0][sensed], axis=-1), 1.0)
+
+
+class Compiled:
+    """A batch read with the backend "numba" (the filter's functions dispatch on it)."""
+
+    backend = "numba"
+
+    def __init__(self, batch):
+        self._batch = batch
+
+    def __getattr__(self, name):
+        return getattr(self._batch, name)
+
+
+def test_compiled_barrier_rows_match_numpy():
+    """Along random flights with obstacles: the compiled half-spaces are numpy's (the same
+    rows active, G and h to rounding), with UAVs near exits, obstacles and pairs sensed."""
+    batch = mjc.CorridorBatch(32, 6, route=4, seed=8, config=CFG, auto_reset=True)
+    batch.reset(seed=8)
+    rng = np.random.default_rng(8)
+    active = np.zeros(3)
+    for _ in range(20):
+        batch.step(rng.random((32, 6, 3)))
+        want = barrier_rows(batch, CFG.safety)
+        got = barrier_rows(Compiled(batch), CFG.safety)
+        np.testing.assert_array_equal(got.group, want.group)
+        used = want.h < 1e29
+        np.testing.assert_array_equal(got.h < 1e29, used)
+        np.testing.assert_allclose(got.g, want.g, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got.h[used], want.h[used], rtol=0, atol=1e-12)
+        active += [used[..., 1].sum(), used[..., 3:7].sum(), used[..., 7:].sum()]
+    assert active.min() > 10, active
 
 
 def test_compiled_dykstra_matches_numpy():

@@ -150,7 +150,7 @@ def braking_trajectory(c: np.ndarray, v: np.ndarray, limits: Limits) -> np.ndarr
 
 
 def pair_planes(c: np.ndarray, v: np.ndarray, sensed: np.ndarray, clearance: float,
-                limits: Limits) -> tuple[np.ndarray, np.ndarray]:
+                limits: Limits, backend: str = "numpy") -> tuple[np.ndarray, np.ndarray]:
     """The separating planes of every pair (B, N, N) and braking step k = 0..K (K =
     braking_steps): normal (B, N, N, K+1, 3) from UAV i towards UAV j along the closest
     points x (i's) and y (j's) of the two UAVs' braking segments of step k (the same time
@@ -162,7 +162,14 @@ def pair_planes(c: np.ndarray, v: np.ndarray, sensed: np.ndarray, clearance: flo
     bounds leave the clearance between them. Zero normal and bound 0 where not `sensed`;
     where the two segments touch (not in S) the normal is that of the centres. Both UAVs
     of a pair get the same plane (the lower-numbered one's closest points), its normal
-    reversed."""
+    reversed. backend "numba": the same, compiled pair by pair (safety.compiled)."""
+    if backend == "numba":
+        from .compiled import pair_planes_rows
+        return pair_planes_rows(np.ascontiguousarray(c, dtype=float),
+                                np.ascontiguousarray(v, dtype=float),
+                                np.ascontiguousarray(sensed, dtype=bool), float(clearance),
+                                limits.dt, limits.v_max, limits.a_max, braking_steps(limits),
+                                SPLIT, ROUNDING)
     path = braking_trajectory(c, v, limits)                        # (B, N, K+2, 3)
     either = sensed | np.swapaxes(sensed, 1, 2)
     b, i, j = np.nonzero(either & (np.arange(c.shape[1])[:, None]

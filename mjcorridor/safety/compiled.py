@@ -218,3 +218,237 @@ def project_rows(a_nom, g, h, v, a_max, v_max, dt, iterations):
                 break
         out[r, 0], out[r, 1], out[r, 2] = x0, x1, x2
     return out
+
+
+@_jit
+def _closest(p0, p1, q0, q1):
+    """certificate.segment_distance of two segments (3,) each: the parameters s, t."""
+    d1x, d1y, d1z = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
+    d2x, d2y, d2z = q1[0] - q0[0], q1[1] - q0[1], q1[2] - q0[2]
+    rx, ry, rz = p0[0] - q0[0], p0[1] - q0[1], p0[2] - q0[2]
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    b = d1x * d2x + d1y * d2y + d1z * d2z
+    c = d1x * rx + d1y * ry + d1z * rz
+    f = d2x * rx + d2y * ry + d2z * rz
+    tiny = 1e-18
+    denom = a * e - b * b
+    s = _clip((b * f - c * e) / denom) if denom > tiny * max(a * e, tiny) else 0.0
+    if not a > tiny:
+        s = 0.0
+    t = (b * s + f) / e if e > tiny else 0.0
+    t_c = _clip(t)
+    if (t != t_c or e <= tiny) and a > tiny:
+        s = _clip((b * t_c - c) / a)
+    return s, t_c
+
+
+@_jit
+def _braking_path(c, v, dt, a_max, steps, out):
+    """certificate.braking_trajectory of one UAV into out (steps + 2, 3)."""
+    speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    unit = np.zeros(3)
+    if speed > 0.0:
+        unit[0], unit[1], unit[2] = v[0] / speed, v[1] / speed, v[2] / speed
+    along, u_prev = 0.0, speed
+    for k in range(steps + 1):
+        if k:
+            u = max(speed - k * a_max * dt, 0.0)
+            along += 0.5 * (u_prev + u) * dt
+            u_prev = u
+        for d in range(3):
+            out[k, d] = c[d] + along * unit[d]
+    for d in range(3):
+        out[steps + 1, d] = out[steps, d]
+
+
+@_jit
+def pair_planes_rows(c, v, sensed, clearance, dt, v_max, a_max, steps, split, rounding):
+    """certificate.pair_planes: normal (B, N, N, K+1, 3) and bound (B, N, N, K+1)."""
+    n_b, n = c.shape[0], c.shape[1]
+    normal = np.zeros((n_b, n, n, steps + 1, 3))
+    bound = np.zeros((n_b, n, n, steps + 1))
+    path = np.empty((n, steps + 2, 3))
+    x, y, g = np.empty(3), np.empty(3), np.empty(3)
+    floor = split * v_max
+    for b in range(n_b):
+        for i in range(n):
+            _braking_path(c[b, i], v[b, i], dt, a_max, steps, path[i])
+        for i in range(n):
+            for j in range(i + 1, n):
+                if not (sensed[b, i, j] or sensed[b, j, i]):
+                    continue
+                for k in range(steps + 1):
+                    s, t = _closest(path[i, k], path[i, k + 1], path[j, k], path[j, k + 1])
+                    for d in range(3):
+                        x[d] = path[i, k, d] + s * (path[i, k + 1, d] - path[i, k, d])
+                        y[d] = path[j, k, d] + t * (path[j, k + 1, d] - path[j, k, d])
+                        g[d] = y[d] - x[d]
+                    size = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+                    if size <= 1e-12:
+                        for d in range(3):
+                            g[d] = c[b, j, d] - c[b, i, d]
+                    norm = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+                    for d in range(3):
+                        g[d] = g[d] / norm if norm > 0.0 else 0.0
+                    own = max(_dot(v[b, i], g), 0.0) + floor
+                    other = max(-_dot(v[b, j], g), 0.0) + floor
+                    slack = size - clearance - 2 * rounding
+                    if sensed[b, i, j]:
+                        normal[b, i, j, k] = g
+                        bound[b, i, j, k] = _dot(g, x) + rounding + own / (own + other) * slack
+                    if sensed[b, j, i]:
+                        for d in range(3):
+                            normal[b, j, i, k, d] = -g[d]
+                        bound[b, j, i, k] = (-g[0] * y[0] - g[1] * y[1] - g[2] * y[2]
+                                             + rounding + other / (own + other) * slack)
+    return normal, bound
+
+
+@_jit
+def _offset(point, kind, anchor, rotation, major, out):
+    """barriers.wall_barrier's offset of a point from the centre line, standard frame."""
+    dx, dy, dz = point[0] - anchor[0], point[1] - anchor[1], point[2] - anchor[2]
+    q0 = rotation[0, 0] * dx + rotation[0, 1] * dy + rotation[0, 2] * dz
+    q1 = rotation[1, 0] * dx + rotation[1, 1] * dy + rotation[1, 2] * dz
+    q2 = rotation[2, 0] * dx + rotation[2, 1] * dy + rotation[2, 2] * dz
+    if kind == 1:
+        scale = major / max(math.hypot(q0, q1), 1e-12)
+        out[0], out[1], out[2] = q0 - q0 * scale, q1 - q1 * scale, q2
+    else:
+        out[0], out[1], out[2] = q0, q1, 0.0
+
+
+@_jit
+def _half_space(gap0, u0, now, reach, share, brake, dt, gamma):
+    """barriers.half_space of one active barrier: its h (g is its direction)."""
+    k = 0.5 * dt * dt
+    lo = max(gap0 - reach, 0.0)
+    hi = max(gap0 + reach, lo + 1e-9)
+    f_lo, f_hi = math.sqrt(2.0 * brake * lo), math.sqrt(2.0 * brake * hi)
+    slope = (f_hi - f_lo) / (hi - lo)
+    barrier = (f_lo + slope * (gap0 - lo) - u0 - (1.0 - gamma) * now) / (slope * k + dt)
+    return share * min(barrier, gap0 / k)
+
+
+@_jit
+def _wall_row(p, v, kind, anchor, rotation, radius, major, dt, margin, a_max, brake, gamma,
+              g, scratch):
+    """barriers.wall_barrier then half_space: writes g (3,), returns h."""
+    for d in range(3):
+        scratch[d] = p[d] + v[d] * dt
+    _offset(scratch, kind, anchor, rotation, major, scratch)
+    dist = math.sqrt(scratch[0] ** 2 + scratch[1] ** 2 + scratch[2] ** 2)
+    if dist > 1e-12:
+        n0, n1, n2 = scratch[0] / dist, scratch[1] / dist, scratch[2] / dist
+    else:
+        n0, n1, n2 = 1.0, 0.0, 0.0
+    for d in range(3):
+        g[d] = rotation[0, d] * n0 + rotation[1, d] * n1 + rotation[2, d] * n2
+    _offset(p, kind, anchor, rotation, major, scratch)
+    now_dist = math.sqrt(scratch[0] ** 2 + scratch[1] ** 2 + scratch[2] ** 2)
+    u = _dot(g, v)
+    limit = radius - margin
+    b = a_max * brake
+    now = math.sqrt(2.0 * b * max(limit - now_dist, 0.0)) - u
+    return _half_space(limit - dist, u, now, 0.5 * a_max * dt * dt, 1.0, b, dt, gamma)
+
+
+@_jit
+def _relative_row(p, v, q, w, clearance, dt, a_max, brake, share, gamma, g):
+    """barriers.relative_barrier then half_space: writes g (3,), returns h."""
+    d0, d1, d2 = q[0] - p[0], q[1] - p[1], q[2] - p[2]
+    dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if dist > 1e-12:
+        g[0], g[1], g[2] = d0 / dist, d1 / dist, d2 / dist
+    else:
+        g[0], g[1], g[2] = 1.0, 0.0, 0.0
+    u = g[0] * (v[0] - w[0]) + g[1] * (v[1] - w[1]) + g[2] * (v[2] - w[2])
+    total = a_max * brake / share
+    now = math.sqrt(2.0 * total * max(dist - clearance, 0.0)) - u
+    return _half_space(dist - clearance - u * dt, u, now, 0.5 * (a_max / share) * dt * dt,
+                       share, total, dt, gamma)
+
+
+@_jit
+def _nearest(p, others, valid, radius, count, dist, taken, out):
+    """barriers.nearest of one UAV: the indices of the `count` nearest valid others within
+    radius into out (ties by index, as a stable sort); returns how many are real."""
+    m = others.shape[0]
+    for j in range(m):
+        d0, d1, d2 = others[j, 0] - p[0], others[j, 1] - p[1], others[j, 2] - p[2]
+        dist[j] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        taken[j] = not (valid[j] and dist[j] < radius)
+    real = 0
+    for slot in range(count):
+        best = -1
+        for j in range(m):
+            if not taken[j] and (best < 0 or dist[j] < dist[best]):
+                best = j
+        if best < 0:
+            break
+        taken[best] = True
+        out[slot] = best
+        real += 1
+    return real
+
+
+@_jit
+def barrier_rows_kernel(p, v, flying, h_kind, h_anchor, h_rot, h_radius, h_major, h_exit_c,
+                        h_exit_n, t_kind, t_anchor, t_rot, t_radius, t_major, has_next,
+                        entry_c, entry_n, obs_p, obs_v, n_obs, n_pairs, obs_clearance,
+                        pair_clearance, radius, dt, v_max, margin, a_max, brake, gamma,
+                        unused):
+    """filter.barrier_rows: g (B, N, K, 3), h (B, N, K) in its row order (walls, entry,
+    n_obs obstacles, n_pairs pairs)."""
+    n_b, n = p.shape[0], p.shape[1]
+    m = obs_p.shape[1]
+    rows = 3 + n_obs + n_pairs
+    g = np.zeros((n_b, n, rows, 3))
+    h = np.full((n_b, n, rows), unused)
+    scratch = np.empty(3)
+    dist = np.empty(max(m, n))
+    taken = np.empty(max(m, n), dtype=np.bool_)
+    pick = np.empty(max(n_obs, n_pairs), dtype=np.int64)
+    valid = np.ones(max(m, n), dtype=np.bool_)
+    for b in range(n_b):
+        for i in range(n):
+            if not flying[b, i]:
+                continue
+            pi, vi = p[b, i], v[b, i]
+            h[b, i, 0] = _wall_row(pi, vi, h_kind[b, i], h_anchor[b, i], h_rot[b, i],
+                                   h_radius[b, i], h_major[b, i], dt, margin, a_max, brake,
+                                   gamma, g[b, i, 0], scratch)
+            ahead = ((pi[0] + vi[0] * dt - h_exit_c[b, i, 0]) * h_exit_n[b, i, 0]
+                     + (pi[1] + vi[1] * dt - h_exit_c[b, i, 1]) * h_exit_n[b, i, 1]
+                     + (pi[2] + vi[2] * dt - h_exit_c[b, i, 2]) * h_exit_n[b, i, 2])
+            if has_next[b, i] and ahead > -v_max * dt:
+                h[b, i, 1] = _wall_row(pi, vi, t_kind[b, i], t_anchor[b, i], t_rot[b, i],
+                                       t_radius[b, i], t_major[b, i], dt, margin, a_max,
+                                       brake, gamma, g[b, i, 1], scratch)
+            en = entry_n[b, i]
+            u = -_dot(en, vi)
+            now = ((pi[0] - entry_c[b, i, 0]) * en[0] + (pi[1] - entry_c[b, i, 1]) * en[1]
+                   + (pi[2] - entry_c[b, i, 2]) * en[2]) - margin
+            for d in range(3):
+                g[b, i, 2, d] = -en[d]
+            bk = a_max * brake
+            h[b, i, 2] = _half_space(now - u * dt, u, math.sqrt(2.0 * bk * max(now, 0.0)) - u,
+                                     0.5 * a_max * dt * dt, 1.0, bk, dt, gamma)
+            if n_obs:
+                real = _nearest(pi, obs_p[b], valid, radius, n_obs, dist, taken, pick)
+                for s in range(real):
+                    h[b, i, 3 + s] = _relative_row(pi, vi, obs_p[b, pick[s]],
+                                                   obs_v[b, pick[s]], obs_clearance, dt, a_max,
+                                                   brake, 1.0, gamma, g[b, i, 3 + s])
+            if n_pairs:
+                for j in range(n):
+                    valid[j] = flying[b, j] and j != i
+                real = _nearest(pi, p[b], valid, radius, n_pairs, dist, taken, pick)
+                for j in range(n):
+                    valid[j] = True
+                for s in range(real):
+                    h[b, i, 3 + n_obs + s] = _relative_row(
+                        pi, vi, p[b, pick[s]], v[b, pick[s]], pair_clearance, dt, a_max,
+                        brake, 0.5, gamma, g[b, i, 3 + n_obs + s])
+    return g, h

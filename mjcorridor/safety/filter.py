@@ -102,7 +102,8 @@ def barrier_rows(batch: CorridorBatch, safety: SafetyConfig) -> Rows:
     """All barrier half-spaces of every UAV of the batch's current state: wall, next wall
     (within a step of the exit disc, when there is a next corridor), entry plane, the
     `max_obstacles` nearest obstacles and the `max_pairs` nearest flying UAVs within the
-    sensing radius (what the UAV observes)."""
+    sensing radius (what the UAV observes). The batch's backend "numba" computes the same
+    rows compiled, UAV by UAV (safety.compiled)."""
     cfg = batch.config
     lim = cfg.limits
     p, v = np.asarray(batch.positions), np.asarray(batch.velocities)
@@ -111,6 +112,8 @@ def barrier_rows(batch: CorridorBatch, safety: SafetyConfig) -> Rows:
     here = packed.local(batch.current_corridor)
     following, has_next = _next_corridor(batch)
     there = packed.local(following)
+    if batch.backend == "numba":
+        return _compiled_rows(batch, safety, here, there, has_next)
     ahead = np.einsum("...i,...i->...", here.exit_normal, p + v * lim.dt - here.exit_center)
     near_exit = flying & has_next & (ahead > -lim.v_max * lim.dt)
     args = (lim.dt, safety.margin, lim.a_max, safety.brake)
@@ -143,6 +146,28 @@ def barrier_rows(batch: CorridorBatch, safety: SafetyConfig) -> Rows:
     parts = [half_space(bar, lim.dt, safety.gamma) for bar, _ in bars]
     return Rows(np.stack([g for g, _ in parts], axis=2), np.stack([h for _, h in parts], axis=2),
                 np.array([group for _, group in bars]))
+
+
+def _compiled_rows(batch: CorridorBatch, safety: SafetyConfig, here: Local, there: Local,
+                   has_next: np.ndarray) -> Rows:
+    """barrier_rows by safety.compiled.barrier_rows_kernel."""
+    from .compiled import barrier_rows_kernel
+    cfg = batch.config
+    lim = cfg.limits
+    p = np.ascontiguousarray(batch.positions, dtype=float)
+    obs_p = np.ascontiguousarray(batch.obstacle_positions, dtype=float)
+    n_obs = min(safety.max_obstacles, obs_p.shape[1])
+    n_pairs = min(safety.max_pairs, p.shape[1]) if p.shape[1] > 1 else 0
+    g, h = barrier_rows_kernel(
+        p, np.ascontiguousarray(batch.velocities, dtype=float), batch.status == FLYING,
+        here.kind, here.anchor, here.rotation, here.radius, here.major, here.exit_center,
+        here.exit_normal, there.kind, there.anchor, there.rotation, there.radius, there.major,
+        has_next, *_entry(batch.packed_routes, batch.current_corridor), obs_p,
+        np.ascontiguousarray(batch.obstacle_velocities, dtype=float), n_obs, n_pairs,
+        lim.d_safe + cfg.obstacles.radius + safety.margin, lim.d_safe + safety.margin,
+        cfg.observation.sensing_radius, lim.dt, lim.v_max, safety.margin, lim.a_max,
+        safety.brake, safety.gamma, UNUSED)
+    return Rows(g, h, np.array([WALL] * 3 + [OBSTACLE] * n_obs + [PAIR] * n_pairs))
 
 
 def solve(a_nom: np.ndarray, rows: Rows, v: np.ndarray, safety: SafetyConfig, a_max: float,
@@ -195,6 +220,7 @@ def certified_state(batch: CorridorBatch, safety: SafetyConfig) -> tuple[State, 
     last = _last_index(batch)
     index = batch.corridor_index
 
+
     def flat(a: np.ndarray) -> np.ndarray:
         return a.reshape(a.shape[0] * a.shape[1], *a.shape[2:])[sel]
 
@@ -205,7 +231,8 @@ def certified_state(batch: CorridorBatch, safety: SafetyConfig) -> tuple[State, 
     n = p.shape[1]
     near = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1) <= radius
     sensed = near & flying[:, :, None] & flying[:, None, :] & ~np.eye(n, dtype=bool)
-    normal, bound = pair_planes(p, v, sensed, lim.d_safe + safety.margin, lim)
+    normal, bound = pair_planes(p, v, sensed, lim.d_safe + safety.margin, lim,
+                                batch.backend)
     obs_p = np.asarray(batch.obstacle_positions)
     obs_v = np.asarray(batch.obstacle_velocities)
     seen = np.linalg.norm(obs_p[:, None] - p[:, :, None], axis=-1) <= radius
