@@ -25,10 +25,14 @@ from functools import cache
 from importlib import import_module
 from importlib.util import find_spec
 
+import numpy as np
+
 from .config import BACKENDS
 
 AVAILABLE = find_spec("numba") is not None
 """Whether numba is installed (the "numba" backend needs it)."""
+PROBE_ROWS = 512
+"""Observers of turns_like_matmul's random check."""
 CELL_UAV_BYTES = 96
 """Bytes per UAV of a kernel's cell list and outputs (memory_estimate's O(N) pair term)."""
 
@@ -73,6 +77,30 @@ def kinematic_step(*args):
 def own_state(*args):
     """obs_kernels.own_state(*args): the own states of some UAVs (observations.own_state)."""
     return _compiled("obs_kernels").own_state(*args)
+
+
+def observe(*args):
+    """obs_kernels.observe(*args): the neighbour tokens and mask in one call (where
+    turns_like_matmul holds)."""
+    return _compiled("obs_kernels").observe(*args)
+
+
+@cache
+def turns_like_matmul(m: int) -> bool:
+    """Whether obs_kernels.observe turns each observer's 2m neighbour differences into its
+    frame with the bits of the np.matmul that neighbor_tokens calls (the BLAS numpy was
+    built with, on this CPU): compared on PROBE_ROWS random observers, rows and rotations of
+    magnitudes 1e-6 to 1e6 with zeros of both signs."""
+    rng = np.random.default_rng(0)
+    rows = (rng.normal(size=(PROBE_ROWS, 2 * m, 3))
+            * 10.0 ** rng.integers(-6, 7, (PROBE_ROWS, 2 * m, 1)))
+    rotation = rng.normal(size=(PROBE_ROWS, 3, 3))
+    for a in (rows, rotation):
+        a[rng.random(a.shape) < 0.2] = 0.0
+        a[rng.random(a.shape) < 0.1] = -0.0
+    want = np.matmul(rows, np.ascontiguousarray(np.swapaxes(rotation, -1, -2)))
+    got = _compiled("obs_kernels").blas_turned(rows, rotation)
+    return want.tobytes() == got.tobytes()
 
 
 def pair_gaps(*args):

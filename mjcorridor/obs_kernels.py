@@ -1,15 +1,17 @@
-"""The numba kernels behind kernels.own_state, kernels.pair_gaps and kernels.tokens: the
-observation (observations.own_state and observations.neighbor_tokens) of the "numba"
-backend, in three compiled calls per step (imported only when that backend runs). See
-mjcorridor.kernels.
+"""The numba kernels behind kernels.own_state, kernels.pair_gaps, kernels.tokens and
+kernels.observe: the observation (observations.own_state and observations.neighbor_tokens)
+of the "numba" backend (imported only when that backend runs). See mjcorridor.kernels.
 
 Each value is formed with the numpy path's operations in its order and cast to float32 where
 it casts, so that the two give the same bits: the own velocity is numpy einsum's rotation of
 points (R[i, 0] x0 + R[i, 2] x2, then + R[i, 1] x1), an obstacle token's rotation sums the
 three products in index order as _merge_obstacles does, and the obstacle distances are
 obstacles.squared_distances' (coordinates in order). The rotation of the UAV pair tokens is
-numpy's matmul (BLAS, whose multiply-adds may be fused), so it is not compiled: `pair_gaps`
-gives the differences that matmul turns, and `tokens` takes its result.
+numpy's matmul, which calls the BLAS numpy was built with (OpenBLAS: fused multiply-adds on
+CPUs that have them). `observe` makes the tokens in one call, that rotation by _blas_turn
+(OpenBLAS's dgemm arithmetic on such CPUs); kernels.turns_like_matmul checks it against
+np.matmul on the machine, and where they differ `pair_gaps` gives the differences that
+matmul turns and `tokens` takes its result.
 """
 
 from __future__ import annotations
@@ -17,7 +19,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from llvmlite import ir
 from numba import njit
+from numba.core import cgutils
+from numba.core import types as numba_types
+from numba.core.extending import intrinsic
 
 from .cell_lists import nearest_neighbours
 
@@ -77,11 +83,9 @@ def own_row(out, w, i, vel, index, rotation, radius, q, wall, progress, features
 
 
 @_jit
-def pair_gaps(pos, vel, flying, inv_range, inv_speed, num_worlds, num_uavs, m):
-    """The scaled state (B N, 6) (positions / sensing radius, velocities / v_max), each flying
-    UAV's m nearest flying UAVs within the sensing radius (cell_lists.nearest_neighbours:
-    near, seen, dist2, (B N, m)) and the state differences neighbour minus observer
-    (B N m, 6), zeros for padding (observations.neighbor_tokens' `picked`)."""
+def _scaled(pos, vel, inv_range, inv_speed, num_worlds, num_uavs):
+    """The scaled state (B N, 6) (positions / sensing radius, velocities / v_max) and its
+    positions (B N, 3)."""
     rows = num_worlds * num_uavs
     state = np.empty((rows, 6))
     position = np.empty((rows, 3))
@@ -91,6 +95,17 @@ def pair_gaps(pos, vel, flying, inv_range, inv_speed, num_worlds, num_uavs, m):
             state[r, a] = pos[w, i, a] * inv_range
             state[r, 3 + a] = vel[w, i, a] * inv_speed
             position[r, a] = state[r, a]
+    return state, position
+
+
+@_jit
+def pair_gaps(pos, vel, flying, inv_range, inv_speed, num_worlds, num_uavs, m):
+    """The scaled state (B N, 6) (positions / sensing radius, velocities / v_max), each flying
+    UAV's m nearest flying UAVs within the sensing radius (cell_lists.nearest_neighbours:
+    near, seen, dist2, (B N, m)) and the state differences neighbour minus observer
+    (B N m, 6), zeros for padding (observations.neighbor_tokens' `picked`)."""
+    rows = num_worlds * num_uavs
+    state, position = _scaled(pos, vel, inv_range, inv_speed, num_worlds, num_uavs)
     near, seen, dist2 = nearest_neighbours(position, flying.reshape(-1), num_worlds, num_uavs,
                                            m)
     picked = np.empty((rows * m, 6))
@@ -102,6 +117,52 @@ def pair_gaps(pos, vel, flying, inv_range, inv_speed, num_worlds, num_uavs, m):
     return state, seen, dist2, picked
 
 
+@intrinsic
+def _fma(typingctx, x, y, z):
+    """x * y + z rounded once (LLVM's fma: the CPU's fused multiply-add, or libm's fma)."""
+    def codegen(context, builder, signature, args):
+        d = ir.DoubleType()
+        fma = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]),
+                                             "llvm.fma.f64")
+        return builder.call(fma, args)
+    double = numba_types.float64
+    return double(double, double, double), codegen
+
+
+@_jit
+def _blas_turn(x0, x1, x2, rot, a):
+    """Row (x0, x1, x2) times column a of rot's transpose as OpenBLAS's dgemm kernel for
+    Haswell and later forms it (multiply-adds fused, in index order, then the zeroed output
+    added: its zero's sign), which np.matmul calls for neighbor_tokens' rotation."""
+    return _fma(x2, rot[a, 2], _fma(x1, rot[a, 1], x0 * rot[a, 0])) + 0.0
+
+
+@_jit
+def blas_turned(rows, rotation):
+    """(P, M, 3) rows x the transposes of rotation (P, 3, 3) by _blas_turn (what
+    kernels.turns_like_matmul compares with np.matmul)."""
+    out = np.empty(rows.shape)
+    for p in range(rows.shape[0]):
+        for r in range(rows.shape[1]):
+            for a in range(3):
+                out[p, r, a] = _blas_turn(rows[p, r, 0], rows[p, r, 1], rows[p, r, 2],
+                                          rotation[p], a)
+    return out
+
+
+@_jit
+def observe(pos, vel, flying, rotation, obstacle_pos, obstacle_vel, types, inv_range,
+            inv_speed, m, k, reserve, width, token_types):
+    """tokens(...) of pair_gaps(...) in one call, the differences turned by _blas_turn
+    instead of np.matmul: where kernels.turns_like_matmul(m) holds, the same bits."""
+    b, n = flying.shape
+    state, position = _scaled(pos, vel, inv_range, inv_speed, b, n)
+    near, seen, dist2 = nearest_neighbours(position, flying.reshape(-1), b, n, m)
+    return _tokens(np.empty((b, n, 0, 3)), near, True, seen, dist2, state, flying, rotation,
+                   obstacle_pos, obstacle_vel, types, inv_range, inv_speed, k, reserve, width,
+                   token_types)
+
+
 @_jit
 def tokens(turned, seen, dist2, state, flying, rotation, obstacle_pos, obstacle_vel, types,
            inv_range, inv_speed, k, reserve, width, token_types):
@@ -110,6 +171,16 @@ def tokens(turned, seen, dist2, state, flying, rotation, obstacle_pos, obstacle_
     int8, obstacles (B, M, 3) merged in by distance (UAVs first on ties), and with `reserve`
     (obstacle_slots, where M > 0) the nearest `reserve` seen obstacles kept when more than
     k tokens are seen."""
+    return _tokens(turned, np.empty((0, 0), dtype=np.int64), False, seen, dist2, state, flying,
+                   rotation, obstacle_pos, obstacle_vel, types, inv_range, inv_speed, k,
+                   reserve, width, token_types)
+
+
+@_jit
+def _tokens(turned, near, fused, seen, dist2, state, flying, rotation, obstacle_pos,
+            obstacle_vel, types, inv_range, inv_speed, k, reserve, width, token_types):
+    """tokens' body; `fused`: the UAV pairs' motion from the neighbours `near` (B N, m) and
+    _blas_turn instead of from `turned`."""
     b, n = flying.shape
     m = seen.shape[1]
     mo = obstacle_pos.shape[1]
@@ -133,9 +204,18 @@ def tokens(turned, seen, dist2, state, flying, rotation, obstacle_pos, obstacle_
             is_obstacle[:] = False
             u = 0
             for s in range(m):
-                for a in range(3):
-                    merged[s, a] = np.float32(turned[w, i, 2 * s, a])
-                    merged[s, 3 + a] = np.float32(turned[w, i, 2 * s + 1, a])
+                if fused:
+                    j, rot = near[r, s], rotation[w, i]
+                    for h in range(0, 6, 3):
+                        x0 = state[j, h] - state[r, h]
+                        x1 = state[j, h + 1] - state[r, h + 1]
+                        x2 = state[j, h + 2] - state[r, h + 2]
+                        for a in range(3):
+                            merged[s, h + a] = np.float32(_blas_turn(x0, x1, x2, rot, a))
+                else:
+                    for a in range(3):
+                        merged[s, a] = np.float32(turned[w, i, 2 * s, a])
+                        merged[s, 3 + a] = np.float32(turned[w, i, 2 * s + 1, a])
                 merged[s, 6] = np.float32(math.sqrt(dist2[r, s]))
                 if seen[r, s]:
                     merged_mask[s] = 1

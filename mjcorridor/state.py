@@ -21,7 +21,9 @@ import numpy as np
 
 from .config import EnvConfig
 from .events import OwnPaths
+from .kernels import turns_like_matmul
 from .networks import PackedNetworks
+from .observations import token_dim
 from .obstacles import OBSTACLE_ARRAYS, ObstacleState
 from .rewards import TERMS
 from .routes import Local, Measure, PackedRoutes
@@ -93,8 +95,10 @@ class KernelConstants(NamedTuple):
     kinematic mode): empty obstacle and path arrays, each UAV's last corridor on a route,
     the obstacle reach (d_safe + obstacle radius), the limits (a_max, dt, v_max, d_safe) and
     the reward coefficients in TERMS order, the terms whose coefficient is an int (numpy
-    then gives an integer term), the episode limit t_max, and the observation's lookahead
-    and 1 / position_scale."""
+    then gives an integer term), the episode limit t_max, the observation's lookahead and
+    1 / position_scale; for the tokens: whether kernels.observe makes them
+    (kernels.turns_like_matmul), the UAV neighbours per observer, 1 / sensing radius and the
+    token width."""
 
     no_obstacles: np.ndarray
     no_paths: np.ndarray
@@ -106,11 +110,16 @@ class KernelConstants(NamedTuple):
     t_max: int
     lookahead: bool
     inv_position: float
+    observe: bool
+    neighbours: int
+    inv_range: float
+    token_width: int
 
     @classmethod
     def of(cls, config: EnvConfig, num_worlds: int, num_uavs: int, num_corridors: int
            ) -> KernelConstants:
-        b, n, limits = num_worlds, num_uavs, config.limits
+        b, n, limits, obs = num_worlds, num_uavs, config.limits, config.observation
+        m = min(n - 1, obs.max_neighbors)
         return cls(np.zeros((b, 0, 3)), np.zeros((b, n, 0), dtype=np.int64),
                    np.full((b, n), num_corridors - 1, dtype=np.int64),
                    limits.d_safe + config.obstacles.radius,
@@ -118,8 +127,8 @@ class KernelConstants(NamedTuple):
                    np.array([getattr(config.rewards, name) for name in TERMS], dtype=float),
                    tuple(name for name in TERMS
                          if isinstance(getattr(config.rewards, name), int)),
-                   int(limits.t_max), bool(config.observation.lookahead),
-                   1.0 / config.observation.position_scale)
+                   int(limits.t_max), bool(obs.lookahead), 1.0 / obs.position_scale,
+                   turns_like_matmul(m), m, 1.0 / obs.sensing_radius, token_dim(obs))
 
 
 @dataclass(eq=False)

@@ -23,7 +23,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .events import StepEvents, detect
-from .kernels import kinematic_step
+from .kernels import kinematic_step, observe
 from .kernels import own_state as own_state_kernel
 from .kernels import track as track_kernel
 from .kinematics import action_to_acceleration
@@ -41,6 +41,9 @@ from .rewards import TERMS, reward_terms
 from .routes import Local, Measure, measure
 from .state import BatchState, Static
 from .traffic import FlightRecords
+
+NO_TYPES = np.zeros(0, dtype=np.int64)
+"""The obstacle types of kernels.observe without obstacles."""
 
 
 class StepResult(NamedTuple):
@@ -380,11 +383,19 @@ def _compiled_own(static: Static, state: BatchState, worlds: np.ndarray, uavs: n
 
 
 def tokens(static: Static, state: BatchState) -> tuple[np.ndarray, np.ndarray]:
-    """The neighbour tokens and their mask of every UAV (observations.neighbor_tokens)."""
-    cfg, s = static.config, state
+    """The neighbour tokens and their mask of every UAV (observations.neighbor_tokens; one
+    call of kernels.observe where the compiled step runs and it turns as np.matmul does)."""
+    cfg, s, k = static.config, state, static.kernel
     others = None
     if s.obstacles is not None:
         others = Others(s.obstacles.positions, s.obstacles.velocities, s.obstacles.kinds + 1)
+    if k is not None and k.observe:
+        obs = cfg.observation
+        return observe(s.positions, s.velocities, s.status == FLYING, s.local.rotation,
+                       *((k.no_obstacles, k.no_obstacles, NO_TYPES) if others is None
+                         else others),
+                       k.inv_range, 1.0 / cfg.limits.v_max, k.neighbours, obs.max_neighbors,
+                       obs.obstacle_slots, k.token_width, obs.token_types)
     return neighbor_tokens(s.positions, s.velocities, s.status == FLYING, s.local.rotation,
                            cfg.observation, cfg.limits.v_max, others, static.backend)
 

@@ -14,7 +14,14 @@ from mjcorridor.batch import COLLIDED, FLYING, memory_estimate
 from mjcorridor.events import exit_crossings
 from mjcorridor.geometry import TORUS
 from mjcorridor.networks import RandomNetworks
-from mjcorridor.observations import Others, PathPosition, neighbor_tokens, own_state, shape_features
+from mjcorridor.observations import (
+    Others,
+    PathPosition,
+    neighbor_tokens,
+    own_state,
+    shape_features,
+    token_dim,
+)
 from mjcorridor.obstacles import first_hit_substep
 from mjcorridor.routes import PackedRoutes, measure
 from mjcorridor.scenarios import HTRANSRL
@@ -149,10 +156,11 @@ def test_the_step_kernels_obstacle_test_is_the_prefiltered_numpy_one():
     (1, 4, 3, 1, True), (3, 6, 3, 0, False)])
 def test_the_token_kernels_are_neighbor_tokens_on_dense_random_states(n, k, obstacles, slots,
                                                                       types):
-    """neighbor_tokens by the compiled kernels (backend "numba") against the numpy path on
-    UAVs and obstacles packed within a sensing radius, some not flying, with random frames:
-    the same bits, order and mask, with obstacles merged in and (slots) kept over the UAVs
-    where more than K are seen."""
+    """neighbor_tokens by the compiled kernels (backend "numba"), and kernels.observe where
+    kernels.turns_like_matmul holds, against the numpy path on UAVs and obstacles packed
+    within a sensing radius, some not flying, with random frames: the same bits, order and
+    mask, with obstacles merged in and (slots) kept over the UAVs where more than K are
+    seen."""
     rng = np.random.default_rng(n * 100 + obstacles)
     b = 30
     cfg = replace(mjc.ObservationConfig(), max_neighbors=k, obstacle_slots=slots,
@@ -165,8 +173,14 @@ def test_the_token_kernels_are_neighbor_tokens_on_dense_random_states(n, k, obst
                      rng.integers(1, 3, obstacles)) if obstacles else None)
     want, got = (neighbor_tokens(positions, velocities, flying, rotation, cfg, 3.0, others,
                                  backend) for backend in kernels.BACKENDS)
-    for a, c in zip(want, got, strict=True):
-        assert_same_bits(a, c)
+    assert_same_bits(want, got)
+    m = min(n - 1, k)
+    if kernels.turns_like_matmul(m):
+        obstacle = (others if obstacles else
+                    (np.zeros((b, 0, 3)), np.zeros((b, 0, 3)), np.zeros(0, dtype=np.int64)))
+        assert_same_bits(want, kernels.observe(
+            positions, velocities, flying, rotation, *obstacle, 1.0 / r, 1.0 / 3.0, m, k, slots,
+            token_dim(cfg), types))
     mask = want[1]
     assert 0 < mask.sum() < mask.size
     if obstacles:
@@ -212,6 +226,23 @@ def test_the_own_state_kernel_is_own_state_on_random_corridors_and_paths():
                                 status, -1)
         assert_same_bits(want, got.reshape(b, n, -1))
     assert 0 < (local.kind == TORUS).sum() < local.kind.size
+
+
+@needs_numba
+def test_the_matmul_check_refuses_another_rounding_and_the_step_then_uses_matmul(monkeypatch):
+    """kernels.turns_like_matmul is False against a matmul that rounds otherwise (products
+    summed in order, unfused); a compiled batch built where it is False makes its tokens by
+    np.matmul and still gives the numpy steps bit for bit."""
+    kernels.turns_like_matmul.cache_clear()
+    monkeypatch.setattr(kernels.np, "matmul", lambda a, b: np.einsum("...ij,...jk->...ik", a, b))
+    assert not kernels.turns_like_matmul(4)
+    kernels.turns_like_matmul.cache_clear()
+    monkeypatch.undo()
+    monkeypatch.setattr("mjcorridor.state.turns_like_matmul", lambda m: False)
+    batches = [mjc.CorridorBatch(3, 6, seed=0, auto_reset=True, backend=backend,
+                                 **CASES["obstacles"]) for backend in kernels.BACKENDS]
+    assert not batches[1].static.kernel.observe
+    assert_same_bits(*[outputs(batch, 20, 7, True) for batch in batches])
 
 
 @needs_numba
