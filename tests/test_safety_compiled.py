@@ -8,7 +8,7 @@ from test_safety_certificate import random_pairs
 import mjcorridor as mjc
 from mjcorridor.safety import SafetyFilter
 from mjcorridor.safety.certificate import brake, check, pair_planes
-from mjcorridor.safety.filter import barrier_rows, certified_state
+from mjcorridor.safety.filter import barrier_rows, certified_state, choose
 from mjcorridor.safety.qp import project
 
 pytest.importorskip("numba", reason="numba not installed: the compiled filter is not built")
@@ -99,6 +99,34 @@ def test_compiled_barrier_rows_match_numpy():
         np.testing.assert_allclose(got.h[used], want.h[used], rtol=0, atol=1e-12)
         active += [used[..., 1].sum(), used[..., 3:7].sum(), used[..., 7:].sum()]
     assert active.min() > 10, active
+
+
+def test_compiled_choose_picks_the_numpy_candidate():
+    """Random wanted actions (some at rest, some outward at full thrust) along random
+    flights and dense pairs: the compiled choose flies numpy's candidate with numpy's
+    infeasible and fallback flags, and every kind of pick occurs."""
+    seen = {"certified": 0, "fallback": 0, "infeasible": 0}
+    lim, margin = CFG.limits, CFG.safety.margin
+    states = []
+    batch = mjc.CorridorBatch(16, 6, route=4, seed=11, config=CFG, auto_reset=True)
+    batch.reset(seed=11)
+    rng = np.random.default_rng(11)
+    for step in range(12):
+        batch.step(rng.random((16, 6, 3)))
+        if step % 3 == 2:
+            states.append(certified_state(batch, CFG.safety)[0])
+    states += [certified_state(random_pairs(seed)[0], CFG.safety)[0] for seed in range(3)]
+    for state in states:
+        wanted = rng.normal(size=state.v.shape) * 0.3
+        qp = np.clip(rng.normal(size=state.v.shape) * 0.1, -0.17, 0.17)
+        want = choose(state, wanted, qp, lim, margin)
+        got = choose(state, wanted, qp, lim, margin, "numba")
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_array_equal(a, b)
+        seen["certified"] += int((~want[1] & ~want[2]).sum())
+        seen["fallback"] += int(want[2].sum())
+        seen["infeasible"] += int(want[1].sum())
+    assert min(seen.values()) > 0, seen
 
 
 def test_compiled_dykstra_matches_numpy():

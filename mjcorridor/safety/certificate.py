@@ -212,6 +212,17 @@ def _inside(local: Local, points: np.ndarray, margin: float) -> np.ndarray:
     return where.inside & (where.wall <= -margin)
 
 
+def kernel_state(state: State, limits: Limits, margin: float) -> tuple:
+    """The arguments after the candidates that safety.compiled's check kernels take."""
+    h, t = state.here, state.there
+    return (h.kind, h.anchor, h.rotation, h.radius, h.length, h.major, h.mu, h.exit_center,
+            h.exit_normal, t.kind, t.anchor, t.rotation, t.radius, t.length, t.major, t.mu,
+            t.exit_center, t.exit_normal, state.has_next, state.here_last, state.there_last,
+            state.normal, state.bound, state.obstacle, state.obstacle_velocity,
+            state.clearance, limits.dt, limits.v_max, limits.a_max, margin,
+            braking_steps(limits), RAY)
+
+
 def check(state: State, accel: np.ndarray, limits: Limits, margin: float,
           backend: str = "numpy") -> Verdict:
     """The exact check of candidate accelerations accel (C, R, 3) of the rows of `state`:
@@ -221,14 +232,8 @@ def check(state: State, accel: np.ndarray, limits: Limits, margin: float,
     backend "numba": the same, compiled row by row (safety.compiled)."""
     if backend == "numba":
         from .compiled import check_rows
-        h, t = state.here, state.there
-        return Verdict(*check_rows(
-            state.c, state.v, np.ascontiguousarray(accel, dtype=float), h.kind, h.anchor,
-            h.rotation, h.radius, h.length, h.major, h.mu, h.exit_center, h.exit_normal,
-            t.kind, t.anchor, t.rotation, t.radius, t.length, t.major, t.mu, t.exit_center,
-            t.exit_normal, state.has_next, state.here_last, state.there_last, state.normal,
-            state.bound, state.obstacle, state.obstacle_velocity, state.clearance,
-            limits.dt, limits.v_max, limits.a_max, margin, braking_steps(limits), RAY))
+        return Verdict(*check_rows(state.c, state.v, np.ascontiguousarray(accel, dtype=float),
+                                   *kernel_state(state, limits, margin)))
     c1, v1 = integrate(state.c, state.v, accel, limits)
     s = braking_distances(np.linalg.norm(v1, axis=-1), limits)          # (C, R, K+1)
     points = c1[None] + np.moveaxis(s, -1, 0)[..., None] * _unit(v1)[None]

@@ -91,6 +91,95 @@ def _point_gap(px, py, pz, q0x, q0y, q0z, q1x, q1y, q1z):
 
 
 @_jit
+def _check(r, a0, a1, a2, c0, v0, h_kind, h_anchor, h_rot, h_radius, h_length, h_major, h_mu,
+           h_exit_c, h_exit_n, t_kind, t_anchor, t_rot, t_radius, t_length, t_major, t_mu,
+           t_exit_c, t_exit_n, has_next, here_last, there_last, normal, bound, obstacle,
+           obstacle_v, clearance, dt, v_max, a_max, margin, steps, ray, pts, early):
+    """certificate.check of acceleration (a0, a1, a2) for row r: (wall, obstacle, pair)
+    ok; with `early` it returns at the first failed group (the others then read ok)."""
+    cx, cy, cz = c0[r, 0], c0[r, 1], c0[r, 2]
+    vx, vy, vz = v0[r, 0], v0[r, 1], v0[r, 2]
+    wx = vx + a0 * dt
+    wy = vy + a1 * dt
+    wz = vz + a2 * dt
+    speed = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if speed > v_max:
+        scale = v_max / max(speed, 1e-300)
+        wx, wy, wz = wx * scale, wy * scale, wz * scale
+    c1x, c1y, c1z = cx + 0.5 * (vx + wx) * dt, cy + 0.5 * (vy + wy) * dt, \
+        cz + 0.5 * (vz + wz) * dt
+    speed = math.sqrt(wx * wx + wy * wy + wz * wz)
+    ux, uy, uz = (wx / speed, wy / speed, wz / speed) if speed > 0.0 else (0.0, 0.0, 0.0)
+    pts[0, 0], pts[0, 1], pts[0, 2] = cx, cy, cz
+    along, u_prev = 0.0, speed
+    for k in range(steps + 1):
+        if k:
+            u = max(speed - k * a_max * dt, 0.0)
+            along += 0.5 * (u_prev + u) * dt
+            u_prev = u
+        pts[k + 1, 0] = c1x + along * ux
+        pts[k + 1, 1] = c1y + along * uy
+        pts[k + 1, 2] = c1z + along * uz
+    moved, done, ok = False, False, True
+    for k in range(1, steps + 2):
+        ax, ay, az = pts[k - 1, 0], pts[k - 1, 1], pts[k - 1, 2]
+        px, py, pz = pts[k, 0], pts[k, 1], pts[k, 2]
+        ch = _crosses(ax, ay, az, px, py, pz, h_exit_c[r], h_exit_n[r],
+                      h_radius[r] - margin)
+        ct = _crosses(ax, ay, az, px, py, pz, t_exit_c[r], t_exit_n[r],
+                      t_radius[r] - margin)
+        arrive_here = (not moved) and ch and here_last[r]
+        enter = (not moved) and ch and (not here_last[r]) and has_next[r]
+        now_there = moved or enter
+        arrive_there = now_there and ct and there_last[r] and has_next[r]
+        if now_there:
+            fine = arrive_there or _inside(px, py, pz, t_kind[r], t_anchor[r], t_rot[r],
+                                           t_radius[r], t_length[r], t_major[r],
+                                           t_mu[r], margin)
+        else:
+            fine = arrive_here or _inside(px, py, pz, h_kind[r], h_anchor[r], h_rot[r],
+                                          h_radius[r], h_length[r], h_major[r],
+                                          h_mu[r], margin)
+        ok = ok and (done or fine)
+        done = done or arrive_here or arrive_there
+        moved = now_there
+    if early and not ok:
+        return False, True, True
+    sx, sy, sz = pts[steps + 1, 0], pts[steps + 1, 1], pts[steps + 1, 2]
+    pair_ok = True
+    # step m of the new motion runs along pts[m]-pts[m + 1]: it keeps to the side
+    # of the pair's plane of braking step m
+    for j in range(normal.shape[1]):
+        for m in range(steps + 1):
+            nx, ny, nz = normal[r, j, m, 0], normal[r, j, m, 1], normal[r, j, m, 2]
+            side = max(nx * pts[m, 0] + ny * pts[m, 1] + nz * pts[m, 2],
+                       nx * pts[m + 1, 0] + ny * pts[m + 1, 1] + nz * pts[m + 1, 2])
+            if not side <= bound[r, j, m]:
+                pair_ok = False
+                break
+        if not pair_ok:
+            break
+    if early and not pair_ok:
+        return ok, True, False
+    left = math.ceil(speed / (a_max * dt) - 1e-9)
+    for m in range(obstacle.shape[1]):
+        if clearance[r, m] == -np.inf:
+            continue
+        ox, oy, oz = obstacle[r, m, 0], obstacle[r, m, 1], obstacle[r, m, 2]
+        gx, gy, gz = obstacle_v[r, m, 0], obstacle_v[r, m, 1], obstacle_v[r, m, 2]
+        o1x, o1y, o1z = ox + gx * dt, oy + gy * dt, oz + gz * dt
+        span = (left + 1.0) * dt
+        near = min(_segment_gap(cx, cy, cz, c1x, c1y, c1z, ox, oy, oz, o1x, o1y, o1z),
+                   _segment_gap(c1x, c1y, c1z, sx, sy, sz, o1x, o1y, o1z,
+                                o1x + gx * span, o1y + gy * span, o1z + gz * span),
+                   _point_gap(sx, sy, sz, o1x, o1y, o1z, o1x + gx * ray,
+                              o1y + gy * ray, o1z + gz * ray))
+        if not near >= clearance[r, m]:
+            return ok, False, pair_ok
+    return ok, True, pair_ok
+
+
+@_jit
 def check_rows(c0, v0, accel, h_kind, h_anchor, h_rot, h_radius, h_length, h_major, h_mu,
                h_exit_c, h_exit_n, t_kind, t_anchor, t_rot, t_radius, t_length, t_major, t_mu,
                t_exit_c, t_exit_n, has_next, here_last, there_last, normal, bound, obstacle,
@@ -103,83 +192,72 @@ def check_rows(c0, v0, accel, h_kind, h_anchor, h_rot, h_radius, h_length, h_maj
     pts = np.empty((steps + 2, 3))
     for ci in range(n_c):
         for r in range(n_r):
-            cx, cy, cz = c0[r, 0], c0[r, 1], c0[r, 2]
-            vx, vy, vz = v0[r, 0], v0[r, 1], v0[r, 2]
-            wx = vx + accel[ci, r, 0] * dt
-            wy = vy + accel[ci, r, 1] * dt
-            wz = vz + accel[ci, r, 2] * dt
-            speed = math.sqrt(wx * wx + wy * wy + wz * wz)
-            if speed > v_max:
-                scale = v_max / max(speed, 1e-300)
-                wx, wy, wz = wx * scale, wy * scale, wz * scale
-            c1x, c1y, c1z = cx + 0.5 * (vx + wx) * dt, cy + 0.5 * (vy + wy) * dt, \
-                cz + 0.5 * (vz + wz) * dt
-            speed = math.sqrt(wx * wx + wy * wy + wz * wz)
-            ux, uy, uz = (wx / speed, wy / speed, wz / speed) if speed > 0.0 else (0.0, 0.0, 0.0)
-            pts[0, 0], pts[0, 1], pts[0, 2] = cx, cy, cz
-            along, u_prev = 0.0, speed
-            for k in range(steps + 1):
-                if k:
-                    u = max(speed - k * a_max * dt, 0.0)
-                    along += 0.5 * (u_prev + u) * dt
-                    u_prev = u
-                pts[k + 1, 0] = c1x + along * ux
-                pts[k + 1, 1] = c1y + along * uy
-                pts[k + 1, 2] = c1z + along * uz
-            moved, done, ok = False, False, True
-            for k in range(1, steps + 2):
-                ax, ay, az = pts[k - 1, 0], pts[k - 1, 1], pts[k - 1, 2]
-                px, py, pz = pts[k, 0], pts[k, 1], pts[k, 2]
-                ch = _crosses(ax, ay, az, px, py, pz, h_exit_c[r], h_exit_n[r],
-                              h_radius[r] - margin)
-                ct = _crosses(ax, ay, az, px, py, pz, t_exit_c[r], t_exit_n[r],
-                              t_radius[r] - margin)
-                arrive_here = (not moved) and ch and here_last[r]
-                enter = (not moved) and ch and (not here_last[r]) and has_next[r]
-                now_there = moved or enter
-                arrive_there = now_there and ct and there_last[r] and has_next[r]
-                if now_there:
-                    fine = arrive_there or _inside(px, py, pz, t_kind[r], t_anchor[r], t_rot[r],
-                                                   t_radius[r], t_length[r], t_major[r],
-                                                   t_mu[r], margin)
-                else:
-                    fine = arrive_here or _inside(px, py, pz, h_kind[r], h_anchor[r], h_rot[r],
-                                                  h_radius[r], h_length[r], h_major[r],
-                                                  h_mu[r], margin)
-                ok = ok and (done or fine)
-                done = done or arrive_here or arrive_there
-                moved = now_there
-            wall[ci, r] = ok
-            sx, sy, sz = pts[steps + 1, 0], pts[steps + 1, 1], pts[steps + 1, 2]
-            # step m of the new motion runs along pts[m]-pts[m + 1]: it keeps to the side
-            # of the pair's plane of braking step m
-            for j in range(normal.shape[1]):
-                for m in range(steps + 1):
-                    nx, ny, nz = normal[r, j, m, 0], normal[r, j, m, 1], normal[r, j, m, 2]
-                    side = max(nx * pts[m, 0] + ny * pts[m, 1] + nz * pts[m, 2],
-                               nx * pts[m + 1, 0] + ny * pts[m + 1, 1] + nz * pts[m + 1, 2])
-                    if not side <= bound[r, j, m]:
-                        pair[ci, r] = False
-                        break
-                if not pair[ci, r]:
-                    break
-            left = math.ceil(speed / (a_max * dt) - 1e-9)
-            for m in range(obstacle.shape[1]):
-                if clearance[r, m] == -np.inf:
-                    continue
-                ox, oy, oz = obstacle[r, m, 0], obstacle[r, m, 1], obstacle[r, m, 2]
-                gx, gy, gz = obstacle_v[r, m, 0], obstacle_v[r, m, 1], obstacle_v[r, m, 2]
-                o1x, o1y, o1z = ox + gx * dt, oy + gy * dt, oz + gz * dt
-                span = (left + 1.0) * dt
-                near = min(_segment_gap(cx, cy, cz, c1x, c1y, c1z, ox, oy, oz, o1x, o1y, o1z),
-                           _segment_gap(c1x, c1y, c1z, sx, sy, sz, o1x, o1y, o1z,
-                                        o1x + gx * span, o1y + gy * span, o1z + gz * span),
-                           _point_gap(sx, sy, sz, o1x, o1y, o1z, o1x + gx * ray,
-                                      o1y + gy * ray, o1z + gz * ray))
-                if not near >= clearance[r, m]:
-                    obst[ci, r] = False
-                    break
+            wall[ci, r], obst[ci, r], pair[ci, r] = _check(
+                r, accel[ci, r, 0], accel[ci, r, 1], accel[ci, r, 2], c0, v0, h_kind, h_anchor,
+                h_rot, h_radius, h_length, h_major, h_mu, h_exit_c, h_exit_n, t_kind, t_anchor,
+                t_rot, t_radius, t_length, t_major, t_mu, t_exit_c, t_exit_n, has_next,
+                here_last, there_last, normal, bound, obstacle, obstacle_v, clearance, dt,
+                v_max, a_max, margin, steps, ray, pts, False)
     return wall, obst, pair
+
+
+@_jit
+def choose_rows(cands, dist, halts, penalty, c0, v0, h_kind, h_anchor, h_rot, h_radius,
+                h_length, h_major, h_mu, h_exit_c, h_exit_n, t_kind, t_anchor, t_rot, t_radius,
+                t_length, t_major, t_mu, t_exit_c, t_exit_n, has_next, here_last, there_last,
+                normal, bound, obstacle, obstacle_v, clearance, dt, v_max, a_max, margin,
+                steps, ray):
+    """filter.choose's pick among candidates cands (C, R, 3) at distances dist (C, R) from
+    the wanted action, and the tier of the one picked (R,): the candidates are checked in
+    the order of their cost as if certified (the brake last where it halts, `halts`), and
+    the first certified one is numpy's argmin (a certified candidate costs less than
+    penalty / 2 + 2 a_max, an uncertified one at least penalty); only a row with none
+    certified gets every candidate's whole verdict."""
+    n_c, n_r = cands.shape[0], cands.shape[1]
+    pick = np.empty(n_r, dtype=np.int64)
+    best = np.zeros(n_r, dtype=np.int64)
+    pts = np.empty((steps + 2, 3))
+    key = np.empty(n_c)
+    tried = np.empty(n_c, dtype=np.bool_)
+    for r in range(n_r):
+        for c in range(n_c):
+            last = 0.5 if c == n_c - 1 and halts[r] else 0.0
+            key[c] = last * penalty + dist[c, r]
+            tried[c] = False
+        pick[r] = -1
+        for _ in range(n_c):
+            c = -1
+            for k in range(n_c):
+                if not tried[k] and (c < 0 or key[k] < key[c]):
+                    c = k
+            tried[c] = True
+            wall, obst, pair = _check(
+                r, cands[c, r, 0], cands[c, r, 1], cands[c, r, 2], c0, v0, h_kind, h_anchor,
+                h_rot, h_radius, h_length, h_major, h_mu, h_exit_c, h_exit_n, t_kind, t_anchor,
+                t_rot, t_radius, t_length, t_major, t_mu, t_exit_c, t_exit_n, has_next,
+                here_last, there_last, normal, bound, obstacle, obstacle_v, clearance, dt,
+                v_max, a_max, margin, steps, ray, pts, True)
+            if wall and obst and pair:
+                pick[r] = c
+                break
+        if pick[r] >= 0:
+            continue
+        cost = np.inf
+        for c in range(n_c):
+            wall, obst, pair = _check(
+                r, cands[c, r, 0], cands[c, r, 1], cands[c, r, 2], c0, v0, h_kind, h_anchor,
+                h_rot, h_radius, h_length, h_major, h_mu, h_exit_c, h_exit_n, t_kind, t_anchor,
+                t_rot, t_radius, t_length, t_major, t_mu, t_exit_c, t_exit_n, has_next,
+                here_last, there_last, normal, bound, obstacle, obstacle_v, clearance, dt,
+                v_max, a_max, margin, steps, ray, pts, False)
+            tier = 1 if wall and obst else (2 if wall else 3)
+            last = 0.5 if c == n_c - 1 and halts[r] else 0.0
+            here = (tier + last) * penalty + dist[c, r]
+            if here < cost:
+                cost, pick[r], best[r] = here, c, tier
+        if best[r] == 3:
+            pick[r] = n_c - 1
+    return pick, best
 
 
 @_jit

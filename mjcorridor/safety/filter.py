@@ -29,7 +29,7 @@ from .barriers import (
     relative_barrier,
     wall_barrier,
 )
-from .certificate import State, brake, check, pair_planes
+from .certificate import State, brake, check, kernel_state, pair_planes
 from .qp import TOLERANCE, project, violation
 
 FLYING = names.FLYING
@@ -219,13 +219,13 @@ def certified_state(batch: CorridorBatch, safety: SafetyConfig) -> tuple[State, 
     following, has_next = _next_corridor(batch)
     last = _last_index(batch)
     index = batch.corridor_index
-
+    world = sel // flying.shape[1]
 
     def flat(a: np.ndarray) -> np.ndarray:
         return a.reshape(a.shape[0] * a.shape[1], *a.shape[2:])[sel]
 
     def gathered(corridor: np.ndarray) -> Local:
-        return Local(*(flat(f) for f in packed.local(corridor)))
+        return packed.local_at(world, flat(corridor))
 
     radius = cfg.observation.sensing_radius
     n = p.shape[1]
@@ -233,15 +233,13 @@ def certified_state(batch: CorridorBatch, safety: SafetyConfig) -> tuple[State, 
     sensed = near & flying[:, :, None] & flying[:, None, :] & ~np.eye(n, dtype=bool)
     normal, bound = pair_planes(p, v, sensed, lim.d_safe + safety.margin, lim,
                                 batch.backend)
-    obs_p = np.asarray(batch.obstacle_positions)
-    obs_v = np.asarray(batch.obstacle_velocities)
-    seen = np.linalg.norm(obs_p[:, None] - p[:, :, None], axis=-1) <= radius
+    c = flat(p)
+    obs_p = np.asarray(batch.obstacle_positions)[world]
+    seen = np.linalg.norm(obs_p - c[:, None], axis=-1) <= radius
     clearance = np.where(seen, lim.d_safe + cfg.obstacles.radius + safety.margin, -np.inf)
-    shape = flying.shape + obs_p.shape[1:]
-    state = State(flat(p), flat(v), gathered(batch.current_corridor), gathered(following),
+    state = State(c, flat(v), gathered(batch.current_corridor), gathered(following),
                   flat(has_next), flat(index == last), flat(index + 1 == last), flat(normal),
-                  flat(bound), flat(np.broadcast_to(obs_p[:, None], shape)),
-                  flat(np.broadcast_to(obs_v[:, None], shape)), flat(clearance))
+                  flat(bound), obs_p, np.asarray(batch.obstacle_velocities)[world], clearance)
     return state, sel
 
 
@@ -302,15 +300,20 @@ def choose(state: State, wanted: np.ndarray, qp: np.ndarray, limits: Limits,
     cands = np.stack([qp, *(stop + s * (qp - stop) for s in BLENDS[1:2]),
                       *(stop + s * (wanted - stop) for s in BLENDS),
                       *along_flow(state, wanted, limits), stop])
+    halts = np.linalg.norm(state.v, axis=-1) <= limits.a_max * limits.dt
+    dist = np.linalg.norm(cands - wanted[None], axis=-1)
+    rows = np.arange(len(wanted))
+    if backend == "numba":
+        from .compiled import choose_rows
+        pick, best = choose_rows(cands, dist, halts, PENALTY, state.c, state.v,
+                                 *kernel_state(state, limits, margin))
+        return cands[pick, rows], best > 0, pick == len(cands) - 1
     verdict = check(state, cands, limits, margin, backend)
     tier = np.where(verdict.all, 0, np.where(verdict.wall & verdict.obstacle, 1,
                                              np.where(verdict.wall, 2, 3)))
     last = (np.arange(len(cands)) == len(cands) - 1)[:, None]
-    halts = np.linalg.norm(state.v, axis=-1) <= limits.a_max * limits.dt
-    cost = ((tier + 0.5 * (last & halts)) * PENALTY
-            + np.linalg.norm(cands - wanted[None], axis=-1))
+    cost = (tier + 0.5 * (last & halts)) * PENALTY + dist
     pick = np.argmin(cost, axis=0)
-    rows = np.arange(len(wanted))
     best = tier[pick, rows]
     pick = np.where(best == 3, len(cands) - 1, pick)
     return cands[pick, rows], best > 0, pick == len(cands) - 1
