@@ -472,61 +472,59 @@ def _nearest(p, others, valid, radius, count, dist, taken, out):
 
 
 @_jit
-def barrier_rows_kernel(p, v, flying, h_kind, h_anchor, h_rot, h_radius, h_major, h_exit_c,
-                        h_exit_n, t_kind, t_anchor, t_rot, t_radius, t_major, has_next,
+def barrier_rows_kernel(p, v, flying, uavs, h_kind, h_anchor, h_rot, h_radius, h_major,
+                        h_exit_c, h_exit_n, t_kind, t_anchor, t_rot, t_radius, t_major, has_next,
                         entry_c, entry_n, obs_p, obs_v, n_obs, n_pairs, obs_clearance,
                         pair_clearance, radius, dt, v_max, margin, a_max, brake, gamma,
                         unused):
-    """filter.barrier_rows: g (B, N, K, 3), h (B, N, K) in its row order (walls, entry,
-    n_obs obstacles, n_pairs pairs)."""
-    n_b, n = p.shape[0], p.shape[1]
+    """filter.barrier_rows of the flying UAVs `uavs` (R,) (flat indices into (B, N); their
+    corridors' fields, has_next and entry planes as rows (R, ...)): g (R, K, 3), h (R, K)
+    in its row order (walls, entry, n_obs obstacles, n_pairs pairs)."""
+    n = p.shape[1]
     m = obs_p.shape[1]
     rows = 3 + n_obs + n_pairs
-    g = np.zeros((n_b, n, rows, 3))
-    h = np.full((n_b, n, rows), unused)
+    g = np.zeros((len(uavs), rows, 3))
+    h = np.full((len(uavs), rows), unused)
     scratch = np.empty(3)
     dist = np.empty(max(m, n))
     taken = np.empty(max(m, n), dtype=np.bool_)
     pick = np.empty(max(n_obs, n_pairs), dtype=np.int64)
     valid = np.ones(max(m, n), dtype=np.bool_)
-    for b in range(n_b):
-        for i in range(n):
-            if not flying[b, i]:
-                continue
-            pi, vi = p[b, i], v[b, i]
-            h[b, i, 0] = _wall_row(pi, vi, h_kind[b, i], h_anchor[b, i], h_rot[b, i],
-                                   h_radius[b, i], h_major[b, i], dt, margin, a_max, brake,
-                                   gamma, g[b, i, 0], scratch)
-            ahead = ((pi[0] + vi[0] * dt - h_exit_c[b, i, 0]) * h_exit_n[b, i, 0]
-                     + (pi[1] + vi[1] * dt - h_exit_c[b, i, 1]) * h_exit_n[b, i, 1]
-                     + (pi[2] + vi[2] * dt - h_exit_c[b, i, 2]) * h_exit_n[b, i, 2])
-            if has_next[b, i] and ahead > -v_max * dt:
-                h[b, i, 1] = _wall_row(pi, vi, t_kind[b, i], t_anchor[b, i], t_rot[b, i],
-                                       t_radius[b, i], t_major[b, i], dt, margin, a_max,
-                                       brake, gamma, g[b, i, 1], scratch)
-            en = entry_n[b, i]
-            u = -_dot(en, vi)
-            now = ((pi[0] - entry_c[b, i, 0]) * en[0] + (pi[1] - entry_c[b, i, 1]) * en[1]
-                   + (pi[2] - entry_c[b, i, 2]) * en[2]) - margin
-            for d in range(3):
-                g[b, i, 2, d] = -en[d]
-            bk = a_max * brake
-            h[b, i, 2] = _half_space(now - u * dt, u, math.sqrt(2.0 * bk * max(now, 0.0)) - u,
-                                     0.5 * a_max * dt * dt, 1.0, bk, dt, gamma)
-            if n_obs:
-                real = _nearest(pi, obs_p[b], valid, radius, n_obs, dist, taken, pick)
-                for s in range(real):
-                    h[b, i, 3 + s] = _relative_row(pi, vi, obs_p[b, pick[s]],
-                                                   obs_v[b, pick[s]], obs_clearance, dt, a_max,
-                                                   brake, 1.0, gamma, g[b, i, 3 + s])
-            if n_pairs:
-                for j in range(n):
-                    valid[j] = flying[b, j] and j != i
-                real = _nearest(pi, p[b], valid, radius, n_pairs, dist, taken, pick)
-                for j in range(n):
-                    valid[j] = True
-                for s in range(real):
-                    h[b, i, 3 + n_obs + s] = _relative_row(
-                        pi, vi, p[b, pick[s]], v[b, pick[s]], pair_clearance, dt, a_max,
-                        brake, 0.5, gamma, g[b, i, 3 + n_obs + s])
+    for r in range(len(uavs)):
+        b, i = uavs[r] // n, uavs[r] % n
+        pi, vi = p[b, i], v[b, i]
+        h[r, 0] = _wall_row(pi, vi, h_kind[r], h_anchor[r], h_rot[r], h_radius[r], h_major[r],
+                            dt, margin, a_max, brake, gamma, g[r, 0], scratch)
+        ahead = ((pi[0] + vi[0] * dt - h_exit_c[r, 0]) * h_exit_n[r, 0]
+                 + (pi[1] + vi[1] * dt - h_exit_c[r, 1]) * h_exit_n[r, 1]
+                 + (pi[2] + vi[2] * dt - h_exit_c[r, 2]) * h_exit_n[r, 2])
+        if has_next[r] and ahead > -v_max * dt:
+            h[r, 1] = _wall_row(pi, vi, t_kind[r], t_anchor[r], t_rot[r], t_radius[r],
+                                t_major[r], dt, margin, a_max, brake, gamma, g[r, 1],
+                                scratch)
+        en = entry_n[r]
+        u = -_dot(en, vi)
+        now = ((pi[0] - entry_c[r, 0]) * en[0] + (pi[1] - entry_c[r, 1]) * en[1]
+               + (pi[2] - entry_c[r, 2]) * en[2]) - margin
+        for d in range(3):
+            g[r, 2, d] = -en[d]
+        bk = a_max * brake
+        h[r, 2] = _half_space(now - u * dt, u, math.sqrt(2.0 * bk * max(now, 0.0)) - u,
+                              0.5 * a_max * dt * dt, 1.0, bk, dt, gamma)
+        if n_obs:
+            real = _nearest(pi, obs_p[b], valid, radius, n_obs, dist, taken, pick)
+            for s in range(real):
+                h[r, 3 + s] = _relative_row(pi, vi, obs_p[b, pick[s]], obs_v[b, pick[s]],
+                                            obs_clearance, dt, a_max, brake, 1.0, gamma,
+                                            g[r, 3 + s])
+        if n_pairs:
+            for j in range(n):
+                valid[j] = flying[b, j] and j != i
+            real = _nearest(pi, p[b], valid, radius, n_pairs, dist, taken, pick)
+            for j in range(n):
+                valid[j] = True
+            for s in range(real):
+                h[r, 3 + n_obs + s] = _relative_row(
+                    pi, vi, p[b, pick[s]], v[b, pick[s]], pair_clearance, dt, a_max,
+                    brake, 0.5, gamma, g[r, 3 + n_obs + s])
     return g, h

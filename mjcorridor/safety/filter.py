@@ -113,7 +113,13 @@ def barrier_rows(batch: CorridorBatch, safety: SafetyConfig) -> Rows:
     following, has_next = _next_corridor(batch)
     there = packed.local(following)
     if batch.backend == "numba":
-        return _compiled_rows(batch, safety, here, there, has_next)
+        sel = np.flatnonzero(flying)
+        flat = [Local(*(f.reshape(-1, *f.shape[2:])[sel] for f in loc)) for loc in (here, there)]
+        rows = _compiled_rows(batch, safety, sel, *flat, has_next.ravel()[sel])
+        g = np.zeros(flying.shape + rows.g.shape[1:])
+        h = np.full(flying.shape + rows.h.shape[1:], UNUSED)
+        g.reshape(-1, *g.shape[2:])[sel], h.reshape(-1, h.shape[-1])[sel] = rows.g, rows.h
+        return Rows(g, h, rows.group)
     ahead = np.einsum("...i,...i->...", here.exit_normal, p + v * lim.dt - here.exit_center)
     near_exit = flying & has_next & (ahead > -lim.v_max * lim.dt)
     args = (lim.dt, safety.margin, lim.a_max, safety.brake)
@@ -148,9 +154,10 @@ def barrier_rows(batch: CorridorBatch, safety: SafetyConfig) -> Rows:
                 np.array([group for _, group in bars]))
 
 
-def _compiled_rows(batch: CorridorBatch, safety: SafetyConfig, here: Local, there: Local,
-                   has_next: np.ndarray) -> Rows:
-    """barrier_rows by safety.compiled.barrier_rows_kernel."""
+def _compiled_rows(batch: CorridorBatch, safety: SafetyConfig, uavs: np.ndarray, here: Local,
+                   there: Local, has_next: np.ndarray) -> Rows:
+    """barrier_rows of the flying UAVs `uavs` (flat indices into (B, N); their corridors and
+    has_next as rows) by safety.compiled.barrier_rows_kernel: g (R, K, 3), h (R, K)."""
     from .compiled import barrier_rows_kernel
     cfg = batch.config
     lim = cfg.limits
@@ -158,12 +165,14 @@ def _compiled_rows(batch: CorridorBatch, safety: SafetyConfig, here: Local, ther
     obs_p = np.ascontiguousarray(batch.obstacle_positions, dtype=float)
     n_obs = min(safety.max_obstacles, obs_p.shape[1])
     n_pairs = min(safety.max_pairs, p.shape[1]) if p.shape[1] > 1 else 0
+    packed = batch.packed_routes
+    world, corridor = uavs // p.shape[1], batch.current_corridor.ravel()[uavs]
     g, h = barrier_rows_kernel(
-        p, np.ascontiguousarray(batch.velocities, dtype=float), batch.status == FLYING,
+        p, np.ascontiguousarray(batch.velocities, dtype=float), batch.status == FLYING, uavs,
         here.kind, here.anchor, here.rotation, here.radius, here.major, here.exit_center,
         here.exit_normal, there.kind, there.anchor, there.rotation, there.radius, there.major,
-        has_next, *_entry(batch.packed_routes, batch.current_corridor), obs_p,
-        np.ascontiguousarray(batch.obstacle_velocities, dtype=float), n_obs, n_pairs,
+        has_next, packed.entry_center[world, corridor], packed.entry_normal[world, corridor],
+        obs_p, np.ascontiguousarray(batch.obstacle_velocities, dtype=float), n_obs, n_pairs,
         lim.d_safe + cfg.obstacles.radius + safety.margin, lim.d_safe + safety.margin,
         cfg.observation.sensing_radius, lim.dt, lim.v_max, safety.margin, lim.a_max,
         safety.brake, safety.gamma, UNUSED)
@@ -394,14 +403,17 @@ class SafetyFilter:
         infeasible, fallback = none.copy(), none.copy()
         bad = np.flatnonzero(~passed)
         if len(bad):
-            rows = barrier_rows(batch, self.config)
-            at = sel[bad]
-            qp = project(wanted[bad], rows.g.reshape(-1, *rows.g.shape[2:])[at],
-                         rows.h.reshape(-1, rows.h.shape[-1])[at] - 0.1 * TOLERANCE,
-                         state.v[bad], lim.a_max, lim.v_max, lim.dt, self.config.iterations,
-                         backend)
-            safe[bad], worst, brake_flown = choose(state.rows(bad), wanted[bad], qp, lim,
-                                                   margin, backend)
+            at, sub = sel[bad], state.rows(bad)
+            if backend == "numba":
+                rows = _compiled_rows(batch, self.config, at, sub.here, sub.there,
+                                      sub.has_next)
+            else:
+                rows = barrier_rows(batch, self.config)
+                rows = Rows(rows.g.reshape(-1, *rows.g.shape[2:])[at],
+                            rows.h.reshape(-1, rows.h.shape[-1])[at], rows.group)
+            qp = project(wanted[bad], rows.g, rows.h - 0.1 * TOLERANCE, sub.v, lim.a_max,
+                         lim.v_max, lim.dt, self.config.iterations, backend)
+            safe[bad], worst, brake_flown = choose(sub, wanted[bad], qp, lim, margin, backend)
             infeasible.ravel()[at] = worst
             fallback.ravel()[at] = brake_flown
         accel = a_nom.copy()
