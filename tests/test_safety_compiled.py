@@ -81,15 +81,25 @@ class Compiled:
         return getattr(self._batch, name)
 
 
-def test_compiled_barrier_rows_match_numpy():
-    """Along random flights with obstacles: the compiled half-spaces are numpy's (the same
-    rows active, G and h to rounding), with UAVs near exits, obstacles and pairs sensed."""
+def test_compiled_state_and_barrier_rows_match_numpy():
+    """Along random flights with obstacles: the compiled certified state is numpy's (the
+    pair planes to rounding, the rest exactly) and so are the half-spaces (the same rows
+    active, G and h to rounding), with UAVs near exits, obstacles and pairs sensed."""
     batch = mjc.CorridorBatch(32, 6, route=4, seed=8, config=CFG, auto_reset=True)
     batch.reset(seed=8)
     rng = np.random.default_rng(8)
     active = np.zeros(3)
     for _ in range(20):
         batch.step(rng.random((32, 6, 3)))
+        (want_state, want_sel), (got_state, got_sel) = (
+            certified_state(b, CFG.safety) for b in (batch, Compiled(batch)))
+        np.testing.assert_array_equal(got_sel, want_sel)
+        for name, got_f, want_f in zip(want_state._fields, got_state, want_state, strict=True):
+            tol = 1e-12 if name in ("normal", "bound") else 0.0
+            fields = zip(got_f, want_f, strict=True) if name in ("here", "there") else [
+                (got_f, want_f)]
+            for a, b in fields:
+                np.testing.assert_allclose(a, b, rtol=0, atol=tol, err_msg=name)
         want = barrier_rows(batch, CFG.safety)
         got = barrier_rows(Compiled(batch), CFG.safety)
         np.testing.assert_array_equal(got.group, want.group)

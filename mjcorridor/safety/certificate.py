@@ -164,12 +164,10 @@ def pair_planes(c: np.ndarray, v: np.ndarray, sensed: np.ndarray, clearance: flo
     of a pair get the same plane (the lower-numbered one's closest points), its normal
     reversed. backend "numba": the same, compiled pair by pair (safety.compiled)."""
     if backend == "numba":
-        from .compiled import pair_planes_rows
-        return pair_planes_rows(np.ascontiguousarray(c, dtype=float),
-                                np.ascontiguousarray(v, dtype=float),
-                                np.ascontiguousarray(sensed, dtype=bool), float(clearance),
-                                limits.dt, limits.v_max, limits.a_max, braking_steps(limits),
-                                SPLIT, ROUNDING)
+        rows = np.arange(sensed.shape[0] * sensed.shape[1]).reshape(sensed.shape[:2])
+        normal, bound = compiled_planes(c, v, sensed, rows, rows.size, clearance, limits)
+        return normal.reshape(sensed.shape + normal.shape[2:]), bound.reshape(
+            sensed.shape + bound.shape[2:])
     path = braking_trajectory(c, v, limits)                        # (B, N, K+2, 3)
     either = sensed | np.swapaxes(sensed, 1, 2)
     b, i, j = np.nonzero(either & (np.arange(c.shape[1])[:, None]
@@ -193,6 +191,19 @@ def pair_planes(c: np.ndarray, v: np.ndarray, sensed: np.ndarray, clearance: flo
     out_b[b, i, j] = np.sum(normal * x, axis=-1) + ROUNDING + own / (own + other) * slack
     out_b[b, j, i] = np.sum(-normal * y, axis=-1) + ROUNDING + other / (own + other) * slack
     return np.where(sensed[..., None, None], out_n, 0.0), np.where(sensed[..., None], out_b, 0.0)
+
+
+def compiled_planes(c: np.ndarray, v: np.ndarray, sensed: np.ndarray, row: np.ndarray,
+                    count: int, clearance: float, limits: Limits
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """pair_planes by safety.compiled.pair_planes_rows, UAV (b, i)'s planes in row
+    row[b, i] of `count` rows: normal (count, N, K+1, 3), bound (count, N, K+1)."""
+    from .compiled import pair_planes_rows
+    return pair_planes_rows(np.ascontiguousarray(c, dtype=float),
+                            np.ascontiguousarray(v, dtype=float),
+                            np.ascontiguousarray(sensed, dtype=bool), row, count,
+                            float(clearance), limits.dt, limits.v_max, limits.a_max,
+                            braking_steps(limits), SPLIT, ROUNDING)
 
 
 class Verdict(NamedTuple):

@@ -341,11 +341,14 @@ def _braking_path(c, v, dt, a_max, steps, out):
 
 
 @_jit
-def pair_planes_rows(c, v, sensed, clearance, dt, v_max, a_max, steps, split, rounding):
-    """certificate.pair_planes: normal (B, N, N, K+1, 3) and bound (B, N, N, K+1)."""
+def pair_planes_rows(c, v, sensed, row, n_rows, clearance, dt, v_max, a_max, steps, split,
+                     rounding):
+    """certificate.pair_planes, UAV (b, i)'s planes in output row row[b, i] (those of
+    every UAV of a sensed pair have one): normal (n_rows, N, K+1, 3), bound
+    (n_rows, N, K+1)."""
     n_b, n = c.shape[0], c.shape[1]
-    normal = np.zeros((n_b, n, n, steps + 1, 3))
-    bound = np.zeros((n_b, n, n, steps + 1))
+    normal = np.zeros((n_rows, n, steps + 1, 3))
+    bound = np.zeros((n_rows, n, steps + 1))
     path = np.empty((n, steps + 2, 3))
     x, y, g = np.empty(3), np.empty(3), np.empty(3)
     floor = split * v_max
@@ -373,14 +376,31 @@ def pair_planes_rows(c, v, sensed, clearance, dt, v_max, a_max, steps, split, ro
                     other = max(-_dot(v[b, j], g), 0.0) + floor
                     slack = size - clearance - 2 * rounding
                     if sensed[b, i, j]:
-                        normal[b, i, j, k] = g
-                        bound[b, i, j, k] = _dot(g, x) + rounding + own / (own + other) * slack
+                        normal[row[b, i], j, k] = g
+                        bound[row[b, i], j, k] = (_dot(g, x) + rounding
+                                                  + own / (own + other) * slack)
                     if sensed[b, j, i]:
                         for d in range(3):
-                            normal[b, j, i, k, d] = -g[d]
-                        bound[b, j, i, k] = (-g[0] * y[0] - g[1] * y[1] - g[2] * y[2]
-                                             + rounding + other / (own + other) * slack)
+                            normal[row[b, j], i, k, d] = -g[d]
+                        bound[row[b, j], i, k] = (-g[0] * y[0] - g[1] * y[1] - g[2] * y[2]
+                                                  + rounding + other / (own + other) * slack)
     return normal, bound
+
+
+@_jit
+def sensed_pairs(p, flying, radius):
+    """(B, N, N) which flying UAVs sense each other (centre distance <= radius; not
+    itself), as filter.certified_state computes it."""
+    n_b, n = p.shape[0], p.shape[1]
+    out = np.zeros((n_b, n, n), dtype=np.bool_)
+    for b in range(n_b):
+        for i in range(n):
+            for j in range(n):
+                if i != j and flying[b, i] and flying[b, j]:
+                    d0, d1, d2 = p[b, i, 0] - p[b, j, 0], p[b, i, 1] - p[b, j, 1], \
+                        p[b, i, 2] - p[b, j, 2]
+                    out[b, i, j] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) <= radius
+    return out
 
 
 @_jit

@@ -29,7 +29,7 @@ from .barriers import (
     relative_barrier,
     wall_barrier,
 )
-from .certificate import State, brake, check, kernel_state, pair_planes
+from .certificate import State, brake, check, compiled_planes, kernel_state, pair_planes
 from .qp import TOLERANCE, project, violation
 
 FLYING = names.FLYING
@@ -237,18 +237,24 @@ def certified_state(batch: CorridorBatch, safety: SafetyConfig) -> tuple[State, 
         return packed.local_at(world, flat(corridor))
 
     radius = cfg.observation.sensing_radius
-    n = p.shape[1]
-    near = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1) <= radius
-    sensed = near & flying[:, :, None] & flying[:, None, :] & ~np.eye(n, dtype=bool)
-    normal, bound = pair_planes(p, v, sensed, lim.d_safe + safety.margin, lim,
-                                batch.backend)
+    if batch.backend == "numba":
+        from .compiled import sensed_pairs
+        row = np.full(flying.shape, -1)
+        row.ravel()[sel] = np.arange(len(sel))
+        normal, bound = compiled_planes(p, v, sensed_pairs(p, flying, radius), row, len(sel),
+                                        lim.d_safe + safety.margin, lim)
+    else:
+        n = p.shape[1]
+        near = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1) <= radius
+        sensed = near & flying[:, :, None] & flying[:, None, :] & ~np.eye(n, dtype=bool)
+        normal, bound = map(flat, pair_planes(p, v, sensed, lim.d_safe + safety.margin, lim))
     c = flat(p)
     obs_p = np.asarray(batch.obstacle_positions)[world]
     seen = np.linalg.norm(obs_p - c[:, None], axis=-1) <= radius
     clearance = np.where(seen, lim.d_safe + cfg.obstacles.radius + safety.margin, -np.inf)
     state = State(c, flat(v), gathered(batch.current_corridor), gathered(following),
-                  flat(has_next), flat(index == last), flat(index + 1 == last), flat(normal),
-                  flat(bound), obs_p, np.asarray(batch.obstacle_velocities)[world], clearance)
+                  flat(has_next), flat(index == last), flat(index + 1 == last), normal, bound,
+                  obs_p, np.asarray(batch.obstacle_velocities)[world], clearance)
     return state, sel
 
 
