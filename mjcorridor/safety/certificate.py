@@ -244,7 +244,7 @@ def check(state: State, accel: np.ndarray, limits: Limits, margin: float,
     if backend == "numba":
         from .compiled import check_rows
         return Verdict(*check_rows(state.c, state.v, np.ascontiguousarray(accel, dtype=float),
-                                   *kernel_state(state, limits, margin)))
+                                   *kernel_state(state, limits, margin), False))
     c1, v1 = integrate(state.c, state.v, accel, limits)
     s = braking_distances(np.linalg.norm(v1, axis=-1), limits)          # (C, R, K+1)
     points = c1[None] + np.moveaxis(s, -1, 0)[..., None] * _unit(v1)[None]
@@ -289,3 +289,16 @@ def check(state: State, accel: np.ndarray, limits: Limits, margin: float,
         near = np.minimum(np.minimum(swept, ahead), ray)
         obstacle = np.all(near >= state.clearance[None], axis=-1)
     return Verdict(ok, obstacle, pair)
+
+
+def certified(state: State, accel: np.ndarray, limits: Limits, margin: float,
+              backend: str = "numpy") -> np.ndarray:
+    """(C, R) whether candidates accel (C, R, 3) pass the whole check (check(...).all; the
+    compiled check stops at a candidate's first failed group)."""
+    if backend == "numba":
+        from .compiled import check_rows
+        wall, obstacle, pair = check_rows(state.c, state.v,
+                                          np.ascontiguousarray(accel, dtype=float),
+                                          *kernel_state(state, limits, margin), True)
+        return wall & obstacle & pair
+    return check(state, accel, limits, margin).all

@@ -183,8 +183,9 @@ def _check(r, a0, a1, a2, c0, v0, h_kind, h_anchor, h_rot, h_radius, h_length, h
 def check_rows(c0, v0, accel, h_kind, h_anchor, h_rot, h_radius, h_length, h_major, h_mu,
                h_exit_c, h_exit_n, t_kind, t_anchor, t_rot, t_radius, t_length, t_major, t_mu,
                t_exit_c, t_exit_n, has_next, here_last, there_last, normal, bound, obstacle,
-               obstacle_v, clearance, dt, v_max, a_max, margin, steps, ray):
-    """certificate.check for candidates accel (C, R, 3): (wall, obstacle, pair) (C, R)."""
+               obstacle_v, clearance, dt, v_max, a_max, margin, steps, ray, early):
+    """certificate.check for candidates accel (C, R, 3): (wall, obstacle, pair) (C, R); with
+    `early` each stops at its first failed group (only their conjunction is then whole)."""
     n_c, n_r = accel.shape[0], accel.shape[1]
     wall = np.ones((n_c, n_r), dtype=np.bool_)
     obst = np.ones((n_c, n_r), dtype=np.bool_)
@@ -197,7 +198,7 @@ def check_rows(c0, v0, accel, h_kind, h_anchor, h_rot, h_radius, h_length, h_maj
                 h_rot, h_radius, h_length, h_major, h_mu, h_exit_c, h_exit_n, t_kind, t_anchor,
                 t_rot, t_radius, t_length, t_major, t_mu, t_exit_c, t_exit_n, has_next,
                 here_last, there_last, normal, bound, obstacle, obstacle_v, clearance, dt,
-                v_max, a_max, margin, steps, ray, pts, False)
+                v_max, a_max, margin, steps, ray, pts, early)
     return wall, obst, pair
 
 

@@ -29,7 +29,7 @@ from .barriers import (
     relative_barrier,
     wall_barrier,
 )
-from .certificate import State, brake, check, compiled_planes, kernel_state, pair_planes
+from .certificate import State, brake, certified, check, compiled_planes, kernel_state, pair_planes
 from .qp import TOLERANCE, project, violation
 
 FLYING = names.FLYING
@@ -266,8 +266,8 @@ def safe_set(batch: CorridorBatch, safety: SafetyConfig | None = None) -> np.nda
     state, sel = certified_state(batch, safety)
     inside = np.zeros(batch.status.shape, dtype=bool)
     lim = batch.config.limits
-    inside.ravel()[sel] = check(state, brake(state.v, lim)[None], lim, safety.margin,
-                                batch.backend).all[0]
+    inside.ravel()[sel] = certified(state, brake(state.v, lim)[None], lim, safety.margin,
+                                    batch.backend)[0]
     return inside
 
 
@@ -393,18 +393,18 @@ class SafetyFilter:
         margin = self.config.margin
         nominal = a_nom.reshape(-1, 3)[sel]
         backend = batch.backend
-        certified = check(state, nominal[None], lim, margin, backend).all[0]
+        passed = certified(state, nominal[None], lim, margin, backend)[0]
         recovering = none
-        wanted, passed = nominal, certified
+        wanted = nominal
         if self.config.mode == "rta":
             ok = none.copy()
-            ok.ravel()[sel] = certified
+            ok.ravel()[sel] = passed
             recovering = self._switch(batch, a_nom, ~ok, local, flying)
             rec = recovery(batch, local).reshape(-1, 3)[sel]
             back = recovering.ravel()[sel]
             wanted = np.where(back[:, None], rec, nominal)
-            passed = np.where(back, check(state, rec[None], lim, margin, backend).all[0],
-                              certified)
+            passed = np.where(back, certified(state, rec[None], lim, margin, backend)[0],
+                              passed)
         safe = wanted.copy()
         infeasible, fallback = none.copy(), none.copy()
         bad = np.flatnonzero(~passed)
