@@ -7,7 +7,7 @@ from test_safety_certificate import random_pairs
 
 import mjcorridor as mjc
 from mjcorridor.safety import SafetyFilter
-from mjcorridor.safety.certificate import brake, check, pair_planes
+from mjcorridor.safety.certificate import brake, certified, check, pair_planes
 from mjcorridor.safety.filter import barrier_rows, certified_state, choose
 from mjcorridor.safety.qp import project
 
@@ -30,6 +30,8 @@ def test_compiled_check_gives_the_numpy_verdicts():
         got = check(state, accel, CFG.limits, CFG.safety.margin, "numba")
         for name in ("wall", "obstacle", "pair"):
             np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+        np.testing.assert_array_equal(
+            certified(state, accel, CFG.limits, CFG.safety.margin, "numba"), want.all)
         for value in (True, False):
             both[value] += int((want.all == value).sum())
     assert min(both.values()) > 100, both

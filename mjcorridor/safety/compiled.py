@@ -19,11 +19,13 @@ def _dot(a, b):
 
 
 @_jit
-def _inside(x, y, z, kind, anchor, rotation, radius, length, major, mu, margin):
-    dx, dy, dz = x - anchor[0], y - anchor[1], z - anchor[2]
-    q0 = rotation[0, 0] * dx + rotation[0, 1] * dy + rotation[0, 2] * dz
-    q1 = rotation[1, 0] * dx + rotation[1, 1] * dy + rotation[1, 2] * dz
-    q2 = rotation[2, 0] * dx + rotation[2, 1] * dy + rotation[2, 2] * dz
+def _inside(x, y, z, r, kind, anchor, rotation, radius, length, major, mu, margin):
+    """Whether (x, y, z) is inside row r's corridor by margin (rows' arrays and the row
+    index, not views: scalar reads)."""
+    dx, dy, dz = x - anchor[r, 0], y - anchor[r, 1], z - anchor[r, 2]
+    q0 = rotation[r, 0, 0] * dx + rotation[r, 0, 1] * dy + rotation[r, 0, 2] * dz
+    q1 = rotation[r, 1, 0] * dx + rotation[r, 1, 1] * dy + rotation[r, 1, 2] * dz
+    q2 = rotation[r, 2, 0] * dx + rotation[r, 2, 1] * dy + rotation[r, 2, 2] * dz
     axial = math.hypot(q0, q1)
     if kind == 1:
         wall = math.hypot(axial - major, q2) - radius
@@ -36,17 +38,18 @@ def _inside(x, y, z, kind, anchor, rotation, radius, length, major, mu, margin):
 
 
 @_jit
-def _crosses(ax, ay, az, bx, by, bz, center, normal, radius):
-    s0 = ((ax - center[0]) * normal[0] + (ay - center[1]) * normal[1]
-          + (az - center[2]) * normal[2])
-    s1 = ((bx - center[0]) * normal[0] + (by - center[1]) * normal[1]
-          + (bz - center[2]) * normal[2])
+def _crosses(ax, ay, az, bx, by, bz, center, normal, r, radius):
+    """Whether the segment a-b crosses row r's exit disc (centre, normal) of `radius`."""
+    c0, c1, c2 = center[r, 0], center[r, 1], center[r, 2]
+    n0, n1, n2 = normal[r, 0], normal[r, 1], normal[r, 2]
+    s0 = (ax - c0) * n0 + (ay - c1) * n1 + (az - c2) * n2
+    s1 = (bx - c0) * n0 + (by - c1) * n1 + (bz - c2) * n2
     if not (s0 < 0.0 and s1 >= 0.0):
         return False
     t = s0 / (s0 - s1)
-    hx = ax + t * (bx - ax) - center[0]
-    hy = ay + t * (by - ay) - center[1]
-    hz = az + t * (bz - az) - center[2]
+    hx = ax + t * (bx - ax) - c0
+    hy = ay + t * (by - ay) - c1
+    hz = az + t * (bz - az) - c2
     return math.sqrt(hx * hx + hy * hy + hz * hz) <= radius
 
 
@@ -124,20 +127,20 @@ def _check(r, a0, a1, a2, c0, v0, h_kind, h_anchor, h_rot, h_radius, h_length, h
     for k in range(1, steps + 2):
         ax, ay, az = pts[k - 1, 0], pts[k - 1, 1], pts[k - 1, 2]
         px, py, pz = pts[k, 0], pts[k, 1], pts[k, 2]
-        ch = _crosses(ax, ay, az, px, py, pz, h_exit_c[r], h_exit_n[r],
+        ch = _crosses(ax, ay, az, px, py, pz, h_exit_c, h_exit_n, r,
                       h_radius[r] - margin)
-        ct = _crosses(ax, ay, az, px, py, pz, t_exit_c[r], t_exit_n[r],
+        ct = _crosses(ax, ay, az, px, py, pz, t_exit_c, t_exit_n, r,
                       t_radius[r] - margin)
         arrive_here = (not moved) and ch and here_last[r]
         enter = (not moved) and ch and (not here_last[r]) and has_next[r]
         now_there = moved or enter
         arrive_there = now_there and ct and there_last[r] and has_next[r]
         if now_there:
-            fine = arrive_there or _inside(px, py, pz, t_kind[r], t_anchor[r], t_rot[r],
+            fine = arrive_there or _inside(px, py, pz, r, t_kind[r], t_anchor, t_rot,
                                            t_radius[r], t_length[r], t_major[r],
                                            t_mu[r], margin)
         else:
-            fine = arrive_here or _inside(px, py, pz, h_kind[r], h_anchor[r], h_rot[r],
+            fine = arrive_here or _inside(px, py, pz, r, h_kind[r], h_anchor, h_rot,
                                           h_radius[r], h_length[r], h_major[r],
                                           h_mu[r], margin)
         ok = ok and (done or fine)
@@ -300,11 +303,15 @@ def project_rows(a_nom, g, h, v, a_max, v_max, dt, iterations):
 
 
 @_jit
-def _closest(p0, p1, q0, q1):
-    """certificate.segment_distance of two segments (3,) each: the parameters s, t."""
-    d1x, d1y, d1z = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
-    d2x, d2y, d2z = q1[0] - q0[0], q1[1] - q0[1], q1[2] - q0[2]
-    rx, ry, rz = p0[0] - q0[0], p0[1] - q0[1], p0[2] - q0[2]
+def _closest(path, i, j, k):
+    """certificate.segment_distance of the segments path[i, k]-path[i, k + 1] and
+    path[j, k]-path[j, k + 1]: the parameters s, t (scalar reads: no array views)."""
+    d1x, d1y = path[i, k + 1, 0] - path[i, k, 0], path[i, k + 1, 1] - path[i, k, 1]
+    d1z = path[i, k + 1, 2] - path[i, k, 2]
+    d2x, d2y = path[j, k + 1, 0] - path[j, k, 0], path[j, k + 1, 1] - path[j, k, 1]
+    d2z = path[j, k + 1, 2] - path[j, k, 2]
+    rx, ry = path[i, k, 0] - path[j, k, 0], path[i, k, 1] - path[j, k, 1]
+    rz = path[i, k, 2] - path[j, k, 2]
     a = d1x * d1x + d1y * d1y + d1z * d1z
     e = d2x * d2x + d2y * d2y + d2z * d2z
     b = d1x * d2x + d1y * d2y + d1z * d2z
@@ -323,22 +330,22 @@ def _closest(p0, p1, q0, q1):
 
 
 @_jit
-def _braking_path(c, v, dt, a_max, steps, out):
-    """certificate.braking_trajectory of one UAV into out (steps + 2, 3)."""
-    speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    unit = np.zeros(3)
-    if speed > 0.0:
-        unit[0], unit[1], unit[2] = v[0] / speed, v[1] / speed, v[2] / speed
+def _braking_path(c, v, b, i, dt, a_max, steps, out):
+    """certificate.braking_trajectory of UAV (b, i) into out[i] (steps + 2, 3)."""
+    v0, v1, v2 = v[b, i, 0], v[b, i, 1], v[b, i, 2]
+    speed = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    u0, u1, u2 = (v0 / speed, v1 / speed, v2 / speed) if speed > 0.0 else (0.0, 0.0, 0.0)
     along, u_prev = 0.0, speed
     for k in range(steps + 1):
         if k:
             u = max(speed - k * a_max * dt, 0.0)
             along += 0.5 * (u_prev + u) * dt
             u_prev = u
-        for d in range(3):
-            out[k, d] = c[d] + along * unit[d]
+        out[i, k, 0] = c[b, i, 0] + along * u0
+        out[i, k, 1] = c[b, i, 1] + along * u1
+        out[i, k, 2] = c[b, i, 2] + along * u2
     for d in range(3):
-        out[steps + 1, d] = out[steps, d]
+        out[i, steps + 1, d] = out[i, steps, d]
 
 
 @_jit
@@ -355,13 +362,13 @@ def pair_planes_rows(c, v, sensed, row, n_rows, clearance, dt, v_max, a_max, ste
     floor = split * v_max
     for b in range(n_b):
         for i in range(n):
-            _braking_path(c[b, i], v[b, i], dt, a_max, steps, path[i])
+            _braking_path(c, v, b, i, dt, a_max, steps, path)
         for i in range(n):
             for j in range(i + 1, n):
                 if not (sensed[b, i, j] or sensed[b, j, i]):
                     continue
                 for k in range(steps + 1):
-                    s, t = _closest(path[i, k], path[i, k + 1], path[j, k], path[j, k + 1])
+                    s, t = _closest(path, i, j, k)
                     for d in range(3):
                         x[d] = path[i, k, d] + s * (path[i, k + 1, d] - path[i, k, d])
                         y[d] = path[j, k, d] + t * (path[j, k + 1, d] - path[j, k, d])
@@ -373,12 +380,16 @@ def pair_planes_rows(c, v, sensed, row, n_rows, clearance, dt, v_max, a_max, ste
                     norm = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
                     for d in range(3):
                         g[d] = g[d] / norm if norm > 0.0 else 0.0
-                    own = max(_dot(v[b, i], g), 0.0) + floor
-                    other = max(-_dot(v[b, j], g), 0.0) + floor
+                    own = max(v[b, i, 0] * g[0] + v[b, i, 1] * g[1] + v[b, i, 2] * g[2],
+                              0.0) + floor
+                    other = max(-(v[b, j, 0] * g[0] + v[b, j, 1] * g[1] + v[b, j, 2] * g[2]),
+                                0.0) + floor
                     slack = size - clearance - 2 * rounding
                     if sensed[b, i, j]:
-                        normal[row[b, i], j, k] = g
-                        bound[row[b, i], j, k] = (_dot(g, x) + rounding
+                        for d in range(3):
+                            normal[row[b, i], j, k, d] = g[d]
+                        bound[row[b, i], j, k] = (g[0] * x[0] + g[1] * x[1] + g[2] * x[2]
+                                                  + rounding
                                                   + own / (own + other) * slack)
                     if sensed[b, j, i]:
                         for d in range(3):
