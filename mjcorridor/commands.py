@@ -28,6 +28,9 @@ COMMANDS = {
                  "the net-city figure: arrival and violations at N = 40, 60, 100 airborne"),
     "safety": ("mjcorridor.evaluation.safety_runs", "main",
                "the safety filter's runs: policies with and without it, same episodes"),
+    "weather": ("mjcorridor.evaluation.weather_runs", "main",
+                "the weather robustness figure: arrival and violations against turbulence "
+                "and gusts"),
     "compare": ("mjcorridor.evaluation.compare_modes", "main",
                 "kinematic against physics mode, one policy"),
     "tables": ("mjcorridor.evaluation.retable", "main",

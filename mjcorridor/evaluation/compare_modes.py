@@ -2,7 +2,7 @@
 
     python -m eval.compare_modes [--policy PATH.pt] [--preset ideal realistic quadrotor]
         [--episodes 200] [--route cttc | --scenario htransrl-l21] [--num-uavs 5] [--seed 0]
-        [--safety none|cbf|rta] [--out out/compare]
+        [--safety none|cbf|rta] [--weather moderate [--gust-rate 0.05]] [--out out/compare]
 
 Outcome rates: `mjcorridor.evaluate` runs the policy (deterministic) for the same episodes
 (same seeds, so the same routes and spawns) in kinematic mode and in physics mode with
@@ -15,7 +15,12 @@ arrival rate (intervals.py). --safety cbf or rta flies the policy through the sa
 (docs/safety.md) in every mode (the divergence runs too): the table then adds each mode's
 intervention rate (flying UAV-steps whose action it changed) and its infeasible UAV-steps,
 so that physics mode's residual violations under the filter can be set against
-kinematic mode's.
+kinematic mode's. --weather INTENSITY (Dryden turbulence) and --gust-rate (discrete gusts of
+--gust-amplitude over --gust-length) fly both modes in the same seeded air
+(WeatherConfig(units="paper") at weather_runs.ALTITUDE, 90 m, the corridors' height in
+SI); physics mode then flies each preset with the air-relative drag the air acts through
+(weather_runs.air_drag: point bodies weather_runs.PAPER_POINT_DRAG per unit of mass,
+quadrotors config.CRAZYFLIE_DRAG, MuJoCo's fluid drag off).
 
 Trajectory divergence: the policy flies the same --divergence-worlds worlds (same seed,
 so the same initial state) once in each mode, each mode in its own closed loop (the
@@ -40,7 +45,8 @@ from tqdm.auto import tqdm
 
 import mjcorridor as mjc
 from mjcorridor import cli, shipped
-from mjcorridor.evaluation import intervals
+from mjcorridor.config import INTENSITIES, WeatherConfig
+from mjcorridor.evaluation import intervals, weather_runs
 from mjcorridor.routes import parse_spec
 from mjcorridor.scenarios import scenario
 
@@ -73,10 +79,14 @@ class Setup:
 
 
 def mode_config(setup: Setup, preset: str | None) -> tuple[str, mjc.EnvConfig]:
-    """(mode, EnvConfig) of kinematic mode (preset None) or physics mode with a preset."""
+    """(mode, EnvConfig) of kinematic mode (preset None) or physics mode with a preset (in
+    weather, with weather_runs.air_drag)."""
     if preset is None:
         return "kinematic", setup.config
-    return "physics", dataclasses.replace(setup.config, physics=PRESETS[preset]())
+    physics = PRESETS[preset]()
+    if not setup.config.weather.calm:
+        physics = weather_runs.air_drag(physics)
+    return "physics", dataclasses.replace(setup.config, physics=physics)
 
 
 def rates(policy, setup: Setup, preset: str | None, episodes: int, num_worlds: int) -> dict:
@@ -167,6 +177,15 @@ def plot(series: dict[str, dict[str, np.ndarray]], title: str, path: Path) -> No
     plt.close(fig)
 
 
+def weather_text(weather: WeatherConfig) -> str:
+    """'moderate turbulence, gusts of 5 m/s over 30 m at 0.05/s, at 90 m'."""
+    parts = [f"{weather.intensity} turbulence"] if weather.intensity != "none" else []
+    if weather.gust_rate > 0:
+        parts.append(f"gusts of {weather.gust_amplitude:g} m/s over {weather.gust_length:g} m "
+                     f"at {weather.gust_rate:g}/s")
+    return ", ".join(parts) + f", at {weather.altitude:g} m"
+
+
 def write_csv(path: Path, columns: tuple[str, ...], rows: list[dict]) -> None:
     """The rows under the `columns` that some row has (a CSV written before a column was
     kept is rewritten as it was)."""
@@ -207,9 +226,26 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--divergence-worlds", type=cli.positive_int, default=32,
                         help="worlds (episodes) flown in both modes for the divergence plot")
     cli.add_safety(parser)
+    parser.add_argument("--weather", choices=INTENSITIES, default="none",
+                        help="Dryden turbulence intensity of both modes (paper units, at "
+                             f"{weather_runs.ALTITUDE:g} m)")
+    parser.add_argument("--gust-rate", type=cli.non_negative_float, default=0.0,
+                        help="discrete gusts' onsets per second (0: none)")
+    parser.add_argument("--gust-amplitude", type=cli.positive_float,
+                        default=weather_runs.GUST_AMPLITUDE, help="gusts' peak speed (m/s)")
+    parser.add_argument("--gust-length", type=cli.positive_float,
+                        default=weather_runs.GUST_LENGTH,
+                        help="gusts' frozen distance to the peak (m)")
     parser.add_argument("--out", type=Path, default=Path("out") / "compare",
                         help="output folder (the shipped tables: --out results/compare)")
     args = parser.parse_args(argv)
+    try:
+        args.weather = WeatherConfig(intensity=args.weather, altitude=weather_runs.ALTITUDE,
+                                     gust_rate=args.gust_rate,
+                                     gust_amplitude=args.gust_amplitude,
+                                     gust_length=args.gust_length)
+    except ValueError as err:
+        parser.error(str(err))
     if args.policy is not None:
         try:
             args.policy = shipped.existing(args.policy)
@@ -252,6 +288,8 @@ def main(argv: list[str] | None = None) -> Path:
     if args.safety != "none":
         setup = dataclasses.replace(setup, config=dataclasses.replace(
             setup.config, safety=mjc.SafetyConfig(mode=args.safety)))
+    setup = dataclasses.replace(setup, config=dataclasses.replace(setup.config,
+                                                                  weather=args.weather))
     presets = list(dict.fromkeys(args.preset))
     jobs = [("rates", p) for p in [None, *presets]] + [("trajectory", p)
                                                        for p in [None, *presets]]
@@ -266,7 +304,8 @@ def main(argv: list[str] | None = None) -> Path:
     series = {p: divergence(runs[None], runs[p]) for p in presets}
     label = "scripted baseline" if args.policy is None else str(args.policy)
     title = (f"{label}, {where}, N = {args.num_uavs}, seed {args.seed}"
-             + (f", safety filter {args.safety}" if args.safety != "none" else ""))
+             + (f", safety filter {args.safety}" if args.safety != "none" else "")
+             + ("" if args.weather.calm else f", {weather_text(args.weather)}"))
     write_csv(args.out / "compare.csv", RATE_COLUMNS, rows)
     (args.out / "compare.md").write_text(markdown(
         rows, f"Kinematic vs physics mode: {title}, {args.episodes} episodes, per-UAV rates"))
