@@ -29,6 +29,7 @@ from mjcorridor.config import (
 )
 from mjcorridor.rewards import TERMS
 from mjcorridor.scenarios import scenario
+from mjcorridor.transrl.model import DETERMINISTIC
 
 PARALLEL = ("actor", "data")
 """--parallel's choices (train.parallel, train.actor)."""
@@ -165,6 +166,12 @@ class Args:
     layers: int = option(1, "transformer encoder blocks")
     ff: int = option(64, "feed-forward width inside an encoder block")
     hidden: int = option(128, "width of the shared actor-critic trunk")
+    deterministic: str = option(
+        "mode",
+        "the policy's deterministic action (validation, evaluation, the file's): mode (each "
+        "Beta's mode, the paper's) or mean (the action of the expected acceleration: where "
+        "a Beta is wide, its mode points somewhere arbitrary at full strength)",
+        choices=DETERMINISTIC)
     lookahead: bool = option(
         True,
         "observe the next corridor (the paper's proposed fix); off = the paper's observation")
@@ -200,7 +207,8 @@ class Args:
         None,
         "checkpoint to continue from: its hyperparameters, weights, optimiser, curriculum and "
         "counters are kept (only max_minutes, out, checkpoint_every, device, threads, "
-        "progress and tensorboard are taken from these options, and total_steps when given: "
+        "progress, tensorboard and deterministic are taken from these options, and "
+        "total_steps when given: "
         "otherwise the checkpoint's); episodes go on where "
         "they were (kinematic mode; physics: they restart); in the run's own --out, "
         "progress.csv goes on from the checkpoint's update (later rows are dropped)")
@@ -217,7 +225,8 @@ DEFAULT_TOTAL_STEPS = 3_000_000
 """--total-steps of a new run that gives none."""
 
 RESUME_OVERRIDES = ("total_steps", "max_minutes", "out", "checkpoint_every", "device",
-                    "threads", "progress", "tensorboard", "resume", "overwrite")
+                    "threads", "progress", "tensorboard", "resume", "overwrite",
+                    "deterministic")
 """The options a resumed run takes from the command line (total_steps only when given); the
 rest come from the checkpoint."""
 

@@ -95,7 +95,8 @@ class Trainer:
         self.device = torch.device(args.device)
         self.model_config = ModelConfig(token_dim=token_dim(env_config.observation),
                                         d_model=args.d_model, heads=args.heads,
-                                        layers=args.layers, ff=args.ff, hidden=args.hidden)
+                                        layers=args.layers, ff=args.ff, hidden=args.hidden,
+                                        deterministic=args.deterministic)
         torch.manual_seed(args.seed)
         self.net = TransRLNet(self.model_config).to(self.device)
         self.scheme = scheme(args)

@@ -22,6 +22,10 @@ from ..observations import SELF_DIM, TOKEN_DIM, check_observation
 ACTION_DIM = 3
 ACTION_EPS = 1e-6  # actions are kept this far inside (0, 1) so log-probs stay finite
 GROUPED_ROWS = 256  # the fast path groups batches of this many rows or more (faster there)
+DETERMINISTIC = ("mode", "mean")
+"""ModelConfig.deterministic's choices."""
+QUADRATURE = 128
+"""Gauss-Legendre nodes of ``expected_action``'s integrals over each Beta."""
 
 
 @dataclass(frozen=True)
@@ -31,6 +35,9 @@ class ModelConfig:
     d_model: width of the embeddings and of the encoder. heads: attention heads.
     layers: encoder blocks. ff: hidden width of each block's feed-forward part.
     hidden: width of the shared actor-critic trunk F (two layers).
+    deterministic: the policy's deterministic action, one of DETERMINISTIC: "mode" (each
+      Beta's mode, the paper's) or "mean" (the action of the expected acceleration under
+      the three Betas: ``expected_action``).
     """
 
     self_dim: int = SELF_DIM
@@ -40,9 +47,13 @@ class ModelConfig:
     layers: int = 1
     ff: int = 64
     hidden: int = 128
+    deterministic: str = "mode"
 
     def __post_init__(self) -> None:
         _integer(self, "self_dim", "token_dim", "d_model", "heads", "ff", "hidden")
+        if self.deterministic not in DETERMINISTIC:
+            raise ValueError(f"ModelConfig.deterministic must be one of "
+                             f"{', '.join(DETERMINISTIC)}, got {self.deterministic!r}")
         _integer(self, "layers", low=0)
         if self.d_model % self.heads:
             raise ValueError(f"ModelConfig.d_model={self.d_model} must be divisible by "
@@ -166,6 +177,31 @@ def beta_mode(alpha: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
     return torch.where(safe, (alpha - 1.0) / torch.where(safe, denom, 1.0), 0.5)
 
 
+def expected_action(alpha: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
+    """The action (M, 3) whose acceleration (eq. 13, a_max = 1) is the expected one under
+    independent rho ~ Beta(alpha_0, beta_0), theta ~ Beta(alpha_1, beta_1), phi ~ Beta(alpha_2,
+    beta_2): E[a] = E[rho] (E[sin theta] E[cos phi], E[sin theta] E[sin phi], E[cos theta]),
+    each expectation a QUADRATURE-node Gauss-Legendre sum over the Beta density (self-
+    normalised; alpha, beta >= 1 keep it bounded). Where a Beta is wide (an azimuth the
+    policy is indifferent to) its mode points somewhere arbitrary at full strength, while
+    the expectation averages the directions out."""
+    nodes, weights = np.polynomial.legendre.leggauss(QUADRATURE)
+    x = torch.as_tensor((nodes + 1.0) / 2.0, dtype=alpha.dtype, device=alpha.device)
+    log_w = torch.as_tensor(np.log(weights / 2.0), dtype=alpha.dtype, device=alpha.device)
+    log_p = torch.xlogy(alpha[..., None] - 1.0, x) + torch.xlogy(beta[..., None] - 1.0, 1.0 - x)
+    p = torch.softmax(log_p + log_w, dim=-1)                               # (M, 3, Q)
+    rho = (p[:, 0] * x).sum(-1)
+    theta, phi = torch.pi * x, (2.0 * x - 1.0) * torch.pi
+    sin_t, cos_t = (p[:, 1] * torch.sin(theta)).sum(-1), (p[:, 1] * torch.cos(theta)).sum(-1)
+    sin_p, cos_p = (p[:, 2] * torch.sin(phi)).sum(-1), (p[:, 2] * torch.cos(phi)).sum(-1)
+    accel = torch.stack([rho * sin_t * cos_p, rho * sin_t * sin_p, rho * cos_t], dim=-1)
+    norm = torch.linalg.vector_norm(accel, dim=-1)
+    polar = torch.arccos(torch.clamp(accel[:, 2] / torch.clamp(norm, min=1e-12), -1.0, 1.0))
+    azimuth = torch.atan2(accel[:, 1], accel[:, 0])
+    return torch.stack([torch.clamp(norm, max=1.0), polar / torch.pi,
+                        (azimuth / torch.pi + 1.0) / 2.0], dim=-1)
+
+
 def beta_terms(alpha: torch.Tensor, beta: torch.Tensor, x: torch.Tensor):
     """Log-density and entropy of Beta(alpha, beta) at x, elementwise, in closed form (what
     torch.distributions.Beta computes through a two-class Dirichlet)."""
@@ -192,10 +228,16 @@ def evaluate_actions(net: TransRLNet, own: torch.Tensor, tokens: torch.Tensor,
 
 def sample_actions(net: TransRLNet, own: torch.Tensor, tokens: torch.Tensor,
                    mask: torch.Tensor, deterministic: bool = False):
-    """Actions (M, 3) in [ACTION_EPS, 1 - ACTION_EPS], their log-prob (M,) and value (M,)."""
+    """Actions (M, 3) in [ACTION_EPS, 1 - ACTION_EPS], their log-prob (M,) and value (M,);
+    deterministic: the network's ModelConfig.deterministic action (mode or mean)."""
     value, alpha, beta = net(own, tokens, mask)
     dist = torch.distributions.Beta(alpha, beta, validate_args=False)
-    action = beta_mode(alpha, beta) if deterministic else dist.sample()
+    if not deterministic:
+        action = dist.sample()
+    elif net.config.deterministic == "mean":
+        action = expected_action(alpha, beta)
+    else:
+        action = beta_mode(alpha, beta)
     action = action.clamp(ACTION_EPS, 1.0 - ACTION_EPS)
     return action, dist.log_prob(action).sum(-1), value
 
@@ -227,7 +269,9 @@ class TransRLPolicy:
     @torch.no_grad()
     def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> np.ndarray:
         """obs: "self" (..., SELF_DIM), "neighbors" (..., K, TOKEN_DIM), "mask" (..., K)
-        -> actions (..., 3) float64 in [0, 1] (Beta mode when deterministic, else a sample)."""
+        -> actions (..., 3) float64 in [0, 1] (when deterministic the network's
+        ModelConfig.deterministic action, the Beta mode or the expected acceleration's; else a
+        sample)."""
         check_observation(obs, "the policy's act")
         (own, tokens, mask), lead = obs_to_tensors(obs, self.device)
         cfg = self.net.config
