@@ -59,10 +59,9 @@ def _clip(x):
 
 
 @_jit
-def _segment_gap(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y, q1z):
-    d1x, d1y, d1z = p1x - p0x, p1y - p0y, p1z - p0z
-    d2x, d2y, d2z = q1x - q0x, q1y - q0y, q1z - q0z
-    rx, ry, rz = p0x - q0x, p0y - q0y, p0z - q0z
+def _segment_params(d1x, d1y, d1z, d2x, d2y, d2z, rx, ry, rz):
+    """The parameters s, t in [0, 1] of the closest points p0 + s d1 and q0 + t d2 of two
+    segments (r = p0 - q0), as certificate.segment_distance takes them."""
     a = d1x * d1x + d1y * d1y + d1z * d1z
     e = d2x * d2x + d2y * d2y + d2z * d2z
     b = d1x * d2x + d1y * d2y + d1z * d2z
@@ -77,6 +76,15 @@ def _segment_gap(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y, q1z):
     t_c = _clip(t)
     if (t != t_c or e <= tiny) and a > tiny:
         s = _clip((b * t_c - c) / a)
+    return s, t_c
+
+
+@_jit
+def _segment_gap(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y, q1z):
+    d1x, d1y, d1z = p1x - p0x, p1y - p0y, p1z - p0z
+    d2x, d2y, d2z = q1x - q0x, q1y - q0y, q1z - q0z
+    rx, ry, rz = p0x - q0x, p0y - q0y, p0z - q0z
+    s, t_c = _segment_params(d1x, d1y, d1z, d2x, d2y, d2z, rx, ry, rz)
     gx = rx + s * d1x - t_c * d2x
     gy = ry + s * d1y - t_c * d2y
     gz = rz + s * d1z - t_c * d2z
@@ -312,21 +320,7 @@ def _closest(path, i, j, k):
     d2z = path[j, k + 1, 2] - path[j, k, 2]
     rx, ry = path[i, k, 0] - path[j, k, 0], path[i, k, 1] - path[j, k, 1]
     rz = path[i, k, 2] - path[j, k, 2]
-    a = d1x * d1x + d1y * d1y + d1z * d1z
-    e = d2x * d2x + d2y * d2y + d2z * d2z
-    b = d1x * d2x + d1y * d2y + d1z * d2z
-    c = d1x * rx + d1y * ry + d1z * rz
-    f = d2x * rx + d2y * ry + d2z * rz
-    tiny = 1e-18
-    denom = a * e - b * b
-    s = _clip((b * f - c * e) / denom) if denom > tiny * max(a * e, tiny) else 0.0
-    if not a > tiny:
-        s = 0.0
-    t = (b * s + f) / e if e > tiny else 0.0
-    t_c = _clip(t)
-    if (t != t_c or e <= tiny) and a > tiny:
-        s = _clip((b * t_c - c) / a)
-    return s, t_c
+    return _segment_params(d1x, d1y, d1z, d2x, d2y, d2z, rx, ry, rz)
 
 
 @_jit
