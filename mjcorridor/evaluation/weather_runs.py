@@ -313,7 +313,7 @@ def plot(rows: list[dict], path: Path) -> None:
     units = [u for u in UNITS if any(r["units"] == u for r in rows)]
     labels = list(dict.fromkeys(r["label"] for r in rows))
     fig, axes = plt.subplots(2 * len(units), len(modes), squeeze=False,
-                             figsize=(4.6 * len(modes), 3.2 * 2 * len(units) + 0.8))
+                             figsize=(4.6 * len(modes), 3.2 * 2 * len(units) + 1.1))
     for column, mode in enumerate(modes):
         for u, unit in enumerate(units):
             panel_rows = [r for r in rows if (r["mode"], r["units"]) == (mode, unit)]
@@ -348,8 +348,9 @@ def plot(rows: list[dict], path: Path) -> None:
     for ax in axes.flat:
         for handle, name in zip(*ax.get_legend_handles_labels(), strict=True):
             named.setdefault(name, handle)
-    fig.legend(named.values(), named.keys(), loc="lower center", ncol=4, fontsize=8)
-    fig.tight_layout(rect=(0, 0.8 / fig.get_figheight() + 0.02, 1, 1))
+    fig.legend(named.values(), named.keys(), loc="lower center", ncol=min(4, len(modes) + 1),
+               fontsize=8)
+    fig.tight_layout(rect=(0, 1.1 / fig.get_figheight() + 0.01, 1, 1))
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
