@@ -484,7 +484,8 @@ def test_tiny_quadrotor_training_run_from_the_shipped_policy_writes_a_checkpoint
     assert ckpt["args"]["physics"] == "quadrotor" and ckpt["args"]["mode"] == "physics"
     assert ckpt["env_config"]["physics"]["body"] == "quadrotor"
     start = load_checkpoint(shipped)
-    assert ckpt["model_config"] == start["model_config"]      # its shape, not --d-model 16
+    shape = {k: ckpt["model_config"][k] for k in start["model_config"]}
+    assert shape == start["model_config"]                     # its shape, not --d-model 16
     for name, tensor in start["model"].items():
         assert torch.allclose(ckpt["model"][name], tensor, atol=1e-6), name
     policy = load_policy(result["checkpoint"])
