@@ -9,6 +9,7 @@ theta, phi), ``alpha, beta = softplus(.) + 1`` so every Beta is unimodal.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -177,6 +178,14 @@ def beta_mode(alpha: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
     return torch.where(safe, (alpha - 1.0) / torch.where(safe, denom, 1.0), 0.5)
 
 
+@functools.cache
+def _quadrature() -> tuple[np.ndarray, np.ndarray]:
+    """QUADRATURE Gauss-Legendre nodes on [0, 1] and their log-weights (computed once: about
+    4 ms each, which every deterministic act would otherwise pay)."""
+    nodes, weights = np.polynomial.legendre.leggauss(QUADRATURE)
+    return (nodes + 1.0) / 2.0, np.log(weights / 2.0)
+
+
 def expected_action(alpha: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
     """The action (M, 3) whose acceleration (eq. 13, a_max = 1) is the expected one under
     independent rho ~ Beta(alpha_0, beta_0), theta ~ Beta(alpha_1, beta_1), phi ~ Beta(alpha_2,
@@ -185,9 +194,9 @@ def expected_action(alpha: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
     normalised; alpha, beta >= 1 keep it bounded). Where a Beta is wide (an azimuth the
     policy is indifferent to) its mode points somewhere arbitrary at full strength, while
     the expectation averages the directions out."""
-    nodes, weights = np.polynomial.legendre.leggauss(QUADRATURE)
-    x = torch.as_tensor((nodes + 1.0) / 2.0, dtype=alpha.dtype, device=alpha.device)
-    log_w = torch.as_tensor(np.log(weights / 2.0), dtype=alpha.dtype, device=alpha.device)
+    nodes, log_weights = _quadrature()
+    x = torch.as_tensor(nodes, dtype=alpha.dtype, device=alpha.device)
+    log_w = torch.as_tensor(log_weights, dtype=alpha.dtype, device=alpha.device)
     log_p = torch.xlogy(alpha[..., None] - 1.0, x) + torch.xlogy(beta[..., None] - 1.0, 1.0 - x)
     p = torch.softmax(log_p + log_w, dim=-1)                               # (M, 3, Q)
     rho = (p[:, 0] * x).sum(-1)
